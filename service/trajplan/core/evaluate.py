@@ -1,0 +1,88 @@
+"""Numeric evaluation of a candidate time law: the spline, its exact limit ratios and objective, time scaling."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import BSpline
+
+from trajplan.core.problem import PlanProblem
+from trajplan.core.spline import interpolate, jerk_metric, span_ordinates, times_from_intervals
+
+LIMIT_KINDS = ("position", "velocity", "acceleration", "jerk")
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """A time law's trajectory and its figures.
+
+    intervals: (I − 1,) [s]; hull_ratio: per limit kind, the largest Bézier-hull |value| / limit over all joints
+    and instants (an upper bound of the true ratio, exact at the knots; position measured from the middle of the
+    range over half the range); duration T [s]; jerk J [rad/s³]; objective λ·J + (1 − λ)·T.
+    """
+
+    intervals: np.ndarray
+    times: np.ndarray
+    spline: BSpline
+    hull_ratio: dict[str, float]
+    duration: float
+    jerk: float
+    objective: float
+
+    @property
+    def within_limits(self) -> bool:
+        return all(r <= 1.0 + 1e-9 for r in self.hull_ratio.values())
+
+
+def evaluate(problem: PlanProblem, intervals: np.ndarray) -> Evaluation:
+    """Build and measure the interpolating quintic for `intervals` (I − 1,) [s]."""
+    intervals = np.asarray(intervals, dtype=float)
+    times = times_from_intervals(intervals)
+    spline = interpolate(times, problem.waypoints)
+    ratio = limit_ratios(problem, spline, times)
+    duration = float(times[-1])
+    jerk = jerk_metric(spline, times)
+    lam = problem.jerk_weight
+    return Evaluation(intervals, times, spline, ratio, duration, jerk, lam * jerk + (1 - lam) * duration)
+
+
+def limit_ratios(problem: PlanProblem, spline: BSpline, times: np.ndarray) -> dict[str, float]:
+    """Bézier-hull bound of |value| / limit for each limit kind (position: bounded joints only)."""
+    limits = problem.limits
+    b, d, e, f = span_ordinates(spline, times)
+    ratio = {
+        "position": 0.0,
+        "velocity": float(np.max(np.abs(d) / limits.velocity)),
+        "acceleration": float(np.max(np.abs(e) / limits.acceleration)),
+        "jerk": float(np.max(np.abs(f) / limits.jerk)),
+    }
+    bounded = limits.bounded
+    if bounded.any():
+        centre = (limits.position_upper[bounded] + limits.position_lower[bounded]) / 2
+        half = (limits.position_upper[bounded] - limits.position_lower[bounded]) / 2
+        ratio["position"] = float(np.max(np.abs(b[..., bounded] - centre) / half))
+    return ratio
+
+
+def scale_factor(evaluation: Evaluation, jerk_weight: float, optimal: bool = True) -> float:
+    """Uniform time-scale factor s (all intervals × s) that makes v, a, j feasible and, if `optimal`, best.
+
+    Scaling time by s scales velocity by 1/s, acceleration by 1/s², jerk and J by 1/s³ and T by s; the path,
+    hence position, is unchanged. The objective λ·J/s³ + (1 − λ)·T·s is minimised at s = (3λJ / ((1 − λ)T))^¼.
+    """
+    r = evaluation.hull_ratio
+    feasible = max(r["velocity"], np.sqrt(r["acceleration"]), np.cbrt(r["jerk"]))
+    if not optimal or jerk_weight == 0.0 or evaluation.jerk == 0.0:
+        return float(feasible)
+    best = (3 * jerk_weight * evaluation.jerk / ((1 - jerk_weight) * evaluation.duration)) ** 0.25
+    return float(max(feasible, best))
+
+
+def scaled(problem: PlanProblem, intervals: np.ndarray, optimal: bool = True) -> Evaluation:
+    """Evaluate `intervals` after the uniform time scaling of `scale_factor`."""
+    first = evaluate(problem, intervals)
+    factor = scale_factor(first, problem.jerk_weight, optimal)
+    if factor == 0.0:
+        return first
+    return evaluate(problem, first.intervals * factor)

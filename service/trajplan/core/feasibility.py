@@ -1,0 +1,58 @@
+"""Dense checks of a finished trajectory: the limit ratios reported to users, and fixed-rate samples."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import BSpline
+
+from trajplan.core.problem import PlanProblem
+
+DENSE_RATE_HZ = 1000.0
+MIN_SAMPLES_PER_SPAN = 32
+
+
+def dense_grid(times: np.ndarray) -> np.ndarray:
+    """Sample instants [s] on [0, T]: at least DENSE_RATE_HZ and MIN_SAMPLES_PER_SPAN per span, knots included."""
+    pieces = []
+    for t0, t1 in zip(times[:-1], times[1:], strict=True):
+        count = max(MIN_SAMPLES_PER_SPAN, int(np.ceil((t1 - t0) * DENSE_RATE_HZ)))
+        pieces.append(np.linspace(t0, t1, count, endpoint=False))
+    pieces.append(times[-1:])
+    return np.concatenate(pieces)
+
+
+def dense_limit_ratios(problem: PlanProblem, spline: BSpline, times: np.ndarray) -> dict[str, float]:
+    """Largest |value| / limit over a dense grid, per limit kind. Position: |q − centre| / half range over the
+    bounded joints (= |q| / limit for symmetric limits); 0 when no joint is bounded."""
+    grid = dense_grid(times)
+    limits = problem.limits
+    ratios = {
+        "velocity": float(np.max(np.abs(spline(grid, 1)) / limits.velocity)),
+        "acceleration": float(np.max(np.abs(spline(grid, 2)) / limits.acceleration)),
+        "jerk": float(np.max(np.abs(spline(grid, 3)) / limits.jerk)),
+        "position": 0.0,
+    }
+    bounded = limits.bounded
+    if bounded.any():
+        centre = (limits.position_upper[bounded] + limits.position_lower[bounded]) / 2
+        half = (limits.position_upper[bounded] - limits.position_lower[bounded]) / 2
+        ratios["position"] = float(np.max(np.abs(spline(grid)[:, bounded] - centre) / half))
+    return {k: ratios[k] for k in ("position", "velocity", "acceleration", "jerk")}
+
+
+def sample(spline: BSpline, rate_hz: float) -> dict[str, Any]:
+    """Samples at `rate_hz` from 0 to T inclusive: t (N,) [s] and position … jerk, each (N, K)."""
+    duration = float(spline.t[-1])
+    count = int(np.floor(duration * rate_hz + 1e-9)) + 1
+    t = np.arange(count) / rate_hz
+    if t[-1] < duration:
+        t = np.append(t, duration)
+    return {
+        "t": t.tolist(),
+        "position": spline(t).tolist(),
+        "velocity": spline(t, 1).tolist(),
+        "acceleration": spline(t, 2).tolist(),
+        "jerk": spline(t, 3).tolist(),
+    }

@@ -1,0 +1,155 @@
+"""Robot profiles: a URDF loaded with pinocchio plus a small limits file, with forward and inverse kinematics.
+
+A profile is data: a folder under `trajplan/robots/<name>/` holding `profile.json` and the URDF it names. Position
+and velocity limits come from the URDF through pinocchio's model; acceleration and jerk limits (which URDF has no
+field for) come from `profile.json`. Continuous joints (pinocchio stores them as (cos θ, sin θ), so nq ≠ nv) have
+no position limit and may turn many revolutions; trajplan works in joint angles θ (one per DOF) throughout.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from trajplan.errors import UnknownRobot
+
+ROBOTS_DIR = Path(__file__).resolve().parent.parent / "robots"
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Per-joint limits, each (K,). Position bounds are ±inf for continuous joints. Units rad, s."""
+
+    position_lower: np.ndarray
+    position_upper: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+
+    @property
+    def bounded(self) -> np.ndarray:
+        """(K,) bool: True where the joint has a finite position range (revolute), False for continuous."""
+        return np.isfinite(self.position_lower) & np.isfinite(self.position_upper)
+
+
+@dataclass(frozen=True)
+class RobotProfile:
+    """A robot's kinematic model and default limits. Build with `load_profile`."""
+
+    name: str
+    joint_names: tuple[str, ...]
+    limits: JointLimits
+    model: pin.Model = field(repr=False, compare=False)
+    end_effector_frame: str = "end_effector_link"
+
+    @property
+    def dof(self) -> int:
+        return len(self.joint_names)
+
+    def configuration(self, angles: np.ndarray) -> np.ndarray:
+        """Joint angles (K,) [rad] → pinocchio configuration (nq,)."""
+        q = np.zeros(self.model.nq)
+        for k, joint in enumerate(self.model.joints[1:]):
+            if joint.nq == 2:
+                q[joint.idx_q] = np.cos(angles[k])
+                q[joint.idx_q + 1] = np.sin(angles[k])
+            else:
+                q[joint.idx_q] = angles[k]
+        return q
+
+    def forward_kinematics(self, angles: np.ndarray) -> pin.SE3:
+        """Pose of the end-effector frame in the base frame for joint angles (K,) [rad]."""
+        data = self.model.createData()
+        pin.framesForwardKinematics(self.model, data, self.configuration(angles))
+        return data.oMf[self.model.getFrameId(self.end_effector_frame)].copy()
+
+    def inverse_kinematics(
+        self,
+        target_position: np.ndarray,
+        seed: np.ndarray,
+        *,
+        tolerance: float = 1e-4,
+        damping: float = 1e-2,
+        max_iterations: int = 200,
+        limit_margin: float = 0.02,
+    ) -> np.ndarray | None:
+        """Damped-least-squares position IK, joint limits respected.
+
+        target_position: (3,) [m] in the base frame; seed: (K,) [rad] start (the previous waypoint, so paths
+        stay smooth). Revolute joints are kept `limit_margin` [rad] inside their limits. Returns (K,) angles, or
+        None when the target is not reached within `tolerance` [m].
+        """
+        data = self.model.createData()
+        frame = self.model.getFrameId(self.end_effector_frame)
+        lower = self.limits.position_lower + limit_margin
+        upper = self.limits.position_upper - limit_margin
+        theta = np.clip(np.asarray(seed, dtype=float).copy(), lower, upper)
+        for _ in range(max_iterations):
+            pin.framesForwardKinematics(self.model, data, self.configuration(theta))
+            error = target_position - data.oMf[frame].translation
+            if np.linalg.norm(error) < tolerance:
+                return theta
+            pin.computeJointJacobians(self.model, data)
+            jac = pin.getFrameJacobian(self.model, data, frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+            step = jac.T @ np.linalg.solve(jac @ jac.T + damping**2 * np.eye(3), error)
+            theta = np.clip(theta + step, lower, upper)
+        return None
+
+
+def available_robots() -> list[str]:
+    """Names of the installed robot profiles."""
+    return sorted(p.parent.name for p in ROBOTS_DIR.glob("*/profile.json"))
+
+
+@cache
+def load_profile(name: str) -> RobotProfile:
+    """Load the robot profile `name` from the package's robots folder. Raises UnknownRobot."""
+    folder = ROBOTS_DIR / name
+    spec_path = folder / "profile.json"
+    if not spec_path.is_file():
+        raise UnknownRobot(name, available_robots())
+    spec = json.loads(spec_path.read_text())
+    model = pin.buildModelFromUrdf(str(folder / spec["urdf"]))
+    lower, upper, velocity, names = [], [], [], []
+    for joint_id in range(1, model.njoints):
+        joint = model.joints[joint_id]
+        if joint.nv != 1:
+            raise ValueError(f"{name}: joint {model.names[joint_id]} has {joint.nv} DOF; only 1-DOF joints")
+        names.append(model.names[joint_id])
+        velocity.append(model.velocityLimit[joint.idx_v])
+        if joint.nq == 2:  # continuous joint stored as (cos, sin)
+            lower.append(-np.inf)
+            upper.append(np.inf)
+        else:
+            lower.append(model.lowerPositionLimit[joint.idx_q])
+            upper.append(model.upperPositionLimit[joint.idx_q])
+    dof = len(names)
+    limits = JointLimits(
+        position_lower=np.array(lower),
+        position_upper=np.array(upper),
+        velocity=np.array(velocity),
+        acceleration=_per_joint(spec["acceleration_limit"], dof, name, "acceleration_limit"),
+        jerk=_per_joint(spec["jerk_limit"], dof, name, "jerk_limit"),
+    )
+    for label, values in (("velocity", limits.velocity), ("acceleration", limits.acceleration)):
+        if not np.all(values > 0):
+            raise ValueError(f"{name}: every {label} limit must be positive, got {values}")
+    return RobotProfile(
+        name=name,
+        joint_names=tuple(names),
+        limits=limits,
+        model=model,
+        end_effector_frame=spec.get("end_effector_frame", "end_effector_link"),
+    )
+
+
+def _per_joint(values: list[float], dof: int, robot: str, key: str) -> np.ndarray:
+    array = np.asarray(values, dtype=float)
+    if array.shape != (dof,) or not np.all(array > 0):
+        raise ValueError(f"{robot}: {key} needs {dof} positive numbers, got {values}")
+    return array

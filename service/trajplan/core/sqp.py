@@ -1,0 +1,195 @@
+"""The SQP refinement: CasADi `sqpmethod` over the waypoint intervals, one solver per problem shape.
+
+Decision variables: the I − 1 waypoint intervals h [s]. The control points follow from the interpolation
+system (`spline.knot_states`, symbolic), so every iterate passes every waypoint and is at rest at both ends.
+Constraints: the Bézier ordinates of every span's position (bounded joints), velocity, acceleration and jerk,
+each scaled by its limit into [−1, 1]; by the convex-hull property they bound the trajectory at every instant.
+Objective: λ·J + (1 − λ)·T with J's span integrals exact (q''' is quadratic on a span).
+
+A solver is built once per (I, which joints are bounded) with waypoints, limits and λ as parameters and cached,
+so the build cost (reported apart as `build_ms`) is paid once per waypoint count in a process.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from trajplan.core.problem import PlanProblem
+from trajplan.core.spline import knot_states, span_bezier, span_jerk_energy, subdivide
+
+MIN_INTERVAL_S = 1e-3
+# J = Σ sqrt(S_k/T + ε): ε keeps the gradient finite for a joint that does not move (S_k ≡ 0). It only shifts the
+# optimiser's objective by at most K·sqrt(ε); reported figures are recomputed exactly from the spline.
+_SQRT_EPS = 1e-10
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Options of the SQP; `max_iterations` caps the iterations of one solve."""
+
+    max_iterations: int = 100
+    tolerance: float = 1e-6
+    hessian: str = "exact"  # "exact" (Newton steps) or "limited-memory" (BFGS)
+    qp_solver: str = "qpoases"
+
+
+@dataclass(frozen=True)
+class SqpOutcome:
+    """What one SQP solve returned. intervals: (I − 1,) [s]."""
+
+    intervals: np.ndarray
+    converged: bool
+    iterations: int
+    return_status: str
+    solve_ms: float
+    build_ms: float
+
+
+class SolverCache:
+    """Builds and keeps one CasADi solver per problem shape. Not shared between processes (CasADi objects do
+    not pickle); thread-safe within one."""
+
+    def __init__(self, settings: SolverSettings | None = None) -> None:
+        self.settings = settings or SolverSettings()
+        self._solvers: dict[tuple[int, tuple[bool, ...]], ca.Function] = {}
+        self._lock = threading.Lock()
+
+    def get(self, n_waypoints: int, bounded: tuple[bool, ...]) -> tuple[ca.Function, float]:
+        """The solver for this shape and the milliseconds spent building it now (0 when cached)."""
+        key = (n_waypoints, bounded)
+        with self._lock:
+            solver = self._solvers.get(key)
+            if solver is not None:
+                return solver, 0.0
+            start = time.perf_counter()
+            solver = _build_solver(n_waypoints, bounded, self.settings)
+            self._solvers[key] = solver
+            return solver, (time.perf_counter() - start) * 1e3
+
+    def prebuild(self, n_waypoints: int, bounded: tuple[bool, ...]) -> float:
+        """Build the solver for this shape ahead of use; returns the build milliseconds (0 when cached)."""
+        return self.get(n_waypoints, bounded)[1]
+
+    def solve(self, problem: PlanProblem, initial_intervals: np.ndarray) -> SqpOutcome:
+        """Refine `initial_intervals` (I − 1,) [s] for `problem`."""
+        bounded = tuple(bool(b) for b in problem.limits.bounded)
+        solver, build_ms = self.get(problem.n_waypoints, bounded)
+        x0 = np.maximum(np.asarray(initial_intervals, dtype=float), MIN_INTERVAL_S)
+        start = time.perf_counter()
+        result = solver(x0=x0, p=_parameters(problem), lbx=MIN_INTERVAL_S, ubx=np.inf, lbg=-1.0, ubg=1.0)
+        solve_ms = (time.perf_counter() - start) * 1e3
+        stats = solver.stats()
+        return SqpOutcome(
+            intervals=np.asarray(result["x"], dtype=float).ravel(),
+            converged=bool(stats.get("success", False)),
+            iterations=int(stats.get("iter_count", 0)),
+            return_status=str(stats.get("return_status", "")),
+            solve_ms=solve_ms,
+            build_ms=build_ms,
+        )
+
+
+def _parameters(problem: PlanProblem) -> np.ndarray:
+    limits = problem.limits
+    bounded = limits.bounded
+    return np.concatenate(
+        [
+            problem.waypoints.ravel(),
+            limits.velocity,
+            limits.acceleration,
+            limits.jerk,
+            limits.position_lower[bounded],
+            limits.position_upper[bounded],
+            [problem.jerk_weight],
+        ]
+    )
+
+
+def _build_solver(n_waypoints: int, bounded: tuple[bool, ...], settings: SolverSettings) -> ca.Function:
+    dof = len(bounded)
+    n_bounded = sum(bounded)
+    bounded_idx = [k for k in range(dof) if bounded[k]]
+    h = ca.SX.sym("h", n_waypoints - 1)
+    way = ca.SX.sym("waypoints", n_waypoints * dof)
+    vmax, amax, jmax = (ca.SX.sym(name, dof) for name in ("vmax", "amax", "jmax"))
+    lower, upper = ca.SX.sym("lower", n_bounded), ca.SX.sym("upper", n_bounded)
+    lam = ca.SX.sym("lam")
+    params = ca.vertcat(way, vmax, amax, jmax, lower, upper, lam)
+
+    rows = [ca.reshape(way[i * dof : (i + 1) * dof], 1, dof) for i in range(n_waypoints)]
+    times = [ca.SX(0.0)]
+    for i in range(n_waypoints - 1):
+        times.append(times[-1] + h[i])
+    velocities, accelerations = knot_states(times, rows)
+    inv_v, inv_a, inv_j = (ca.reshape(1 / x, 1, dof) for x in (vmax, amax, jmax))
+    centre = ca.reshape((upper + lower) / 2, 1, n_bounded)
+    inv_half = ca.reshape(2 / (upper - lower), 1, n_bounded)
+
+    constraints: list[ca.SX] = []
+    energy = ca.SX.zeros(1, dof)
+    for s in range(n_waypoints - 1):
+        b, d, e, f = span_bezier(
+            h[s], rows[s], velocities[s], accelerations[s], rows[s + 1], velocities[s + 1], accelerations[s + 1]
+        )
+        energy = energy + span_jerk_energy(h[s], f)
+        b, d, e, f = (subdivide(x) for x in (b, d, e, f))
+        first = s == 0
+        # Span ends are shared with the neighbouring span (C4 continuity): constrain each once. Position ends
+        # are waypoints, already checked against the limits.
+        if n_bounded:
+            constraints += [(ca.horzcat(*[x[0, k] for k in bounded_idx]) - centre) * inv_half for x in b[1:-1]]
+        for ordinates, inv, keep_first in ((d, inv_v, False), (e, inv_a, False), (f, inv_j, first)):
+            start = 0 if keep_first else 1
+            end = len(ordinates) if ordinates is f or s == n_waypoints - 2 else len(ordinates) - 1
+            constraints += [x * inv for x in ordinates[start:end]]
+    duration = times[-1]
+    jerk = ca.sum2(ca.sqrt(energy / duration + _SQRT_EPS))
+    objective = lam * jerk + (1 - lam) * duration
+    g = ca.vertcat(*[ca.reshape(c, -1, 1) for c in constraints])
+    nlp = {"x": h, "p": params, "f": objective, "g": g}
+    opts: dict[str, Any] = {
+        "hessian_approximation": settings.hessian,
+        "max_iter": settings.max_iterations,
+        "tol_pr": settings.tolerance,
+        "tol_du": settings.tolerance,
+        "qpsol": settings.qp_solver,
+        "print_header": False,
+        "print_iteration": False,
+        "print_status": False,
+        "print_time": False,
+        "error_on_fail": False,
+    }
+    if settings.qp_solver == "qpoases":
+        opts["qpsol_options"] = {"printLevel": "none", "error_on_fail": False}
+    else:
+        opts["qpsol_options"] = {"error_on_fail": False}
+    if settings.hessian == "exact":
+        opts["convexify_strategy"] = "regularize"
+    with _quiet_stdout():
+        return ca.nlpsol(f"trajplan_sqp_{n_waypoints}", "sqpmethod", nlp, opts)
+
+
+@contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """qpOASES prints its licence banner on the C-level stdout when a solver is made; the CLI's stdout carries
+    JSON, so that fd points to /dev/null meanwhile."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
