@@ -3,6 +3,9 @@ source of initial intervals (I − 1,) [s] is passed to `refine`."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Protocol
+
 import numpy as np
 
 from trajplan.core.evaluate import Evaluation, scaled
@@ -36,3 +39,16 @@ def heuristic_start(problem: PlanProblem) -> Evaluation:
     by construction; the lowest objective among those inside the position limits (or the least violating)."""
     evaluations = [scaled(problem, shape) for shape in candidate_shapes(problem)]
     return min(evaluations, key=lambda e: (max(e.hull_ratio["position"] - 1.0, 0.0), e.objective))
+
+
+class IntervalPredictor(Protocol):
+    """A learned warm start: predicts the waypoint intervals of many problems in one forward pass.
+
+    `predict` returns, per problem, intervals (I − 1,) [s] or None where the prediction is unusable (too many
+    waypoints for the model, non-finite or non-positive output); callers then fall back to the heuristic.
+    """
+
+    version: str
+    max_waypoints: int
+
+    def predict(self, problems: Sequence[PlanProblem]) -> list[np.ndarray | None]: ...

@@ -1,0 +1,101 @@
+"""Wire schemas of the plan request and response (contract: shared/api-contract.md), used by REST, gRPC and CLI.
+
+Pydantic checks JSON types; numeric checks that need the robot profile (joint count, position limits, λ range,
+finiteness) live in `trajplan.core.problem.PlanProblem.create`, so every adapter gets the same errors.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from trajplan.core.problem import PlanProblem
+from trajplan.core.robot import load_profile
+from trajplan.errors import InvalidRequest
+
+DEFAULT_ROBOT = "kinova_gen3_6dof"
+
+EXAMPLE_REQUEST = {
+    "robot": DEFAULT_ROBOT,
+    "waypoints": [[0, 0, 0, 0, 0, 0], [0.6, 0.3, -0.4, 0.5, 0.2, 1.0], [1.2, -0.2, 0.3, 1.0, -0.4, 2.0]],
+    "jerk_weight": 0.5,
+}
+
+
+class LimitOverrides(BaseModel):
+    """Per-joint overrides of the robot's limits, each K positive numbers."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+    velocity: list[float] | None = Field(default=None, description="rad/s per joint")
+    acceleration: list[float] | None = Field(default=None, description="rad/s² per joint")
+    jerk: list[float] | None = Field(default=None, description="rad/s³ per joint")
+
+
+class PlanRequestModel(BaseModel):
+    """A plan request. Units: radians, seconds."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra={"examples": [EXAMPLE_REQUEST]})
+
+    robot: str = Field(default=DEFAULT_ROBOT, description="robot profile name")
+    waypoints: list[list[float]] = Field(description="I × K joint values [rad], I ≥ 2")
+    jerk_weight: float = Field(default=0.5, description="λ in λ·J + (1 − λ)·T, in [0, 1)")
+    limits: LimitOverrides | None = None
+    warm_start: Literal["model", "heuristic"] | None = Field(
+        default=None, description='"model" (default when a model is loaded) or "heuristic"'
+    )
+    refine: bool = Field(default=True, description="false: return the warm start itself, no SQP")
+    sample_rate_hz: float | None = Field(default=None, gt=0, le=10000, description="also return samples")
+    timeout_ms: float | None = Field(default=None, gt=0, description="deadline for the whole plan")
+
+    def limit_overrides(self) -> dict[str, list[float] | None]:
+        return self.limits.model_dump() if self.limits is not None else {}
+
+    def to_problem(self) -> PlanProblem:
+        """Validate against the robot profile. Raises InvalidRequest (or UnknownRobot) naming the field."""
+        return PlanProblem.create(
+            load_profile(self.robot), self.waypoints, self.jerk_weight, self.limit_overrides()
+        )
+
+
+class PlanResponseModel(BaseModel):
+    """The plan response (contract). `samples` only when `sample_rate_hz` was given."""
+
+    status: str
+    degree: int
+    knots: list[float]
+    coefficients: list[list[float]]
+    waypoint_times: list[float]
+    duration: float
+    jerk: float
+    objective: float
+    iterations: int
+    warm_start: str
+    model_version: str | None
+    max_limit_ratio: dict[str, float]
+    timings_ms: dict[str, float]
+    solver_status: str = ""
+    samples: dict[str, Any] | None = None
+
+
+def error_field(location: tuple[Any, ...]) -> str:
+    """A pydantic error location → the contract's field path, e.g. ('waypoints', 3, 1) → 'waypoints[3][1]'."""
+    text = ""
+    for part in location:
+        if isinstance(part, int):
+            text += f"[{part}]"
+        elif part != "body":
+            text += f".{part}" if text else str(part)
+    return text or "body"
+
+
+def parse_request(data: Any) -> PlanRequestModel:
+    """Validate a decoded JSON value as a plan request. Raises InvalidRequest naming the first bad field."""
+    if not isinstance(data, dict):
+        raise InvalidRequest("body", "a plan request must be a JSON object")
+    try:
+        return PlanRequestModel.model_validate(data)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        raise InvalidRequest(error_field(tuple(first["loc"])), first["msg"]) from None
