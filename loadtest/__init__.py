@@ -1,0 +1,1 @@
+"""Open-loop load generator for trajplan (REST and gRPC): `python -m loadtest --help`."""

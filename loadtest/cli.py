@@ -1,0 +1,211 @@
+"""`python -m loadtest`: open-loop load against a trajplan server over REST or gRPC.
+
+One run:   python -m loadtest --target 127.0.0.1:8000 --protocol rest --rate 50 --duration 10 --out runs/lt
+Find max:  python -m loadtest --target 127.0.0.1:8000 --protocol rest --rate 20 --duration 10 --out runs/lt \\
+               --find-max --rate-step 20 --max-rate 400 --p99-ms 100 --waypoints 12
+
+Writes OUT/summary.json (`sent`, `ok`, `errors`, `throughput_rps`, `latency_ms` {p50, p90, p99, max}, ...)
+and OUT/latency.png; with --find-max also OUT/steps.png, the steps in summary.json's `steps`, the highest rate
+held (p99 ≤ --p99-ms and no errors) in `max_rate_held`, and the top-level fields taken from that step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from loadtest.cases import make_requests
+from loadtest.clients import GrpcSender, RestSender
+from loadtest.runner import Outcome, passes, request_count, run_open_loop, summarize
+
+MAX_STEPS = 40
+CASE_POOL = 512
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m loadtest", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--target", required=True, help="http://host:port, host:port (REST) or host:port (gRPC)"
+    )
+    parser.add_argument("--protocol", choices=("rest", "grpc"), default="rest")
+    parser.add_argument(
+        "--rate", type=float, required=True, help="offered rate [req/s] (start rate with --find-max)"
+    )
+    parser.add_argument("--duration", type=float, required=True, help="seconds of load per run or step")
+    parser.add_argument("--out", type=Path, required=True, help="folder for summary.json and the PNGs")
+    parser.add_argument(
+        "--waypoints",
+        type=int,
+        default=None,
+        help="fixed path length; default: 6..24 waypoints, 12 most common",
+    )
+    parser.add_argument("--robot", default="kinova_gen3_6dof")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--timeout-s", type=float, default=10.0, help="per-request cut-off [s]")
+    parser.add_argument(
+        "--connections",
+        type=int,
+        default=64,
+        help="REST: most open HTTP connections; gRPC: number of channels (at most 16 used)",
+    )
+    parser.add_argument(
+        "--max-in-flight",
+        type=int,
+        default=1024,
+        help="outstanding requests beyond this count as client_overflow errors",
+    )
+    parser.add_argument(
+        "--warmup", type=int, default=5, help="requests sent one by one before measuring, not counted"
+    )
+    parser.add_argument(
+        "--find-max",
+        "--step",
+        dest="find_max",
+        action="store_true",
+        help="step the rate up to find the highest rate held with p99 ≤ --p99-ms, no errors",
+    )
+    parser.add_argument("--p99-ms", type=float, default=100.0)
+    parser.add_argument(
+        "--rate-step", type=float, default=None, help="rate increment per step (default --rate)"
+    )
+    parser.add_argument("--max-rate", type=float, default=1000.0)
+    parser.add_argument(
+        "--refine",
+        type=int,
+        default=2,
+        help="bisection steps between the last rate held and the first one missed",
+    )
+    parser.add_argument("--pause-s", type=float, default=2.0, help="idle time between steps, to drain queues")
+    return parser
+
+
+def make_sender(args: argparse.Namespace, requests: list[dict[str, Any]]) -> RestSender | GrpcSender:
+    if args.protocol == "rest":
+        return RestSender(args.target, requests, connections=args.connections, timeout_s=args.timeout_s)
+    return GrpcSender(args.target, requests, channels=min(args.connections, 16), timeout_s=args.timeout_s)
+
+
+def _line(summary: dict[str, Any]) -> str:
+    latency = summary["latency_ms"]
+
+    def ms(value: float | None) -> str:
+        return "-" if value is None else f"{value:.1f}"
+
+    kinds = ", ".join(f"{k}: {v}" for k, v in summary["error_kinds"].items())
+    return (
+        f"rate {summary['offered_rps']:g}/s: sent {summary['sent']} ok {summary['ok']} "
+        f"errors {summary['errors']}{f' ({kinds})' if kinds else ''}; {summary['throughput_rps']:.1f} ok/s; "
+        f"latency ms p50 {ms(latency['p50'])} p90 {ms(latency['p90'])} p99 {ms(latency['p99'])} "
+        f"max {ms(latency['max'])}"
+    )
+
+
+async def _run(args: argparse.Namespace) -> dict[str, Any]:
+    rates = [args.rate]
+    count = request_count(args.rate, args.duration)
+    requests = make_requests(
+        min(count, CASE_POOL) if not args.find_max else CASE_POOL,
+        seed=args.seed,
+        waypoints=args.waypoints,
+        robot=args.robot,
+    )
+    args.out.mkdir(parents=True, exist_ok=True)
+    async with make_sender(args, requests) as send:
+        for i in range(args.warmup):  # the first plans may build solvers; keep that out of the measurement
+            try:
+                ok, status = await asyncio.wait_for(
+                    send(len(requests) - 1 - i), timeout=max(args.timeout_s, 30.0)
+                )
+            except Exception as exc:
+                raise RuntimeError(f"warm-up request to {args.target} failed: {exc!r}") from exc
+            if not ok:
+                raise RuntimeError(f"warm-up request to {args.target} answered {status}")
+
+        async def step(rate: float) -> tuple[dict[str, Any], list[Outcome]]:
+            outcomes = await run_open_loop(
+                send,
+                request_count(rate, args.duration),
+                rate,
+                timeout_s=args.timeout_s,
+                max_in_flight=args.max_in_flight,
+            )
+            summary = summarize(outcomes, rate)
+            summary["passed"] = passes(summary, args.p99_ms)
+            print(_line(summary), flush=True)
+            return summary, outcomes
+
+        if not args.find_max:
+            summary, outcomes = await step(rates[0])
+            best = (summary, outcomes)
+            steps: list[dict[str, Any]] = []
+        else:
+            increment = args.rate_step or args.rate
+            steps, held, missed, best_pair = [], None, None, None
+            rate = args.rate
+            while rate <= args.max_rate and len(steps) < MAX_STEPS:
+                summary, outcomes = await step(rate)
+                steps.append(summary)
+                if not summary["passed"]:
+                    missed = rate
+                    break
+                held, best_pair = rate, (summary, outcomes)
+                rate += increment
+                await asyncio.sleep(args.pause_s)
+            for _ in range(args.refine if missed is not None and held is not None else 0):
+                await asyncio.sleep(args.pause_s)
+                assert held is not None and missed is not None
+                mid = round((held + missed) / 2, 1)
+                if mid in (held, missed):
+                    break
+                summary, outcomes = await step(mid)
+                steps.append(summary)
+                if summary["passed"]:
+                    held, best_pair = mid, (summary, outcomes)
+                else:
+                    missed = mid
+            best = best_pair or (steps[0], outcomes)
+    summary, outcomes = best
+    result: dict[str, Any] = {
+        "target": args.target,
+        "protocol": args.protocol,
+        "duration_s": args.duration,
+        "waypoints": args.waypoints if args.waypoints is not None else "6..24 (mode 12)",
+        "seed": args.seed,
+        **{k: v for k, v in summary.items() if k != "passed"},
+    }
+    from loadtest.plot import plot_run, plot_steps
+
+    title = f"trajplan {args.protocol} load"
+    plot_run(outcomes, summary, args.out / "latency.png", title)
+    if args.find_max:
+        result.update(
+            mode="find-max",
+            p99_bound_ms=args.p99_ms,
+            max_rate_held=held if best_pair is not None else None,
+            steps=steps,
+        )
+        plot_steps(steps, args.p99_ms, args.out / "steps.png", f"{title}: rate steps")
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        request_count(args.rate, args.duration)
+        if args.find_max and args.max_rate < args.rate:
+            raise ValueError("--max-rate is below --rate")
+        result = asyncio.run(_run(args))
+    except (ValueError, RuntimeError, ImportError) as exc:
+        print(f"loadtest: {exc}", file=sys.stderr)
+        return 2
+    (args.out / "summary.json").write_text(json.dumps(result, indent=2) + "\n")
+    if args.find_max:
+        print(f"highest rate held with p99 <= {args.p99_ms:g} ms and no errors: {result['max_rate_held']}")
+    print(f"summary: {args.out / 'summary.json'}")
+    return 0
