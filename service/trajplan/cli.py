@@ -34,7 +34,11 @@ def main(argv: list[str] | None = None) -> int:
 
 def _plan(path: str) -> int:
     try:
-        text = sys.stdin.read() if path == "-" else open(path, encoding="utf-8").read()
+        if path == "-":
+            text = sys.stdin.read()
+        else:
+            with open(path, encoding="utf-8") as handle:
+                text = handle.read()
     except OSError as exc:
         print(f"trajplan: cannot read {path}: {exc.strerror}", file=sys.stderr)
         return 2

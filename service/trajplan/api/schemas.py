@@ -16,7 +16,7 @@ from trajplan.errors import InvalidRequest
 
 DEFAULT_ROBOT = "kinova_gen3_6dof"
 
-EXAMPLE_REQUEST = {
+EXAMPLE_REQUEST: dict[str, Any] = {
     "robot": DEFAULT_ROBOT,
     "waypoints": [[0, 0, 0, 0, 0, 0], [0.6, 0.3, -0.4, 0.5, 0.2, 1.0], [1.2, -0.2, 0.3, 1.0, -0.4, 2.0]],
     "jerk_weight": 0.5,

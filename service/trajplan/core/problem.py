@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,7 +40,7 @@ class PlanProblem:
         profile: RobotProfile,
         waypoints: Sequence[Sequence[float]] | np.ndarray,
         jerk_weight: float = 0.5,
-        limit_overrides: dict[str, Sequence[float] | None] | None = None,
+        limit_overrides: Mapping[str, Sequence[float] | None] | None = None,
     ) -> PlanProblem:
         """Validate raw request values against `profile`. Raises InvalidRequest naming the field."""
         array = _waypoint_array(waypoints, profile.dof)
@@ -88,7 +88,7 @@ def _jerk_weight(value: object) -> float:
     return weight
 
 
-def _limits(defaults: JointLimits, overrides: dict[str, Sequence[float] | None], dof: int) -> JointLimits:
+def _limits(defaults: JointLimits, overrides: Mapping[str, Sequence[float] | None], dof: int) -> JointLimits:
     unknown = set(overrides) - set(LIMIT_FIELDS)
     if unknown:
         name = sorted(unknown)[0]

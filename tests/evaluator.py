@@ -1,0 +1,68 @@
+"""An evaluator independent of the optimiser: it only reads the contract's response fields and judges them with
+scipy's BSpline sampled at ≥ 1 kHz plus the knots, and Gauss–Legendre quadrature for J."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import BSpline
+from trajplan.core.robot import RobotProfile
+
+WAYPOINT_TOL = 1e-6
+LIMIT_TOL = 1e-6
+
+
+def check_response(
+    response: dict[str, Any],
+    waypoints: np.ndarray,
+    profile: RobotProfile,
+    jerk_weight: float,
+    limits: dict[str, list[float]] | None = None,
+) -> dict[str, float]:
+    """Assert every contract invariant of a plan response; return the measured limit ratios."""
+    limits = limits or {}
+    knots = np.asarray(response["knots"])
+    coefficients = np.asarray(response["coefficients"])
+    times = np.asarray(response["waypoint_times"])
+    assert response["degree"] == 5
+    assert knots.shape == (coefficients.shape[0] + 6,)
+    assert coefficients.shape[1] == waypoints.shape[1]
+    assert times.shape == (len(waypoints),)
+    assert times[0] == 0.0 and np.all(np.diff(times) > 0)
+    duration = float(times[-1])
+    assert np.isclose(response["duration"], duration, rtol=1e-12)
+    spline = BSpline(knots, coefficients, 5)
+    assert np.all(np.isfinite(coefficients))
+    # every waypoint hit at its time; rest at both ends
+    assert np.max(np.abs(spline(times) - waypoints)) <= WAYPOINT_TOL
+    for derivative in (1, 2):
+        assert np.max(np.abs(spline([0.0, duration], derivative))) <= 1e-6
+    grid = np.unique(np.concatenate([np.linspace(0, duration, max(2, int(duration * 1000) + 1)), knots]))
+    velocity = np.asarray(limits.get("velocity") or profile.limits.velocity)
+    acceleration = np.asarray(limits.get("acceleration") or profile.limits.acceleration)
+    jerk = np.asarray(limits.get("jerk") or profile.limits.jerk)
+    ratios = {
+        "velocity": float(np.max(np.abs(spline(grid, 1)) / velocity)),
+        "acceleration": float(np.max(np.abs(spline(grid, 2)) / acceleration)),
+        "jerk": float(np.max(np.abs(spline(grid, 3)) / jerk)),
+    }
+    position = spline(grid)
+    lower, upper = profile.limits.position_lower, profile.limits.position_upper
+    bounded = np.isfinite(lower)
+    assert np.all(position[:, bounded] >= lower[bounded] - LIMIT_TOL)
+    assert np.all(position[:, bounded] <= upper[bounded] + LIMIT_TOL)
+    for kind, ratio in ratios.items():
+        assert ratio <= 1 + LIMIT_TOL, f"{kind} limit exceeded: ratio {ratio}"
+        assert response["max_limit_ratio"][kind] <= 1 + LIMIT_TOL
+    # J by 8-point Gauss-Legendre per knot span (q''' is quadratic there, so this is exact up to rounding)
+    nodes, weights = np.polynomial.legendre.leggauss(8)
+    integral = np.zeros(waypoints.shape[1])
+    for t0, t1 in zip(times[:-1], times[1:], strict=True):
+        t = (t1 - t0) / 2 * nodes + (t1 + t0) / 2
+        integral += (t1 - t0) / 2 * np.sum(weights[:, None] * spline(t, 3) ** 2, axis=0)
+    jerk_metric = float(np.sum(np.sqrt(integral / duration)))
+    assert np.isclose(response["jerk"], jerk_metric, rtol=1e-6, atol=1e-9)
+    objective = jerk_weight * jerk_metric + (1 - jerk_weight) * duration
+    assert np.isclose(response["objective"], objective, rtol=1e-6, atol=1e-9)
+    return ratios

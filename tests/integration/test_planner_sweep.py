@@ -1,0 +1,79 @@
+"""Seeded random sweep over path lengths and jerk weights, judged by the independent evaluator."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from trajplan.core.planner import plan
+from trajplan.core.problem import PlanProblem
+from trajplan.core.robot import RobotProfile
+from trajplan.core.sqp import SolverCache
+
+from tests.evaluator import check_response
+
+CASES = [(2, 0.0), (2, 0.7), (3, 0.3), (4, 0.05), (5, 0.95), (6, 0.0), (6, 0.5), (8, 0.9), (12, 0.2),
+         (12, 0.6), (17, 0.4), (24, 0.0), (24, 0.8), (33, 0.5), (48, 0.3), (60, 0.1)]
+
+
+def random_walk(profile: RobotProfile, n_waypoints: int, rng: np.random.Generator, step: float = 0.4) -> np.ndarray:
+    """Waypoints (I, K) [rad]: a random walk kept 0.05 rad inside the revolute limits."""
+    lower = np.where(profile.limits.bounded, profile.limits.position_lower + 0.05, -10.0)
+    upper = np.where(profile.limits.bounded, profile.limits.position_upper - 0.05, 10.0)
+    points = [rng.uniform(np.maximum(lower, -1.5), np.minimum(upper, 1.5))]
+    for _ in range(n_waypoints - 1):
+        points.append(np.clip(points[-1] + rng.normal(0.0, step, profile.dof), lower, upper))
+    return np.array(points)
+
+
+@pytest.fixture(scope="module")
+def cache() -> SolverCache:
+    return SolverCache()
+
+
+@pytest.mark.parametrize(("n_waypoints", "jerk_weight"), CASES)
+def test_sweep_invariants(gen3: RobotProfile, cache: SolverCache, n_waypoints: int, jerk_weight: float) -> None:
+    rng = np.random.default_rng(1000 + n_waypoints * 7 + int(jerk_weight * 100))
+    waypoints = random_walk(gen3, n_waypoints, rng)
+    problem = PlanProblem.create(gen3, waypoints, jerk_weight)
+    result = plan(problem, cache).to_dict()
+    assert result["status"] in ("optimal", "feasible")
+    assert result["iterations"] > 0 or n_waypoints == 2
+    check_response(result, waypoints, gen3, jerk_weight)
+
+
+def test_refinement_never_worse_than_its_start(gen3: RobotProfile, cache: SolverCache) -> None:
+    rng = np.random.default_rng(7)
+    for n_waypoints in (6, 12):
+        waypoints = random_walk(gen3, n_waypoints, rng)
+        problem = PlanProblem.create(gen3, waypoints, 0.4)
+        start = plan(problem, cache, refine=False)
+        refined = plan(problem, cache)
+        assert start.iterations == 0 and start.status == "feasible"
+        check_response(start.to_dict(), waypoints, gen3, 0.4)
+        assert refined.objective <= start.objective + 1e-9
+
+
+def test_poor_start_still_converges(gen3: RobotProfile, cache: SolverCache) -> None:
+    """A start far from the optimum (uniform 10 s intervals, or tiny infeasible ones) still ends feasible."""
+    rng = np.random.default_rng(11)
+    waypoints = random_walk(gen3, 8, rng)
+    problem = PlanProblem.create(gen3, waypoints, 0.5)
+    best = plan(problem, cache)
+    for initial in (np.full(7, 10.0), np.full(7, 0.01)):
+        result = plan(problem, cache, initial_intervals=initial, warm_start="model", model_version="test")
+        check_response(result.to_dict(), waypoints, gen3, 0.5)
+        assert result.warm_start == "model"
+        assert result.objective <= best.objective * 1.05
+
+
+@pytest.mark.parametrize("jerk_weight", [0.0, 0.5])
+def test_three_waypoints_match_a_grid_search(gen3: RobotProfile, cache: SolverCache, jerk_weight: float) -> None:
+    """With two intervals the optimum is a 1-D search over their ratio (the scale is then analytic)."""
+    from trajplan.core.evaluate import scaled
+
+    waypoints = np.array([[0.0] * 6, [0.8, 0.5, -0.6, 0.2, 0.4, 1.5], [1.0, 0.6, 0.2, -0.5, 0.5, 1.6]])
+    problem = PlanProblem.create(gen3, waypoints, jerk_weight)
+    grid_best = min(scaled(problem, np.array([1.0, r])).objective for r in np.geomspace(0.05, 20, 2001))
+    result = plan(problem, cache)
+    assert result.status == "optimal"
+    assert result.objective <= grid_best * (1 + 1e-4)
