@@ -8,6 +8,7 @@ from __future__ import annotations
 import importlib
 import json
 import pkgutil
+import socket
 from typing import Any
 from urllib.parse import urlsplit, urlunsplit
 
@@ -55,9 +56,15 @@ class RestSender:
     async def __aenter__(self) -> RestSender:
         import httpx
 
+        limits = httpx.Limits(max_connections=self.connections, max_keepalive_connections=self.connections)
+        # TCP_NODELAY: httpx writes headers and body separately; with Nagle's algorithm against the server's
+        # delayed ACK that adds ~40 ms to every other request on a keep-alive connection.
+        transport = httpx.AsyncHTTPTransport(
+            limits=limits, socket_options=[(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)]
+        )
         self._client = httpx.AsyncClient(
             timeout=httpx.Timeout(self.timeout_s),
-            limits=httpx.Limits(max_connections=self.connections, max_keepalive_connections=self.connections),
+            transport=transport,
             headers={"content-type": "application/json"},
         )
         return self
