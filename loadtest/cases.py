@@ -17,9 +17,7 @@ MAX_WAYPOINTS = 24
 MODE_WAYPOINTS = 12
 
 
-def length_weights(
-    low: int = MIN_WAYPOINTS, mode: int = MODE_WAYPOINTS, high: int = MAX_WAYPOINTS
-) -> np.ndarray:
+def length_weights(low: int = MIN_WAYPOINTS, mode: int = MODE_WAYPOINTS, high: int = MAX_WAYPOINTS) -> np.ndarray:
     """Probabilities (high - low + 1,) of each path length low..high: triangular, peaking at `mode`."""
     if not low <= mode <= high:
         raise ValueError(f"need low <= mode <= high, got {low}, {mode}, {high}")

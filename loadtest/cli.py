@@ -30,13 +30,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m loadtest", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument(
-        "--target", required=True, help="http://host:port, host:port (REST) or host:port (gRPC)"
-    )
+    parser.add_argument("--target", required=True, help="http://host:port, host:port (REST) or host:port (gRPC)")
     parser.add_argument("--protocol", choices=("rest", "grpc"), default="rest")
-    parser.add_argument(
-        "--rate", type=float, required=True, help="offered rate [req/s] (start rate with --find-max)"
-    )
+    parser.add_argument("--rate", type=float, required=True, help="offered rate [req/s] (start rate with --find-max)")
     parser.add_argument("--duration", type=float, required=True, help="seconds of load per run or step")
     parser.add_argument("--out", type=Path, required=True, help="folder for summary.json and the PNGs")
     parser.add_argument(
@@ -60,9 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=1024,
         help="outstanding requests beyond this count as client_overflow errors",
     )
-    parser.add_argument(
-        "--warmup", type=int, default=5, help="requests sent one by one before measuring, not counted"
-    )
+    parser.add_argument("--warmup", type=int, default=5, help="requests sent one by one before measuring, not counted")
     parser.add_argument(
         "--find-max",
         "--step",
@@ -71,9 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="step the rate up to find the highest rate held with p99 ≤ --p99-ms, no errors",
     )
     parser.add_argument("--p99-ms", type=float, default=100.0)
-    parser.add_argument(
-        "--rate-step", type=float, default=None, help="rate increment per step (default --rate)"
-    )
+    parser.add_argument("--rate-step", type=float, default=None, help="rate increment per step (default --rate)")
     parser.add_argument("--max-rate", type=float, default=1000.0)
     parser.add_argument(
         "--refine",
@@ -119,9 +111,7 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
     async with make_sender(args, requests) as send:
         for i in range(args.warmup):  # the first plans may build solvers; keep that out of the measurement
             try:
-                ok, status = await asyncio.wait_for(
-                    send(len(requests) - 1 - i), timeout=max(args.timeout_s, 30.0)
-                )
+                ok, status = await asyncio.wait_for(send(len(requests) - 1 - i), timeout=max(args.timeout_s, 30.0))
             except Exception as exc:
                 raise RuntimeError(f"warm-up request to {args.target} failed: {exc!r}") from exc
             if not ok:

@@ -98,9 +98,12 @@ def plan_messages() -> tuple[type, type]:
 
 
 def to_grpc_dict(request: dict[str, Any]) -> dict[str, Any]:
-    """REST request JSON → the gRPC mirror's JSON form: a waypoint is `{"positions": [...]}`."""
+    """REST request JSON → the gRPC mirror's JSON form: a waypoint is `{"positions": [...]}`, a per-joint limit
+    override `{"values": [...]}`."""
     mirrored = dict(request)
     mirrored["waypoints"] = [{"positions": list(w)} for w in request["waypoints"]]
+    if "limits" in request:
+        mirrored["limits"] = {name: {"values": list(v)} for name, v in request["limits"].items()}
     return mirrored
 
 
@@ -120,9 +123,7 @@ class GrpcSender:
             raise ValueError("no requests")
         request_cls, _ = plan_messages()
         self.target = grpc_target(target)
-        self.payloads = [
-            json_format.ParseDict(to_grpc_dict(r), request_cls()).SerializeToString() for r in requests
-        ]
+        self.payloads = [json_format.ParseDict(to_grpc_dict(r), request_cls()).SerializeToString() for r in requests]
         self.channel_count = max(1, channels)
         self.timeout_s = timeout_s
         self._channels: list[Any] = []
@@ -133,9 +134,7 @@ class GrpcSender:
 
         for _ in range(self.channel_count):
             # a distinct option per channel keeps grpc from sharing one subchannel (one TCP connection)
-            channel = grpc.aio.insecure_channel(
-                self.target, options=[("grpc.channel_id", len(self._channels))]
-            )
+            channel = grpc.aio.insecure_channel(self.target, options=[("grpc.channel_id", len(self._channels))])
             self._channels.append(channel)
             self._calls.append(channel.unary_unary(PLAN_METHOD))
         return self

@@ -41,9 +41,7 @@ def plot_run(outcomes: Sequence[Outcome], summary: dict[str, Any], path: Path, t
     if ok:
         dist.hist([o.latency_s * 1e3 for o in ok], bins=50)
         for name, style in (("p50", ":"), ("p90", "--"), ("p99", "-")):
-            dist.axvline(
-                latency[name], color="black", linestyle=style, label=f"{name} {latency[name]:.1f} ms"
-            )
+            dist.axvline(latency[name], color="black", linestyle=style, label=f"{name} {latency[name]:.1f} ms")
         dist.legend()
     dist.set_xlabel("latency [ms]")
     dist.set_ylabel("requests")

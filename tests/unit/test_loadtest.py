@@ -66,9 +66,10 @@ def test_request_mirrors() -> None:
     assert grpc_target("grpc://lb:50051") == "lb:50051"
     with pytest.raises(ValueError):
         grpc_target("lb")
-    assert to_grpc_dict({"waypoints": [[1.0, 2.0]], "refine": False}) == {
+    assert to_grpc_dict({"waypoints": [[1.0, 2.0]], "refine": False, "limits": {"jerk": [9.0, 9.0]}}) == {
         "waypoints": [{"positions": [1.0, 2.0]}],
         "refine": False,
+        "limits": {"jerk": {"values": [9.0, 9.0]}},
     }
 
 
@@ -263,8 +264,9 @@ def test_server_errors_are_counted(server: LocalServer) -> None:
 
 def test_cli_writes_the_contract_summary_and_a_png(server: LocalServer, tmp_path) -> None:
     out = tmp_path / "run"
-    code = main(f"--target 127.0.0.1:{server.port} --protocol rest --rate 30 --duration 0.5 --out {out}"
-                " --warmup 2".split())
+    code = main(
+        f"--target 127.0.0.1:{server.port} --protocol rest --rate 30 --duration 0.5 --out {out} --warmup 2".split()
+    )
     assert code == 0
     summary = json.loads((out / "summary.json").read_text())
     for key in ("sent", "ok", "errors", "throughput_rps", "latency_ms"):
@@ -296,3 +298,49 @@ def test_find_max_steps_up_to_the_servers_capacity(server: LocalServer, tmp_path
     assert failed and all(step["offered_rps"] > summary["max_rate_held"] for step in failed)
     assert summary["latency_ms"]["p99"] <= 300 and summary["errors"] == 0
     assert (out / "steps.png").is_file() and (out / "latency.png").is_file()
+
+
+# ---------------------------------------------------------------------------------------------- gRPC
+
+
+def test_grpc_sender_against_a_local_planner_server() -> None:
+    """A grpc.aio server on a loopback port 0 with a Plan handler built from the generated messages: the sender's
+    pre-serialised requests decode as PlanRequest, and status codes come back as errors by name."""
+    grpc = pytest.importorskip("grpc")
+    try:
+        from loadtest.clients import plan_messages
+
+        request_cls, response_cls = plan_messages()
+    except (ImportError, RuntimeError) as exc:
+        pytest.skip(f"generated trajplan.v1 stubs not importable: {exc}")
+    from loadtest.clients import GrpcSender
+
+    received: list = []
+
+    async def plan(request, context):  # noqa: ANN001 - grpc handler signature
+        received.append(request)
+        if len(received) % 5 == 0:
+            await context.abort(grpc.StatusCode.RESOURCE_EXHAUSTED, "overloaded")
+        return response_cls(status="optimal", degree=5)
+
+    async def scenario() -> dict:
+        server = grpc.aio.server()
+        handler = grpc.method_handlers_generic_handler(
+            "trajplan.v1.Planner",
+            {"Plan": grpc.unary_unary_rpc_method_handler(plan, request_cls.FromString, response_cls.SerializeToString)},
+        )
+        server.add_generic_rpc_handlers((handler,))
+        port = server.add_insecure_port("127.0.0.1:0")
+        await server.start()
+        try:
+            requests = cases.make_requests(4, seed=2)
+            async with GrpcSender(f"127.0.0.1:{port}", requests, channels=2, timeout_s=5.0) as send:
+                return summarize(await run_open_loop(send, 20, 50.0, timeout_s=5.0), 50.0)
+        finally:
+            await server.stop(grace=None)
+
+    summary = asyncio.run(scenario())
+    assert summary["sent"] == 20 and summary["ok"] == 16
+    assert summary["error_kinds"] == {"RESOURCE_EXHAUSTED": 4}
+    assert 6 <= len(received[0].waypoints) <= 24 and len(received[0].waypoints[0].positions) == 6
+    assert received[0].robot == "kinova_gen3_6dof"
