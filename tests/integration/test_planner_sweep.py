@@ -8,21 +8,12 @@ from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import RobotProfile
 from trajplan.core.sqp import SolverCache
+from trajplan.learn.cases import random_walk
 
 from tests.evaluator import check_response
 
 CASES = [(2, 0.0), (2, 0.7), (3, 0.3), (4, 0.05), (5, 0.95), (6, 0.0), (6, 0.5), (8, 0.9), (12, 0.2),
          (12, 0.6), (17, 0.4), (24, 0.0), (24, 0.8), (33, 0.5), (48, 0.3), (60, 0.1)]
-
-
-def random_walk(profile: RobotProfile, n_waypoints: int, rng: np.random.Generator, step: float = 0.4) -> np.ndarray:
-    """Waypoints (I, K) [rad]: a random walk kept 0.05 rad inside the revolute limits."""
-    lower = np.where(profile.limits.bounded, profile.limits.position_lower + 0.05, -10.0)
-    upper = np.where(profile.limits.bounded, profile.limits.position_upper - 0.05, 10.0)
-    points = [rng.uniform(np.maximum(lower, -1.5), np.minimum(upper, 1.5))]
-    for _ in range(n_waypoints - 1):
-        points.append(np.clip(points[-1] + rng.normal(0.0, step, profile.dof), lower, upper))
-    return np.array(points)
 
 
 @pytest.fixture(scope="module")

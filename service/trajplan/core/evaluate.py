@@ -80,9 +80,36 @@ def scale_factor(evaluation: Evaluation, jerk_weight: float, optimal: bool = Tru
 
 
 def scaled(problem: PlanProblem, intervals: np.ndarray, optimal: bool = True) -> Evaluation:
-    """Evaluate `intervals` after the uniform time scaling of `scale_factor`."""
+    """Evaluate `intervals` after the uniform time scaling of `scale_factor`.
+
+    The scaled trajectory q(t / s) has the same control points on knots × s, so its figures follow from the
+    unscaled ones without solving again.
+    """
     first = evaluate(problem, intervals)
     factor = scale_factor(first, problem.jerk_weight, optimal)
     if factor == 0.0:
         return first
-    return evaluate(problem, first.intervals * factor)
+    return time_scaled(first, factor, problem.jerk_weight)
+
+
+def time_scaled(evaluation: Evaluation, factor: float, jerk_weight: float) -> Evaluation:
+    """`evaluation` with every interval multiplied by `factor` (> 0)."""
+    spline = BSpline(evaluation.spline.t * factor, evaluation.spline.c, evaluation.spline.k)
+    r = evaluation.hull_ratio
+    ratio = {
+        "position": r["position"],
+        "velocity": r["velocity"] / factor,
+        "acceleration": r["acceleration"] / factor**2,
+        "jerk": r["jerk"] / factor**3,
+    }
+    duration = evaluation.duration * factor
+    jerk = evaluation.jerk / factor**3
+    return Evaluation(
+        intervals=evaluation.intervals * factor,
+        times=evaluation.times * factor,
+        spline=spline,
+        hull_ratio=ratio,
+        duration=duration,
+        jerk=jerk,
+        objective=jerk_weight * jerk + (1 - jerk_weight) * duration,
+    )

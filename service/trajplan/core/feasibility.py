@@ -9,18 +9,18 @@ from scipy.interpolate import BSpline
 
 from trajplan.core.problem import PlanProblem
 
-DENSE_RATE_HZ = 1000.0
-MIN_SAMPLES_PER_SPAN = 32
+SAMPLES_PER_SPAN = 64
 
 
 def dense_grid(times: np.ndarray) -> np.ndarray:
-    """Sample instants [s] on [0, T]: at least DENSE_RATE_HZ and MIN_SAMPLES_PER_SPAN per span, knots included."""
-    pieces = []
-    for t0, t1 in zip(times[:-1], times[1:], strict=True):
-        count = max(MIN_SAMPLES_PER_SPAN, int(np.ceil((t1 - t0) * DENSE_RATE_HZ)))
-        pieces.append(np.linspace(t0, t1, count, endpoint=False))
-    pieces.append(times[-1:])
-    return np.concatenate(pieces)
+    """Sample instants [s] on [0, T]: SAMPLES_PER_SPAN evenly on every knot span, knots included.
+
+    Each span's derivatives are polynomials of degree ≤ 5, so 64 samples find a span's extremum to within a
+    fraction of a per cent; the guarantee itself comes from the Bézier hull the optimiser constrains.
+    """
+    fractions = np.arange(SAMPLES_PER_SPAN) / SAMPLES_PER_SPAN
+    grid = times[:-1, None] + np.diff(times)[:, None] * fractions[None, :]
+    return np.concatenate([grid.ravel(), times[-1:]])
 
 
 def dense_limit_ratios(problem: PlanProblem, spline: BSpline, times: np.ndarray) -> dict[str, float]:

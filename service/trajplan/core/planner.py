@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from trajplan.core.evaluate import LIMIT_KINDS, Evaluation, evaluate, scale_factor, scaled
+from trajplan.core.evaluate import LIMIT_KINDS, Evaluation, evaluate, scale_factor, scaled, time_scaled
 from trajplan.core.feasibility import dense_limit_ratios, sample
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import DEGREE
@@ -148,4 +148,4 @@ def _repaired(problem: PlanProblem, candidate: Evaluation) -> Evaluation | None:
     if worst > 1.0 + _REPAIR_TOLERANCE:
         return None
     factor = scale_factor(candidate, problem.jerk_weight, optimal=False) * (1 + 1e-12)
-    return evaluate(problem, candidate.intervals * factor)
+    return time_scaled(candidate, factor, problem.jerk_weight)

@@ -39,7 +39,7 @@ class SolverSettings:
 
     max_iterations: int = 100
     tolerance: float = 1e-6
-    hessian: str = "exact"  # "exact" (Newton steps) or "limited-memory" (BFGS)
+    hessian: str = "limited-memory"  # BFGS; "exact" needs the Hessian through the chain rule too
     qp_solver: str = "qpoases"
 
 
@@ -131,6 +131,20 @@ def _build_solver(n_waypoints: int, bounded: tuple[bool, ...], settings: SolverS
     for i in range(n_waypoints - 1):
         times.append(times[-1] + h[i])
     velocities, accelerations = knot_states(times, rows)
+    states = ca.vertcat(*[ca.reshape(x, -1, 1) for x in velocities[1:-1] + accelerations[1:-1]])
+    # The constraints and objective are local in (h, knot states); only the knot states depend on h globally.
+    # Writing them over a free symbol for the knot states lets the Jacobian be assembled by the chain rule
+    # (sparse local Jacobians times the dense d(states)/dh), far cheaper than differentiating the whole graph.
+    state_sym = ca.SX.sym("states", states.numel())
+    n_inner = n_waypoints - 2
+    zero = ca.SX.zeros(1, dof)
+    vel = [zero] + [ca.reshape(state_sym[i * dof : (i + 1) * dof], 1, dof) for i in range(n_inner)] + [zero]
+    acc_offset = n_inner * dof
+    acc = (
+        [zero]
+        + [ca.reshape(state_sym[acc_offset + i * dof : acc_offset + (i + 1) * dof], 1, dof) for i in range(n_inner)]
+        + [zero]
+    )
     inv_v, inv_a, inv_j = (ca.reshape(1 / x, 1, dof) for x in (vmax, amax, jmax))
     centre = ca.reshape((upper + lower) / 2, 1, n_bounded)
     inv_half = ca.reshape(2 / (upper - lower), 1, n_bounded)
@@ -138,9 +152,7 @@ def _build_solver(n_waypoints: int, bounded: tuple[bool, ...], settings: SolverS
     constraints: list[ca.SX] = []
     energy = ca.SX.zeros(1, dof)
     for s in range(n_waypoints - 1):
-        b, d, e, f = span_bezier(
-            h[s], rows[s], velocities[s], accelerations[s], rows[s + 1], velocities[s + 1], accelerations[s + 1]
-        )
+        b, d, e, f = span_bezier(h[s], rows[s], vel[s], acc[s], rows[s + 1], vel[s + 1], acc[s + 1])
         energy = energy + span_jerk_energy(h[s], f)
         b, d, e, f = (subdivide(x) for x in (b, d, e, f))
         first = s == 0
@@ -152,10 +164,32 @@ def _build_solver(n_waypoints: int, bounded: tuple[bool, ...], settings: SolverS
             start = 0 if keep_first else 1
             end = len(ordinates) if ordinates is f or s == n_waypoints - 2 else len(ordinates) - 1
             constraints += [x * inv for x in ordinates[start:end]]
-    duration = times[-1]
+    duration = h[0]
+    for i in range(1, n_waypoints - 1):
+        duration = duration + h[i]
     jerk = ca.sum2(ca.sqrt(energy / duration + _SQRT_EPS))
-    objective = lam * jerk + (1 - lam) * duration
-    g = ca.vertcat(*[ca.reshape(c, -1, 1) for c in constraints])
+    local_f = lam * jerk + (1 - lam) * duration
+    local_g = ca.vertcat(*[ca.reshape(c, -1, 1) for c in constraints])
+
+    local = ca.Function(
+        "local_terms",
+        [h, state_sym, params],
+        [local_f, local_g, ca.gradient(local_f, h), ca.gradient(local_f, state_sym),
+         ca.jacobian(local_g, h), ca.jacobian(local_g, state_sym)],
+    )
+    state_fun = ca.Function("knot_states", [h, params], [states, ca.jacobian(states, h)])
+    objective, g = (ca.substitute(x, state_sym, states) for x in (local_f, local_g))
+
+    hm, pm = ca.MX.sym("x", h.numel()), ca.MX.sym("p", params.numel())
+    state_m, state_jac = state_fun(hm, pm)
+    f_m, g_m, f_h, f_x, g_h, g_x = local(hm, state_m, pm)
+    jac_fg = ca.Function(
+        "nlp_jac_fg",
+        [hm, pm],
+        [f_m, f_h + ca.mtimes(state_jac.T, f_x), g_m, g_h + ca.mtimes(g_x, state_jac)],
+        ["x", "p"],
+        ["f", "grad_f_x", "g", "jac_g_x"],
+    )
     nlp = {"x": h, "p": params, "f": objective, "g": g}
     opts: dict[str, Any] = {
         "hessian_approximation": settings.hessian,
@@ -168,6 +202,7 @@ def _build_solver(n_waypoints: int, bounded: tuple[bool, ...], settings: SolverS
         "print_status": False,
         "print_time": False,
         "error_on_fail": False,
+        "jac_fg": jac_fg,
     }
     if settings.qp_solver == "qpoases":
         opts["qpsol_options"] = {"printLevel": "none", "error_on_fail": False}

@@ -1,0 +1,61 @@
+"""SQP solve times from the heuristic start: `python bench/core_solve.py [--cases N] [--lengths 6,12,24,48]`.
+
+Prints, per path length, median and p90 of the SQP solve [ms] and of the whole plan [ms] (warm start, SQP, check),
+iterations, how many cases converged, the objective gain over the start, and the one-time solver build [s].
+Wall time in this process; seeded cases (random joint-space walks, λ uniform in [0, 0.95]).
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import numpy as np
+
+from trajplan.core.planner import plan
+from trajplan.core.problem import PlanProblem
+from trajplan.core.robot import load_profile
+from trajplan.core.sqp import SolverCache
+from trajplan.core.warm_start import heuristic_start
+from trajplan.learn.cases import random_walk
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--cases", type=int, default=20)
+    parser.add_argument("--lengths", default="6,12,24,48")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    profile = load_profile("kinova_gen3_6dof")
+    cache = SolverCache()
+    bounded = tuple(bool(b) for b in profile.limits.bounded)
+    print(f"# {platform.processor() or platform.machine()}, {args.cases} cases per length, seed {args.seed}")
+    print("| I | build s | SQP median ms | SQP p90 ms | plan median ms | plan p90 ms | iterations median | converged"
+          " | objective gain over start (median) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for n_waypoints in (int(x) for x in args.lengths.split(",")):
+        start = time.perf_counter()
+        cache.prebuild(n_waypoints, bounded)
+        build_s = time.perf_counter() - start
+        rng = np.random.default_rng(args.seed * 1000 + n_waypoints)
+        sqp_ms, plan_ms, iterations, gains, converged = [], [], [], [], 0
+        for _ in range(args.cases):
+            problem = PlanProblem.create(profile, random_walk(profile, n_waypoints, rng), float(rng.uniform(0, 0.95)))
+            initial = heuristic_start(problem)
+            result = plan(problem, cache)
+            sqp_ms.append(result.timings_ms["sqp"])
+            plan_ms.append(result.timings_ms["total"])
+            iterations.append(result.iterations)
+            converged += result.status == "optimal"
+            gains.append(1 - result.objective / initial.objective)
+        print(
+            f"| {n_waypoints} | {build_s:.2f} | {np.median(sqp_ms):.1f} | {np.percentile(sqp_ms, 90):.1f} | "
+            f"{np.median(plan_ms):.1f} | {np.percentile(plan_ms, 90):.1f} | {np.median(iterations):.0f} | "
+            f"{converged}/{args.cases} | {100 * np.median(gains):.1f} % |",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()
