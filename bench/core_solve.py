@@ -12,7 +12,6 @@ import platform
 import time
 
 import numpy as np
-
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import load_profile

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from trajplan.core.robot import RobotProfile, available_robots, load_profile
 from trajplan.errors import UnknownRobot
 

@@ -6,7 +6,6 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.interpolate import BSpline
-
 from trajplan.core.spline import (
     JERK_GRAM,
     interpolate,
