@@ -1,0 +1,192 @@
+"""The REST adapter: a FastAPI app factory. It translates HTTP to `PlanningService` calls and maps errors through
+the one table in `trajplan.api.errors`; it holds no planning logic."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from contextlib import AbstractAsyncContextManager
+from typing import Annotated, Any
+
+from fastapi import Body, Depends, FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse, Response
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from trajplan import __version__
+from trajplan.api.errors import codes_for, codes_for_kind, retry_after_s
+from trajplan.api.schemas import EXAMPLE_REQUEST, PlanRequestModel, PlanResponseModel, error_field
+from trajplan.errors import TrajplanError
+from trajplan.metrics import CONTENT_TYPE, Metrics
+from trajplan.runtime.service import PlanningService
+
+PLAN_PATH = "/plan"
+_ERROR_SCHEMA = {
+    "description": "error",
+    "content": {
+        "application/json": {
+            "example": {"error": {"type": "invalid_argument", "field": "waypoints[1]", "message": "…"}}
+        }
+    },
+}
+
+
+def error_response(error: TrajplanError) -> JSONResponse:
+    """The JSON error body `{"error": {"type", "field"?, "message"}}` with the table's status (and Retry-After)."""
+    headers = {}
+    retry = retry_after_s(error)
+    if retry is not None:
+        headers["Retry-After"] = str(max(1, math.ceil(retry)))
+    return JSONResponse({"error": error.to_dict()}, status_code=codes_for(error).http_status, headers=headers)
+
+
+def get_service(request: Request) -> PlanningService:
+    service: PlanningService = request.app.state.service
+    return service
+
+
+def create_app(
+    service: PlanningService,
+    metrics: Metrics,
+    *,
+    max_body_bytes: int,
+    lifespan: Callable[[FastAPI], AbstractAsyncContextManager[None]] | None = None,
+) -> FastAPI:
+    """The REST app over `service`. `lifespan` starts and stops the shared resources (see trajplan.main)."""
+    app = FastAPI(
+        title="trajplan",
+        version=__version__,
+        description="Time-jerk optimal quintic B-spline trajectories through joint-space waypoints. "
+        "Units: radians, seconds.",
+        lifespan=lifespan,
+    )
+    app.state.service = service
+    app.state.metrics = metrics
+
+    @app.exception_handler(RequestValidationError)
+    async def _invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
+        errors = exc.errors()
+        first: dict[str, Any] = dict(errors[0]) if errors else {"loc": ("body",), "msg": "invalid request"}
+        field, message = error_field(tuple(first["loc"])), str(first["msg"])
+        if first.get("type") == "json_invalid":
+            field, message = "body", f"not valid JSON: {dict(first.get('ctx') or {}).get('error', message)}"
+        _set_outcome(request, "invalid_argument")
+        body = {"type": "invalid_argument", "field": field, "message": message}
+        return JSONResponse({"error": body}, status_code=codes_for_kind("invalid_argument").http_status)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http_error(request: Request, exc: StarletteHTTPException) -> Response:
+        if exc.status_code == 413:
+            _set_outcome(request, "invalid_argument")
+            body = {"type": "invalid_argument", "field": "body", "message": str(exc.detail)}
+        else:
+            body = {"type": "invalid_argument" if exc.status_code < 500 else "internal", "message": str(exc.detail)}
+        return JSONResponse({"error": body}, status_code=exc.status_code, headers=exc.headers)
+
+    @app.exception_handler(TrajplanError)
+    async def _trajplan_error(request: Request, exc: TrajplanError) -> JSONResponse:
+        _set_outcome(request, exc.kind)
+        return error_response(exc)
+
+    @app.post(
+        PLAN_PATH,
+        summary="Plan a trajectory through the waypoints",
+        response_model=None,
+        responses={
+            200: {"model": PlanResponseModel, "description": "the planned trajectory"},
+            413: _ERROR_SCHEMA,
+            422: _ERROR_SCHEMA,
+            503: _ERROR_SCHEMA,
+            504: _ERROR_SCHEMA,
+        },
+    )
+    async def plan(
+        request: Request,
+        body: Annotated[
+            PlanRequestModel,
+            Body(openapi_examples={"three waypoints": {"summary": "a 3-waypoint plan", "value": EXAMPLE_REQUEST}}),
+        ],
+        service: Annotated[PlanningService, Depends(get_service)],
+    ) -> Response:
+        result = await service.plan(body)
+        _set_outcome(request, "ok")
+        return Response(json.dumps(result), media_type="application/json")
+
+    @app.get("/livez", summary="Liveness: the process serves HTTP")
+    async def livez() -> dict[str, str]:
+        return {"status": "alive"}
+
+    @app.get("/readyz", summary="Readiness: workers up, model loaded, not draining")
+    async def readyz(service: Annotated[PlanningService, Depends(get_service)]) -> JSONResponse:
+        body: dict[str, Any] = {
+            "status": "ready" if service.ready else "not ready",
+            "draining": service.draining,
+            "workers_ready": service.pool.ready_workers,
+            "model_version": service.model_version,
+        }
+        return JSONResponse(body, status_code=200 if service.ready else 503)
+
+    @app.get("/metrics", summary="Prometheus metrics")
+    async def metrics_endpoint() -> Response:
+        return Response(metrics.render(), media_type=CONTENT_TYPE)
+
+    app.add_middleware(PlanMiddleware, metrics=metrics, max_body_bytes=max_body_bytes)
+    return app
+
+
+def _set_outcome(request: Request, outcome: str) -> None:
+    request.scope.setdefault("state", {})["trajplan_outcome"] = outcome
+
+
+class PlanMiddleware:
+    """For `POST /plan`: refuses a body over `max_body_bytes` with 413 before it is parsed (by Content-Length,
+    or while it streams in), and records the request's duration by protocol and outcome."""
+
+    def __init__(self, app: ASGIApp, *, metrics: Metrics, max_body_bytes: int) -> None:
+        self.app = app
+        self.metrics = metrics
+        self.max_body_bytes = max_body_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or scope["path"] != PLAN_PATH:
+            await self.app(scope, receive, send)
+            return
+        start = time.perf_counter()
+        state = scope.setdefault("state", {})
+        try:
+            length = int(dict(scope["headers"]).get(b"content-length", b"0"))
+        except ValueError:
+            length = 0
+        if length > self.max_body_bytes:
+            await self._too_large(send)
+            self.metrics.observe_request("rest", "invalid_argument", time.perf_counter() - start)
+            return
+
+        received = 0
+        too_large = False
+
+        async def limited_receive() -> Message:
+            nonlocal received, too_large
+            message = await receive()
+            if message["type"] == "http.request":
+                received += len(message.get("body", b""))
+                if received > self.max_body_bytes:
+                    too_large = True
+                    raise StarletteHTTPException(413, f"request body over {self.max_body_bytes} bytes")
+            return message
+
+        await self.app(scope, limited_receive, send)
+        outcome = "invalid_argument" if too_large else state.get("trajplan_outcome", "internal")
+        self.metrics.observe_request("rest", outcome, time.perf_counter() - start)
+
+    async def _too_large(self, send: Send) -> None:
+        body = json.dumps(
+            {"error": {"type": "invalid_argument", "field": "body",
+                       "message": f"request body over {self.max_body_bytes} bytes"}}
+        ).encode()
+        await send({"type": "http.response.start", "status": 413,
+                    "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]})
+        await send({"type": "http.response.body", "body": body})

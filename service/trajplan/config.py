@@ -1,0 +1,78 @@
+"""The service's one Settings object: environment variables `TRAJPLAN_*`, overridden by command-line flags,
+validated at start so an unsafe value stops the service before it serves anything."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from pydantic import Field, field_validator, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+MIB = 1024 * 1024
+
+
+class Settings(BaseSettings):
+    """Service settings. Times in the unit their name says; sizes in bytes or requests."""
+
+    model_config = SettingsConfigDict(env_prefix="TRAJPLAN_", extra="forbid", validate_default=True)
+
+    host: str = Field(default="127.0.0.1", description="address both servers bind")
+    http_port: int = Field(default=8000, ge=0, le=65535, description="REST port; 0 picks a free one")
+    grpc_port: int = Field(default=50051, ge=0, le=65535, description="gRPC port; 0 picks a free one")
+
+    workers: int = Field(default=1, ge=1, le=64, description="SQP worker processes")
+    worker_start_timeout_s: float = Field(default=120.0, gt=0, description="time a worker has to get ready")
+    prebuild_waypoints: list[int] = Field(
+        default=[6, 12, 24], description="waypoint counts whose solvers each worker builds at start"
+    )
+    abandon_grace_ms: float = Field(
+        default=1000.0, ge=0, description="a plan still running this long past its deadline has its worker killed"
+    )
+    torch_threads: int = Field(default=1, ge=1, le=64, description="threads of the model's forward pass")
+
+    max_batch_size: int = Field(default=32, ge=1, le=1024, description="requests per model forward pass")
+    max_wait_ms: float = Field(default=3.0, ge=0, le=1000, description="longest wait to fill a batch")
+    queue_size: int = Field(default=256, ge=1, le=100_000, description="requests admitted at once")
+    retry_after_s: float = Field(default=1.0, gt=0, le=3600, description="Retry-After of an overload 503")
+
+    default_timeout_ms: float = Field(default=10_000.0, gt=0, le=600_000, description="deadline if none is given")
+    max_body_bytes: int = Field(default=4 * MIB, ge=1024, le=256 * MIB, description="largest REST body")
+    grace_period_s: float = Field(default=20.0, ge=0, le=600, description="time in-flight requests get on stop")
+
+    model_dir: Path | None = Field(default=None, description="model store folder; none: heuristic warm start")
+
+    @field_validator("prebuild_waypoints")
+    @classmethod
+    def _waypoint_counts(cls, value: list[int]) -> list[int]:
+        for count in value:
+            if not 2 <= count <= 200:
+                raise ValueError(f"each waypoint count must be in [2, 200], got {count}")
+        return sorted(set(value))
+
+    @field_validator("model_dir")
+    @classmethod
+    def _model_dir_exists(cls, value: Path | None) -> Path | None:
+        if value is not None and not value.is_dir():
+            raise ValueError(f"model_dir {str(value)!r} is not a folder")
+        return value
+
+    @model_validator(mode="after")
+    def _ports_differ(self) -> Settings:
+        if self.http_port and self.http_port == self.grpc_port:
+            raise ValueError(f"http_port and grpc_port are both {self.http_port}")
+        return self
+
+    @classmethod
+    def load(cls, **overrides: Any) -> Settings:
+        """Settings from the environment with `overrides` (command-line flags) on top; None means not given."""
+        return cls(**{k: v for k, v in overrides.items() if v is not None})
+
+
+def cpu_count() -> int:
+    """Cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1

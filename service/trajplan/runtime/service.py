@@ -1,0 +1,248 @@
+"""The planning service the adapters call: request → problem → batched model warm start (or the heuristic) →
+SQP worker pool → response dict. Owns admission (bounded in-flight count), deadlines, draining and metrics."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import importlib
+import logging
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from trajplan.config import Settings
+from trajplan.errors import DeadlineExceeded, ModelError, Overloaded, TrajplanError, Unavailable
+from trajplan.metrics import Metrics
+from trajplan.runtime.batcher import MicroBatcher
+from trajplan.runtime.workers import WorkerPool
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from trajplan.api.schemas import PlanRequestModel
+    from trajplan.core.problem import PlanProblem
+    from trajplan.core.warm_start import IntervalPredictor
+
+log = logging.getLogger(__name__)
+
+ROBOTS = ("kinova_gen3_6dof",)
+# The learned warm start's loader (issue 3) is looked up here: `load_predictor(model_dir) -> IntervalPredictor`.
+MODEL_LOADER = "trajplan.runtime.model_store"
+
+
+def load_predictor(model_dir: Path, torch_threads: int = 1) -> IntervalPredictor:
+    """Load the learned warm start from a model store folder. Raises ModelError when it cannot."""
+    try:
+        import torch
+
+        torch.set_num_threads(torch_threads)
+        torch.set_num_interop_threads(1)
+    except (ImportError, RuntimeError):  # interop threads can only be set once per process
+        pass
+    try:
+        loader = importlib.import_module(MODEL_LOADER)
+    except ImportError as exc:
+        raise ModelError(f"model_dir is set but no model loader is installed ({MODEL_LOADER}: {exc})") from exc
+    predictor: IntervalPredictor = loader.load_predictor(model_dir)
+    return predictor
+
+
+class PlanningService:
+    """One model, one batcher, one worker pool, shared by every adapter. `await start()` in the lifespan."""
+
+    def __init__(
+        self,
+        settings: Settings,
+        metrics: Metrics,
+        predictor: IntervalPredictor | None = None,
+    ) -> None:
+        self.settings = settings
+        self.metrics = metrics
+        self.predictor = predictor
+        self.pool = WorkerPool(
+            settings.workers,
+            robots=ROBOTS,
+            prebuild_waypoints=settings.prebuild_waypoints,
+            queue_size=settings.queue_size,
+            abandon_grace_s=settings.abandon_grace_ms / 1e3,
+            start_timeout_s=settings.worker_start_timeout_s,
+            on_restart=lambda reason: metrics.worker_restarts.labels(reason=reason).inc(),
+            on_depth=metrics.queue_depth.labels(queue="sqp").set,
+            on_ready=self._workers_ready,
+        )
+        self.batcher: MicroBatcher[PlanProblem, np.ndarray | None] = MicroBatcher(
+            self._predict,
+            max_batch_size=settings.max_batch_size,
+            max_wait_ms=settings.max_wait_ms,
+            queue_size=settings.queue_size,
+            on_batch=metrics.inference_batch_size.observe,
+            on_depth=metrics.queue_depth.labels(queue="inference").set,
+        )
+        self._model_thread: ThreadPoolExecutor | None = None
+        self._inflight = 0
+        self._idle = asyncio.Event()
+        self._idle.set()
+        self._started = False
+        self.draining = False
+
+    # ------------------------------------------------------------------ lifecycle
+
+    async def start(self) -> None:
+        """Load the model (if configured and none was given), start the batcher and the workers."""
+        if self.predictor is None and self.settings.model_dir is not None:
+            model_dir, threads = self.settings.model_dir, self.settings.torch_threads
+            self.predictor = await asyncio.to_thread(load_predictor, model_dir, threads)
+        if self.predictor is not None:
+            log.info("warm-start model %s loaded", self.predictor.version)
+            self._model_thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="trajplan-model")
+            self.batcher.start()
+        await self.pool.start()
+        self._started = True
+        self._update_ready()
+
+    def begin_drain(self) -> None:
+        """Stop admitting requests (they get Unavailable) and report not ready; in-flight ones continue."""
+        self.draining = True
+        self._update_ready()
+
+    async def wait_idle(self, timeout_s: float) -> bool:
+        """Wait until no request is in flight; False when `timeout_s` passed first."""
+        try:
+            await asyncio.wait_for(self._idle.wait(), timeout_s)
+        except TimeoutError:
+            return False
+        return True
+
+    async def stop(self) -> None:
+        self.begin_drain()
+        if self.predictor is not None:
+            await self.batcher.stop()
+        await self.pool.stop()
+        if self._model_thread is not None:
+            self._model_thread.shutdown(wait=False, cancel_futures=True)
+        self._started = False
+        self._update_ready()
+
+    @property
+    def ready(self) -> bool:
+        """Ready: started, not draining, workers up (and the model loaded when one is configured)."""
+        return self._started and not self.draining and self.pool.ready
+
+    @property
+    def inflight(self) -> int:
+        return self._inflight
+
+    @property
+    def model_version(self) -> str | None:
+        return self.predictor.version if self.predictor is not None else None
+
+    # ------------------------------------------------------------------ planning
+
+    async def plan(self, request: PlanRequestModel, *, deadline: float | None = None) -> dict[str, Any]:
+        """Plan one validated request. deadline: time.monotonic() [s] of the caller (e.g. a gRPC deadline);
+        the earlier of it and the request's `timeout_ms` (or the default) applies.
+
+        Returns the contract's response dict. Raises TrajplanError (InvalidRequest, InfeasibleProblem,
+        Overloaded, DeadlineExceeded, Unavailable).
+        """
+        start = time.monotonic()
+        if self.draining or not self._started:
+            self.metrics.rejections.labels(reason="draining").inc()
+            raise Unavailable("the service is shutting down" if self.draining else "the service is starting")
+        problem = request.to_problem()
+        timeout_ms = request.timeout_ms if request.timeout_ms is not None else self.settings.default_timeout_ms
+        own_deadline = start + timeout_ms / 1e3
+        deadline = own_deadline if deadline is None else min(deadline, own_deadline)
+        if self._inflight >= self.settings.queue_size:
+            self.metrics.rejections.labels(reason="overloaded").inc()
+            raise Overloaded(
+                f"{self._inflight} requests in flight, the limit is {self.settings.queue_size}",
+                retry_after_s=self.settings.retry_after_s,
+            )
+        self._admit()
+        try:
+            loop = asyncio.get_running_loop()
+            async with asyncio.timeout_at(loop.time() + (deadline - time.monotonic())):
+                return await self._plan(request, problem, start, deadline)
+        except TimeoutError:
+            self.metrics.rejections.labels(reason="deadline_exceeded").inc()
+            raise DeadlineExceeded(f"the plan did not finish within {timeout_ms:g} ms") from None
+        except DeadlineExceeded:
+            self.metrics.rejections.labels(reason="deadline_exceeded").inc()
+            raise
+        except Overloaded as exc:
+            self.metrics.rejections.labels(reason="overloaded").inc()
+            exc.retry_after_s = self.settings.retry_after_s
+            raise
+        finally:
+            self._release()
+
+    async def _plan(
+        self, request: PlanRequestModel, problem: PlanProblem, start: float, deadline: float
+    ) -> dict[str, Any]:
+        intervals, inference_ms, warm_start = await self._warm_start(request, problem, deadline)
+        options: dict[str, Any] = {
+            "initial_intervals": intervals,
+            "warm_start": warm_start,
+            "model_version": self.model_version if intervals is not None else None,
+            "refine": request.refine,
+            "sample_rate_hz": request.sample_rate_hz,
+            "inference_ms": inference_ms,
+        }
+        result = await self.pool.submit(problem, options, deadline)
+        timings: dict[str, float] = result["timings_ms"]
+        build_ms = float(timings.get("solver_build", 0.0))
+        timings["total"] = (time.monotonic() - start) * 1e3 - build_ms
+        for stage in ("queue", "inference", "sqp", "total"):
+            self.metrics.observe_stage(stage, float(timings.get(stage, 0.0)))
+        if build_ms > 0:
+            self.metrics.observe_stage("solver_build", build_ms)
+        self.metrics.sqp_iterations.observe(result.get("iterations", 0))
+        return result
+
+    async def _warm_start(
+        self, request: PlanRequestModel, problem: PlanProblem, deadline: float
+    ) -> tuple[np.ndarray | None, float, str]:
+        """Initial intervals (None: heuristic), inference milliseconds, and the label of the start used."""
+        predictor = self.predictor
+        if predictor is None or request.warm_start == "heuristic" or problem.n_waypoints > predictor.max_waypoints:
+            return None, 0.0, "heuristic"
+        begin = time.monotonic()
+        try:
+            intervals = await self.batcher.submit(problem, deadline)
+        except (Overloaded, DeadlineExceeded, Unavailable):
+            raise
+        except TrajplanError as exc:  # the model failed for this batch: plan from the heuristic instead
+            log.warning("warm-start model failed, falling back to the heuristic: %s", exc.message)
+            intervals = None
+        inference_ms = (time.monotonic() - begin) * 1e3
+        return intervals, inference_ms, "model" if intervals is not None else "heuristic"
+
+    async def _predict(self, problems: list[PlanProblem]) -> list[np.ndarray | None]:
+        """One forward pass for a batch, in the model's own thread so the event loop keeps serving."""
+        assert self.predictor is not None
+        loop = asyncio.get_running_loop()
+        return await loop.run_in_executor(self._model_thread, self.predictor.predict, problems)
+
+    # ------------------------------------------------------------------ bookkeeping
+
+    def _admit(self) -> None:
+        self._inflight += 1
+        self._idle.clear()
+        self.metrics.inflight.set(self._inflight)
+
+    def _release(self) -> None:
+        self._inflight -= 1
+        self.metrics.inflight.set(self._inflight)
+        if self._inflight == 0:
+            self._idle.set()
+
+    def _workers_ready(self, count: int) -> None:
+        self.metrics.workers_ready.set(count)
+        self._update_ready()
+
+    def _update_ready(self) -> None:
+        with contextlib.suppress(AttributeError):  # called from the pool before __init__ finished
+            self.metrics.ready.set(1 if self.ready else 0)

@@ -1,0 +1,134 @@
+"""Real trajplan servers for the service tests: an `Application` on port 0 (REST and gRPC) in a background thread
+with its own event loop, plus real warm-start predictors built from the heuristic (no trained model ships yet)."""
+
+from __future__ import annotations
+
+import asyncio
+import re
+import threading
+from collections.abc import Coroutine, Sequence
+from typing import Any, TypeVar
+
+import numpy as np
+from trajplan.config import Settings
+from trajplan.core.problem import PlanProblem
+from trajplan.core.warm_start import heuristic_start
+from trajplan.main import Application, bind_socket
+
+T = TypeVar("T")
+
+# The request the tests plan: 3 waypoints (the only solver the test workers pre-build).
+REQUEST: dict[str, Any] = {
+    "waypoints": [[0, 0, 0, 0, 0, 0], [0.6, 0.3, -0.4, 0.5, 0.2, 1.0], [1.2, -0.2, 0.3, 1.0, -0.4, 2.0]],
+    "jerk_weight": 0.5,
+}
+
+TEST_SETTINGS: dict[str, Any] = {
+    "host": "127.0.0.1",
+    "http_port": 0,
+    "grpc_port": 0,
+    "workers": 1,
+    "prebuild_waypoints": [3],
+    "grace_period_s": 10.0,
+    "worker_start_timeout_s": 60.0,
+}
+
+
+def settings(**overrides: Any) -> Settings:
+    return Settings(**(TEST_SETTINGS | overrides))
+
+
+class HeuristicPredictor:
+    """A real `IntervalPredictor`: the heuristic's intervals for each problem of the batch, computed together.
+    Counts its forward passes; `gate` (when given) holds every pass until it is set, `entered` is set when a
+    pass begins, so tests can hold requests inside inference without sleeping."""
+
+    version = "heuristic-test-1"
+    max_waypoints = 48
+
+    def __init__(self, gate: threading.Event | None = None) -> None:
+        self.gate = gate
+        self.entered = threading.Event()
+        self.calls: list[int] = []
+
+    def predict(self, problems: Sequence[PlanProblem]) -> list[np.ndarray | None]:
+        self.calls.append(len(problems))
+        self.entered.set()
+        if self.gate is not None and not self.gate.wait(60):
+            raise RuntimeError("test gate never opened")
+        return [heuristic_start(p).intervals for p in problems]
+
+
+class RunningServer:
+    """An `Application` serving in a background thread; `rest_url` and `grpc_target` once started."""
+
+    def __init__(self, settings: Settings, predictor: Any = None) -> None:
+        self.application = Application(settings, predictor=predictor)
+        self.loop: asyncio.AbstractEventLoop | None = None
+        self._started = threading.Event()
+        self._thread = threading.Thread(target=self._thread_main, name="trajplan-test-server", daemon=True)
+        self.error: BaseException | None = None
+
+    @property
+    def service(self) -> Any:
+        return self.application.service
+
+    @property
+    def rest_url(self) -> str:
+        return f"http://127.0.0.1:{self.application.http_port}"
+
+    @property
+    def grpc_target(self) -> str:
+        return f"127.0.0.1:{self.application.grpc_port}"
+
+    def start(self, timeout_s: float = 90.0) -> RunningServer:
+        self._thread.start()
+        if not self._started.wait(timeout_s) or not self.application.ready.is_set():
+            raise RuntimeError(f"test server did not start: {self.error!r}")
+        return self
+
+    def stop(self, timeout_s: float = 30.0) -> None:
+        if self.loop is not None and self._thread.is_alive():
+            self.loop.call_soon_threadsafe(self.application.request_shutdown)
+        self._thread.join(timeout_s)
+        if self._thread.is_alive():
+            raise RuntimeError("test server did not stop")
+
+    def call(self, coroutine: Coroutine[Any, Any, T], timeout_s: float = 60.0) -> T:
+        """Run `coroutine` on the server's event loop and return its result."""
+        assert self.loop is not None
+        return asyncio.run_coroutine_threadsafe(coroutine, self.loop).result(timeout_s)
+
+    def _thread_main(self) -> None:
+        try:
+            asyncio.run(self._main())
+        except BaseException as exc:  # surfaced by start()
+            self.error = exc
+        finally:
+            self._started.set()
+
+    async def _main(self) -> None:
+        self.loop = asyncio.get_running_loop()
+        sock = bind_socket("127.0.0.1", 0)
+        serving = asyncio.ensure_future(self.application.run(sock))
+        ready = asyncio.ensure_future(self.application.ready.wait())
+        await asyncio.wait({serving, ready}, return_when=asyncio.FIRST_COMPLETED)
+        self._started.set()
+        await serving
+        ready.cancel()
+        sock.close()
+
+
+def metric_value(text: str, name: str, labels: dict[str, str] | None = None) -> float:
+    """The value of one sample in Prometheus text (0 when absent)."""
+    wanted = labels or {}
+    for line in text.splitlines():
+        if line.startswith("#"):
+            continue
+        match = re.match(r"^([a-zA-Z_:][\w:]*)(\{(.*)\})? (\S+)$", line)
+        if match is None or match.group(1) != name:
+            continue
+        found = dict(re.findall(r'(\w+)="([^"]*)"', match.group(3) or ""))
+        if all(found.get(k) == v for k, v in wanted.items()):
+            return float(match.group(4))
+    return 0.0
