@@ -198,15 +198,15 @@ def span_jerk_energy(h: Any, f: Sequence[Any]) -> Any:
 def span_ordinates(spline: BSpline, times: np.ndarray) -> tuple[np.ndarray, ...]:
     """Bézier ordinates of every span of `spline` with knots at `times` (I,) [s].
 
-    Returns (B, D, E, F) of shapes (6, S, K), (5, S, K), (4, S, K), (3, S, K) for position, velocity,
-    acceleration and jerk, S = I − 1 spans: each derivative at every instant lies in its span's ordinates' hull.
+    Returns (B, D, E, F) of shapes (6, S, K), (9, S, K), (7, S, K), (5, S, K) for position, velocity,
+    acceleration and jerk (`hull_ordinates`), S = I − 1 spans: each at every instant lies in its span's hull.
     """
     p = spline(times)
     v = spline(times, 1)
     a = spline(times, 2)
     h = np.diff(times)[:, None]
-    ordinates = span_bezier(h, p[:-1], v[:-1], a[:-1], p[1:], v[1:], a[1:])
-    return tuple(np.stack(subdivide(x)) for x in ordinates)
+    ordinates = hull_ordinates(*span_bezier(h, p[:-1], v[:-1], a[:-1], p[1:], v[1:], a[1:]))
+    return tuple(np.stack(x) for x in ordinates)
 
 
 def jerk_metric(spline: BSpline, times: np.ndarray) -> float:
@@ -220,18 +220,11 @@ def jerk_metric(spline: BSpline, times: np.ndarray) -> float:
     return float(np.sum(np.sqrt(np.maximum(energy, 0.0) / times[-1])))
 
 
-# Bounding each span's ordinates after one de Casteljau split at its midpoint tightens the hull (the gap to the
-# true extremum shrinks about 4×) at about twice the constraints. Optimiser and evaluator use the same hull.
-HULL_SPLIT = True
-
-
 def subdivide(ordinates: Sequence[Any]) -> list[Any]:
     """Ordinates of the two halves of a Bézier curve split at s = 1/2, sharing the middle one. Generic.
 
-    n + 1 ordinates → 2n + 1 (left half's then right half's). Identity when HULL_SPLIT is off.
+    n + 1 ordinates → 2n + 1 (left half's then right half's).
     """
-    if not HULL_SPLIT:
-        return list(ordinates)
     level = list(ordinates)
     left, right = [level[0]], [level[-1]]
     while len(level) > 1:
@@ -239,3 +232,13 @@ def subdivide(ordinates: Sequence[Any]) -> list[Any]:
         left.append(level[0])
         right.append(level[-1])
     return left + right[-2::-1]
+
+
+def hull_ordinates(b: list[Any], d: list[Any], e: list[Any], f: list[Any]) -> tuple[list[Any], ...]:
+    """The ordinates that bound a span, as the optimiser constrains them and the evaluator checks them. Generic.
+
+    Velocity, acceleration and jerk ordinates are split once at the span's midpoint: that tightens their hull
+    about 4× (a quadratic jerk's raw hull can be twice its maximum) and measurably lowers the optimum. Position
+    keeps the raw hull: splitting it too cost twice the SQP time at 48 waypoints for < 1 % objective.
+    """
+    return b, subdivide(d), subdivide(e), subdivide(f)

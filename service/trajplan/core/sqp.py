@@ -25,7 +25,7 @@ import casadi as ca
 import numpy as np
 
 from trajplan.core.problem import PlanProblem
-from trajplan.core.spline import knot_states, span_bezier, span_jerk_energy, subdivide
+from trajplan.core.spline import hull_ordinates, knot_states, span_bezier, span_jerk_energy
 
 MIN_INTERVAL_S = 1e-3
 # J = Σ sqrt(S_k/T + ε): ε keeps the gradient finite for a joint that does not move (S_k ≡ 0). It only shifts the
@@ -154,7 +154,7 @@ def _build_solver(n_waypoints: int, bounded: tuple[bool, ...], settings: SolverS
     for s in range(n_waypoints - 1):
         b, d, e, f = span_bezier(h[s], rows[s], vel[s], acc[s], rows[s + 1], vel[s + 1], acc[s + 1])
         energy = energy + span_jerk_energy(h[s], f)
-        b, d, e, f = (subdivide(x) for x in (b, d, e, f))
+        b, d, e, f = hull_ordinates(b, d, e, f)
         first = s == 0
         # Span ends are shared with the neighbouring span (C4 continuity): constrain each once. Position ends
         # are waypoints, already checked against the limits.
