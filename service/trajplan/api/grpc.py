@@ -26,6 +26,9 @@ SERVICE_NAME = planner_pb2.DESCRIPTOR.services_by_name["Planner"].full_name  # "
 PLAN_METHOD = f"/{SERVICE_NAME}/Plan"
 ERROR_TYPE_KEY = "trajplan-error-type"
 ERROR_FIELD_KEY = "trajplan-error-field"
+# The service's deadline is this much before the client's, so the client gets the server's DEADLINE_EXCEEDED
+# (and the server counts it) rather than racing its own timer.
+DEADLINE_MARGIN_S = 0.02
 _OPTIONAL_SCALARS = ("robot", "jerk_weight", "warm_start", "refine", "sample_rate_hz", "timeout_ms")
 _SAMPLE_SERIES = ("position", "velocity", "acceleration", "jerk")
 
@@ -127,7 +130,7 @@ class PlannerServicer(planner_pb2_grpc.PlannerServicer):
         self, request: planner_pb2.PlanRequest, context: grpc.aio.ServicerContext
     ) -> planner_pb2.PlanResponse:
         remaining = context.time_remaining()
-        deadline = time.monotonic() + remaining if remaining is not None else None
+        deadline = time.monotonic() + remaining - DEADLINE_MARGIN_S if remaining is not None else None
         try:
             result = await self.service.plan(parse_request(request_to_dict(request)), deadline=deadline)
         except TrajplanError as exc:

@@ -222,6 +222,10 @@ class WorkerPool:
         return sum(w.ready for w in self._workers)
 
     @property
+    def busy_workers(self) -> int:
+        return sum(w.job is not None for w in self._workers)
+
+    @property
     def depth(self) -> int:
         return len(self._pending)
 

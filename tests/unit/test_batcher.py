@@ -1,0 +1,198 @@
+"""The generic micro-batcher: batching, bounds, deadlines and failure isolation. Waits on events, never sleeps."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Awaitable, Callable
+from typing import Any
+
+import pytest
+from trajplan.errors import DeadlineExceeded, Overloaded, Unavailable
+from trajplan.runtime.batcher import BatchFailed, MicroBatcher
+
+
+def run(coroutine_fn: Callable[[], Awaitable[Any]]) -> Any:
+    return asyncio.run(asyncio.wait_for(coroutine_fn(), 20))
+
+
+class Model:
+    """An async batch function that doubles its inputs; a pass can be held open on `gate`."""
+
+    def __init__(self, gate: asyncio.Event | None = None) -> None:
+        self.gate = gate
+        self.batches: list[list[int]] = []
+        self.entered = asyncio.Event()
+
+    async def __call__(self, items: list[int]) -> list[int]:
+        self.batches.append(list(items))
+        self.entered.set()
+        if self.gate is not None:
+            await self.gate.wait()
+        return [2 * x for x in items]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"max_batch_size": 0}, "max_batch_size"),
+        ({"max_batch_size": 2.5}, "max_batch_size"),
+        ({"max_wait_ms": -1.0}, "max_wait_ms"),
+        ({"max_wait_ms": float("nan")}, "max_wait_ms"),
+        ({"queue_size": 0}, "queue_size"),
+        ({"queue_size": True}, "queue_size"),
+    ],
+)
+def test_arguments_are_checked_at_construction(kwargs: dict[str, Any], message: str) -> None:
+    args: dict[str, Any] = {"max_batch_size": 4, "max_wait_ms": 1.0, "queue_size": 8} | kwargs
+    with pytest.raises(ValueError, match=message):
+        MicroBatcher(Model(), **args)
+    with pytest.raises(TypeError):
+        MicroBatcher("not callable", max_batch_size=4, max_wait_ms=1.0, queue_size=8)  # type: ignore[arg-type]
+
+
+def test_concurrent_items_share_batches_and_keep_their_order() -> None:
+    # max_wait 0: the first item goes alone; the gate holds that pass open while nine more queue up, and they
+    # leave in batches of at most four, in order.
+    async def short_wait_body() -> None:
+        gate = asyncio.Event()
+        model = Model(gate)
+        batcher = MicroBatcher(model, max_batch_size=4, max_wait_ms=0.0, queue_size=64)
+        batcher.start()
+        first = asyncio.ensure_future(batcher.submit(0))
+        await model.entered.wait()
+        tasks = [asyncio.ensure_future(batcher.submit(i)) for i in range(1, 10)]
+        await asyncio.sleep(0)
+        gate.set()
+        assert await asyncio.gather(first, *tasks) == [2 * i for i in range(10)]
+        assert model.batches[0] == [0]
+        assert [len(b) for b in model.batches[1:]] == [4, 4, 1]
+        assert [x for b in model.batches for x in b] == list(range(10))
+        await batcher.stop()
+
+    run(short_wait_body)
+
+
+def test_a_full_batch_is_cut_without_waiting() -> None:
+    async def body() -> None:
+        model = Model()
+        batcher = MicroBatcher(model, max_batch_size=3, max_wait_ms=60_000.0, queue_size=8)
+        batcher.start()
+        start = time.monotonic()
+        assert await asyncio.gather(*(batcher.submit(i) for i in range(3))) == [0, 2, 4]
+        assert time.monotonic() - start < 30  # cut by size, not by the minute-long wait
+        assert model.batches == [[0, 1, 2]]
+        await batcher.stop()
+
+    run(body)
+
+
+def test_full_queue_is_refused_with_overloaded() -> None:
+    async def body() -> None:
+        gate = asyncio.Event()
+        model = Model(gate)
+        depths: list[int] = []
+        batcher = MicroBatcher(model, max_batch_size=1, max_wait_ms=0.0, queue_size=2, on_depth=depths.append)
+        batcher.start()
+        running = asyncio.ensure_future(batcher.submit(1))
+        await model.entered.wait()  # item 1 is in the model, the queue is empty
+        queued = [asyncio.ensure_future(batcher.submit(i)) for i in (2, 3)]
+        await asyncio.sleep(0)
+        assert batcher.depth == 2
+        with pytest.raises(Overloaded):
+            await batcher.submit(4)
+        gate.set()
+        assert await asyncio.gather(running, *queued) == [2, 4, 6]
+        assert max(depths) == 2
+        await batcher.stop()
+
+    run(body)
+
+
+def test_items_whose_deadline_passed_while_queued_are_dropped_before_the_call() -> None:
+    async def body() -> None:
+        gate = asyncio.Event()
+        model = Model(gate)
+        batcher = MicroBatcher(model, max_batch_size=8, max_wait_ms=0.0, queue_size=8)
+        batcher.start()
+        running = asyncio.ensure_future(batcher.submit(1))
+        await model.entered.wait()
+        expired = asyncio.ensure_future(batcher.submit(2, deadline=time.monotonic() - 1.0))
+        alive = asyncio.ensure_future(batcher.submit(3, deadline=time.monotonic() + 60.0))
+        await asyncio.sleep(0)
+        gate.set()
+        assert await running == 2 and await alive == 6
+        with pytest.raises(DeadlineExceeded):
+            await expired
+        assert [2] not in model.batches and all(2 not in b for b in model.batches)
+        await batcher.stop()
+
+    run(body)
+
+
+@pytest.mark.parametrize("failure", ["raises", "too_few", "too_many"])
+def test_a_failing_batch_fails_every_item_and_the_batcher_keeps_serving(failure: str) -> None:
+    async def body() -> None:
+        gate = asyncio.Event()
+        broken = {"on": True}
+
+        async def model(items: list[int]) -> list[int]:
+            await gate.wait()
+            if broken["on"]:
+                if failure == "raises":
+                    raise ZeroDivisionError("model exploded")
+                return [0] * (len(items) - 1 if failure == "too_few" else len(items) + 1)
+            return [2 * x for x in items]
+
+        batcher = MicroBatcher(model, max_batch_size=8, max_wait_ms=0.0, queue_size=8)
+        batcher.start()
+        tasks = [asyncio.ensure_future(batcher.submit(i)) for i in range(3)]
+        await asyncio.sleep(0)
+        gate.set()
+        outcomes = await asyncio.gather(*tasks, return_exceptions=True)
+        assert all(isinstance(o, BatchFailed) for o in outcomes), outcomes
+        broken["on"] = False
+        assert await batcher.submit(5) == 10
+        await batcher.stop()
+
+    run(body)
+
+
+def test_stop_fails_queued_items_and_refuses_new_ones() -> None:
+    async def body() -> None:
+        gate = asyncio.Event()
+        model = Model(gate)
+        batcher = MicroBatcher(model, max_batch_size=1, max_wait_ms=0.0, queue_size=8)
+        batcher.start()
+        running = asyncio.ensure_future(batcher.submit(1))
+        await model.entered.wait()
+        queued = asyncio.ensure_future(batcher.submit(2))
+        await asyncio.sleep(0)
+        await batcher.stop()
+        for task in (running, queued):
+            with pytest.raises(Unavailable):
+                await task
+        with pytest.raises(Unavailable):
+            await batcher.submit(3)
+
+    run(body)
+
+
+def test_a_cancelled_caller_is_skipped() -> None:
+    async def body() -> None:
+        gate = asyncio.Event()
+        model = Model(gate)
+        batcher = MicroBatcher(model, max_batch_size=8, max_wait_ms=0.0, queue_size=8)
+        batcher.start()
+        running = asyncio.ensure_future(batcher.submit(1))
+        await model.entered.wait()
+        gone = asyncio.ensure_future(batcher.submit(2))
+        kept = asyncio.ensure_future(batcher.submit(3))
+        await asyncio.sleep(0)
+        gone.cancel()
+        gate.set()
+        assert await running == 2 and await kept == 6
+        assert all(2 not in b for b in model.batches)
+        await batcher.stop()
+
+    run(body)
