@@ -68,3 +68,27 @@ def test_three_waypoints_match_a_grid_search(gen3: RobotProfile, cache: SolverCa
     result = plan(problem, cache)
     assert result.status == "optimal"
     assert result.objective <= grid_best * (1 + 1e-4)
+
+
+def test_early_stop_is_reported_as_feasible_not_optimal(gen3: RobotProfile) -> None:
+    from trajplan.core.sqp import SolverSettings
+
+    capped = SolverCache(SolverSettings(max_iterations=2))
+    waypoints = random_walk(gen3, 12, np.random.default_rng(21))
+    result = plan(PlanProblem.create(gen3, waypoints, 0.3), capped)
+    assert result.status == "feasible"
+    assert result.iterations <= 2
+    check_response(result.to_dict(), waypoints, gen3, 0.3)
+
+
+def test_solver_build_is_reported_apart_from_total(gen3: RobotProfile) -> None:
+    fresh = SolverCache()
+    waypoints = random_walk(gen3, 9, np.random.default_rng(4))
+    first = plan(PlanProblem.create(gen3, waypoints, 0.5), fresh).timings_ms
+    second = plan(PlanProblem.create(gen3, waypoints, 0.5), fresh).timings_ms
+    assert first["solver_build"] > 0 and second["solver_build"] == 0
+    stages = first["inference"] + first["warm_start"] + first["sqp"] + first["check"]
+    assert stages <= first["total"] < stages + 2.0  # the build is not in total
+    for timings in (first, second):
+        assert {"inference", "sqp", "total"} <= set(timings)
+        assert timings["total"] >= timings["sqp"]
