@@ -1,0 +1,362 @@
+"""The dual-encoder transformer warm-start model (torch module) and the features it reads.
+
+Architecture (paper "Proposed Method", "Training Configs"), for a path of I waypoints of a K-joint arm:
+
+- one *item* per joint k: the source sequence is joint k's I values, the context sequence the other K − 1
+  joints' values concatenated ((K − 1)·I tokens, each joint's block padded to the batch's longest path);
+- embedding: each token's features (below) → D = 32 by a linear layer, plus a sinusoidal positional encoding of
+  the waypoint index, plus a learned embedding of which joint the token belongs to, plus an embedding of the
+  request's conditioning vector (jerk weight λ and the limits in force);
+- context encoder: N_c `torch.nn.TransformerEncoderLayer`s (self-attention + FFN, residual + LayerNorm each);
+- source encoder: N_s `torch.nn.TransformerDecoderLayer`s without a causal mask: self-attention over the source
+  tokens, attention into the context encoder's output, FFN, residual + LayerNorm each. In the ablation
+  (`context_encoder=False`, the paper's "source encoder only") the source layers are TransformerEncoderLayers;
+- two two-layer heads (Linear → ReLU → Linear) on the source encoder's output: the B-spline coefficients and
+  the knot vector.
+
+Variable length: a batch is padded to its longest path, and key padding masks keep padded tokens out of every
+attention, so the outputs for real tokens do not depend on the padding (in eval mode).
+
+Token features (deviation from the paper, which embeds the bare value): the joint value normalised by the
+training set's per-joint mean and spread, and the steps to the previous and next waypoint divided by the joint's
+velocity limit (zero at the path ends). The time law depends on the steps, not on the absolute angles, and a
+step over a velocity limit is a time; giving it to the embedding saves the model from learning a difference.
+
+Conditioning: c = (λ, log(v_k / v̄_k), log(a_k / ā_k), log(j_k / j̄_k) for k = 1..K), the limits relative to the
+profile's defaults v̄, ā, j̄; a linear layer maps c to D and is added to every token, so one model serves every
+jerk weight and limit override seen in training.
+
+Outputs, per item (joint k) and token i:
+
+- coefficients: the quintic's control points c_0..c_{I+3}. The first three equal the first waypoint and the
+  last three the last one (rest-to-rest interpolation), so only c_3..c_I are free; token i = 1..I−2 predicts
+  (c_{i+2} − q_i) / σ_k, the control point next to its waypoint as a normalised offset from it. The end tokens
+  predict nothing (masked in the loss).
+- knots: two numbers per token: a logit u_{k,i} for the share of interval i (waypoint i → i + 1, tokens
+  0..I−2) and a log-duration vote d_{k,i}. Joint k's time law is p_k = softmax_i(u_k) over the real intervals
+  and log T_k = mean_i(d_{k,i}) (de-normalised with the training set's log-duration mean and spread); its
+  normalised interior knots are cumsum(p_k)[:-1], the knot vector divided by T.
+
+One shared time law: every joint's item is trained against the same knot vector (as in the paper, each data
+item carries the trajectory's knots). At inference the joints' predictions are averaged: p = mean_k p_k (a
+mean of points of the simplex, so still positive and summing to 1) and log T = mean_k log T_k. The intervals
+are h = T·p (I − 1,) [s]; the knot vector is [0]*6 + cumsum(h)[:-1] + [T]*6.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+N_TOKEN_FEATURES = 3
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Hyper-parameters of the dual-encoder model; the paper's values are the defaults."""
+
+    dof: int = 6
+    max_waypoints: int = 48
+    d_model: int = 32
+    n_heads: int = 8
+    n_context_layers: int = 6
+    n_source_layers: int = 6
+    ffn_dim: int = 128
+    head_hidden: int = 64
+    dropout: float = 0.1
+    context_encoder: bool = True
+
+    @property
+    def n_condition(self) -> int:
+        return 1 + 3 * self.dof
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ModelConfig:
+        """Build from a dict; raises ValueError on unknown or missing keys or wrong types."""
+        names = {f.name: f for f in fields(cls)}
+        unknown = set(data) - set(names)
+        if unknown:
+            raise ValueError(f"unknown model config keys: {sorted(unknown)}")
+        missing = set(names) - set(data)
+        if missing:
+            raise ValueError(f"missing model config keys: {sorted(missing)}")
+        values: dict[str, Any] = {}
+        for name, value in data.items():
+            expected = type(getattr(cls(), name))
+            if expected is float and isinstance(value, int) and not isinstance(value, bool):
+                value = float(value)
+            if type(value) is not expected:
+                raise ValueError(f"model config {name}: expected {expected.__name__}, got {value!r}")
+            values[name] = value
+        config = cls(**values)
+        if config.d_model % config.n_heads:
+            raise ValueError(f"d_model {config.d_model} is not divisible by n_heads {config.n_heads}")
+        if config.dof < 2 or config.max_waypoints < 2:
+            raise ValueError("model config needs dof ≥ 2 and max_waypoints ≥ 2")
+        return config
+
+
+@dataclass(frozen=True)
+class Normalisation:
+    """Statistics of the training set that scale inputs and targets.
+
+    value_mean, value_std: (K,) [rad] per-joint waypoint values; step_std: (K,) [s] per-joint |Δq| / v;
+    default_velocity/acceleration/jerk: (K,) the profile limits the conditioning is relative to;
+    coef_std: (K,) [rad] of the control-point offsets c_{i+2} − q_i; log_duration_mean/std: of log T [log s].
+    """
+
+    value_mean: np.ndarray
+    value_std: np.ndarray
+    step_std: np.ndarray
+    default_velocity: np.ndarray
+    default_acceleration: np.ndarray
+    default_jerk: np.ndarray
+    coef_std: np.ndarray
+    log_duration_mean: float
+    log_duration_std: float
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    ARRAYS = (
+        "value_mean",
+        "value_std",
+        "step_std",
+        "default_velocity",
+        "default_acceleration",
+        "default_jerk",
+        "coef_std",
+    )
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {name: np.asarray(getattr(self, name)).tolist() for name in self.ARRAYS}
+        out["log_duration_mean"] = float(self.log_duration_mean)
+        out["log_duration_std"] = float(self.log_duration_std)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], dof: int) -> Normalisation:
+        """Parse and check: every array (dof,), finite, spreads positive; raises ValueError otherwise."""
+        expected = set(cls.ARRAYS) | {"log_duration_mean", "log_duration_std"}
+        if set(data) != expected:
+            raise ValueError(f"normalisation keys differ: missing {sorted(expected - set(data))}, "
+                             f"unknown {sorted(set(data) - expected)}")
+        arrays: dict[str, Any] = {}
+        for name in cls.ARRAYS:
+            array = np.asarray(data[name], dtype=float)
+            if array.shape != (dof,) or not np.all(np.isfinite(array)):
+                raise ValueError(f"normalisation {name}: expected {dof} finite numbers, got {data[name]!r}")
+            if name != "value_mean" and not np.all(array > 0):
+                raise ValueError(f"normalisation {name}: must be positive, got {data[name]!r}")
+            arrays[name] = array
+        mean, std = float(data["log_duration_mean"]), float(data["log_duration_std"])
+        if not (math.isfinite(mean) and math.isfinite(std) and std > 0):
+            raise ValueError("normalisation log_duration_mean/std must be finite, std positive")
+        return cls(**arrays, log_duration_mean=mean, log_duration_std=std)
+
+
+@dataclass
+class Batch:
+    """Model inputs for B paths padded to the longest, I_pad waypoints.
+
+    tokens: (B, K, I_pad, 3) features; lengths: (B,) waypoints per path; condition: (B, 1 + 3K).
+    """
+
+    tokens: torch.Tensor
+    lengths: torch.Tensor
+    condition: torch.Tensor
+
+    def to(self, device: torch.device | str) -> Batch:
+        return Batch(self.tokens.to(device), self.lengths.to(device), self.condition.to(device))
+
+    @property
+    def padding(self) -> torch.Tensor:
+        """(B, I_pad) bool, True at padded waypoints."""
+        index = torch.arange(self.tokens.shape[2], device=self.tokens.device)
+        return index[None, :] >= self.lengths[:, None]
+
+
+def featurize(
+    waypoints: Sequence[np.ndarray],
+    jerk_weights: Sequence[float],
+    limits: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    norm: Normalisation,
+) -> Batch:
+    """Build a batch. waypoints: per path (I_b, K) [rad]; jerk_weights: λ per path; limits: per path
+    (velocity, acceleration, jerk), each (K,). Pads to the longest path in the batch."""
+    count = len(waypoints)
+    dof = norm.value_mean.shape[0]
+    longest = max(int(w.shape[0]) for w in waypoints)
+    tokens = np.zeros((count, dof, longest, N_TOKEN_FEATURES), dtype=np.float32)
+    condition = np.zeros((count, 1 + 3 * dof), dtype=np.float32)
+    lengths = np.zeros(count, dtype=np.int64)
+    for b, (way, lam, (vel, acc, jerk)) in enumerate(zip(waypoints, jerk_weights, limits, strict=True)):
+        way = np.asarray(way, dtype=float)
+        n = way.shape[0]
+        lengths[b] = n
+        step = np.diff(way, axis=0) / np.asarray(vel)[None, :] / norm.step_std[None, :]  # (I − 1, K)
+        tokens[b, :, :n, 0] = ((way - norm.value_mean) / norm.value_std).T
+        tokens[b, :, 1:n, 1] = step.T
+        tokens[b, :, : n - 1, 2] = step.T
+        condition[b, 0] = lam
+        condition[b, 1 : 1 + dof] = np.log(np.asarray(vel) / norm.default_velocity)
+        condition[b, 1 + dof : 1 + 2 * dof] = np.log(np.asarray(acc) / norm.default_acceleration)
+        condition[b, 1 + 2 * dof :] = np.log(np.asarray(jerk) / norm.default_jerk)
+    return Batch(torch.from_numpy(tokens), torch.from_numpy(lengths), torch.from_numpy(condition))
+
+
+def sinusoidal_encoding(length: int, dim: int) -> torch.Tensor:
+    """(length, dim) positional encoding of Vaswani et al."""
+    position = torch.arange(length, dtype=torch.float32)[:, None]
+    rate = torch.exp(torch.arange(0, dim, 2, dtype=torch.float32) * (-math.log(10000.0) / dim))
+    table = torch.zeros(length, dim)
+    table[:, 0::2] = torch.sin(position * rate)
+    table[:, 1::2] = torch.cos(position * rate[: dim // 2])
+    return table
+
+
+def _head(config: ModelConfig, outputs: int) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Linear(config.d_model, config.head_hidden), nn.ReLU(), nn.Linear(config.head_hidden, outputs)
+    )
+
+
+class DualEncoderTransformer(nn.Module):
+    """The warm-start model. `forward(batch)` → dict of raw outputs, each per path, joint and waypoint:
+
+    coef: (B, K, I_pad) normalised control-point offsets; share_logits: (B, K, I_pad) interval logits (token i
+    ↔ interval i; the last real token's and padded ones are masked); log_duration: (B, K) normalised log T_k.
+    """
+
+    positional: torch.Tensor
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        d = config.d_model
+        self.embed = nn.Linear(N_TOKEN_FEATURES, d)
+        self.joint_embed = nn.Embedding(config.dof, d)
+        self.condition_embed = nn.Linear(config.n_condition, d)
+        self.register_buffer("positional", sinusoidal_encoding(config.max_waypoints, d), persistent=False)
+        layer_args: dict[str, Any] = {
+            "d_model": d,
+            "nhead": config.n_heads,
+            "dim_feedforward": config.ffn_dim,
+            "dropout": config.dropout,
+            "batch_first": True,
+        }
+        self.source: nn.ModuleList
+        if config.context_encoder:
+            self.context = nn.TransformerEncoder(
+                nn.TransformerEncoderLayer(**layer_args),
+                config.n_context_layers,
+                enable_nested_tensor=False,
+            )
+            self.source = nn.ModuleList(
+                [nn.TransformerDecoderLayer(**layer_args) for _ in range(config.n_source_layers)]
+            )
+        else:
+            self.source = nn.ModuleList(
+                [nn.TransformerEncoderLayer(**layer_args) for _ in range(config.n_source_layers)]
+            )
+        self.coef_head = _head(config, 1)
+        self.knot_head = _head(config, 2)
+
+    def forward(self, batch: Batch) -> dict[str, torch.Tensor]:
+        # torch's MHA "fast path" (taken in eval mode) uses a masked-softmax kernel that is 2–5× slower on CPU
+        # with key padding masks and head dimension 4 than the regular path; both compute the same function.
+        fastpath = torch.backends.mha.get_fastpath_enabled()
+        torch.backends.mha.set_fastpath_enabled(False)
+        try:
+            return self._forward(batch)
+        finally:
+            torch.backends.mha.set_fastpath_enabled(fastpath)
+
+    def _forward(self, batch: Batch) -> dict[str, torch.Tensor]:
+        config = self.config
+        tokens = batch.tokens
+        count, dof, longest, _ = tokens.shape
+        if dof != config.dof:
+            raise ValueError(f"batch has {dof} joints, the model {config.dof}")
+        if longest > config.max_waypoints:
+            raise ValueError(f"batch has {longest} waypoints, the model at most {config.max_waypoints}")
+        padding = batch.padding  # (B, I)
+        joint_ids = torch.arange(dof, device=tokens.device)
+        # (B, K, I, D): every joint's tokens embedded once, then reused as source and as context.
+        embedded = (
+            self.embed(tokens)
+            + self.positional[:longest][None, None]
+            + self.joint_embed(joint_ids)[None, :, None]
+            + self.condition_embed(batch.condition)[:, None, None]
+        )
+        source = embedded.reshape(count * dof, longest, -1)
+        source_padding = padding[:, None].expand(count, dof, longest).reshape(count * dof, longest)
+        if config.context_encoder:
+            # Item (b, k)'s context: joints j ≠ k, each block of I_pad tokens, concatenated.
+            others = torch.stack([joint_ids[joint_ids != k] for k in range(dof)])  # (K, K − 1)
+            context = embedded[:, others].reshape(count * dof, (dof - 1) * longest, -1)
+            context_padding = (
+                padding[:, None, None].expand(count, dof, dof - 1, longest).reshape(count * dof, -1)
+            )
+            memory = self.context(context, src_key_padding_mask=context_padding)
+            hidden = source
+            for layer in self.source:
+                hidden = layer(
+                    hidden,
+                    memory,
+                    tgt_key_padding_mask=source_padding,
+                    memory_key_padding_mask=context_padding,
+                )
+        else:
+            hidden = source
+            for layer in self.source:
+                hidden = layer(hidden, src_key_padding_mask=source_padding)
+        coef = self.coef_head(hidden).reshape(count, dof, longest)
+        knots = self.knot_head(hidden).reshape(count, dof, longest, 2)
+        real = (~padding)[:, None, :].float()  # (B, 1, I)
+        log_duration = (knots[..., 1] * real).sum(-1) / real.sum(-1)
+        return {"coef": coef, "share_logits": knots[..., 0], "log_duration": log_duration}
+
+
+def interval_mask(lengths: torch.Tensor, longest: int) -> torch.Tensor:
+    """(B, I_pad) bool, True at real intervals: token i < I_b − 1."""
+    index = torch.arange(longest, device=lengths.device)
+    return index[None, :] < (lengths[:, None] - 1)
+
+
+def joint_shares(outputs: dict[str, torch.Tensor], lengths: torch.Tensor) -> torch.Tensor:
+    """Per-joint interval shares p_k (B, K, I_pad): a softmax over the real intervals, zero elsewhere."""
+    logits = outputs["share_logits"]
+    mask = interval_mask(lengths, logits.shape[-1])[:, None, :]
+    return torch.softmax(logits.masked_fill(~mask, float("-inf")), dim=-1).masked_fill(~mask, 0.0)
+
+
+def shared_time_law(
+    outputs: dict[str, torch.Tensor], lengths: torch.Tensor, norm: Normalisation
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The joints' shared time law: shares p = mean_k p_k (B, I_pad) and duration T = exp(mean_k log T_k) (B,)
+    [s]. Intervals are T·p over the first I_b − 1 entries."""
+    shares = joint_shares(outputs, lengths).mean(dim=1)
+    log_t = outputs["log_duration"].mean(dim=1) * norm.log_duration_std + norm.log_duration_mean
+    return shares, torch.exp(log_t)
+
+
+def control_points(
+    coef: np.ndarray, waypoints: np.ndarray, norm: Normalisation
+) -> np.ndarray:
+    """Control points (I + 4, K) [rad] from one path's coefficient output coef (K, ≥ I) and waypoints (I, K)."""
+    n = waypoints.shape[0]
+    offsets = coef[:, 1 : n - 1].T * norm.coef_std[None, :]
+    first, last = waypoints[:1], waypoints[-1:]
+    return np.concatenate([first, first, first, waypoints[1:-1] + offsets, last, last, last])
+
+
+def parameter_count(model: nn.Module) -> int:
+    return int(sum(p.numel() for p in model.parameters()))

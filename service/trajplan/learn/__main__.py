@@ -1,0 +1,95 @@
+"""`python -m trajplan.learn generate|train|evaluate ...`: dataset generation, training, evaluation.
+
+Each command is resumable: rerunning it with the same arguments continues where a killed run stopped
+(missing shards; the last epoch checkpoint; evaluation is recomputed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from dataclasses import asdict
+from pathlib import Path
+
+from trajplan.core.sqp import SolverSettings
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m trajplan.learn", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    gen = sub.add_parser("generate", help="make (or resume) a dataset of optimal trajectories")
+    gen.add_argument("--data", type=Path, required=True, help="data dir (shards, settings, manifest)")
+    gen.add_argument("--count", type=int, default=20_000)
+    gen.add_argument("--seed", type=int, default=0)
+    gen.add_argument("--shard-size", type=int, default=50)
+    gen.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    gen.add_argument("--perturbed-starts", type=int, default=2)
+    gen.add_argument("--max-iterations", type=int, default=SolverSettings().max_iterations)
+    gen.add_argument("--robot", default="kinova_gen3_6dof")
+    gen.add_argument("--no-progress", action="store_true")
+
+    tr = sub.add_parser("train", help="train the dual-encoder model and its ablation")
+    tr.add_argument("--data", type=Path, required=True)
+    tr.add_argument("--run", type=Path, required=True, help="run dir (checkpoints, history, loss_curves.png)")
+    tr.add_argument("--variants", default="dual,source_only")
+    tr.add_argument("--epochs", type=int, default=30)
+    tr.add_argument("--batch-size", type=int, default=64)
+    tr.add_argument("--max-steps-per-epoch", type=int, default=0)
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--device", default="auto", help="auto, cpu, cuda")
+    tr.add_argument("--threads", type=int, default=0)
+    tr.add_argument("--store", type=Path, help="model store root to export the dual model to")
+    tr.add_argument("--version", help="version name of the exported model")
+    tr.add_argument("--set-default", action="store_true")
+    tr.add_argument("--no-progress", action="store_true")
+
+    ev = sub.add_parser("evaluate", help="evaluate a stored model on the test split")
+    ev.add_argument("--data", type=Path, required=True)
+    ev.add_argument("--model", type=Path, required=True, help="a model folder model_store/<robot>/<version>")
+    ev.add_argument("--out", type=Path, required=True)
+    ev.add_argument("--per-length", type=int, default=0, help="at most this many test paths per length (0: all)")
+    ev.add_argument("--update-store", action="store_true", help="write the metrics into the model's metrics.json")
+    ev.add_argument("--split", default="test", choices=("train", "val", "test"))
+    ev.add_argument("--threads", type=int, default=1)
+    ev.add_argument("--no-progress", action="store_true")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    if args.command == "generate":
+        from trajplan.learn.dataset import GenerationSettings, generate
+
+        solver = asdict(SolverSettings(max_iterations=args.max_iterations))
+        settings = GenerationSettings(robot=args.robot, seed=args.seed, count=args.count,
+                                      shard_size=args.shard_size, n_perturbed=args.perturbed_starts,
+                                      solver=solver)
+        manifest = generate(args.data, settings, workers=args.workers, progress=not args.no_progress)
+        print(json.dumps({k: manifest[k] for k in ("counts", "content_hash", "code_version", "worker_seconds")},
+                         indent=2))
+    elif args.command == "train":
+        from trajplan.learn.train import TrainSettings, run_training
+
+        train_settings = TrainSettings(epochs=args.epochs, batch_size=args.batch_size, seed=args.seed,
+                                 max_steps_per_epoch=args.max_steps_per_epoch)
+        summary = run_training(args.data, args.run, variants=args.variants.split(","), settings=train_settings,
+                               device=args.device, store=args.store, version=args.version,
+                               set_default=args.set_default, threads=args.threads or None,
+                               progress=not args.no_progress)
+        print(json.dumps({v: {"best_val": s.get("best_val")} for v, s in summary.items() if isinstance(s, dict)}
+                         | {"exported": summary.get("exported")}, indent=2))
+    else:
+        from trajplan.learn.evaluate import run_evaluation
+
+        metrics = run_evaluation(args.data, args.model, args.out, per_length=args.per_length or None,
+                                 update_store=args.update_store, threads=args.threads, split=args.split,
+                                 progress=not args.no_progress)
+        print(json.dumps(metrics["summary"], indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,377 @@
+"""Training of the dual-encoder model and its ablation (paper "Training", "Training Configs").
+
+Loss θ₁·SmoothL1(coefficients) + θ₂·L1(knots), on normalised targets (`core.model` describes them):
+- coefficients: the free control points c_3..c_I as offsets from their waypoints over the per-joint spread σ_k;
+- knots: the normalised interior knots t_i / T (i = 1..I−2, each joint's item predicts them from its own
+  interval shares) and log T z-scored with the training set's mean and spread, one L1 term each, averaged.
+Adam (lr 1e-3, weight decay 1e-4), ReduceLROnPlateau on the validation loss, batches of similar lengths padded
+to their longest path. A checkpoint (model, optimiser, scheduler, history, RNG) is written atomically after
+every epoch; a restarted run resumes from it. The best epoch by validation loss is what gets exported.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from trajplan.core.model import (
+    Batch,
+    DualEncoderTransformer,
+    ModelConfig,
+    Normalisation,
+    featurize,
+    joint_shares,
+    parameter_count,
+)
+from trajplan.core.robot import load_profile
+from trajplan.learn.dataset import MAX_LENGTH, Trajectory, load_dataset
+
+VARIANTS = {"dual": True, "source_only": False}
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    epochs: int = 30
+    batch_size: int = 64
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    theta_coef: float = 1.0
+    theta_knot: float = 1.0
+    plateau_patience: int = 2
+    plateau_factor: float = 0.5
+    seed: int = 0
+    max_steps_per_epoch: int = 0  # 0: the whole training split each epoch
+    grad_clip: float = 1.0
+
+
+def compute_normalisation(train: Sequence[Trajectory], robot: str) -> Normalisation:
+    """Statistics of the training split (the `Normalisation` fields)."""
+    profile = load_profile(robot)
+    values = np.concatenate([t.waypoints for t in train])
+    steps = np.concatenate([np.abs(np.diff(t.waypoints, axis=0)) / t.limits[0] for t in train])
+    offsets = np.concatenate([t.coefficients[3:-3] - t.waypoints[1:-1] for t in train])
+    log_t = np.log([t.duration for t in train])
+    return Normalisation(
+        value_mean=values.mean(axis=0),
+        value_std=np.maximum(values.std(axis=0), 1e-3),
+        step_std=np.maximum(np.sqrt(np.mean(steps**2, axis=0)), 1e-4),
+        default_velocity=profile.limits.velocity.copy(),
+        default_acceleration=profile.limits.acceleration.copy(),
+        default_jerk=profile.limits.jerk.copy(),
+        coef_std=np.maximum(np.sqrt(np.mean(offsets**2, axis=0)), 1e-4),
+        log_duration_mean=float(log_t.mean()),
+        log_duration_std=float(max(log_t.std(), 1e-3)),
+    )
+
+
+@dataclass
+class Targets:
+    """coef: (B, K, I_pad) normalised offsets; coef_mask: (B, I_pad) interior waypoints; knots: (B, I_pad)
+    normalised interior knots at positions 0..I−3; knot_mask: (B, I_pad); log_duration: (B,) z-scored."""
+
+    coef: torch.Tensor
+    coef_mask: torch.Tensor
+    knots: torch.Tensor
+    knot_mask: torch.Tensor
+    log_duration: torch.Tensor
+
+    def to(self, device: torch.device | str) -> Targets:
+        return Targets(*(getattr(self, f).to(device) for f in
+                         ("coef", "coef_mask", "knots", "knot_mask", "log_duration")))
+
+
+def make_batch(trajectories: Sequence[Trajectory], norm: Normalisation) -> tuple[Batch, Targets]:
+    batch = featurize(
+        [t.waypoints for t in trajectories],
+        [t.jerk_weight for t in trajectories],
+        [(t.limits[0], t.limits[1], t.limits[2]) for t in trajectories],
+        norm,
+    )
+    count, dof, longest = len(trajectories), norm.value_mean.shape[0], batch.tokens.shape[2]
+    coef = np.zeros((count, dof, longest), dtype=np.float32)
+    coef_mask = np.zeros((count, longest), dtype=bool)
+    knots = np.zeros((count, longest), dtype=np.float32)
+    knot_mask = np.zeros((count, longest), dtype=bool)
+    log_t = np.zeros(count, dtype=np.float32)
+    for b, t in enumerate(trajectories):
+        n = t.n_waypoints
+        coef[b, :, 1 : n - 1] = ((t.coefficients[3:-3] - t.waypoints[1:-1]) / norm.coef_std).T
+        coef_mask[b, 1 : n - 1] = True
+        times = np.cumsum(t.intervals)
+        knots[b, : n - 2] = times[:-1] / times[-1]
+        knot_mask[b, : n - 2] = True
+        log_t[b] = (math.log(t.duration) - norm.log_duration_mean) / norm.log_duration_std
+    targets = Targets(*(torch.from_numpy(x) for x in (coef, coef_mask, knots, knot_mask, log_t)))
+    return batch, targets
+
+
+def loss_terms(
+    outputs: dict[str, torch.Tensor], batch: Batch, targets: Targets
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(coefficient loss, knot loss), each a mean over the real entries of every joint's item."""
+    dof = outputs["coef"].shape[1]
+    coef_mask = targets.coef_mask[:, None, :].expand_as(outputs["coef"])
+    expected_coef = targets.coef.expand_as(outputs["coef"])
+    coef_loss = nn.functional.smooth_l1_loss(outputs["coef"][coef_mask], expected_coef[coef_mask])
+    shares = joint_shares(outputs, batch.lengths)
+    predicted = torch.cumsum(shares, dim=-1)  # (B, K, I): position i holds t_{i+1} / T
+    knot_mask = targets.knot_mask[:, None, :].expand(-1, dof, -1)
+    expected = targets.knots[:, None, :].expand(-1, dof, -1)
+    if knot_mask.any():
+        knot_loss = nn.functional.l1_loss(predicted[knot_mask], expected[knot_mask])
+    else:  # only two-waypoint paths: no interior knot
+        knot_loss = predicted.sum() * 0.0
+    duration_loss = nn.functional.l1_loss(outputs["log_duration"], targets.log_duration[:, None].expand(-1, dof))
+    return coef_loss, 0.5 * (knot_loss + duration_loss)
+
+
+def batches(
+    trajectories: Sequence[Trajectory], batch_size: int, rng: random.Random | None
+) -> Iterator[list[Trajectory]]:
+    """Batches of similar length: shuffle (when rng), sort within pools of 50 batches, shuffle the batches."""
+    order = list(range(len(trajectories)))
+    if rng is not None:
+        rng.shuffle(order)
+    pool = batch_size * 50
+    chunks: list[list[int]] = []
+    for start in range(0, len(order), pool):
+        part = sorted(order[start : start + pool], key=lambda i: trajectories[i].n_waypoints)
+        chunks += [part[i : i + batch_size] for i in range(0, len(part), batch_size)]
+    if rng is not None:
+        rng.shuffle(chunks)
+    for chunk in chunks:
+        yield [trajectories[i] for i in chunk]
+
+
+def pick_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def _evaluate_loss(
+    model: nn.Module, data: Sequence[Trajectory], norm: Normalisation, settings: TrainSettings,
+    device: torch.device,
+) -> dict[str, float]:
+    model.eval()
+    sums = {"loss": 0.0, "coef": 0.0, "knot": 0.0}
+    count = 0
+    with torch.no_grad():
+        for group in batches(data, settings.batch_size, None):
+            batch, targets = make_batch(group, norm)
+            batch, targets = batch.to(device), targets.to(device)
+            coef, knot = loss_terms(model(batch), batch, targets)
+            loss = settings.theta_coef * coef + settings.theta_knot * knot
+            for key, value in (("loss", loss), ("coef", coef), ("knot", knot)):
+                sums[key] += value.item() * len(group)
+            count += len(group)
+    return {k: v / max(count, 1) for k, v in sums.items()}
+
+
+def _save_atomic(state: dict[str, Any], path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+
+
+def train_variant(
+    run_dir: Path,
+    variant: str,
+    train: Sequence[Trajectory],
+    val: Sequence[Trajectory],
+    norm: Normalisation,
+    model_config: ModelConfig,
+    settings: TrainSettings,
+    device: torch.device,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train one variant in run_dir/<variant>/, resuming from its checkpoint. Returns the history."""
+    from tqdm import tqdm
+
+    folder = run_dir / variant
+    folder.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(settings.seed)
+    model = DualEncoderTransformer(model_config).to(device)
+    optimiser = torch.optim.Adam(model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
+    scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
+        optimiser, factor=settings.plateau_factor, patience=settings.plateau_patience
+    )
+    history: dict[str, Any] = {"variant": variant, "parameters": parameter_count(model), "epochs": []}
+    best_state: dict[str, torch.Tensor] | None = None
+    best_val = math.inf
+    start_epoch = 0
+    checkpoint_path = folder / "checkpoint.pt"
+    if checkpoint_path.exists():
+        checkpoint = torch.load(checkpoint_path, map_location=device, weights_only=True)
+        model.load_state_dict(checkpoint["model"])
+        optimiser.load_state_dict(checkpoint["optimiser"])
+        scheduler.load_state_dict(checkpoint["scheduler"])
+        history = json.loads(checkpoint["history"])
+        best_state, best_val = checkpoint["best_model"], float(checkpoint["best_val"])
+        start_epoch = int(checkpoint["epoch"]) + 1
+        torch.set_rng_state(checkpoint["torch_rng"].cpu())
+    for epoch in range(start_epoch, settings.epochs):
+        model.train()
+        rng = random.Random(settings.seed * 100_003 + epoch)
+        groups = list(batches(train, settings.batch_size, rng))
+        if settings.max_steps_per_epoch:
+            groups = groups[: settings.max_steps_per_epoch]
+        sums = {"loss": 0.0, "coef": 0.0, "knot": 0.0}
+        count, step_seconds = 0, 0.0
+        bar = tqdm(groups, desc=f"{variant} epoch {epoch + 1}/{settings.epochs}", disable=not progress,
+                   leave=False)
+        for group in bar:
+            tick = time.perf_counter()
+            batch, targets = make_batch(group, norm)
+            batch, targets = batch.to(device), targets.to(device)
+            coef, knot = loss_terms(model(batch), batch, targets)
+            loss = settings.theta_coef * coef + settings.theta_knot * knot
+            optimiser.zero_grad(set_to_none=True)
+            loss.backward()
+            if settings.grad_clip:
+                nn.utils.clip_grad_norm_(model.parameters(), settings.grad_clip)
+            optimiser.step()
+            step_seconds += time.perf_counter() - tick
+            for key, value in (("loss", loss), ("coef", coef), ("knot", knot)):
+                sums[key] += value.item() * len(group)
+            count += len(group)
+            bar.set_postfix(loss=f"{sums['loss'] / count:.4f}")
+        validation = _evaluate_loss(model, val, norm, settings, device)
+        scheduler.step(validation["loss"])
+        record = {
+            "epoch": epoch + 1,
+            "train": {k: v / max(count, 1) for k, v in sums.items()},
+            "val": validation,
+            "lr": optimiser.param_groups[0]["lr"],
+            "steps": len(groups),
+            "step_ms": 1e3 * step_seconds / max(len(groups), 1),
+            "seconds": step_seconds,
+        }
+        history["epochs"].append(record)
+        if validation["loss"] < best_val:
+            best_val = validation["loss"]
+            best_state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
+        if progress:
+            print(f"{variant} epoch {epoch + 1}: train {record['train']['loss']:.4f} val {validation['loss']:.4f} "
+                  f"step {record['step_ms']:.1f} ms lr {record['lr']:.2g}", flush=True)
+        _save_atomic(
+            {
+                "model": model.state_dict(),
+                "optimiser": optimiser.state_dict(),
+                "scheduler": scheduler.state_dict(),
+                "history": json.dumps(history),
+                "best_model": best_state,
+                "best_val": best_val,
+                "epoch": epoch,
+                "torch_rng": torch.get_rng_state(),
+            },
+            checkpoint_path,
+        )
+        (folder / "history.json").write_text(json.dumps(history, indent=2))
+    if best_state is None:
+        best_state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
+    model.load_state_dict(best_state)
+    history["best_val"] = best_val
+    history["model"] = model.cpu()
+    return history
+
+
+def plot_losses(histories: dict[str, dict[str, Any]], path: Path) -> None:
+    """One PNG: training and validation loss per epoch of every variant."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for (variant, history), colour in zip(histories.items(), ("tab:blue", "tab:orange"), strict=False):
+        epochs = [r["epoch"] for r in history["epochs"]]
+        label = {"dual": "dual encoder", "source_only": "source encoder only"}.get(variant, variant)
+        ax.plot(epochs, [r["train"]["loss"] for r in history["epochs"]], color=colour, label=f"{label} (train)")
+        ax.plot(epochs, [r["val"]["loss"] for r in history["epochs"]], color=colour, ls="--",
+                label=f"{label} (validation)")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("loss θ₁·SmoothL1(coef) + θ₂·L1(knots)")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def run_training(
+    data_dir: Path,
+    run_dir: Path,
+    *,
+    variants: Sequence[str] = ("dual", "source_only"),
+    settings: TrainSettings | None = None,
+    model_config: ModelConfig | None = None,
+    device: str = "auto",
+    store: Path | None = None,
+    version: str | None = None,
+    set_default: bool = False,
+    threads: int | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train the variants on data_dir's train split (validation on val), plot both loss curves into
+    run_dir/loss_curves.png and, with `store` and `version`, export the dual model to store/<robot>/<version>."""
+    from trajplan.runtime.model_store import save_model, set_default_version
+
+    settings = settings or TrainSettings()
+    if threads:
+        torch.set_num_threads(threads)
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    manifest = json.loads((Path(data_dir) / "manifest.json").read_text())
+    robot = manifest["settings"]["robot"]
+    trajectories = load_dataset(Path(data_dir))
+    train = [t for t in trajectories if t.split == "train"]
+    val = [t for t in trajectories if t.split == "val"] or train[: max(1, len(train) // 5)]
+    if not train:
+        raise ValueError(f"{data_dir}: no training trajectories")
+    norm = compute_normalisation(train, robot)
+    base = model_config or ModelConfig(
+        dof=train[0].waypoints.shape[1], max_waypoints=MAX_LENGTH
+    )
+    (run_dir / "settings.json").write_text(json.dumps(
+        {"train": asdict(settings), "model": base.to_dict(), "data_dir": str(data_dir)}, indent=2))
+    torch_device = pick_device(device)
+    histories = {}
+    for variant in variants:
+        config = ModelConfig(**{**base.to_dict(), "context_encoder": VARIANTS[variant]})
+        histories[variant] = train_variant(run_dir, variant, train, val, norm, config, settings, torch_device,
+                                           progress)
+    plot_losses(histories, run_dir / "loss_curves.png")
+    summary: dict[str, Any] = {
+        variant: {k: v for k, v in h.items() if k != "model"} for variant, h in histories.items()
+    }
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    if store is not None and version is not None and "dual" in histories:
+        dual = histories["dual"]
+        metrics = {
+            "training": {
+                "best_val_loss": dual["best_val"],
+                "epochs": len(dual["epochs"]),
+                "final": dual["epochs"][-1] if dual["epochs"] else None,
+                "settings": asdict(settings),
+                "device": str(torch_device),
+                "ablation_best_val_loss": histories.get("source_only", {}).get("best_val"),
+            }
+        }
+        target = save_model(Path(store), robot, version, dual["model"], norm, metrics, manifest)
+        if set_default:
+            set_default_version(Path(store), robot, version)
+        summary["exported"] = str(target)
+    return summary
