@@ -461,3 +461,15 @@ def test_scraped_metrics_hold_every_dashboard_metric(served: Served) -> None:
                 assert wanted <= labels[metric] | {"le"}, (expr, labels[metric])
     stages = {s.labels.get("stage") for f in families for s in f.samples if s.name.startswith("trajplan_stage")}
     assert "sqp" in stages, stages
+
+
+def test_served_grpc_health_is_what_envoy_probes(served: Served, envoy: dict) -> None:
+    """envoy's `grpc_health_check` asks grpc.health.v1 for the overall service ("" unless a name is set)."""
+    import grpc
+    from grpc_health.v1 import health_pb2, health_pb2_grpc
+
+    (cluster,) = [c for c in envoy["static_resources"]["clusters"] if "grpc_health_check" in c["health_checks"][0]]
+    service = cluster["health_checks"][0]["grpc_health_check"].get("service_name", "")
+    with grpc.insecure_channel(f"127.0.0.1:{served.grpc_port}") as channel:
+        reply = health_pb2_grpc.HealthStub(channel).Check(health_pb2.HealthCheckRequest(service=service), timeout=10)
+    assert reply.status == health_pb2.HealthCheckResponse.SERVING
