@@ -104,9 +104,17 @@ class Application:
             limit_concurrency=None,
         )
         self._uvicorn = _Server(config)
-        await self._uvicorn.serve(sockets=[sock])
+        try:
+            await self._uvicorn.serve(sockets=[sock])
+        finally:  # a forced exit skips the lifespan's shutdown: still stop the workers
+            await self._stop_grpc(0)
+            await self.service.stop()
         if not self._uvicorn.started:
             self.exit_code = 1
+
+    @property
+    def shutting_down(self) -> bool:
+        return self._drain_task is not None
 
     def request_shutdown(self) -> None:
         """Begin the graceful shutdown (idempotent; a second call forces it)."""

@@ -88,7 +88,7 @@ class RunningServer:
         return self
 
     def stop(self, timeout_s: float = 30.0) -> None:
-        if self.loop is not None and self._thread.is_alive():
+        if self.loop is not None and self._thread.is_alive() and not self.application.shutting_down:
             self.loop.call_soon_threadsafe(self.application.request_shutdown)
         self._thread.join(timeout_s)
         if self._thread.is_alive():
@@ -132,3 +132,22 @@ def metric_value(text: str, name: str, labels: dict[str, str] | None = None) -> 
         if all(found.get(k) == v for k, v in wanted.items()):
             return float(match.group(4))
     return 0.0
+
+
+def wait_until(condition: Any, timeout_s: float = 30.0, what: str = "condition") -> None:
+    """Block until `condition()` is true: for state that has no event to wait on (another process's state,
+    a gauge). Checks often; fails the test after `timeout_s`."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+        threading.Event().wait(0.01)
+
+
+def long_request(n_waypoints: int = 24) -> dict[str, Any]:
+    """A request whose solver the test workers have not pre-built: it holds a worker for the build (~0.5 s+)."""
+    t = np.linspace(0.0, 1.0, n_waypoints)
+    rows = np.stack([0.8 * np.sin(2 * np.pi * (t + 0.1 * k)) for k in range(6)], axis=1)
+    return {"waypoints": rows.round(6).tolist(), "jerk_weight": 0.5}

@@ -85,6 +85,7 @@ class PlanningService:
         self._idle = asyncio.Event()
         self._idle.set()
         self._started = False
+        self._stopped = False
         self.draining = False
 
     # ------------------------------------------------------------------ lifecycle
@@ -116,6 +117,10 @@ class PlanningService:
         return True
 
     async def stop(self) -> None:
+        """Stop the batcher and the workers (idempotent). Requests still queued fail with Unavailable."""
+        if self._stopped:
+            return
+        self._stopped = True
         self.begin_drain()
         if self.predictor is not None:
             await self.batcher.stop()

@@ -1,0 +1,72 @@
+"""The SQP worker pool inside a real server: a worker killed with kill -9 is replaced and the request it held is
+retried; a plan past its deadline is abandoned (its worker killed and replaced) and the caller gets 504."""
+
+from __future__ import annotations
+
+import os
+import signal
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+
+import httpx
+import pytest
+from service_harness import REQUEST, RunningServer, long_request, metric_value, settings, wait_until
+
+
+@pytest.fixture(scope="module")
+def server() -> Iterator[RunningServer]:
+    running = RunningServer(settings(abandon_grace_ms=0.0)).start()
+    yield running
+    running.stop()
+
+
+def plan(server: RunningServer, request: dict = REQUEST) -> httpx.Response:
+    return httpx.post(f"{server.rest_url}/plan", json=request, timeout=60)
+
+
+def restarts(server: RunningServer, reason: str) -> float:
+    text = httpx.get(f"{server.rest_url}/metrics").text
+    return metric_value(text, "trajplan_worker_restarts_total", {"reason": reason})
+
+
+def test_killed_idle_worker_is_replaced_and_later_requests_succeed(server: RunningServer) -> None:
+    pool = server.service.pool
+    (old_pid,) = pool.pids()
+    before = restarts(server, "crash")
+    os.kill(old_pid, signal.SIGKILL)
+    wait_until(lambda: restarts(server, "crash") == before + 1, what="the dead worker to be noticed")
+    response = plan(server)  # waits for the replacement if it is still starting
+    assert response.status_code == 200, response.text
+    (new_pid,) = pool.pids()
+    assert new_pid != old_pid
+    for _ in range(3):
+        assert plan(server).status_code == 200
+
+
+def test_request_held_by_a_killed_worker_is_retried_once(server: RunningServer) -> None:
+    pool = server.service.pool
+    before = restarts(server, "crash")
+    with ThreadPoolExecutor(max_workers=1) as executor:
+        held = executor.submit(plan, server, long_request())
+        wait_until(lambda: pool.busy_workers == 1, what="the worker to take the request")
+        (pid,) = pool.pids()
+        os.kill(pid, signal.SIGKILL)
+        response = held.result(60)
+    assert response.status_code == 200, response.text  # retried on the replacement
+    assert restarts(server, "crash") == before + 1
+    assert plan(server).status_code == 200
+
+
+def test_plan_past_its_deadline_is_abandoned_and_its_worker_replaced(server: RunningServer) -> None:
+    pool = server.service.pool
+    before = restarts(server, "deadline")
+    (pid,) = pool.pids()
+    # The replacement workers pre-build only 3 waypoints: building the 24-waypoint solver outlasts 50 ms.
+    response = plan(server, long_request() | {"timeout_ms": 50})
+    assert response.status_code == 504, response.text
+    assert response.json()["error"]["type"] == "deadline_exceeded"
+    wait_until(lambda: restarts(server, "deadline") == before + 1, what="the busy worker to be killed")
+    assert pid not in pool.pids()
+    assert plan(server).status_code == 200
+    ready = httpx.get(f"{server.rest_url}/readyz")
+    assert ready.status_code == 200

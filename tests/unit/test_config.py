@@ -1,0 +1,45 @@
+"""Settings: environment variables with the TRAJPLAN_ prefix, flags on top, unsafe values refused at start."""
+
+from __future__ import annotations
+
+import pytest
+from pydantic import ValidationError
+from trajplan.config import Settings
+
+
+def test_defaults_are_safe_for_a_two_core_machine(monkeypatch: pytest.MonkeyPatch) -> None:
+    for name in ("TRAJPLAN_WORKERS", "TRAJPLAN_MODEL_DIR", "TRAJPLAN_PREBUILD_WAYPOINTS"):
+        monkeypatch.delenv(name, raising=False)
+    settings = Settings()
+    assert settings.workers == 1 and settings.max_batch_size == 32
+    assert settings.max_body_bytes == 4 * 1024 * 1024 and settings.model_dir is None
+    assert 0 < settings.max_wait_ms <= 10
+
+
+def test_environment_then_flags(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("TRAJPLAN_HTTP_PORT", "9000")
+    monkeypatch.setenv("TRAJPLAN_PREBUILD_WAYPOINTS", "[12, 6, 6]")
+    settings = Settings.load(http_port=None, grpc_port=9001)
+    assert settings.http_port == 9000 and settings.grpc_port == 9001
+    assert settings.prebuild_waypoints == [6, 12]
+    assert Settings.load(http_port=8080).http_port == 8080
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {"workers": 0},
+        {"max_batch_size": 0},
+        {"max_wait_ms": -1},
+        {"queue_size": 0},
+        {"http_port": 70000},
+        {"http_port": 9000, "grpc_port": 9000},
+        {"prebuild_waypoints": [1]},
+        {"max_body_bytes": 10},
+        {"model_dir": "/no/such/folder"},
+        {"no_such_setting": 1},
+    ],
+)
+def test_unsafe_values_are_refused(overrides: dict) -> None:
+    with pytest.raises(ValidationError):
+        Settings(**overrides)

@@ -1,0 +1,31 @@
+"""The committed gRPC stubs are exactly what protoc generates from proto/trajplan/v1/planner.proto, and the
+messages mirror the REST request and response fields."""
+
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("grpc_tools")
+
+from trajplan.api import proto_gen  # noqa: E402
+from trajplan.api.proto import planner_pb2  # noqa: E402
+from trajplan.api.schemas import PlanRequestModel, PlanResponseModel  # noqa: E402
+
+
+def test_committed_stubs_match_a_fresh_generation() -> None:
+    fresh = proto_gen.generate()
+    assert set(fresh) == set(proto_gen.STUB_NAMES)
+    for name, text in fresh.items():
+        committed = (proto_gen.STUB_DIR / name).read_text()
+        assert committed == text, f"{name} is stale: run python -m trajplan.api.proto_gen"
+    assert proto_gen.differences() == []
+
+
+def test_messages_mirror_the_rest_fields() -> None:
+    request_fields = set(planner_pb2.PlanRequest.DESCRIPTOR.fields_by_name)
+    assert request_fields == set(PlanRequestModel.model_fields)
+    response_fields = set(planner_pb2.PlanResponse.DESCRIPTOR.fields_by_name)
+    assert response_fields == set(PlanResponseModel.model_fields)
+    assert planner_pb2.DESCRIPTOR.package == "trajplan.v1"
+    assert list(planner_pb2.Waypoint.DESCRIPTOR.fields_by_name) == ["positions"]
+    assert list(planner_pb2.ControlPoint.DESCRIPTOR.fields_by_name) == ["values"]
