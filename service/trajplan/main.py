@@ -160,9 +160,13 @@ def _Server(config: uvicorn.Config) -> uvicorn.Server:  # noqa: N802 - a class f
 
 
 def bind_socket(host: str, port: int) -> socket.socket:
-    """A listening TCP socket on host:port (0 picks a free port)."""
+    """A listening TCP socket on host:port (0 picks a free port).
+
+    The protocol is named (IPPROTO_TCP) so that asyncio sets TCP_NODELAY on accepted connections; with proto 0
+    it does not, and a response written as headers then body waits 40 ms for the client's delayed ACK.
+    """
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock = socket.socket(family, socket.SOCK_STREAM, socket.IPPROTO_TCP)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     sock.bind((host, port))
     sock.listen(2048)
