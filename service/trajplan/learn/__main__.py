@@ -29,6 +29,7 @@ def _parser() -> argparse.ArgumentParser:
     gen.add_argument("--perturbed-starts", type=int, default=2)
     gen.add_argument("--max-iterations", type=int, default=SolverSettings().max_iterations)
     gen.add_argument("--robot", default="kinova_gen3_6dof")
+    gen.add_argument("--lengths", help="comma-separated path lengths to draw from uniformly instead of the mix")
     gen.add_argument("--no-progress", action="store_true")
 
     tr = sub.add_parser("train", help="train the dual-encoder model and its ablation")
@@ -66,7 +67,8 @@ def main(argv: list[str] | None = None) -> int:
         solver = asdict(SolverSettings(max_iterations=args.max_iterations))
         settings = GenerationSettings(robot=args.robot, seed=args.seed, count=args.count,
                                       shard_size=args.shard_size, n_perturbed=args.perturbed_starts,
-                                      solver=solver)
+                                      solver=solver,
+                                      lengths=tuple(int(n) for n in args.lengths.split(",")) if args.lengths else None)
         manifest = generate(args.data, settings, workers=args.workers, progress=not args.no_progress)
         print(json.dumps({k: manifest[k] for k in ("counts", "content_hash", "code_version", "worker_seconds")},
                          indent=2))

@@ -81,6 +81,7 @@ _STORED_ARRAYS = (
 )
 # Timing fields differ between runs; the content hash covers the rest.
 _TIMING_ARRAYS = ("heuristic_sqp_ms", "generation_ms")
+HASH_DECIMALS = 6
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,7 @@ class GenerationSettings:
     n_perturbed: int = 2
     perturb_sigma: float = 0.35
     default_limits_probability: float = 0.5
+    lengths: tuple[int, ...] | None = None  # replaces LENGTH_MIX by a uniform choice (small pilots, tests)
     solver: dict[str, Any] = field(default_factory=lambda: asdict(SolverSettings()))
 
     @property
@@ -102,6 +104,7 @@ class GenerationSettings:
 
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
+        out["lengths"] = list(self.lengths) if self.lengths is not None else None
         out["length_mix"] = [[p, list(lengths)] for p, lengths in LENGTH_MIX]
         out["motion_mix"] = {k: list(v) for k, v in MOTION_MIX.items()}
         out["split_probabilities"] = list(SPLIT_PROBABILITIES)
@@ -110,8 +113,11 @@ class GenerationSettings:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GenerationSettings:
         keys = {"robot", "seed", "count", "shard_size", "n_perturbed", "perturb_sigma",
-                "default_limits_probability", "solver"}
-        return cls(**{k: v for k, v in data.items() if k in keys})
+                "default_limits_probability", "solver", "lengths"}
+        values = {k: v for k, v in data.items() if k in keys}
+        if values.get("lengths") is not None:
+            values["lengths"] = tuple(values["lengths"])
+        return cls(**values)
 
 
 # ----------------------------------------------------------------------------------------------- sampling
@@ -171,11 +177,11 @@ def sample_path(
     return np.array(joints)
 
 
-def _draw_mix(rng: np.random.Generator) -> tuple[int, int, int]:
+def _draw_mix(rng: np.random.Generator, lengths: tuple[int, ...] | None) -> tuple[int, int, int]:
     """(split id, length, motion id) of one trajectory."""
     split = int(np.searchsorted(np.cumsum(SPLIT_PROBABILITIES), rng.random(), side="right"))
     entry = rng.choice(len(LENGTH_MIX), p=[p for p, _ in LENGTH_MIX])
-    length = int(rng.choice(LENGTH_MIX[entry][1]))
+    length = int(rng.choice(lengths if lengths else LENGTH_MIX[entry][1]))
     motion = int(rng.choice(len(MOTIONS), p=[MOTION_MIX[m][0] for m in MOTIONS]))
     return min(split, len(SPLITS) - 1), length, motion
 
@@ -221,6 +227,10 @@ def ground_truth(
             result = plan(problem, cache, initial_intervals=start, warm_start="perturbed")
         except TrajplanError:
             continue
+        except ValueError:
+            # The SQP can return non-finite intervals (NaN objective from a degenerate iterate), which
+            # core.planner passes to scipy unchecked; such a start counts as failed.
+            continue
         intervals = np.diff(result.waypoint_times)
         if number == 0:
             first = {"sqp_ms": result.timings_ms["sqp"], "iterations": result.iterations}
@@ -249,7 +259,7 @@ def make_trajectory(
 ) -> dict[str, Any]:
     """Trajectory `index` of the dataset (deterministic in settings.seed and index)."""
     rng = np.random.default_rng([settings.seed, index])
-    split, length, motion = _draw_mix(rng)
+    split, length, motion = _draw_mix(rng, settings.lengths)
     start = time.perf_counter()
     for attempt in range(1, _MAX_ATTEMPTS + 1):
         waypoints = sample_path(profile, rng, length, MOTIONS[motion])
@@ -324,7 +334,7 @@ def generate(data_dir: Path, settings: GenerationSettings, workers: int = 1, pro
     settings_file = data_dir / "settings.json"
     if settings_file.exists():
         stored = json.loads(settings_file.read_text())
-        if stored != settings.to_dict():
+        if GenerationSettings.from_dict(stored).to_dict() != settings.to_dict():
             raise ValueError(f"{settings_file} holds other settings; use another data dir or the same settings")
     else:
         settings_file.write_text(json.dumps(settings.to_dict(), indent=2))
@@ -454,7 +464,11 @@ def git_commit() -> str:
 
 
 def content_hash(data_dir: Path) -> str:
-    """sha256 over every shard's arrays except timings, in shard order: equal for a regeneration."""
+    """sha256 over every shard's arrays except timings, in shard order, floats rounded to HASH_DECIMALS.
+
+    The SQP's results depend on the solver's history in a process at the 1e-14 level, so the hash is taken
+    over rounded values: a regeneration gives the same hash unless a value falls within that noise of a
+    rounding boundary (about 1e-8 per value)."""
     digest = hashlib.sha256()
     for path in shard_files(data_dir):
         with np.load(path) as data:
@@ -462,6 +476,8 @@ def content_hash(data_dir: Path) -> str:
                 if name in _TIMING_ARRAYS:
                     continue
                 array = np.ascontiguousarray(data[name])
+                if array.dtype.kind == "f":
+                    array = np.round(array, HASH_DECIMALS) + 0.0  # + 0.0 turns −0.0 into 0.0
                 digest.update(name.encode())
                 digest.update(str(array.dtype).encode() + str(array.shape).encode())
                 digest.update(array.tobytes())

@@ -121,7 +121,7 @@ def run_evaluation(
             heuristic = plan(problem, cache)
             row.update(heuristic_ms=heuristic.timings_ms["total"], heuristic_iterations=heuristic.iterations,
                        heuristic_objective=heuristic.objective, heuristic_status=heuristic.status)
-        except TrajplanError as error:
+        except (TrajplanError, ValueError) as error:  # ValueError: non-finite SQP output (core.planner)
             row.update(heuristic_ms=np.nan, heuristic_iterations=-1, heuristic_objective=np.nan,
                        heuristic_status=f"error: {error}")
         start = intervals[i]
@@ -136,7 +136,7 @@ def run_evaluation(
                 row.update(model_ms=refined.timings_ms["total"], model_iterations=refined.iterations,
                            model_objective=refined.objective, model_status=refined.status,
                            alone_ms=alone.timings_ms["total"], alone_objective=alone.objective)
-            except TrajplanError as error:
+            except (TrajplanError, ValueError) as error:  # ValueError: non-finite SQP output (core.planner)
                 row.update(model_ms=np.nan, model_iterations=-1, model_objective=np.nan,
                            model_status=f"error: {error}", alone_ms=np.nan, alone_objective=np.nan)
         best = np.nanmin([t.objective, row.get("heuristic_objective", np.nan), row.get("model_objective", np.nan)])

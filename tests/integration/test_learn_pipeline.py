@@ -1,0 +1,78 @@
+"""A tiny end-to-end run of the learned warm start: generate → train → save → load → plan with the model start."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from trajplan.core.model import ModelConfig
+from trajplan.core.planner import plan
+from trajplan.core.problem import PlanProblem
+from trajplan.core.robot import load_profile
+from trajplan.core.sqp import SolverCache, SolverSettings
+from trajplan.learn.dataset import GenerationSettings, generate, load_dataset, shard_path, verified_feasible
+from trajplan.learn.train import TrainSettings, run_training
+from trajplan.runtime.model_store import ModelWarmStart
+
+ROBOT = "kinova_gen3_6dof"
+TINY = ModelConfig(max_waypoints=8, n_context_layers=1, n_source_layers=1)
+
+
+def test_generate_train_store_plan(tmp_path: Path) -> None:
+    data = tmp_path / "data"
+    settings = GenerationSettings(count=6, shard_size=3, lengths=(6, 7, 8), seed=3)
+    manifest = generate(data, settings, workers=1, progress=False)
+    assert manifest["counts"]["total"] == 6
+    assert sum(manifest["counts"][s] for s in ("train", "val", "test")) == 6
+    assert manifest["solver_settings"] == asdict(SolverSettings()) and manifest["seed"] == 3
+    profile = load_profile(ROBOT)
+    trajectories = load_dataset(data)
+    for t in trajectories:
+        assert 6 <= t.n_waypoints <= 8 and 0 <= t.jerk_weight < 1
+        assert t.coefficients.shape == (t.n_waypoints + 4, 6)
+        assert verified_feasible(t.problem(profile), t.intervals)
+        np.testing.assert_allclose(t.intervals.sum(), t.duration, rtol=1e-9)
+
+    # Resume: a lost shard is made again, identical (timings aside).
+    shard_path(data, 1).unlink()
+    again = generate(data, settings, workers=1, progress=False)
+    assert again["content_hash"] == manifest["content_hash"]
+
+    store, run = tmp_path / "store", tmp_path / "run"
+    train = TrainSettings(epochs=2, batch_size=4)
+    summary = run_training(data, run, settings=train, model_config=TINY, device="cpu", store=store,
+                           version="tiny", set_default=True, progress=False)
+    assert (run / "loss_curves.png").stat().st_size > 0
+    assert len(summary["dual"]["epochs"]) == 2 and len(summary["source_only"]["epochs"]) == 2
+    # Resuming a finished run with more epochs continues from the checkpoint.
+    more = run_training(data, run, variants=("dual",), settings=TrainSettings(epochs=3, batch_size=4),
+                        model_config=TINY, device="cpu", progress=False)
+    assert [e["epoch"] for e in more["dual"]["epochs"]] == [1, 2, 3]
+    assert summary["dual"]["epochs"][0] == more["dual"]["epochs"][0]
+
+    predictor = ModelWarmStart.from_store(store, ROBOT, dof=6)
+    assert predictor.version == "tiny"
+    stored = json.loads((store / ROBOT / "tiny" / "dataset_manifest.json").read_text())
+    assert stored["content_hash"] == manifest["content_hash"]
+
+    problems = [t.problem(profile) for t in trajectories]
+    rng = np.random.default_rng(0)
+    too_long = PlanProblem.create(profile, np.cumsum(rng.normal(scale=0.05, size=(9, 6)), axis=0), 0.5)
+    predictions = predictor.predict([*problems, too_long])
+    assert predictions[-1] is None  # 9 > max_waypoints: the caller falls back to the heuristic
+    # A prediction is None also where its path would leave a position range (this model trained 3 epochs).
+    assert any(p is not None for p in predictions[:-1])
+    cache = SolverCache()
+    for problem, intervals in zip([*problems, too_long], predictions, strict=True):
+        result = plan(problem, cache, initial_intervals=intervals, warm_start="model",
+                      model_version=predictor.version)
+        used = "model" if intervals is not None else "heuristic"
+        assert result.warm_start == used
+        assert result.model_version == ("tiny" if intervals is not None else None)
+        assert all(v <= 1 + 1e-6 for v in result.max_limit_ratio.values())
+        if intervals is not None:
+            alone = plan(problem, cache, initial_intervals=intervals, warm_start="model", refine=False)
+            assert alone.iterations == 0 and all(v <= 1 + 1e-6 for v in alone.max_limit_ratio.values())

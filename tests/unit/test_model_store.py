@@ -1,0 +1,197 @@
+"""The model store: round trip, checks that refuse tampered or mismatched models, and the predictor's fallbacks."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import load_file, save_file
+
+from trajplan.core.model import DualEncoderTransformer, ModelConfig, Normalisation
+from trajplan.core.problem import PlanProblem
+from trajplan.core.robot import load_profile
+from trajplan.errors import ModelError
+from trajplan.runtime import model_store
+from trajplan.runtime.model_store import (
+    ModelWarmStart,
+    load_model,
+    resolve,
+    save_model,
+    set_default_version,
+    write_checksums,
+)
+
+ROBOT = "kinova_gen3_6dof"
+CONFIG = ModelConfig(max_waypoints=12, n_context_layers=1, n_source_layers=1)
+
+
+def _norm() -> Normalisation:
+    limits = load_profile(ROBOT).limits
+    return Normalisation(
+        value_mean=np.zeros(6), value_std=np.ones(6), step_std=np.full(6, 0.2),
+        default_velocity=limits.velocity, default_acceleration=limits.acceleration, default_jerk=limits.jerk,
+        coef_std=np.full(6, 0.05), log_duration_mean=1.0, log_duration_std=0.5,
+    )
+
+
+@pytest.fixture
+def store(tmp_path: Path) -> Path:
+    torch.manual_seed(0)
+    model = DualEncoderTransformer(CONFIG)
+    save_model(tmp_path, ROBOT, "v1", model, _norm(), {"training": {"best_val_loss": 0.1}}, {"seed": 0})
+    set_default_version(tmp_path, ROBOT, "v1")
+    return tmp_path
+
+
+def _problem(n: int, seed: int = 0, robot_profile: str = ROBOT) -> PlanProblem:
+    rng = np.random.default_rng(seed)
+    waypoints = np.clip(np.cumsum(rng.normal(scale=0.15, size=(n, 6)), axis=0), -1.5, 1.5)
+    return PlanProblem.create(load_profile(robot_profile), waypoints, 0.5)
+
+
+def test_round_trip_and_default(store: Path) -> None:
+    directory = resolve(store, ROBOT)
+    assert directory == store / ROBOT / "v1"
+    assert sorted(p.name for p in directory.iterdir()) == sorted((*model_store.FILES, model_store.CHECKSUMS))
+    loaded = load_model(directory, robot=ROBOT, dof=6)
+    assert loaded.config == CONFIG and loaded.version == "v1" and not loaded.model.training
+    torch.manual_seed(0)
+    reference = DualEncoderTransformer(CONFIG).state_dict()
+    for key, value in loaded.model.state_dict().items():
+        torch.testing.assert_close(value, reference[key])
+
+
+def test_predict_batched_and_fallbacks(store: Path) -> None:
+    predictor = ModelWarmStart.from_store(store, ROBOT, dof=6)
+    assert predictor.version == "v1" and predictor.max_waypoints == 12
+    problems = [_problem(6), _problem(13), _problem(12, seed=1), _problem(9, seed=2)]
+    out = predictor.predict(problems)
+    assert out[1] is None  # longer than the model's maximum
+    for problem, intervals in zip(problems, out, strict=True):
+        if intervals is not None:
+            assert intervals.shape == (problem.n_waypoints - 1,)
+            assert np.all(intervals > 0) and np.all(np.isfinite(intervals))
+    assert sum(x is not None for x in out) == 3
+    # Batched and one-by-one predictions agree.
+    single = [predictor.predict([p])[0] for p in problems]
+    for a, b in zip(out, single, strict=True):
+        if a is not None:
+            np.testing.assert_allclose(a, b, rtol=1e-5)
+    assert predictor.predict([]) == []
+
+
+def test_unusable_prediction_is_none(store: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    predictor = ModelWarmStart.from_store(store, ROBOT)
+    real_forward = predictor.loaded.model.forward
+
+    def broken(batch):  # type: ignore[no-untyped-def]
+        out = real_forward(batch)
+        out["log_duration"] = out["log_duration"] * float("nan")
+        return out
+
+    monkeypatch.setattr(predictor.loaded.model, "forward", broken)
+    assert predictor.predict([_problem(6)]) == [None]
+
+
+def test_other_robot_problem_is_none(store: Path) -> None:
+    predictor = ModelWarmStart.from_store(store, ROBOT)
+    problem = _problem(6)
+    other = PlanProblem(robot="other_arm", waypoints=problem.waypoints, limits=problem.limits, jerk_weight=0.5)
+    assert predictor.predict([other]) == [None]
+
+
+def test_tampered_weights_refused(store: Path) -> None:
+    path = store / ROBOT / "v1" / model_store.WEIGHTS
+    data = bytearray(path.read_bytes())
+    data[-3] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(ModelError, match="model.safetensors checksum mismatch"):
+        load_model(path.parent)
+
+
+def test_tampered_normalisation_refused(store: Path) -> None:
+    path = store / ROBOT / "v1" / model_store.NORMALISATION
+    values = json.loads(path.read_text())
+    values["log_duration_std"] = 2.0
+    path.write_text(json.dumps(values))
+    with pytest.raises(ModelError, match="normalisation.json checksum mismatch"):
+        load_model(path.parent)
+
+
+def test_config_weights_mismatch_refused(store: Path) -> None:
+    """A config edited (and checksums refreshed) so its model no longer matches the weights."""
+    directory = store / ROBOT / "v1"
+    config = json.loads((directory / model_store.CONFIG).read_text())
+    config["model"]["ffn_dim"] = 64
+    (directory / model_store.CONFIG).write_text(json.dumps(config))
+    write_checksums(directory)
+    with pytest.raises(ModelError, match="weights do not match config.*shape"):
+        load_model(directory)
+
+
+def test_missing_tensor_refused(store: Path) -> None:
+    directory = store / ROBOT / "v1"
+    tensors = load_file(str(directory / model_store.WEIGHTS))
+    tensors.pop(next(iter(tensors)))
+    save_file(tensors, str(directory / model_store.WEIGHTS))
+    write_checksums(directory)
+    with pytest.raises(ModelError, match="missing tensors"):
+        load_model(directory)
+
+
+def test_non_finite_weights_refused(store: Path) -> None:
+    directory = store / ROBOT / "v1"
+    tensors = load_file(str(directory / model_store.WEIGHTS))
+    key = next(k for k, v in tensors.items() if v.is_floating_point())
+    tensors[key] = tensors[key] * float("nan")
+    save_file(tensors, str(directory / model_store.WEIGHTS))
+    write_checksums(directory)
+    with pytest.raises(ModelError, match="non-finite"):
+        load_model(directory)
+
+
+def test_pickle_weights_refused(store: Path) -> None:
+    """A pickled checkpoint renamed to model.safetensors is never unpickled."""
+    directory = store / ROBOT / "v1"
+    torch.save(DualEncoderTransformer(CONFIG).state_dict(), directory / model_store.WEIGHTS)
+    write_checksums(directory)
+    with pytest.raises(ModelError, match="cannot read model.safetensors"):
+        load_model(directory)
+
+
+def test_wrong_robot_dof_and_missing_files(store: Path) -> None:
+    directory = store / ROBOT / "v1"
+    with pytest.raises(ModelError, match="trained for robot"):
+        load_model(directory, robot="ur5")
+    with pytest.raises(ModelError, match="7 joints|6 joints"):
+        load_model(directory, dof=7)
+    (directory / model_store.MANIFEST).unlink()
+    with pytest.raises(ModelError, match="missing dataset_manifest.json"):
+        load_model(directory)
+
+
+def test_unknown_config_key_and_format(store: Path) -> None:
+    directory = store / ROBOT / "v1"
+    config = json.loads((directory / model_store.CONFIG).read_text())
+    config["model"]["n_experts"] = 4
+    (directory / model_store.CONFIG).write_text(json.dumps(config))
+    write_checksums(directory)
+    with pytest.raises(ModelError, match="unknown model config keys"):
+        load_model(directory)
+    config["format"] = 99
+    (directory / model_store.CONFIG).write_text(json.dumps(config))
+    write_checksums(directory)
+    with pytest.raises(ModelError, match="format 99"):
+        load_model(directory)
+
+
+def test_resolve_errors(tmp_path: Path, store: Path) -> None:
+    with pytest.raises(ModelError, match="no DEFAULT pointer"):
+        resolve(tmp_path / "empty", ROBOT)
+    with pytest.raises(ModelError, match="version 'v9' not found"):
+        resolve(store, ROBOT, "v9")
+    with pytest.raises(ModelError, match="no version"):
+        set_default_version(store, ROBOT, "v9")
