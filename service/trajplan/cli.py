@@ -22,6 +22,13 @@ def main(argv: list[str] | None = None) -> int:
     serve_cmd.add_argument("--http-port", type=int, default=None)
     serve_cmd.add_argument("--grpc-port", type=int, default=None)
 
+    bench_cmd = commands.add_parser("bench", help="compare trajplan with its peers on held-out cases")
+    bench_cmd.add_argument("--lengths", default="6,12,24,48", help="comma-separated waypoint counts")
+    bench_cmd.add_argument("--cases", type=int, default=20, help="cases per length")
+    bench_cmd.add_argument("--out", required=True, help="output folder")
+    bench_cmd.add_argument("--methods", default=None, help="comma-separated subset of the methods")
+    bench_cmd.add_argument("--model-store", default="model_store", help="where the learned models are")
+
     args = parser.parse_args(argv)
     if args.command == "plan":
         return _plan(args.file)
@@ -29,7 +36,34 @@ def main(argv: list[str] | None = None) -> int:
         from trajplan.main import serve
 
         return serve(host=args.host, http_port=args.http_port, grpc_port=args.grpc_port)
+    if args.command == "bench":
+        return _bench(args)
     return 2  # unreachable: argparse requires a command
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from trajplan.bench.run import METHODS, load_predictors, run_benchmark
+
+    try:
+        lengths = [int(x) for x in args.lengths.split(",")]
+    except ValueError:
+        print(f"trajplan: --lengths must be integers separated by commas, got {args.lengths!r}", file=sys.stderr)
+        return 2
+    if any(n < 2 for n in lengths) or args.cases < 1:
+        print("trajplan: --lengths must be ≥ 2 and --cases ≥ 1", file=sys.stderr)
+        return 2
+    methods = args.methods.split(",") if args.methods else None
+    unknown = sorted(set(methods or []) - set(METHODS))
+    if unknown:
+        print(f"trajplan: unknown methods {unknown}; known: {', '.join(METHODS)}", file=sys.stderr)
+        return 2
+    predictors = load_predictors(Path(args.model_store))
+    run_benchmark(lengths, args.cases, Path(args.out), predictors, methods,
+                  progress=lambda line: print(line, file=sys.stderr, flush=True))
+    print(Path(args.out, "report.md").read_text())
+    return 0
 
 
 def _plan(path: str) -> int:

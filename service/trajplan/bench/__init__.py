@@ -1,0 +1,1 @@
+"""Benchmark against peers: `trajplan bench` (api contract)."""

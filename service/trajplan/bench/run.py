@@ -1,0 +1,179 @@
+"""`trajplan bench`: every method on the same held-out cases, judged by one evaluator; results, report, plots.
+
+Cases are tool paths sampled as the dataset samples them (`learn.dataset.sample_path`, Cartesian waypoints in
+the Gen3's workspace, joint values by IK) from a seed the training data never used, with λ uniform in
+[0, 0.95) and the profile's limits. Planning time is the wall time of one method on one case in this process,
+after each method's one-time set-up (solver builds, model loading) which is not counted.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import BSpline
+
+from trajplan.bench import peers
+from trajplan.bench.judge import Trajectory, judge
+from trajplan.core.planner import PlanResult, plan
+from trajplan.core.problem import PlanProblem
+from trajplan.core.robot import RobotProfile, load_profile
+from trajplan.core.sqp import SolverCache
+from trajplan.core.warm_start import IntervalPredictor
+from trajplan.learn.dataset import MOTION_MIX, MOTIONS, sample_path
+
+METHODS = ("sqp", "transformer+sqp", "transformer", "lstm+sqp", "nsga2", "iptp", "totg", "toppra", "ruckig")
+LEARNED = {"transformer+sqp", "transformer", "lstm+sqp"}
+PEERS: dict[str, Callable[[PlanProblem], Trajectory]] = {
+    "nsga2": peers.nsga2_plan,
+    "iptp": peers.iptp,
+    "totg": peers.totg,
+    "toppra": peers.toppra_plan,
+    "ruckig": peers.ruckig_plan,
+}
+CASE_SEED = 20_261_213  # never used by dataset generation (whose seeds are small integers)
+
+
+@dataclass(frozen=True)
+class Case:
+    waypoints: np.ndarray
+    jerk_weight: float
+    motion: str
+
+
+@dataclass
+class Row:
+    """One method on one case (results.json; the contract's fields first)."""
+
+    method: str
+    waypoints: int
+    case: int
+    planning_ms: float
+    objective: float
+    duration: float
+    jerk: float
+    feasible: bool
+    max_limit_ratio: dict[str, float]
+    jerk_weight: float
+    waypoint_deviation: float
+    detail: str
+
+
+def make_cases(profile: RobotProfile, length: int, count: int, seed: int = CASE_SEED) -> list[Case]:
+    """`count` held-out cases of `length` waypoints, the same for every method."""
+    rng = np.random.default_rng([seed, length])
+    cases: list[Case] = []
+    while len(cases) < count:
+        motion = str(rng.choice(MOTIONS, p=[MOTION_MIX[m][0] for m in MOTIONS]))
+        path = sample_path(profile, rng, length, motion)
+        if path is not None:
+            cases.append(Case(path, float(rng.uniform(0.0, 0.95)), motion))
+    return cases
+
+
+def _spline(result: PlanResult) -> Trajectory:
+    return peers.spline_trajectory(BSpline(result.knots, result.coefficients, 5))
+
+
+class Methods:
+    """Holds each method's one-time resources and plans one problem: name → (trajectory, detail)."""
+
+    def __init__(self, predictors: dict[str, IntervalPredictor]) -> None:
+        self.cache = SolverCache()
+        self.predictors = predictors
+
+    def available(self) -> list[str]:
+        needs = {"transformer+sqp": "transformer", "transformer": "transformer", "lstm+sqp": "lstm"}
+        return [m for m in METHODS if m not in LEARNED or needs[m] in self.predictors]
+
+    def prepare(self, profile: RobotProfile, length: int) -> None:
+        self.cache.prebuild(length, tuple(bool(b) for b in profile.limits.bounded))
+
+    def run(self, method: str, problem: PlanProblem) -> tuple[Trajectory, str]:
+        if method == "sqp":
+            result = plan(problem, self.cache)
+            return _spline(result), f"{result.status}, {result.iterations} it"
+        if method in LEARNED:
+            name = "lstm" if method == "lstm+sqp" else "transformer"
+            start = time.perf_counter()
+            intervals = self.predictors[name].predict([problem])[0]
+            inference_ms = (time.perf_counter() - start) * 1e3
+            result = plan(
+                problem, self.cache, initial_intervals=intervals, warm_start="model",
+                refine=method != "transformer", inference_ms=inference_ms,
+            )
+            return _spline(result), f"{result.status}, {result.iterations} it, start {result.warm_start}"
+        return PEERS[method](problem), ""
+
+
+def run_benchmark(
+    lengths: list[int], cases: int, out: Path, predictors: dict[str, IntervalPredictor] | None = None,
+    methods: list[str] | None = None, progress: Callable[[str], None] | None = None,
+) -> list[Row]:
+    """Run, write DIR/results.json, DIR/report.md and the PNG plots; return the rows."""
+    profile = load_profile("kinova_gen3_6dof")
+    runner = Methods(predictors or {})
+    chosen = [m for m in (methods or METHODS) if m in runner.available()]
+    skipped = [m for m in (methods or METHODS) if m not in chosen]
+    out.mkdir(parents=True, exist_ok=True)
+    rows: list[Row] = []
+    samples: dict[str, Trajectory] = {}
+    sample_case: Case | None = None
+    for length in lengths:
+        runner.prepare(profile, length)
+        for index, case in enumerate(make_cases(profile, length, cases)):
+            problem = PlanProblem.create(profile, case.waypoints, case.jerk_weight)
+            for method in chosen:
+                start = time.perf_counter()
+                try:
+                    trajectory, detail = runner.run(method, problem)
+                except Exception as error:  # a peer that fails on a case is a result, recorded as such
+                    rows.append(Row(method, length, index, (time.perf_counter() - start) * 1e3, float("nan"),
+                                    float("nan"), float("nan"), False, {}, case.jerk_weight, float("nan"),
+                                    f"failed: {error}"))
+                    continue
+                elapsed = (time.perf_counter() - start) * 1e3
+                verdict = judge(trajectory, case.waypoints, problem.limits, case.jerk_weight)
+                rows.append(Row(method, length, index, elapsed, verdict.objective, verdict.duration, verdict.jerk,
+                                verdict.feasible, verdict.max_limit_ratio, case.jerk_weight,
+                                verdict.waypoint_deviation, detail))
+                if length == lengths[0] and index == 0:
+                    samples[method] = trajectory
+                    sample_case = case
+            if progress:
+                progress(f"{length} waypoints: case {index + 1}/{cases}")
+    (out / "results.json").write_text(json.dumps([asdict(r) for r in rows], indent=1))
+    from trajplan.bench.report import plot_all, write_report
+
+    write_report(rows, out / "report.md", lengths=lengths, cases=cases, skipped=skipped,
+                 environment=_environment())
+    if sample_case is not None:
+        plot_all(rows, out, samples, sample_case, profile)
+    return rows
+
+
+def load_predictors(store: Path, robot: str = "kinova_gen3_6dof") -> dict[str, IntervalPredictor]:
+    """The learned warm starts found in the model store: "transformer" (the default version) and "lstm"."""
+    from trajplan.errors import ModelError
+    from trajplan.runtime.model_store import ModelWarmStart
+
+    predictors: dict[str, IntervalPredictor] = {}
+    try:
+        predictors["transformer"] = ModelWarmStart.from_store(store, robot)
+    except ModelError as error:
+        print(f"trajplan bench: no transformer warm start: {error}", file=sys.stderr)
+    return predictors
+
+
+def _environment() -> dict[str, Any]:
+    import os
+
+    return {"machine": platform.machine(), "processor": platform.processor(), "cpus": os.cpu_count(),
+            "python": platform.python_version()}
