@@ -41,7 +41,14 @@ class Settings(BaseSettings):
     max_body_bytes: int = Field(default=4 * MIB, ge=1024, le=256 * MIB, description="largest REST body")
     grace_period_s: float = Field(default=20.0, ge=0, le=600, description="time in-flight requests get on stop")
 
-    model_dir: Path | None = Field(default=None, description="model store folder; none: heuristic warm start")
+    warm_start_model: bool = Field(
+        default=True, description="load the learned warm start (false: always the heuristic start)"
+    )
+    model_dir: Path | None = Field(
+        default=None,
+        description="a model store (model_store/, its robot's DEFAULT version is loaded) or one model version's "
+        "folder; unset: the model_store/ shipped beside the package when it holds a default model, else none",
+    )
 
     @field_validator("prebuild_waypoints")
     @classmethod

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import importlib
 import logging
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -28,25 +27,41 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 ROBOTS = ("kinova_gen3_6dof",)
-# The learned warm start's loader (issue 3) is looked up here: `load_predictor(model_dir) -> IntervalPredictor`.
-MODEL_LOADER = "trajplan.runtime.model_store"
+# The model store shipped with a checkout: <repo>/model_store/<robot>/DEFAULT names the default version.
+SHIPPED_STORE = Path(__file__).resolve().parents[3] / "model_store"
 
 
-def load_predictor(model_dir: Path, torch_threads: int = 1) -> IntervalPredictor:
-    """Load the learned warm start from a model store folder. Raises ModelError when it cannot."""
+def model_location(settings: Settings) -> Path | None:
+    """Where the warm-start model comes from: `model_dir`, else the shipped store when it has a default model
+    for the robot, else None (heuristic warm start)."""
+    if not settings.warm_start_model:
+        return None
+    if settings.model_dir is not None:
+        return settings.model_dir
+    if (SHIPPED_STORE / ROBOTS[0] / "DEFAULT").is_file():
+        return SHIPPED_STORE
+    return None
+
+
+def load_predictor(location: Path, *, torch_threads: int = 1, max_batch: int = 32) -> IntervalPredictor:
+    """Load the learned warm start (issue 3's model store): `location` is one version's folder (it holds
+    config.json) or a store whose robot's DEFAULT version is loaded. Raises ModelError when it cannot."""
     try:
         import torch
 
-        torch.set_num_threads(torch_threads)
         torch.set_num_interop_threads(1)
     except (ImportError, RuntimeError):  # interop threads can only be set once per process
         pass
     try:
-        loader = importlib.import_module(MODEL_LOADER)
+        from trajplan.runtime import model_store
     except ImportError as exc:
-        raise ModelError(f"model_dir is set but no model loader is installed ({MODEL_LOADER}: {exc})") from exc
-    predictor: IntervalPredictor = loader.load_predictor(model_dir)
-    return predictor
+        raise ModelError(f"a model is configured but the model store cannot be imported: {exc}") from exc
+    if (location / model_store.CONFIG).is_file():
+        loaded = model_store.load_model(location, robot=ROBOTS[0])
+        return model_store.ModelWarmStart(loaded, max_batch=max_batch, threads=torch_threads)
+    return model_store.ModelWarmStart.from_store(
+        location, ROBOTS[0], max_batch=max_batch, threads=torch_threads
+    )
 
 
 class PlanningService:
@@ -92,9 +107,14 @@ class PlanningService:
 
     async def start(self) -> None:
         """Load the model (if configured and none was given), start the batcher and the workers."""
-        if self.predictor is None and self.settings.model_dir is not None:
-            model_dir, threads = self.settings.model_dir, self.settings.torch_threads
-            self.predictor = await asyncio.to_thread(load_predictor, model_dir, threads)
+        location = model_location(self.settings)
+        if self.predictor is None and location is not None:
+            self.predictor = await asyncio.to_thread(
+                load_predictor,
+                location,
+                torch_threads=self.settings.torch_threads,
+                max_batch=self.settings.max_batch_size,
+            )
         if self.predictor is not None:
             log.info("warm-start model %s loaded", self.predictor.version)
             self._model_thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="trajplan-model")

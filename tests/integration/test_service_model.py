@@ -1,0 +1,63 @@
+"""The service with a model from a model store (a tiny untrained one: the wiring, not the model's quality, is
+under test): readiness names it, its forward passes are batched, and a tampered model stops `trajplan serve`
+with a non-zero exit (run as a process: a failed start logs a traceback, best kept out of the test process)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+import torch
+from service_harness import REQUEST, RunningServer, metric_value, settings
+from trajplan.core.model import DualEncoderTransformer, ModelConfig, Normalisation
+from trajplan.core.robot import load_profile
+from trajplan.runtime.model_store import WEIGHTS, save_model, set_default_version
+
+ROBOT = "kinova_gen3_6dof"
+
+
+@pytest.fixture
+def store(tmp_path: Path) -> Path:
+    torch.manual_seed(0)
+    limits = load_profile(ROBOT).limits
+    normalisation = Normalisation(
+        value_mean=np.zeros(6), value_std=np.ones(6), step_std=np.full(6, 0.2),
+        default_velocity=limits.velocity, default_acceleration=limits.acceleration, default_jerk=limits.jerk,
+        coef_std=np.full(6, 0.05), log_duration_mean=1.0, log_duration_std=0.5,
+    )
+    model = DualEncoderTransformer(ModelConfig(max_waypoints=12, n_context_layers=1, n_source_layers=1))
+    save_model(tmp_path, ROBOT, "tiny-1", model, normalisation, {"training": {}}, {"seed": 0})
+    set_default_version(tmp_path, ROBOT, "tiny-1")
+    return tmp_path
+
+
+def test_model_from_the_store_serves_batched_warm_starts(store: Path) -> None:
+    server = RunningServer(settings(warm_start_model=True, model_dir=store)).start()
+    try:
+        ready = httpx.get(f"{server.rest_url}/readyz").json()
+        assert ready["status"] == "ready" and ready["model_version"] == "tiny-1"
+        body = httpx.post(f"{server.rest_url}/plan", json=REQUEST, timeout=60).json()
+        # An untrained model's start may be unusable: then the heuristic is used, and said so.
+        assert body["warm_start"] in ("model", "heuristic")
+        assert body["model_version"] == ("tiny-1" if body["warm_start"] == "model" else None)
+        assert max(body["max_limit_ratio"].values()) <= 1 + 1e-9
+        text = httpx.get(f"{server.rest_url}/metrics").text
+        assert metric_value(text, "trajplan_inference_batch_size_count") == 1
+    finally:
+        server.stop()
+
+
+def test_tampered_model_stops_the_start(store: Path) -> None:
+    weights = store / ROBOT / "tiny-1" / WEIGHTS
+    weights.write_bytes(weights.read_bytes()[:-8] + b"\0" * 8)
+    env = os.environ | {"TRAJPLAN_MODEL_DIR": str(store), "TRAJPLAN_WORKERS": "1",
+                        "TRAJPLAN_PREBUILD_WAYPOINTS": "[3]"}
+    command = [sys.executable, "-m", "trajplan.cli", "serve", "--http-port", "0", "--grpc-port", "0"]
+    done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode != 0
+    assert "checksum mismatch" in done.stderr
