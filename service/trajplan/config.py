@@ -3,7 +3,6 @@ validated at start so an unsafe value stops the service before it serves anythin
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
@@ -76,10 +75,3 @@ class Settings(BaseSettings):
         """Settings from the environment with `overrides` (command-line flags) on top; None means not given."""
         return cls(**{k: v for k, v in overrides.items() if v is not None})
 
-
-def cpu_count() -> int:
-    """Cores this process may use."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1

@@ -178,9 +178,11 @@ class PlanMiddleware:
                     raise StarletteHTTPException(413, f"request body over {self.max_body_bytes} bytes")
             return message
 
-        await self.app(scope, limited_receive, send)
-        outcome = "invalid_argument" if too_large else state.get("trajplan_outcome", "internal")
-        self.metrics.observe_request("rest", outcome, time.perf_counter() - start)
+        try:
+            await self.app(scope, limited_receive, send)
+        finally:  # an unexpected exception (a 500) is still counted, as "internal"
+            outcome = "invalid_argument" if too_large else state.get("trajplan_outcome", "internal")
+            self.metrics.observe_request("rest", outcome, time.perf_counter() - start)
 
     async def _too_large(self, send: Send) -> None:
         body = json.dumps(
