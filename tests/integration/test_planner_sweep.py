@@ -92,3 +92,14 @@ def test_solver_build_is_reported_apart_from_total(gen3: RobotProfile) -> None:
     for timings in (first, second):
         assert {"inference", "sqp", "total"} <= set(timings)
         assert timings["total"] >= timings["sqp"]
+
+
+@pytest.mark.parametrize("bad", [np.full(5, np.nan), np.array([1.0, -1.0, 1.0, 1.0, 1.0]), np.ones(3)])
+def test_unusable_warm_start_falls_back_to_the_heuristic(
+    gen3: RobotProfile, cache: SolverCache, bad: np.ndarray
+) -> None:
+    waypoints = random_walk(gen3, 6, np.random.default_rng(8))
+    result = plan(PlanProblem.create(gen3, waypoints, 0.5), cache, initial_intervals=bad, warm_start="model",
+                  model_version="v")
+    assert result.warm_start == "heuristic" and result.model_version is None
+    check_response(result.to_dict(), waypoints, gen3, 0.5)

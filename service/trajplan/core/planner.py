@@ -80,16 +80,17 @@ def plan(
 ) -> PlanResult:
     """Plan `problem`.
 
-    initial_intervals: (I − 1,) [s] from a learned warm start (labelled `warm_start`, e.g. "model"); None
-    uses the heuristic. With `refine` False the (time-scaled, hence feasible) start itself is returned.
+    initial_intervals: (I − 1,) [s] from a learned warm start (labelled `warm_start`, e.g. "model"); None, or
+    intervals that are not finite and positive, use the heuristic (and say so in the result's `warm_start`).
+    With `refine` False the (time-scaled, hence feasible) start itself is returned.
     Raises InfeasibleProblem when no trajectory inside the position limits was found.
     """
     start = time.perf_counter()
-    if initial_intervals is None:
+    if not _usable_intervals(initial_intervals, problem.n_waypoints):
         warm_start, model_version = "heuristic", None
         initial = heuristic_start(problem)
     else:
-        initial = scaled(problem, initial_intervals)
+        initial = scaled(problem, np.asarray(initial_intervals, dtype=float))
     heuristic_ms = (time.perf_counter() - start) * 1e3
 
     iterations, build_ms, sqp_ms = 0, 0.0, 0.0
@@ -99,7 +100,9 @@ def plan(
         outcome = cache.solve(problem, initial.intervals)
         iterations, build_ms, sqp_ms = outcome.iterations, outcome.build_ms, outcome.solve_ms
         solver_status = outcome.return_status
-        candidate = _repaired(problem, evaluate(problem, outcome.intervals))
+        candidate = None
+        if _usable_intervals(outcome.intervals, problem.n_waypoints):
+            candidate = _repaired(problem, evaluate(problem, outcome.intervals))
         if candidate is not None and (outcome.converged or candidate.objective <= initial.objective):
             final = candidate
             status = "optimal" if outcome.converged else "feasible"
@@ -136,6 +139,14 @@ def plan(
         samples=samples,
         solver_status=solver_status,
     )
+
+
+def _usable_intervals(intervals: np.ndarray | None, n_waypoints: int) -> bool:
+    """Whether `intervals` can start or end a plan: (I − 1,) finite and positive."""
+    if intervals is None:
+        return False
+    array = np.asarray(intervals, dtype=float)
+    return array.shape == (n_waypoints - 1,) and bool(np.all(np.isfinite(array)) and np.all(array > 0))
 
 
 def _repaired(problem: PlanProblem, candidate: Evaluation) -> Evaluation | None:
