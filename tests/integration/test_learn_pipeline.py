@@ -7,7 +7,6 @@ from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
-
 from trajplan.core.model import ModelConfig
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file, save_file
-
 from trajplan.core.model import DualEncoderTransformer, ModelConfig, Normalisation
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import load_profile
