@@ -103,3 +103,21 @@ def test_unusable_warm_start_falls_back_to_the_heuristic(
                   model_version="v")
     assert result.warm_start == "heuristic" and result.model_version is None
     check_response(result.to_dict(), waypoints, gen3, 0.5)
+
+
+def test_start_outside_a_position_range_falls_back_to_the_heuristic(gen3: RobotProfile, cache: SolverCache) -> None:
+    """Near a limit, badly proportioned intervals overshoot it; refine=False must still return a safe plan."""
+    upper = gen3.limits.position_upper
+    waypoints = np.zeros((4, 6))
+    waypoints[1, 1] = 0.98 * upper[1]
+    waypoints[2, 1] = 0.97 * upper[1]
+    waypoints[3, 1] = -0.5
+    from trajplan.core.evaluate import scaled
+
+    skewed = np.array([0.05, 3.0, 0.05])
+    assert scaled(PlanProblem.create(gen3, waypoints, 0.3), skewed).hull_ratio["position"] > 1.0
+    for refine in (False, True):
+        result = plan(PlanProblem.create(gen3, waypoints, 0.3), cache, initial_intervals=skewed,
+                      warm_start="model", model_version="v", refine=refine)
+        assert result.warm_start == "heuristic"
+        check_response(result.to_dict(), waypoints, gen3, 0.3)

@@ -91,6 +91,11 @@ def plan(
         initial = heuristic_start(problem)
     else:
         initial = scaled(problem, np.asarray(initial_intervals, dtype=float))
+        if initial.hull_ratio["position"] > 1.0 + _POSITION_TOLERANCE:
+            # a learned start whose path leaves a position range: the heuristic may not
+            fallback = heuristic_start(problem)
+            if fallback.hull_ratio["position"] < initial.hull_ratio["position"]:
+                warm_start, model_version, initial = "heuristic", None, fallback
     heuristic_ms = (time.perf_counter() - start) * 1e3
 
     iterations, build_ms, sqp_ms = 0, 0.0, 0.0

@@ -28,6 +28,12 @@ from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import hull_ordinates, knot_states, span_bezier, span_jerk_energy
 
 MIN_INTERVAL_S = 1e-3
+# An interval may grow to this multiple of its start: the starts are already time-scaled to be optimal, and an
+# unbounded step from a start that violates a position limit was seen to run the intervals off to 1e17 s.
+MAX_GROWTH = 100.0
+# Constraints are imposed on [−(1 − δ), 1 − δ] so that a solution accepted at the primal tolerance still keeps
+# every limit: position cannot be repaired afterwards by time scaling, velocity to jerk can.
+_BOUND = 1.0 - 2e-6
 # J = Σ sqrt(S_k/T + ε): ε keeps the gradient finite for a joint that does not move (S_k ≡ 0). It only shifts the
 # optimiser's objective by at most K·sqrt(ε); reported figures are recomputed exactly from the spline.
 _SQRT_EPS = 1e-10
@@ -38,9 +44,13 @@ class SolverSettings:
     """Options of the SQP; `max_iterations` caps the iterations of one solve."""
 
     max_iterations: int = 100
-    tolerance: float = 1e-6
+    tolerance: float = 1e-6  # primal: constraint violation, in units of the limits
+    optimality_tolerance: float = 1e-4  # dual: stationarity; 1e-6 took ~15 % more iterations for < 1e-5 objective
     hessian: str = "limited-memory"  # BFGS; "exact" needs the Hessian through the chain rule too
-    qp_solver: str = "qpoases"
+    # daqp (dual active set) rather than qpOASES: equally fast here, and a failed solve leaves no state behind,
+    # whereas qpOASES hot-starts the next problem from a broken working set (measured: after one failure, 6 of
+    # 7 following 48-waypoint solves ended after 1–4 iterations with Non_Regular_Sensitivities).
+    qp_solver: str = "daqp"
 
 
 @dataclass(frozen=True)
@@ -84,13 +94,16 @@ class SolverCache:
         """Refine `initial_intervals` (I − 1,) [s] for `problem`."""
         bounded = tuple(bool(b) for b in problem.limits.bounded)
         solver, build_ms = self.get(problem.n_waypoints, bounded)
-        x0 = np.maximum(np.asarray(initial_intervals, dtype=float), MIN_INTERVAL_S)
+        scale = np.maximum(np.asarray(initial_intervals, dtype=float), MIN_INTERVAL_S)
         start = time.perf_counter()
-        result = solver(x0=x0, p=_parameters(problem), lbx=MIN_INTERVAL_S, ubx=np.inf, lbg=-1.0, ubg=1.0)
+        result = solver(
+            x0=1.0, p=np.concatenate([_parameters(problem), scale]), lbx=MIN_INTERVAL_S / scale, ubx=MAX_GROWTH,
+            lbg=-_BOUND, ubg=_BOUND,
+        )
         solve_ms = (time.perf_counter() - start) * 1e3
         stats = solver.stats()
         return SqpOutcome(
-            intervals=np.asarray(result["x"], dtype=float).ravel(),
+            intervals=np.asarray(result["x"], dtype=float).ravel() * scale,
             converged=bool(stats.get("success", False)),
             iterations=int(stats.get("iter_count", 0)),
             return_status=str(stats.get("return_status", "")),
@@ -119,12 +132,16 @@ def _build_solver(n_waypoints: int, bounded: tuple[bool, ...], settings: SolverS
     dof = len(bounded)
     n_bounded = sum(bounded)
     bounded_idx = [k for k in range(dof) if bounded[k]]
-    h = ca.SX.sym("h", n_waypoints - 1)
+    # The decision variables are the intervals relative to the start's, h = x ⊙ scale with x₀ = 1: BFGS begins
+    # from the identity, which suits x far better than h (intervals span 10 ms to seconds).
+    x = ca.SX.sym("x", n_waypoints - 1)
+    scale = ca.SX.sym("scale", n_waypoints - 1)
+    h = x * scale
     way = ca.SX.sym("waypoints", n_waypoints * dof)
     vmax, amax, jmax = (ca.SX.sym(name, dof) for name in ("vmax", "amax", "jmax"))
     lower, upper = ca.SX.sym("lower", n_bounded), ca.SX.sym("upper", n_bounded)
     lam = ca.SX.sym("lam")
-    params = ca.vertcat(way, vmax, amax, jmax, lower, upper, lam)
+    params = ca.vertcat(way, vmax, amax, jmax, lower, upper, lam, scale)
 
     rows = [ca.reshape(way[i * dof : (i + 1) * dof], 1, dof) for i in range(n_waypoints)]
     times = [ca.SX(0.0)]
@@ -173,14 +190,14 @@ def _build_solver(n_waypoints: int, bounded: tuple[bool, ...], settings: SolverS
 
     local = ca.Function(
         "local_terms",
-        [h, state_sym, params],
-        [local_f, local_g, ca.gradient(local_f, h), ca.gradient(local_f, state_sym),
-         ca.jacobian(local_g, h), ca.jacobian(local_g, state_sym)],
+        [x, state_sym, params],
+        [local_f, local_g, ca.gradient(local_f, x), ca.gradient(local_f, state_sym),
+         ca.jacobian(local_g, x), ca.jacobian(local_g, state_sym)],
     )
-    state_fun = ca.Function("knot_states", [h, params], [states, ca.jacobian(states, h)])
+    state_fun = ca.Function("knot_states", [x, params], [states, ca.jacobian(states, x)])
     objective, g = (ca.substitute(x, state_sym, states) for x in (local_f, local_g))
 
-    hm, pm = ca.MX.sym("x", h.numel()), ca.MX.sym("p", params.numel())
+    hm, pm = ca.MX.sym("x", x.numel()), ca.MX.sym("p", params.numel())
     state_m, state_jac = state_fun(hm, pm)
     f_m, g_m, f_h, f_x, g_h, g_x = local(hm, state_m, pm)
     jac_fg = ca.Function(
@@ -190,12 +207,12 @@ def _build_solver(n_waypoints: int, bounded: tuple[bool, ...], settings: SolverS
         ["x", "p"],
         ["f", "grad_f_x", "g", "jac_g_x"],
     )
-    nlp = {"x": h, "p": params, "f": objective, "g": g}
+    nlp = {"x": x, "p": params, "f": objective, "g": g}
     opts: dict[str, Any] = {
         "hessian_approximation": settings.hessian,
         "max_iter": settings.max_iterations,
         "tol_pr": settings.tolerance,
-        "tol_du": settings.tolerance,
+        "tol_du": settings.optimality_tolerance,
         "qpsol": settings.qp_solver,
         "print_header": False,
         "print_iteration": False,
