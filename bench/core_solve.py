@@ -1,8 +1,11 @@
-"""SQP solve times from the heuristic start: `python bench/core_solve.py [--cases N] [--lengths 6,12,24,48]`.
+"""SQP solve times from the heuristic start: `python bench/core_solve.py [--cases N] [--lengths 6,12,24,48]
+[--paths tool|walk]`.
 
 Prints, per path length, median and p90 of the SQP solve [ms] and of the whole plan [ms] (warm start, SQP, check),
 iterations, how many cases converged, the objective gain over the start, and the one-time solver build [s].
-Wall time in this process; seeded cases (random joint-space walks, λ uniform in [0, 0.95]).
+Wall time in this process; seeded cases with λ uniform in [0, 0.95]: `tool` paths are sampled as the dataset
+samples them (Cartesian tool paths in the Gen3's workspace, joints by IK); `walk` paths are Gaussian random
+walks in joint space (σ = 0.4 rad per step).
 """
 
 from __future__ import annotations
@@ -14,10 +17,22 @@ import time
 import numpy as np
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
-from trajplan.core.robot import load_profile
+from trajplan.core.robot import RobotProfile, load_profile
 from trajplan.core.sqp import SolverCache
 from trajplan.core.warm_start import heuristic_start
+from trajplan.errors import InfeasibleProblem
 from trajplan.learn.cases import random_walk
+from trajplan.learn.dataset import MOTION_MIX, MOTIONS, sample_path
+
+
+def _path(profile: RobotProfile, n_waypoints: int, rng: np.random.Generator, kind: str) -> np.ndarray:
+    if kind == "walk":
+        return random_walk(profile, n_waypoints, rng)
+    while True:
+        motion = str(rng.choice(MOTIONS, p=[MOTION_MIX[m][0] for m in MOTIONS]))
+        path = sample_path(profile, rng, n_waypoints, motion)
+        if path is not None:
+            return path
 
 
 def main() -> None:
@@ -25,11 +40,12 @@ def main() -> None:
     parser.add_argument("--cases", type=int, default=20)
     parser.add_argument("--lengths", default="6,12,24,48")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--paths", choices=("tool", "walk"), default="tool")
     args = parser.parse_args()
     profile = load_profile("kinova_gen3_6dof")
     cache = SolverCache()
     bounded = tuple(bool(b) for b in profile.limits.bounded)
-    print(f"# {platform.processor() or platform.machine()}, {args.cases} cases per length, seed {args.seed}")
+    print(f"# {platform.machine()}, {args.paths} paths, {args.cases} cases per length, seed {args.seed}")
     print("| I | build s | SQP median ms | SQP p90 ms | plan median ms | plan p90 ms | iterations median | converged"
           " | objective gain over start (median) |")
     print("|---|---|---|---|---|---|---|---|---|")
@@ -38,11 +54,16 @@ def main() -> None:
         cache.prebuild(n_waypoints, bounded)
         build_s = time.perf_counter() - start
         rng = np.random.default_rng(args.seed * 1000 + n_waypoints)
-        sqp_ms, plan_ms, iterations, gains, converged = [], [], [], [], 0
+        sqp_ms, plan_ms, iterations, gains, converged, failed = [], [], [], [], 0, 0
         for _ in range(args.cases):
-            problem = PlanProblem.create(profile, random_walk(profile, n_waypoints, rng), float(rng.uniform(0, 0.95)))
+            waypoints = _path(profile, n_waypoints, rng, args.paths)
+            problem = PlanProblem.create(profile, waypoints, float(rng.uniform(0, 0.95)))
             initial = heuristic_start(problem)
-            result = plan(problem, cache)
+            try:
+                result = plan(problem, cache)
+            except InfeasibleProblem:
+                failed += 1
+                continue
             sqp_ms.append(result.timings_ms["sqp"])
             plan_ms.append(result.timings_ms["total"])
             iterations.append(result.iterations)
@@ -51,7 +72,7 @@ def main() -> None:
         print(
             f"| {n_waypoints} | {build_s:.2f} | {np.median(sqp_ms):.1f} | {np.percentile(sqp_ms, 90):.1f} | "
             f"{np.median(plan_ms):.1f} | {np.percentile(plan_ms, 90):.1f} | {np.median(iterations):.0f} | "
-            f"{converged}/{args.cases} | {100 * np.median(gains):.1f} % |",
+            f"{converged}/{args.cases} ({failed} infeasible) | {100 * np.median(gains):.1f} % |",
             flush=True,
         )
 
