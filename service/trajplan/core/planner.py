@@ -102,15 +102,29 @@ def plan(
     status, solver_status = "feasible", "not refined"
     final = initial
     if refine:
-        outcome = cache.solve(problem, initial.intervals)
-        iterations, build_ms, sqp_ms = outcome.iterations, outcome.build_ms, outcome.solve_ms
-        solver_status = outcome.return_status
-        candidate = None
-        if _usable_intervals(outcome.intervals, problem.n_waypoints):
-            candidate = _repaired(problem, evaluate(problem, outcome.intervals))
-        if candidate is not None and (outcome.converged or candidate.objective <= initial.objective):
-            final = candidate
-            status = "optimal" if outcome.converged else "feasible"
+        start_point = initial
+        for attempt in range(2):
+            outcome = cache.solve(problem, start_point.intervals, start_point.hull_ratio["position"] - 1.0)
+            iterations += outcome.iterations
+            build_ms += outcome.build_ms
+            sqp_ms += outcome.solve_ms
+            solver_status = outcome.return_status
+            if not _usable_intervals(outcome.intervals, problem.n_waypoints):
+                break
+            reached = evaluate(problem, outcome.intervals)
+            candidate = _repaired(problem, reached)
+            if candidate is not None:
+                start_inside = initial.hull_ratio["position"] <= 1.0 + _POSITION_TOLERANCE
+                if outcome.converged or not start_inside or candidate.objective <= initial.objective:
+                    final = candidate
+                    status = "optimal" if outcome.converged else "feasible"
+                break
+            # Still outside a position range: one restart from where the SQP stopped, if it got closer (a
+            # fresh BFGS model from there often finishes what the first run could not).
+            if attempt == 0 and reached.hull_ratio["position"] < start_point.hull_ratio["position"]:
+                start_point = reached
+                continue
+            break
     if final.hull_ratio["position"] > 1.0 + _POSITION_TOLERANCE:
         raise InfeasibleProblem(
             "no trajectory through these waypoints inside the position limits was found "

@@ -34,6 +34,8 @@ MAX_GROWTH = 100.0
 # Constraints are imposed on [−(1 − δ), 1 − δ] so that a solution accepted at the primal tolerance still keeps
 # every limit: position cannot be repaired afterwards by time scaling, velocity to jerk can.
 _BOUND = 1.0 - 2e-6
+POSITION_PENALTY = 1e5  # objective units per unit of position slack (limit-relative)
+_BOTH, _UPPER, _LOWER = 0, 1, 2  # which side of a constraint row is bounded
 # J = Σ sqrt(S_k/T + ε): ε keeps the gradient finite for a joint that does not move (S_k ≡ 0). It only shifts the
 # optimiser's objective by at most K·sqrt(ε); reported figures are recomputed exactly from the spline.
 _SQRT_EPS = 1e-10
@@ -65,16 +67,25 @@ class SqpOutcome:
     build_ms: float
 
 
+@dataclass(frozen=True)
+class _Solver:
+    """A built solver and the bounds of its constraint rows."""
+
+    function: ca.Function
+    lbg: np.ndarray
+    ubg: np.ndarray
+
+
 class SolverCache:
     """Builds and keeps one CasADi solver per problem shape. Not shared between processes (CasADi objects do
     not pickle); thread-safe within one."""
 
     def __init__(self, settings: SolverSettings | None = None) -> None:
         self.settings = settings or SolverSettings()
-        self._solvers: dict[tuple[int, tuple[bool, ...]], ca.Function] = {}
+        self._solvers: dict[tuple[int, tuple[bool, ...]], _Solver] = {}
         self._lock = threading.Lock()
 
-    def get(self, n_waypoints: int, bounded: tuple[bool, ...]) -> tuple[ca.Function, float]:
+    def get(self, n_waypoints: int, bounded: tuple[bool, ...]) -> tuple[_Solver, float]:
         """The solver for this shape and the milliseconds spent building it now (0 when cached)."""
         key = (n_waypoints, bounded)
         with self._lock:
@@ -90,20 +101,27 @@ class SolverCache:
         """Build the solver for this shape ahead of use; returns the build milliseconds (0 when cached)."""
         return self.get(n_waypoints, bounded)[1]
 
-    def solve(self, problem: PlanProblem, initial_intervals: np.ndarray) -> SqpOutcome:
-        """Refine `initial_intervals` (I − 1,) [s] for `problem`."""
+    def solve(self, problem: PlanProblem, initial_intervals: np.ndarray, position_excess: float = 0.0) -> SqpOutcome:
+        """Refine `initial_intervals` (I − 1,) [s] for `problem`. position_excess: how far the start's position
+        hull exceeds the limits (its ratio − 1, ≤ 0 when inside), which sizes the slack's start."""
         bounded = tuple(bool(b) for b in problem.limits.bounded)
         solver, build_ms = self.get(problem.n_waypoints, bounded)
         scale = np.maximum(np.asarray(initial_intervals, dtype=float), MIN_INTERVAL_S)
+        slack0 = max(position_excess, 0.0) + 1e-6
         start = time.perf_counter()
-        result = solver(
-            x0=1.0, p=np.concatenate([_parameters(problem), scale]), lbx=MIN_INTERVAL_S / scale, ubx=MAX_GROWTH,
-            lbg=-_BOUND, ubg=_BOUND,
+        result = solver.function(
+            x0=np.append(np.ones_like(scale), slack0),
+            p=np.concatenate([_parameters(problem), scale]),
+            lbx=np.append(MIN_INTERVAL_S / scale, 0.0),
+            ubx=np.append(np.full_like(scale, MAX_GROWTH), np.inf),
+            lbg=solver.lbg,
+            ubg=solver.ubg,
         )
         solve_ms = (time.perf_counter() - start) * 1e3
-        stats = solver.stats()
+        stats = solver.function.stats()
+        x = np.asarray(result["x"], dtype=float).ravel()
         return SqpOutcome(
-            intervals=np.asarray(result["x"], dtype=float).ravel() * scale,
+            intervals=x[:-1] * scale,
             converged=bool(stats.get("success", False)),
             iterations=int(stats.get("iter_count", 0)),
             return_status=str(stats.get("return_status", "")),
@@ -128,15 +146,19 @@ def _parameters(problem: PlanProblem) -> np.ndarray:
     )
 
 
-def _build_solver(n_waypoints: int, bounded: tuple[bool, ...], settings: SolverSettings) -> ca.Function:
+def _build_solver(n_waypoints: int, bounded: tuple[bool, ...], settings: SolverSettings) -> _Solver:
     dof = len(bounded)
     n_bounded = sum(bounded)
     bounded_idx = [k for k in range(dof) if bounded[k]]
     # The decision variables are the intervals relative to the start's, h = x ⊙ scale with x₀ = 1: BFGS begins
     # from the identity, which suits x far better than h (intervals span 10 ms to seconds).
-    x = ca.SX.sym("x", n_waypoints - 1)
+    # The last decision variable is a slack σ ≥ 0 on the position constraints, priced at POSITION_PENALTY per
+    # unit (an exact l1 penalty): from a start whose path leaves a position range every QP stays feasible,
+    # and σ = 0 at any solution that keeps the limits.
+    x = ca.SX.sym("x", n_waypoints)
     scale = ca.SX.sym("scale", n_waypoints - 1)
-    h = x * scale
+    h = x[: n_waypoints - 1] * scale
+    slack = x[n_waypoints - 1]
     way = ca.SX.sym("waypoints", n_waypoints * dof)
     vmax, amax, jmax = (ca.SX.sym(name, dof) for name in ("vmax", "amax", "jmax"))
     lower, upper = ca.SX.sym("lower", n_bounded), ca.SX.sym("upper", n_bounded)
@@ -162,11 +184,12 @@ def _build_solver(n_waypoints: int, bounded: tuple[bool, ...], settings: SolverS
         + [ca.reshape(state_sym[acc_offset + i * dof : acc_offset + (i + 1) * dof], 1, dof) for i in range(n_inner)]
         + [zero]
     )
-    inv_v, inv_a, inv_j = (ca.reshape(1 / x, 1, dof) for x in (vmax, amax, jmax))
+    inv_v, inv_a, inv_j = (ca.reshape(1 / limit, 1, dof) for limit in (vmax, amax, jmax))
     centre = ca.reshape((upper + lower) / 2, 1, n_bounded)
     inv_half = ca.reshape(2 / (upper - lower), 1, n_bounded)
 
     constraints: list[ca.SX] = []
+    kinds: list[int] = []
     energy = ca.SX.zeros(1, dof)
     for s in range(n_waypoints - 1):
         b, d, e, f = span_bezier(h[s], rows[s], vel[s], acc[s], rows[s + 1], vel[s + 1], acc[s + 1])
@@ -176,16 +199,22 @@ def _build_solver(n_waypoints: int, bounded: tuple[bool, ...], settings: SolverS
         # Span ends are shared with the neighbouring span (C4 continuity): constrain each once. Position ends
         # are waypoints, already checked against the limits.
         if n_bounded:
-            constraints += [(ca.horzcat(*[x[0, k] for k in bounded_idx]) - centre) * inv_half for x in b[1:-1]]
+            for ordinate in b[1:-1]:
+                relative = (ca.horzcat(*[ordinate[0, k] for k in bounded_idx]) - centre) * inv_half
+                constraints.append(relative - slack)
+                kinds += [_UPPER] * n_bounded
+                constraints.append(relative + slack)
+                kinds += [_LOWER] * n_bounded
         for ordinates, inv, keep_first in ((d, inv_v, False), (e, inv_a, False), (f, inv_j, first)):
             start = 0 if keep_first else 1
             end = len(ordinates) if ordinates is f or s == n_waypoints - 2 else len(ordinates) - 1
-            constraints += [x * inv for x in ordinates[start:end]]
+            constraints += [ordinate * inv for ordinate in ordinates[start:end]]
+            kinds += [_BOTH] * (dof * (end - start))
     duration = h[0]
     for i in range(1, n_waypoints - 1):
         duration = duration + h[i]
     jerk = ca.sum2(ca.sqrt(energy / duration + _SQRT_EPS))
-    local_f = lam * jerk + (1 - lam) * duration
+    local_f = lam * jerk + (1 - lam) * duration + POSITION_PENALTY * slack
     local_g = ca.vertcat(*[ca.reshape(c, -1, 1) for c in constraints])
 
     local = ca.Function(
@@ -195,7 +224,7 @@ def _build_solver(n_waypoints: int, bounded: tuple[bool, ...], settings: SolverS
          ca.jacobian(local_g, x), ca.jacobian(local_g, state_sym)],
     )
     state_fun = ca.Function("knot_states", [x, params], [states, ca.jacobian(states, x)])
-    objective, g = (ca.substitute(x, state_sym, states) for x in (local_f, local_g))
+    objective, g = (ca.substitute(expression, state_sym, states) for expression in (local_f, local_g))
 
     hm, pm = ca.MX.sym("x", x.numel()), ca.MX.sym("p", params.numel())
     state_m, state_jac = state_fun(hm, pm)
@@ -227,8 +256,12 @@ def _build_solver(n_waypoints: int, bounded: tuple[bool, ...], settings: SolverS
         opts["qpsol_options"] = {"error_on_fail": False}
     if settings.hessian == "exact":
         opts["convexify_strategy"] = "regularize"
+    kind = np.array(kinds)
+    lbg = np.where(kind == _UPPER, -np.inf, -_BOUND)
+    ubg = np.where(kind == _LOWER, np.inf, _BOUND)
     with _quiet_stdout():
-        return ca.nlpsol(f"trajplan_sqp_{n_waypoints}", "sqpmethod", nlp, opts)
+        function = ca.nlpsol(f"trajplan_sqp_{n_waypoints}", "sqpmethod", nlp, opts)
+    return _Solver(function, lbg, ubg)
 
 
 @contextmanager
