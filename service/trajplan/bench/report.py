@@ -37,13 +37,16 @@ def summary_table(rows: Sequence[Row], length: int) -> tuple[list[str], list[dic
         objectives = np.array([r.objective for r in group])
         speedups = [r.planning_ms / ref[r.case].planning_ms for r in group if r.case in ref]
         gains = [(r.objective - ref[r.case].objective) / r.objective for r in group
-                 if r.case in ref and np.isfinite(r.objective) and r.objective > 0]
+                 if r.case in ref and np.isfinite(r.objective) and r.objective > 0
+                 and np.isfinite(ref[r.case].objective)]
         table.append({
             "method": method,
             "median_ms": float(np.median(times)),
             "p10_ms": float(np.percentile(times, 10)),
             "p90_ms": float(np.percentile(times, 90)),
             "median_objective": float(np.nanmedian(objectives)) if np.isfinite(objectives).any() else float("nan"),
+            "median_duration": float(np.nanmedian([r.duration for r in group]))
+            if any(np.isfinite(r.duration) for r in group) else float("nan"),
             "feasible": sum(r.feasible for r in group) / len(group),
             "failed": sum(r.detail.startswith("failed") for r in group),
             "speedup": float(np.median(speedups)) if speedups else float("nan"),
@@ -72,6 +75,8 @@ def write_report(
         "",
         f"`speed-up` = median over cases of (method's time / {reference}'s time); `gain` = median over cases of "
         f"(method's objective − {reference}'s) / method's objective: what {reference} saves against that method.",
+        "Peers without a jerk limit (IPTP, TOTG, toppra) have acceleration steps; their numerically differentiated "
+        "jerk spikes at every step, which dominates their J and objective: read their duration T beside it.",
         "",
     ]
     if skipped:
@@ -81,14 +86,16 @@ def write_report(
         lines += [
             f"## {length} waypoints",
             "",
-            "| method | median ms | p10–p90 ms | median objective | feasible | worst jerk / limit | speed-up | gain |",
-            "|---|---|---|---|---|---|---|---|",
+            "| method | median ms | p10–p90 ms | median objective | median T s | feasible | worst jerk / limit "
+            "| speed-up | gain |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         for t in table:
             failed = f" ({t['failed']} failed)" if t["failed"] else ""
             lines.append(
                 f"| {t['method']} | {t['median_ms']:.1f} | {t['p10_ms']:.1f}–{t['p90_ms']:.1f} | "
-                f"{t['median_objective']:.3f} | {100 * t['feasible']:.0f} %{failed} | {t['worst_jerk_ratio']:.2f} | "
+                f"{t['median_objective']:.3f} | {t['median_duration']:.2f} | {100 * t['feasible']:.0f} %{failed} | "
+                f"{t['worst_jerk_ratio']:.2f} | "
                 f"{t['speedup']:.2f}× | {100 * t['gain']:.1f} % |"
             )
         lines.append("")
