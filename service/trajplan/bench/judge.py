@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from trajplan.core.feasibility import limit_ratios
 from trajplan.core.robot import JointLimits
 
 SAMPLE_RATE_HZ = 1000.0
@@ -58,17 +59,7 @@ def judge(
     count = max(MIN_SAMPLES, int(np.ceil(duration * SAMPLE_RATE_HZ)) + 1)
     t = np.linspace(0.0, duration, count)
     q, v, a, j = derivatives(trajectory, t)
-    ratio = {
-        "position": 0.0,
-        "velocity": float(np.max(np.abs(v) / limits.velocity)),
-        "acceleration": float(np.max(np.abs(a) / limits.acceleration)),
-        "jerk": float(np.max(np.abs(j) / limits.jerk)),
-    }
-    bounded = limits.bounded
-    if bounded.any():
-        centre = (limits.position_upper[bounded] + limits.position_lower[bounded]) / 2
-        half = (limits.position_upper[bounded] - limits.position_lower[bounded]) / 2
-        ratio["position"] = float(np.max(np.abs(q[:, bounded] - centre) / half))
+    ratio = limit_ratios(limits, q, v, a, j)
     energy = np.trapezoid(j**2, t, axis=0)
     jerk = float(np.sum(np.sqrt(energy / duration)))
     deviation = max(float(np.min(np.max(np.abs(q - w), axis=1))) for w in waypoints)

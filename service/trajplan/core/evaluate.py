@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import BSpline
 
+from trajplan.core.feasibility import limit_ratios
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import interpolate, jerk_metric, span_ordinates, times_from_intervals
 
@@ -40,29 +41,16 @@ def evaluate(problem: PlanProblem, intervals: np.ndarray) -> Evaluation:
     intervals = np.asarray(intervals, dtype=float)
     times = times_from_intervals(intervals)
     spline = interpolate(times, problem.waypoints)
-    ratio = limit_ratios(problem, spline, times)
+    ratio = hull_limit_ratios(problem, spline, times)
     duration = float(times[-1])
     jerk = jerk_metric(spline, times)
     lam = problem.jerk_weight
     return Evaluation(intervals, times, spline, ratio, duration, jerk, lam * jerk + (1 - lam) * duration)
 
 
-def limit_ratios(problem: PlanProblem, spline: BSpline, times: np.ndarray) -> dict[str, float]:
+def hull_limit_ratios(problem: PlanProblem, spline: BSpline, times: np.ndarray) -> dict[str, float]:
     """Bézier-hull bound of |value| / limit for each limit kind (position: bounded joints only)."""
-    limits = problem.limits
-    b, d, e, f = span_ordinates(spline, times)
-    ratio = {
-        "position": 0.0,
-        "velocity": float(np.max(np.abs(d) / limits.velocity)),
-        "acceleration": float(np.max(np.abs(e) / limits.acceleration)),
-        "jerk": float(np.max(np.abs(f) / limits.jerk)),
-    }
-    bounded = limits.bounded
-    if bounded.any():
-        centre = (limits.position_upper[bounded] + limits.position_lower[bounded]) / 2
-        half = (limits.position_upper[bounded] - limits.position_lower[bounded]) / 2
-        ratio["position"] = float(np.max(np.abs(b[..., bounded] - centre) / half))
-    return ratio
+    return limit_ratios(problem.limits, *span_ordinates(spline, times))
 
 
 def scale_factor(evaluation: Evaluation, jerk_weight: float, optimal: bool = True) -> float:

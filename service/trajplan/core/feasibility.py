@@ -8,6 +8,7 @@ import numpy as np
 from scipy.interpolate import BSpline
 
 from trajplan.core.problem import PlanProblem
+from trajplan.core.robot import JointLimits
 
 SAMPLES_PER_SPAN = 64
 
@@ -23,23 +24,32 @@ def dense_grid(times: np.ndarray) -> np.ndarray:
     return np.concatenate([grid.ravel(), times[-1:]])
 
 
-def dense_limit_ratios(problem: PlanProblem, spline: BSpline, times: np.ndarray) -> dict[str, float]:
-    """Largest |value| / limit over a dense grid, per limit kind. Position: |q − centre| / half range over the
-    bounded joints (= |q| / limit for symmetric limits); 0 when no joint is bounded."""
-    grid = dense_grid(times)
-    limits = problem.limits
+def limit_ratios(
+    limits: JointLimits, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, jerk: np.ndarray
+) -> dict[str, float]:
+    """Largest |value| / limit per limit kind over arrays whose last axis is the joint (samples or ordinates).
+
+    Position: |q − centre| / half range over the bounded joints (= |q| / limit for symmetric limits); 0 when no
+    joint is bounded.
+    """
     ratios = {
-        "velocity": float(np.max(np.abs(spline(grid, 1)) / limits.velocity)),
-        "acceleration": float(np.max(np.abs(spline(grid, 2)) / limits.acceleration)),
-        "jerk": float(np.max(np.abs(spline(grid, 3)) / limits.jerk)),
         "position": 0.0,
+        "velocity": float(np.max(np.abs(velocity) / limits.velocity)),
+        "acceleration": float(np.max(np.abs(acceleration) / limits.acceleration)),
+        "jerk": float(np.max(np.abs(jerk) / limits.jerk)),
     }
     bounded = limits.bounded
     if bounded.any():
         centre = (limits.position_upper[bounded] + limits.position_lower[bounded]) / 2
         half = (limits.position_upper[bounded] - limits.position_lower[bounded]) / 2
-        ratios["position"] = float(np.max(np.abs(spline(grid)[:, bounded] - centre) / half))
-    return {k: ratios[k] for k in ("position", "velocity", "acceleration", "jerk")}
+        ratios["position"] = float(np.max(np.abs(position[..., bounded] - centre) / half))
+    return ratios
+
+
+def dense_limit_ratios(problem: PlanProblem, spline: BSpline, times: np.ndarray) -> dict[str, float]:
+    """`limit_ratios` of the trajectory sampled on `dense_grid`."""
+    grid = dense_grid(times)
+    return limit_ratios(problem.limits, *(spline(grid, order) for order in range(4)))
 
 
 def sample(spline: BSpline, rate_hz: float) -> dict[str, Any]:
