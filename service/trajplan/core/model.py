@@ -2,8 +2,10 @@
 
 Architecture (paper "Proposed Method", "Training Configs"), for a path of I waypoints of a K-joint arm:
 
-- one *item* per joint k: the source sequence is joint k's I values, the context sequence the other K − 1
-  joints' values concatenated ((K − 1)·I tokens, each joint's block padded to the batch's longest path);
+- one *item* per joint k: the source sequence is joint k's I values; the context sequence has one token per
+  waypoint holding the other K − 1 joints' values there (I tokens, as the paper's context output
+  𝒪_c ∈ ℝ^{L×D}; an earlier version concatenated the other joints into (K − 1)·I tokens, which made the context
+  attention 25× dearer: 17 s per 32-path training step on this CPU, against about 1 s now);
 - embedding: each token's features (below) → D = 32 by a linear layer, plus a sinusoidal positional encoding of
   the waypoint index, plus a learned embedding of which joint the token belongs to, plus an embedding of the
   request's conditioning vector (jerk weight λ and the limits in force);
@@ -242,6 +244,7 @@ class DualEncoderTransformer(nn.Module):
         self.config = config
         d = config.d_model
         self.embed = nn.Linear(N_TOKEN_FEATURES, d)
+        self.context_embed = nn.Linear(N_TOKEN_FEATURES * (config.dof - 1), d)
         self.joint_embed = nn.Embedding(config.dof, d)
         self.condition_embed = nn.Linear(config.n_condition, d)
         self.register_buffer("positional", sinusoidal_encoding(config.max_waypoints, d), persistent=False)
@@ -299,12 +302,16 @@ class DualEncoderTransformer(nn.Module):
         source = embedded.reshape(count * dof, longest, -1)
         source_padding = padding[:, None].expand(count, dof, longest).reshape(count * dof, longest)
         if config.context_encoder:
-            # Item (b, k)'s context: joints j ≠ k, each block of I_pad tokens, concatenated.
+            # Item (b, k)'s context: at each waypoint one token of the joints j ≠ k's features.
             others = torch.stack([joint_ids[joint_ids != k] for k in range(dof)])  # (K, K − 1)
-            context = embedded[:, others].reshape(count * dof, (dof - 1) * longest, -1)
-            context_padding = (
-                padding[:, None, None].expand(count, dof, dof - 1, longest).reshape(count * dof, -1)
-            )
+            other_tokens = tokens[:, others]  # (B, K, K − 1, I, F)
+            other_tokens = other_tokens.permute(0, 1, 3, 2, 4).reshape(count, dof, longest, -1)
+            context = (
+                self.context_embed(other_tokens)
+                + self.positional[:longest][None, None]
+                + self.condition_embed(batch.condition)[:, None, None]
+            ).reshape(count * dof, longest, -1)
+            context_padding = source_padding
             memory = self.context(context, src_key_padding_mask=context_padding)
             hidden = source
             for layer in self.source:
