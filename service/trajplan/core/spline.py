@@ -27,6 +27,7 @@ DEGREE = 5
 # Gram matrix of the degree-2 Bernstein basis on [0, 1]: ∫ b_i b_j ds. With jerk Bézier ordinates F on a span
 # of length h, ∫ q'''(t)^2 dt over the span = h · F^T G F exactly (q''' is quadratic on a span).
 JERK_GRAM = np.array([[1 / 5, 1 / 10, 1 / 30], [1 / 10, 2 / 15, 1 / 10], [1 / 30, 1 / 10, 1 / 5]])
+_JERK_GRAM_FACTOR = np.linalg.cholesky(JERK_GRAM).T  # upper triangular R with RᵀR = JERK_GRAM
 
 
 def knot_vector(times: np.ndarray) -> np.ndarray:
@@ -183,16 +184,17 @@ def span_bezier(h: Any, p0: Any, v0: Any, a0: Any, p1: Any, v1: Any, a1: Any) ->
 
 
 def span_jerk_energy(h: Any, f: Sequence[Any]) -> Any:
-    """∫ q'''(t)² dt over a span of length h from its 3 jerk Bézier ordinates (joint vectors). Generic."""
-    g = JERK_GRAM
-    return h * (
-        g[0, 0] * f[0] * f[0]
-        + g[1, 1] * f[1] * f[1]
-        + g[2, 2] * f[2] * f[2]
-        + 2 * g[0, 1] * f[0] * f[1]
-        + 2 * g[0, 2] * f[0] * f[2]
-        + 2 * g[1, 2] * f[1] * f[2]
-    )
+    """∫ q'''(t)² dt over a span of length h from its 3 jerk Bézier ordinates (joint vectors). Generic.
+
+    Written as h·‖Rf‖² with JERK_GRAM = RᵀR (Cholesky), a sum of squares: never negative, even when the
+    ordinates are huge (tiny intervals) and the expanded quadratic form would cancel to a negative number.
+    """
+    r = _JERK_GRAM_FACTOR
+    total: Any = 0.0
+    for row in range(3):
+        combination = r[row, 0] * f[0] + r[row, 1] * f[1] + r[row, 2] * f[2]
+        total = total + combination * combination
+    return h * total
 
 
 def span_ordinates(spline: BSpline, times: np.ndarray) -> tuple[np.ndarray, ...]:
