@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 from trajplan.core.planner import plan
@@ -82,13 +84,22 @@ def test_early_stop_is_reported_as_feasible_not_optimal(gen3: RobotProfile) -> N
 
 
 def test_solver_build_is_reported_apart_from_total(gen3: RobotProfile) -> None:
-    fresh = SolverCache()
+    class SlowBuild(SolverCache):
+        """Building takes at least 0.5 s more, so a total that included it could not stay under 0.4 s."""
+
+        def get(self, n_waypoints: int, bounded: tuple[bool, ...]):  # type: ignore[no-untyped-def]
+            solver, build_ms = super().get(n_waypoints, bounded)
+            if build_ms:
+                time.sleep(0.5)
+                build_ms += 500.0
+            return solver, build_ms
+
+    fresh = SlowBuild()
     waypoints = random_walk(gen3, 9, np.random.default_rng(4))
     first = plan(PlanProblem.create(gen3, waypoints, 0.5), fresh).timings_ms
     second = plan(PlanProblem.create(gen3, waypoints, 0.5), fresh).timings_ms
-    assert first["solver_build"] > 0 and second["solver_build"] == 0
-    stages = first["inference"] + first["warm_start"] + first["sqp"] + first["check"]
-    assert stages <= first["total"] < stages + 2.0  # the build is not in total
+    assert first["solver_build"] >= 500.0 and second["solver_build"] == 0.0
+    assert first["total"] < 400.0
     for timings in (first, second):
         assert {"inference", "sqp", "total"} <= set(timings)
         assert timings["total"] >= timings["sqp"]
