@@ -168,6 +168,11 @@ def test_run_arguments_are_bounded() -> None:
     with pytest.raises(ValueError):
         asyncio.run(run_open_loop(send, 10**7, 10.0))
     assert main(["--target", "127.0.0.1:1", "--rate", "1e6", "--duration", "1", "--out", "/nonexistent"]) == 2
+    from loadtest.cli import build_parser
+
+    base = ["--target", "h:1", "--rate", "5", "--duration", "1", "--out", "o"]
+    assert build_parser().parse_args([*base, "--step"]).find_max
+    assert not build_parser().parse_args(base).find_max
 
 
 # ---------------------------------------------------------------------------------------------- a real server
