@@ -37,10 +37,20 @@ def model_location(settings: Settings) -> Path | None:
     if not settings.warm_start_model:
         return None
     if settings.model_dir is not None:
+        if _is_store_without_default(settings.model_dir):
+            log.warning("model store %s has no default model for %s: heuristic warm start",
+                        settings.model_dir, ROBOTS[0])
+            return None
         return settings.model_dir
     if (SHIPPED_STORE / ROBOTS[0] / "DEFAULT").is_file():
         return SHIPPED_STORE
     return None
+
+
+def _is_store_without_default(location: Path) -> bool:
+    """A model store (not one version's folder) holding no DEFAULT pointer for the robot, e.g. the image's
+    store before a model ships. A DEFAULT that names a missing or broken version still fails loudly."""
+    return not (location / "config.json").is_file() and not (location / ROBOTS[0] / "DEFAULT").is_file()
 
 
 def load_predictor(location: Path, *, torch_threads: int = 1, max_batch: int = 32) -> IntervalPredictor:

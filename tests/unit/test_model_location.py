@@ -1,0 +1,32 @@
+"""Which model the service loads: an empty store means the heuristic; a broken pointer is an error."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from trajplan.config import Settings
+from trajplan.errors import ModelError
+from trajplan.runtime.service import load_predictor, model_location
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_store_without_a_default_model_means_heuristic(tmp_path: Path) -> None:
+    assert model_location(Settings(model_dir=tmp_path)) is None
+    assert model_location(Settings(model_dir=ROOT / "model_store")) is None  # the shipped store, no model yet
+
+
+def test_default_pointer_to_a_missing_version_fails_loudly(tmp_path: Path) -> None:
+    (tmp_path / "kinova_gen3_6dof").mkdir()
+    (tmp_path / "kinova_gen3_6dof" / "DEFAULT").write_text("v9\n")
+    location = model_location(Settings(model_dir=tmp_path))
+    assert location == tmp_path
+    with pytest.raises(ModelError, match="v9"):
+        load_predictor(location)
+
+
+def test_model_can_be_switched_off(tmp_path: Path) -> None:
+    (tmp_path / "kinova_gen3_6dof").mkdir()
+    (tmp_path / "kinova_gen3_6dof" / "DEFAULT").write_text("v1\n")
+    assert model_location(Settings(model_dir=tmp_path, warm_start_model=False)) is None
