@@ -42,7 +42,8 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--max-steps-per-epoch", type=int, default=0)
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--device", default="auto", help="auto, cpu, cuda")
-    tr.add_argument("--threads", type=int, default=0)
+    tr.add_argument("--threads", type=int, default=1,
+                    help="torch CPU threads (0: torch's default); with D = 32 one thread was 3x faster than two here")
     tr.add_argument("--store", type=Path, help="model store root to export the dual model to")
     tr.add_argument("--version", help="version name of the exported model")
     tr.add_argument("--set-default", action="store_true")
