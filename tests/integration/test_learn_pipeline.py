@@ -42,10 +42,11 @@ def test_generate_train_store_plan(tmp_path: Path) -> None:
 
     store, run = tmp_path / "store", tmp_path / "run"
     train = TrainSettings(epochs=2, batch_size=4)
-    summary = run_training(data, run, settings=train, model_config=TINY, device="cpu", store=store,
-                           version="tiny", set_default=True, progress=False)
+    summary = run_training(data, run, variants=("dual", "source_only", "lstm"), settings=train, model_config=TINY,
+                           device="cpu", store=store, version="tiny", set_default=True, progress=False)
     assert (run / "loss_curves.png").stat().st_size > 0
-    assert len(summary["dual"]["epochs"]) == 2 and len(summary["source_only"]["epochs"]) == 2
+    assert all(len(summary[v]["epochs"]) == 2 for v in ("dual", "source_only", "lstm"))
+    assert (store / ROBOT / "LSTM").read_text().strip() == "tiny-lstm"
     # Resuming a finished run with more epochs continues from the checkpoint.
     more = run_training(data, run, variants=("dual",), settings=TrainSettings(epochs=3, batch_size=4),
                         model_config=TINY, device="cpu", progress=False)

@@ -162,13 +162,14 @@ def run_benchmark(
 def load_predictors(store: Path, robot: str = "kinova_gen3_6dof") -> dict[str, IntervalPredictor]:
     """The learned warm starts found in the model store: "transformer" (the default version) and "lstm"."""
     from trajplan.errors import ModelError
-    from trajplan.runtime.model_store import ModelWarmStart
+    from trajplan.runtime.model_store import DEFAULT_POINTER, LSTM_POINTER, ModelWarmStart
 
     predictors: dict[str, IntervalPredictor] = {}
-    try:
-        predictors["transformer"] = ModelWarmStart.from_store(store, robot)
-    except ModelError as error:
-        print(f"trajplan bench: no transformer warm start: {error}", file=sys.stderr)
+    for name, pointer in (("transformer", DEFAULT_POINTER), ("lstm", LSTM_POINTER)):
+        try:
+            predictors[name] = ModelWarmStart.from_store(store, robot, pointer=pointer)
+        except ModelError as error:
+            print(f"trajplan bench: no {name} warm start: {error}", file=sys.stderr)
     return predictors
 
 

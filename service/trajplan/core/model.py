@@ -57,6 +57,7 @@ import torch
 from torch import nn
 
 N_TOKEN_FEATURES = 3
+ARCHITECTURES = ("transformer", "lstm")
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,8 @@ class ModelConfig:
     head_hidden: int = 64
     dropout: float = 0.1
     context_encoder: bool = True
+    architecture: str = "transformer"  # or "lstm": the LSTM baseline (`LSTMWarmStart`)
+    lstm_layers: int = 2
 
     @property
     def n_condition(self) -> int:
@@ -102,6 +105,8 @@ class ModelConfig:
         config = cls(**values)
         if config.d_model % config.n_heads:
             raise ValueError(f"d_model {config.d_model} is not divisible by n_heads {config.n_heads}")
+        if config.architecture not in ARCHITECTURES:
+            raise ValueError(f"model config architecture {config.architecture!r} is not one of {ARCHITECTURES}")
         if config.dof < 2 or config.max_waypoints < 2:
             raise ValueError("model config needs dof ≥ 2 and max_waypoints ≥ 2")
         return config
@@ -330,6 +335,63 @@ class DualEncoderTransformer(nn.Module):
         real = (~padding)[:, None, :].float()  # (B, 1, I)
         log_duration = (knots[..., 1] * real).sum(-1) / real.sum(-1)
         return {"coef": coef, "share_logits": knots[..., 0], "log_duration": log_duration}
+
+
+class LSTMWarmStart(nn.Module):
+    """The LSTM baseline (the paper's LSTM+SQP comparison): the same inputs and outputs as the transformer.
+
+    Each waypoint is one token holding every joint's features plus the conditioning vector; a bidirectional
+    `torch.nn.LSTM` (`lstm_layers` layers, hidden size D) reads the path, packed to each path's length so
+    padding cannot reach the real tokens; two two-layer heads give, per token, every joint's coefficient offset
+    and interval logit and log-duration vote. `forward(batch)` returns the dict `DualEncoderTransformer` does.
+    """
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        d = config.d_model
+        self.embed = nn.Linear(N_TOKEN_FEATURES * config.dof, d)
+        self.condition_embed = nn.Linear(config.n_condition, d)
+        self.lstm = nn.LSTM(
+            d, d, num_layers=config.lstm_layers, batch_first=True, bidirectional=True,
+            dropout=config.dropout if config.lstm_layers > 1 else 0.0,
+        )
+        self.coef_head = nn.Sequential(
+            nn.Linear(2 * d, config.head_hidden), nn.ReLU(), nn.Linear(config.head_hidden, config.dof)
+        )
+        self.knot_head = nn.Sequential(
+            nn.Linear(2 * d, config.head_hidden), nn.ReLU(), nn.Linear(config.head_hidden, 2 * config.dof)
+        )
+
+    def forward(self, batch: Batch) -> dict[str, torch.Tensor]:
+        tokens = batch.tokens
+        count, dof, longest, _ = tokens.shape
+        if dof != self.config.dof:
+            raise ValueError(f"batch has {dof} joints, the model {self.config.dof}")
+        if longest > self.config.max_waypoints:
+            raise ValueError(f"batch has {longest} waypoints, the model at most {self.config.max_waypoints}")
+        per_waypoint = tokens.permute(0, 2, 1, 3).reshape(count, longest, -1)  # (B, I, K·F)
+        embedded = self.embed(per_waypoint) + self.condition_embed(batch.condition)[:, None]
+        packed = nn.utils.rnn.pack_padded_sequence(
+            embedded, batch.lengths.cpu(), batch_first=True, enforce_sorted=False
+        )
+        hidden, _ = self.lstm(packed)
+        hidden, _ = nn.utils.rnn.pad_packed_sequence(hidden, batch_first=True, total_length=longest)
+        coef = self.coef_head(hidden).permute(0, 2, 1)  # (B, K, I)
+        knots = self.knot_head(hidden).reshape(count, longest, dof, 2).permute(0, 2, 1, 3)
+        real = (~batch.padding)[:, None, :].float()
+        log_duration = (knots[..., 1] * real).sum(-1) / real.sum(-1)
+        return {"coef": coef, "share_logits": knots[..., 0], "log_duration": log_duration}
+
+
+WarmStartModel = DualEncoderTransformer | LSTMWarmStart
+
+
+def build_model(config: ModelConfig) -> WarmStartModel:
+    """The module `config.architecture` names: "transformer" (the dual encoder) or "lstm" (the baseline)."""
+    if config.architecture == "lstm":
+        return LSTMWarmStart(config)
+    return DualEncoderTransformer(config)
 
 
 def interval_mask(lengths: torch.Tensor, longest: int) -> torch.Tensor:

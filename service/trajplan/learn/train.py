@@ -27,9 +27,9 @@ from torch import nn
 
 from trajplan.core.model import (
     Batch,
-    DualEncoderTransformer,
     ModelConfig,
     Normalisation,
+    build_model,
     featurize,
     joint_shares,
     parameter_count,
@@ -37,7 +37,12 @@ from trajplan.core.model import (
 from trajplan.core.robot import load_profile
 from trajplan.learn.dataset import MAX_LENGTH, Trajectory, load_dataset
 
-VARIANTS = {"dual": True, "source_only": False}
+# variant → the ModelConfig fields it sets: the paper's model, its ablation, and the LSTM baseline
+VARIANTS: dict[str, dict[str, Any]] = {
+    "dual": {"context_encoder": True},
+    "source_only": {"context_encoder": False},
+    "lstm": {"architecture": "lstm"},
+}
 
 
 @dataclass(frozen=True)
@@ -202,7 +207,7 @@ def train_variant(
     folder = run_dir / variant
     folder.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(settings.seed)
-    model = DualEncoderTransformer(model_config).to(device)
+    model = build_model(model_config).to(device)
     optimiser = torch.optim.Adam(model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
         optimiser, factor=settings.plateau_factor, patience=settings.plateau_patience
@@ -295,9 +300,11 @@ def plot_losses(histories: dict[str, dict[str, Any]], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    for (variant, history), colour in zip(histories.items(), ("tab:blue", "tab:orange"), strict=False):
+    for (variant, history), colour in zip(histories.items(), ("tab:blue", "tab:orange", "tab:green"), strict=False):
         epochs = [r["epoch"] for r in history["epochs"]]
-        label = {"dual": "dual encoder", "source_only": "source encoder only"}.get(variant, variant)
+        label = {"dual": "dual encoder", "source_only": "source encoder only", "lstm": "LSTM baseline"}.get(
+            variant, variant
+        )
         ax.plot(epochs, [r["train"]["loss"] for r in history["epochs"]], color=colour, label=f"{label} (train)")
         ax.plot(epochs, [r["val"]["loss"] for r in history["epochs"]], color=colour, ls="--",
                 label=f"{label} (validation)")
@@ -326,8 +333,9 @@ def run_training(
     progress: bool = True,
 ) -> dict[str, Any]:
     """Train the variants on data_dir's train split (validation on val), plot both loss curves into
-    run_dir/loss_curves.png and, with `store` and `version`, export the dual model to store/<robot>/<version>."""
-    from trajplan.runtime.model_store import save_model, set_default_version
+    run_dir/loss_curves.png and, with `store` and `version`, export the dual model to store/<robot>/<version>
+    (and a trained LSTM baseline to store/<robot>/<version>-lstm, named by the LSTM pointer)."""
+    from trajplan.runtime.model_store import LSTM_POINTER, save_model, set_default_version
 
     settings = settings or TrainSettings()
     if threads:
@@ -350,7 +358,7 @@ def run_training(
     torch_device = pick_device(device)
     histories = {}
     for variant in variants:
-        config = ModelConfig(**{**base.to_dict(), "context_encoder": VARIANTS[variant]})
+        config = ModelConfig(**{**base.to_dict(), **VARIANTS[variant]})
         histories[variant] = train_variant(run_dir, variant, train, val, norm, config, settings, torch_device,
                                            progress)
     plot_losses(histories, run_dir / "loss_curves.png")
@@ -374,4 +382,12 @@ def run_training(
         if set_default:
             set_default_version(Path(store), robot, version)
         summary["exported"] = str(target)
+    if store is not None and version is not None and "lstm" in histories:
+        lstm = histories["lstm"]
+        lstm_metrics = {"training": {"best_val_loss": lstm["best_val"], "epochs": len(lstm["epochs"]),
+                                     "settings": asdict(settings), "device": str(torch_device)}}
+        lstm_version = f"{version}-lstm"
+        save_model(Path(store), robot, lstm_version, lstm["model"], norm, lstm_metrics, manifest)
+        set_default_version(Path(store), robot, lstm_version, pointer=LSTM_POINTER)
+        summary["exported_lstm"] = str(Path(store) / robot / lstm_version)
     return summary

@@ -35,7 +35,14 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from trajplan.core.evaluate import evaluate
-from trajplan.core.model import DualEncoderTransformer, ModelConfig, Normalisation, featurize, shared_time_law
+from trajplan.core.model import (
+    ModelConfig,
+    Normalisation,
+    WarmStartModel,
+    build_model,
+    featurize,
+    shared_time_law,
+)
 from trajplan.core.problem import PlanProblem
 from trajplan.errors import ModelError
 
@@ -48,6 +55,7 @@ MANIFEST = "dataset_manifest.json"
 CHECKSUMS = "checksums.json"
 FILES = (WEIGHTS, CONFIG, NORMALISATION, METRICS, MANIFEST)
 DEFAULT_POINTER = "DEFAULT"
+LSTM_POINTER = "LSTM"  # the LSTM baseline the benchmark compares with (never loaded by the service)
 
 
 def sha256(path: Path) -> str:
@@ -70,7 +78,7 @@ def save_model(
     store: Path,
     robot: str,
     version: str,
-    model: DualEncoderTransformer,
+    model: WarmStartModel,
     normalisation: Normalisation,
     metrics: dict[str, Any],
     manifest: dict[str, Any],
@@ -101,23 +109,24 @@ def update_metrics(directory: Path, section: str, values: dict[str, Any]) -> Non
     write_checksums(directory)
 
 
-def set_default_version(store: Path, robot: str, version: str) -> None:
+def set_default_version(store: Path, robot: str, version: str, pointer: str = DEFAULT_POINTER) -> None:
+    """Point `pointer` (DEFAULT: the service's model; LSTM_POINTER: the benchmark's LSTM baseline) at `version`."""
     folder = Path(store) / robot
     if not (folder / version / CONFIG).is_file():
         raise ModelError(f"model store {folder}: no version {version!r} to make the default")
-    tmp = folder / (DEFAULT_POINTER + ".tmp")
+    tmp = folder / (pointer + ".tmp")
     tmp.write_text(version + "\n")
-    os.replace(tmp, folder / DEFAULT_POINTER)
+    os.replace(tmp, folder / pointer)
 
 
-def resolve(store: Path, robot: str, version: str | None = None) -> Path:
-    """The folder of `version`, or of the robot's DEFAULT version. Raises ModelError when absent."""
+def resolve(store: Path, robot: str, version: str | None = None, pointer: str = DEFAULT_POINTER) -> Path:
+    """The folder of `version`, or of the version `pointer` names. Raises ModelError when absent."""
     folder = Path(store) / robot
     if version is None:
-        pointer = folder / DEFAULT_POINTER
-        if not pointer.is_file():
-            raise ModelError(f"model store {folder}: no {DEFAULT_POINTER} pointer (no default model for {robot})")
-        version = pointer.read_text().strip()
+        pointer_file = folder / pointer
+        if not pointer_file.is_file():
+            raise ModelError(f"model store {folder}: no {pointer} pointer (no such model for {robot})")
+        version = pointer_file.read_text().strip()
     directory = folder / version
     if not directory.is_dir():
         raise ModelError(f"model store {folder}: version {version!r} not found")
@@ -130,7 +139,7 @@ class LoadedModel:
 
     robot: str
     version: str
-    model: DualEncoderTransformer
+    model: WarmStartModel
     config: ModelConfig
     normalisation: Normalisation
     metrics: dict[str, Any]
@@ -181,7 +190,7 @@ def load_model(
         tensors = load_file(str(directory / WEIGHTS), device="cpu")
     except (SafetensorError, OSError, ValueError) as error:
         raise ModelError(f"model {directory}: cannot read {WEIGHTS}: {error}") from error
-    model = DualEncoderTransformer(config)
+    model = build_model(config)
     expected = {k: tuple(v.shape) for k, v in model.state_dict().items()}
     found = {k: tuple(v.shape) for k, v in tensors.items()}
     problems = []
@@ -245,9 +254,9 @@ class ModelWarmStart:
     @classmethod
     def from_store(
         cls, store: Path, robot: str, version: str | None = None, *, dof: int | None = None,
-        device: str = "cpu", max_batch: int = 64, threads: int | None = None,
+        device: str = "cpu", max_batch: int = 64, threads: int | None = None, pointer: str = DEFAULT_POINTER,
     ) -> ModelWarmStart:
-        loaded = load_model(resolve(store, robot, version), robot=robot, dof=dof, device=device)
+        loaded = load_model(resolve(store, robot, version, pointer), robot=robot, dof=dof, device=device)
         return cls(loaded, max_batch=max_batch, threads=threads)
 
     def usable(self, problem: PlanProblem) -> bool:
