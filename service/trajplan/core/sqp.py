@@ -1,9 +1,11 @@
 """The SQP refinement: CasADi `sqpmethod` over the waypoint intervals, one solver per problem shape.
 
-Decision variables: the I − 1 waypoint intervals h [s]. The control points follow from the interpolation
-system (`spline.knot_states`, symbolic), so every iterate passes every waypoint and is at rest at both ends.
-Constraints: the Bézier ordinates of every span's position (bounded joints), velocity, acceleration and jerk,
-each scaled by its limit into [−1, 1]; by the convex-hull property they bound the trajectory at every instant.
+Decision variables: the I − 1 waypoint intervals h [s], as multiples of the start's, and one slack on the
+position constraints (an exact l1 penalty, so a start that leaves a position range still gives feasible QPs).
+The control points follow from the interpolation system (`spline.knot_states`, symbolic), so every iterate
+passes every waypoint and is at rest at both ends. Constraints: the Bézier ordinates (`spline.hull_ordinates`)
+of every span's position (bounded joints), velocity, acceleration and jerk, each scaled by its limit into
+[−1, 1]; by the convex-hull property they bound the trajectory at every instant.
 Objective: λ·J + (1 − λ)·T with J's span integrals exact (q''' is quadratic on a span).
 
 A solver is built once per (I, which joints are bounded) with waypoints, limits and λ as parameters and cached,
@@ -48,7 +50,7 @@ class SolverSettings:
     max_iterations: int = 100
     tolerance: float = 1e-6  # primal: constraint violation, in units of the limits
     optimality_tolerance: float = 1e-4  # dual: stationarity; 1e-6 took ~15 % more iterations for < 1e-5 objective
-    hessian: str = "limited-memory"  # BFGS; "exact" needs the Hessian through the chain rule too
+    hessian: str = "limited-memory"  # BFGS; "exact" (CasADi's Hessian of the whole graph) was slower in every run
     # daqp (dual active set) rather than qpOASES: equally fast here, and a failed solve leaves no state behind,
     # whereas qpOASES hot-starts the next problem from a broken working set (measured: after one failure, 6 of
     # 7 following 48-waypoint solves ended after 1–4 iterations with Non_Regular_Sensitivities).
