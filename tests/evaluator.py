@@ -62,7 +62,11 @@ def check_response(
         t = (t1 - t0) / 2 * nodes + (t1 + t0) / 2
         integral += (t1 - t0) / 2 * np.sum(weights[:, None] * spline(t, 3) ** 2, axis=0)
     jerk_metric = float(np.sum(np.sqrt(integral / duration)))
-    assert np.isclose(response["jerk"], jerk_metric, rtol=1e-6, atol=1e-9)
+    # Absolute floor: scipy's third derivative of a spline whose knots are 1 ms apart carries rounding noise of
+    # order 1e-4 rad/s³ even when every control point of a joint is equal; 1e-5 of the jerk limits is far below
+    # anything a trajectory cares about.
+    floor = 1e-5 * float(np.sum(jerk))
+    assert np.isclose(response["jerk"], jerk_metric, rtol=1e-6, atol=floor)
     objective = jerk_weight * jerk_metric + (1 - jerk_weight) * duration
-    assert np.isclose(response["objective"], objective, rtol=1e-6, atol=1e-9)
+    assert np.isclose(response["objective"], objective, rtol=1e-6, atol=floor)
     return ratios

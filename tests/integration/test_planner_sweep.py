@@ -6,10 +6,13 @@ import time
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import RobotProfile
 from trajplan.core.sqp import SolverCache
+from trajplan.errors import InfeasibleProblem
 from trajplan.learn.cases import random_walk
 
 from tests.evaluator import check_response
@@ -132,3 +135,31 @@ def test_start_outside_a_position_range_falls_back_to_the_heuristic(gen3: RobotP
                       warm_start="model", model_version="v", refine=refine)
         assert result.warm_start == "heuristic"
         check_response(result.to_dict(), waypoints, gen3, 0.3)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    n_waypoints=st.integers(2, 9),
+    jerk_weight=st.floats(0.0, 0.99),
+    seed=st.integers(0, 2**31),
+    spread=st.sampled_from([0.0, 0.01, 0.3, 1.0, 3.0]),
+)
+def test_any_request_inside_the_limits_plans_or_says_infeasible(
+    gen3: RobotProfile, n_waypoints: int, jerk_weight: float, seed: int, spread: float
+) -> None:
+    """Waypoints anywhere inside the limits (repeats, tiny and huge steps, near the limits): a trajectory that
+    passes the independent evaluator, or the `infeasible` error; nothing else."""
+    rng = np.random.default_rng(seed)
+    lower = np.where(gen3.limits.bounded, gen3.limits.position_lower, -20.0)
+    upper = np.where(gen3.limits.bounded, gen3.limits.position_upper, 20.0)
+    centre = rng.uniform(lower, upper)
+    waypoints = np.clip(centre + spread * rng.normal(size=(n_waypoints, gen3.dof)), lower, upper)
+    problem = PlanProblem.create(gen3, waypoints, jerk_weight)
+    try:
+        result = plan(problem, _SHARED_CACHE)
+    except InfeasibleProblem:
+        return
+    check_response(result.to_dict(), waypoints, gen3, jerk_weight)
+
+
+_SHARED_CACHE = SolverCache()

@@ -48,7 +48,11 @@ def interpolate(times: np.ndarray, waypoints: np.ndarray) -> BSpline:
     """
     zeros = np.zeros(waypoints.shape[1])
     ends = [(1, zeros), (2, zeros)]
-    return make_interp_spline(times, waypoints, k=DEGREE, bc_type=(ends, ends))
+    # Interpolate the offsets from the first waypoint: a joint that does not move then has exactly constant
+    # control points (zero jerk, not rounding noise amplified by 60/h³), and large angles lose no digits.
+    offset = waypoints[0]
+    relative = make_interp_spline(times, waypoints - offset, k=DEGREE, bc_type=(ends, ends))
+    return BSpline(relative.t, relative.c + offset, DEGREE)
 
 
 def basis_derivatives(span: int, u: Any, knots: Sequence[Any], n_ders: int) -> list[list[Any]]:
