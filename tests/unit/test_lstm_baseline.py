@@ -1,4 +1,5 @@
-"""The LSTM baseline: the transformer's interface, padding-proof, stored and found by the benchmark."""
+"""The LSTM baseline: the transformer's interface, stored and found by the benchmark (its padding test is
+test_model's, parametrised over the architectures)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 from trajplan.bench.run import load_predictors
-from trajplan.core.model import LSTMWarmStart, ModelConfig, build_model, shared_time_law
+from trajplan.core.model import LSTMWarmStart, ModelConfig, build_model
 from trajplan.runtime.model_store import (
     LSTM_POINTER,
     ModelWarmStart,
@@ -39,21 +40,6 @@ def test_lstm_outputs_have_the_transformers_shapes(norm) -> None:  # type: ignor
     assert out["coef"].shape == (3, 6, 11)
     assert out["share_logits"].shape == (3, 6, 11)
     assert out["log_duration"].shape == (3, 6)
-
-
-def test_lstm_padding_does_not_change_real_tokens(norm) -> None:  # type: ignore[no-untyped-def]  # noqa: F811
-    torch.manual_seed(1)
-    model = LSTMWarmStart(LSTM).eval()
-    short, long = _paths([7, 30], seed=3)
-    with torch.no_grad():
-        alone = model(_batch([short], norm, [0.2]))
-        padded = model(_batch([short, long], norm, [0.2, 0.9]))
-    for key in ("coef", "share_logits"):
-        torch.testing.assert_close(padded[key][0, :, :7], alone[key][0], atol=1e-5, rtol=1e-5)
-    shares_alone, t_alone = shared_time_law(alone, torch.tensor([7]), norm)
-    shares_padded, t_padded = shared_time_law(padded, torch.tensor([7, 30]), norm)
-    torch.testing.assert_close(shares_padded[0, :7], shares_alone[0], atol=1e-6, rtol=1e-5)
-    torch.testing.assert_close(t_padded[0], t_alone[0], atol=1e-5, rtol=1e-5)
 
 
 def test_lstm_round_trips_through_the_store_and_the_benchmark_finds_it(tmp_path: Path) -> None:

@@ -9,6 +9,7 @@ from trajplan.core.model import (
     DualEncoderTransformer,
     ModelConfig,
     Normalisation,
+    build_model,
     control_points,
     featurize,
     joint_shares,
@@ -60,10 +61,14 @@ def test_forward_shapes(context: bool, norm: Normalisation) -> None:
         assert model.context.layers[0].self_attn.embed_dim == 32
 
 
-@pytest.mark.parametrize("context", [True, False], ids=["dual", "source_only"])
-def test_padding_does_not_change_real_tokens(context: bool, norm: Normalisation) -> None:
+@pytest.mark.parametrize(
+    "config",
+    [ModelConfig(), ModelConfig(context_encoder=False), ModelConfig(architecture="lstm")],
+    ids=["dual", "source_only", "lstm"],
+)
+def test_padding_does_not_change_real_tokens(config: ModelConfig, norm: Normalisation) -> None:
     torch.manual_seed(1)
-    model = DualEncoderTransformer(ModelConfig(context_encoder=context)).eval()
+    model = build_model(config).eval()
     short, long = _paths([7, 30], seed=3)
     with torch.no_grad():
         alone = model(_batch([short], norm, [0.2]))
