@@ -82,14 +82,14 @@ def _plan(path: str) -> int:
         print(f"trajplan: {path} is not JSON: {exc.msg} at line {exc.lineno} column {exc.colno}", file=sys.stderr)
         return 2
 
-    from trajplan.runtime.local import LocalPlanner
+    from trajplan.core.sqp import SolverCache
 
-    planner = LocalPlanner()
+    cache = SolverCache()  # one solver per waypoint count, shared by every request of the file
     if isinstance(data, list):
-        json.dump([_plan_one(planner, item) for item in data], sys.stdout)
+        json.dump([_plan_one(cache, item) for item in data], sys.stdout)
         sys.stdout.write("\n")
         return 0
-    outcome = _plan_one(planner, data)
+    outcome = _plan_one(cache, data)
     if "error" in outcome:
         error = outcome["error"]
         where = f"{error['field']}: " if "field" in error else ""
@@ -100,13 +100,14 @@ def _plan(path: str) -> int:
     return 0
 
 
-def _plan_one(planner: Any, data: Any) -> dict[str, Any]:
+def _plan_one(cache: Any, data: Any) -> dict[str, Any]:
     from trajplan.api.schemas import parse_request
+    from trajplan.core.planner import plan
 
     try:
         request = parse_request(data)
         problem = request.to_problem()
-        result = planner.plan(problem, refine=request.refine, sample_rate_hz=request.sample_rate_hz)
+        result = plan(problem, cache, refine=request.refine, sample_rate_hz=request.sample_rate_hz)
     except InvalidRequest as exc:
         return {"error": exc.to_dict()}
     except TrajplanError as exc:

@@ -1,1 +1,1 @@
-"""Runtime: turning requests into plans within a process (local), the micro-batcher and the SQP worker pool."""
+"""Runtime: the micro-batcher, the SQP worker pool, model loading and the planning service the adapters call."""
