@@ -114,3 +114,11 @@ def test_jerk_metric_matches_quadrature(intervals: np.ndarray, seed: int) -> Non
         t = (t1 - t0) / 2 * nodes + (t1 + t0) / 2
         total += (t1 - t0) / 2 * np.sum(weights[:, None] * spline(t, 3) ** 2, axis=0)
     assert np.isclose(jerk_metric(spline, times), np.sum(np.sqrt(total / times[-1])), rtol=1e-9)
+
+
+def test_split_hull_is_tight_where_the_raw_hull_doubles() -> None:
+    """A quadratic with ordinates (0, 2, 0) peaks at 1: the raw hull says 2, the midpoint-split hull 1."""
+    curve = BSpline(np.r_[[0.0] * 3, [1.0] * 3], np.array([0.0, 2.0, 0.0]), 2)
+    peak = float(np.max(curve(np.linspace(0, 1, 1001))))
+    assert np.isclose(peak, 1.0)
+    assert max(subdivide([0.0, 2.0, 0.0])) == peak

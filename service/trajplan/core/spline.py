@@ -243,8 +243,9 @@ def subdivide(ordinates: Sequence[Any]) -> list[Any]:
 def hull_ordinates(b: list[Any], d: list[Any], e: list[Any], f: list[Any]) -> tuple[list[Any], ...]:
     """The ordinates that bound a span, as the optimiser constrains them and the evaluator checks them. Generic.
 
-    Velocity and jerk ordinates are split once at the span's midpoint: that tightens their hull about 4× (a
-    quadratic jerk's raw hull can be twice its maximum) and lowered the optimum by up to a third on some
+    Velocity and jerk ordinates are split once at the span's midpoint: that tightens their hull (a quadratic
+    jerk with ordinates (0, 2, 0) peaks at 1; its raw hull says 2, the split one 1) and lowered the optimum by up
+    to a third on some
     24-waypoint tool paths. Position and acceleration keep the raw hull: splitting position cost twice the SQP
     time at 48 waypoints for < 1 % objective, splitting acceleration changed no optimum in 20 tool paths of 24 and
     48 waypoints and cost 12–17 % more time.
