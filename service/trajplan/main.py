@@ -55,6 +55,7 @@ class Application:
         self._uvicorn: uvicorn.Server | None = None
         self._drain_task: asyncio.Task[None] | None = None
         self._grpc_stopped = False
+        self._health_updates: set[asyncio.Task[None]] = set()
         self.ready = asyncio.Event()  # set once both servers serve (for tests and the benchmark)
         self.exit_code = 0
 
@@ -71,6 +72,7 @@ class Application:
         )
         await self.grpc.set_serving(False)
         await self.grpc.start()
+        self.service.ready_listeners.append(self._readiness_changed)
         try:
             await self.service.start()
         except BaseException:
@@ -89,6 +91,14 @@ class Application:
             await self._stop_grpc(0)
             await self.service.stop()
             log.info("stopped")
+
+    def _readiness_changed(self, ready: bool) -> None:
+        """gRPC health follows /readyz, e.g. NOT_SERVING while the only SQP worker is being replaced."""
+        if self.grpc is None or self._grpc_stopped:
+            return
+        task = asyncio.get_running_loop().create_task(self.grpc.set_serving(ready))
+        self._health_updates.add(task)
+        task.add_done_callback(self._health_updates.discard)
 
     async def run(self, sock: socket.socket) -> None:
         """Serve REST on the bound socket `sock` and gRPC on the configured port until shut down."""

@@ -1,5 +1,6 @@
 """The SQP worker pool inside a real server: a worker killed with kill -9 is replaced and the request it held is
-retried; a plan past its deadline is abandoned (its worker killed and replaced) and the caller gets 504."""
+retried; a plan past its deadline is abandoned (its worker killed and replaced) and the caller gets 504; gRPC
+health reports NOT_SERVING while the only worker is being replaced, as /readyz does."""
 
 from __future__ import annotations
 
@@ -8,8 +9,10 @@ import signal
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 
+import grpc
 import httpx
 import pytest
+from grpc_health.v1 import health_pb2, health_pb2_grpc
 from service_harness import REQUEST, RunningServer, long_request, metric_value, settings, wait_until
 
 
@@ -41,6 +44,26 @@ def test_killed_idle_worker_is_replaced_and_later_requests_succeed(server: Runni
     assert new_pid != old_pid
     for _ in range(3):
         assert plan(server).status_code == 200
+
+
+def test_grpc_health_is_not_serving_while_the_only_worker_is_replaced(server: RunningServer) -> None:
+    serving, not_serving = health_pb2.HealthCheckResponse.SERVING, health_pb2.HealthCheckResponse.NOT_SERVING
+    (old_pid,) = server.service.pool.pids()
+    seen: list[int] = []
+    with grpc.insecure_channel(server.grpc_target) as channel:
+        stream = health_pb2_grpc.HealthStub(channel).Watch(
+            health_pb2.HealthCheckRequest(service="trajplan.v1.Planner"), timeout=60
+        )
+        for reply in stream:  # the first reply is the current status, then one per change
+            seen.append(reply.status)
+            if len(seen) == 1:
+                os.kill(old_pid, signal.SIGKILL)
+            if seen[-1] == serving and not_serving in seen:
+                stream.cancel()
+                break
+    assert seen[0] == serving and not_serving in seen and seen[-1] == serving, seen
+    assert old_pid not in server.service.pool.pids()
+    assert httpx.get(f"{server.rest_url}/readyz").status_code == 200
 
 
 def test_request_held_by_a_killed_worker_is_retried_once(server: RunningServer) -> None:

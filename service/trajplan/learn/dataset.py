@@ -19,7 +19,7 @@ same whichever worker makes it and however often generation is restarted):
 5. **jerk weight** λ ~ U[0, 1); **limits**: with probability 0.5 the profile's, otherwise per kind (velocity,
    acceleration, jerk) a common factor log-uniform in [0.5, 1.5] times a per-joint factor log-uniform in
    [0.9, 1.1] (requests may override limits; the model is conditioned on them).
-6. **ground truth**: `trajplan.core.planner.plan` (SQP with exact Hessian) from the heuristic start and from
+6. **ground truth**: `trajplan.core.planner.plan` (the SQP with `settings.solver`) from the heuristic start and from
    `n_perturbed` perturbed copies of it (intervals × exp(σ·N(0, 1))); the lowest objective among the results
    verified feasible (Bézier-hull check `evaluate(...).within_limits` and the dense check
    `core.feasibility.dense_limit_ratios` ≤ 1 + 1e-6) is kept. A path with no feasible result is redrawn.

@@ -7,6 +7,7 @@ import asyncio
 import contextlib
 import logging
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -112,6 +113,9 @@ class PlanningService:
         self._started = False
         self._stopped = False
         self.draining = False
+        # Called on the event loop with the new value whenever `ready` changes (gRPC health follows it).
+        self.ready_listeners: list[Callable[[bool], None]] = []
+        self._reported_ready: bool | None = None
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -280,4 +284,9 @@ class PlanningService:
 
     def _update_ready(self) -> None:
         with contextlib.suppress(AttributeError):  # called from the pool before __init__ finished
-            self.metrics.ready.set(1 if self.ready else 0)
+            ready = self.ready
+            self.metrics.ready.set(1 if ready else 0)
+            if ready != self._reported_ready:
+                self._reported_ready = ready
+                for listener in self.ready_listeners:
+                    listener(ready)
