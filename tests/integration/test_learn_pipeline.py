@@ -13,6 +13,7 @@ from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import load_profile
 from trajplan.core.sqp import SolverCache, SolverSettings
 from trajplan.learn.dataset import GenerationSettings, generate, load_dataset, shard_path, verified_feasible
+from trajplan.learn.evaluate import run_evaluation
 from trajplan.learn.train import TrainSettings, run_training
 from trajplan.runtime.model_store import ModelWarmStart
 
@@ -76,3 +77,18 @@ def test_generate_train_store_plan(tmp_path: Path) -> None:
         if intervals is not None:
             alone = plan(problem, cache, initial_intervals=intervals, warm_start="model", refine=False)
             assert alone.iterations == 0 and all(v <= 1 + 1e-6 for v in alone.max_limit_ratio.values())
+
+    # The evaluation command's figures, on the tiny model (train split: 6 paths may hold no test path).
+    metrics = run_evaluation(data, store / ROBOT / "tiny", tmp_path / "eval", split="train", update_store=True,
+                             progress=False)
+    rows = json.loads((tmp_path / "eval" / "rows.json").read_text())
+    assert metrics["paths"] == len(rows) == sum(t.split == "train" for t in trajectories)
+    for row in rows:
+        # every prediction is scored, usable or not; every path has a model-start time (fallbacks included)
+        assert row["joint_error_pct"] >= 0 and row["interval_shape_error"] >= 0
+        assert np.isfinite(row["model_ms"]) and row["model_fallback"] == (not row["model_usable"])
+        assert row["best_objective"] <= row["heuristic_objective"] + 1e-9
+    assert metrics["summary"]["speedup"]["n"] == len(rows)
+    assert (tmp_path / "eval" / "planning_time.png").stat().st_size > 0
+    stored_metrics = json.loads((store / ROBOT / "tiny" / "metrics.json").read_text())
+    assert stored_metrics["evaluation"]["joint_error_pct"]["n"] == len(rows)

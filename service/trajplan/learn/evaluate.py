@@ -3,11 +3,14 @@
 - transformer-only joint-value error: the B-spline from the model's own coefficients and knot vector against the
   optimal (ground-truth) B-spline, both sampled at 201 instants of normalised time s ∈ [0, 1]; the error of a
   path is max over instants and joints of |q̂ − q| divided by the largest joint range max_k (max q_k − min q_k)
-  of the ground truth, in %. Reported as median, p90 and worst (the paper: 5.26 % best, 23.47 % worst).
+  of the ground truth, in %. Reported as median, p90 and worst (the paper: 5.26 % best, 23.47 % worst). It and
+  the interval shape error (`interval_shape_error`) cover every prediction, usable by the planner or not.
 - per path length: planning time (total, inference included; solver builds excluded, each length's solver is
   built before timing) and SQP iterations from the model start versus the heuristic start, the speed-up, and
   the objective gap of each to the best known optimum (the lowest of ground truth, heuristic + SQP, model + SQP);
-  also the transformer alone (`refine=False`, time-scaled to the limits).
+  also the transformer alone (`refine=False`, time-scaled to the limits). The model start's time is what the
+  service would spend: a prediction the planner cannot use (it leaves a position range; the planner falls back
+  to the heuristic start) counts with its inference plus the heuristic plan.
 Figures (PNG): joint error histogram with the best and worst case, planning-time boxplots per length group
 (SQP / Transformer+SQP / Transformer, as the paper's Fig. 7) and iterations per length group.
 """
@@ -56,6 +59,17 @@ def joint_error(truth: Trajectory, coefficients: np.ndarray, intervals: np.ndarr
     return 100.0 * float(np.max(np.abs(predicted - true))) / max(scale, 1e-9)
 
 
+def interval_shape_error(truth: np.ndarray, predicted: np.ndarray) -> float:
+    """Shape error of predicted intervals (I − 1,) [s] against the optimal ones: the standard deviation of
+    log(ĥ_i / h_i) over the intervals. The planner time-scales every start, so a common factor does not count;
+    `bench/warm_start_oracle.py` perturbs the optimum by exp(σ·N(0, 1)), i.e. a shape error of about σ."""
+    return float(np.std(np.log(np.asarray(predicted) / np.asarray(truth))))
+
+
+def _positive(intervals: np.ndarray) -> bool:
+    return intervals.size > 0 and bool(np.all(np.isfinite(intervals)) and np.all(intervals > 0))
+
+
 def _stats(values: Sequence[float]) -> dict[str, float]:
     array = np.asarray([v for v in values if np.isfinite(v)], dtype=float)
     if array.size == 0:
@@ -92,7 +106,8 @@ def run_evaluation(
     by_length: dict[int, list[int]] = defaultdict(list)
     for i, t in enumerate(test):
         by_length[t.n_waypoints].append(i)
-    intervals: list[np.ndarray | None] = [None] * len(test)
+    intervals: list[np.ndarray | None] = [None] * len(test)  # what the planner gets (None: unusable)
+    raw_intervals: list[np.ndarray] = [np.empty(0)] * len(test)  # the model's time law, usable or not
     coefficients: list[np.ndarray | None] = [None] * len(test)
     inference_ms = np.zeros(len(test))
     for _, members in sorted(by_length.items()):
@@ -102,9 +117,10 @@ def run_evaluation(
             tick = time.perf_counter()
             predicted = predictor.predict([problems[i] for i in chunk])
             per_request = (time.perf_counter() - tick) * 1e3 / len(chunk)
-            raw, _, _ = predictor.forward([problems[i] for i in chunk])
+            raw, shares, duration = predictor.forward([problems[i] for i in chunk])
             for position, i in enumerate(chunk):
                 intervals[i] = predicted[position]
+                raw_intervals[i] = duration[position] * shares[position, : test[i].n_waypoints - 1]
                 inference_ms[i] = per_request
                 coefficients[i] = control_points(raw["coef"][position], test[i].waypoints, loaded.normalisation)
 
@@ -126,19 +142,27 @@ def run_evaluation(
                        heuristic_status=f"error: {error}")
         start = intervals[i]
         row["model_usable"] = start is not None
-        if start is not None and coefficients[i] is not None:
-            row["joint_error_pct"] = joint_error(t, np.asarray(coefficients[i]), start)
+        if _positive(raw_intervals[i]) and coefficients[i] is not None:
+            row["joint_error_pct"] = joint_error(t, np.asarray(coefficients[i]), raw_intervals[i])
+            row["interval_shape_error"] = interval_shape_error(t.intervals, raw_intervals[i])
+        # An unusable prediction costs its inference and then plans from the heuristic start, as in the service.
+        try:
+            refined = plan(problem, cache, initial_intervals=start, warm_start="model",
+                           inference_ms=float(inference_ms[i]))
+            row.update(model_ms=refined.timings_ms["total"], model_iterations=refined.iterations,
+                       model_objective=refined.objective, model_status=refined.status,
+                       model_fallback=refined.warm_start != "model")
+        except (TrajplanError, ValueError) as error:  # ValueError: non-finite SQP output (core.planner)
+            row.update(model_ms=np.nan, model_iterations=-1, model_objective=np.nan,
+                       model_status=f"error: {error}")
+        if start is not None:
             try:
-                refined = plan(problem, cache, initial_intervals=start, warm_start="model",
-                               inference_ms=float(inference_ms[i]))
                 alone = plan(problem, cache, initial_intervals=start, warm_start="model", refine=False,
                              inference_ms=float(inference_ms[i]))
-                row.update(model_ms=refined.timings_ms["total"], model_iterations=refined.iterations,
-                           model_objective=refined.objective, model_status=refined.status,
-                           alone_ms=alone.timings_ms["total"], alone_objective=alone.objective)
-            except (TrajplanError, ValueError) as error:  # ValueError: non-finite SQP output (core.planner)
-                row.update(model_ms=np.nan, model_iterations=-1, model_objective=np.nan,
-                           model_status=f"error: {error}", alone_ms=np.nan, alone_objective=np.nan)
+                if alone.warm_start == "model":
+                    row.update(alone_ms=alone.timings_ms["total"], alone_objective=alone.objective)
+            except TrajplanError as error:
+                row["alone_status"] = f"error: {error}"
         best = np.nanmin([t.objective, row.get("heuristic_objective", np.nan), row.get("model_objective", np.nan)])
         row["best_objective"] = float(best)
         for key in ("heuristic", "model", "alone"):
@@ -153,7 +177,7 @@ def run_evaluation(
                "summary": summary}
     (out / "rows.json").write_text(json.dumps(rows, indent=1, default=float))
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    plot(rows, test, coefficients, intervals, out)
+    plot(rows, test, coefficients, raw_intervals, out)
     if update_store:
         update_metrics(Path(model_dir), "evaluation", summary)
     return metrics
@@ -165,7 +189,9 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
     out: dict[str, Any] = {
         "joint_error_pct": _stats(column(rows, "joint_error_pct")),
+        "interval_shape_error": _stats(column(rows, "interval_shape_error")),
         "model_usable_fraction": float(np.mean([r["model_usable"] for r in rows])),
+        "model_fallback_fraction": float(np.mean([r.get("model_fallback", True) for r in rows])),
         "speedup": _stats(column(rows, "speedup")),
         "by_length_group": {},
         "by_length": {},
@@ -180,13 +206,14 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
             out[name][key] = {
                 field: _stats(column(items, field)) for field in (
                     "heuristic_ms", "model_ms", "alone_ms", "inference_ms", "speedup", "heuristic_iterations",
-                    "model_iterations", "heuristic_gap_pct", "model_gap_pct", "alone_gap_pct", "joint_error_pct")
+                    "model_iterations", "heuristic_gap_pct", "model_gap_pct", "alone_gap_pct", "joint_error_pct",
+                    "interval_shape_error")
             }
     return out
 
 
 def plot(rows: Sequence[dict[str, Any]], test: Sequence[Trajectory], coefficients: Sequence[np.ndarray | None],
-         intervals: Sequence[np.ndarray | None], out: Path) -> None:
+         intervals: Sequence[np.ndarray], out: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
