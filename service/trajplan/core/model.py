@@ -17,7 +17,9 @@ Architecture (paper "Proposed Method", "Training Configs"), for a path of I wayp
   the knot vector.
 
 Variable length: a batch is padded to its longest path, and key padding masks keep padded tokens out of every
-attention, so the outputs for real tokens do not depend on the padding (in eval mode).
+attention, so the outputs for real tokens do not depend on the padding (in eval mode). Inside the transformer a
+batch shorter than `MIN_ATTENTION_ROW` tokens is padded further (masked the same way) for the CPU softmax's
+sake; the outputs are cut back to the batch's length.
 
 Token features (deviation from the paper, which embeds the bare value): the joint value normalised by the
 training set's per-joint mean and spread, and the steps to the previous and next waypoint divided by the joint's
@@ -57,6 +59,10 @@ import torch
 from torch import nn
 
 N_TOKEN_FEATURES = 3
+# Shorter sequences are padded (and masked) to this many tokens inside the transformer: torch's CPU softmax,
+# which every attention runs over its key rows, is about 10x slower per row for rows shorter than 16 (measured
+# with AVX-512, torch 2.13: 3.9 ms for 18,432 rows of 12, 0.41 ms for rows of 16, 0.72 ms for rows of 18).
+MIN_ATTENTION_ROW = 16
 ARCHITECTURES = ("transformer", "lstm")
 
 
@@ -219,6 +225,10 @@ def featurize(
     return Batch(torch.from_numpy(tokens), torch.from_numpy(lengths), torch.from_numpy(condition))
 
 
+def _padded(length: int) -> int:
+    return max(length, MIN_ATTENTION_ROW)
+
+
 def sinusoidal_encoding(length: int, dim: int) -> torch.Tensor:
     """(length, dim) positional encoding of Vaswani et al."""
     position = torch.arange(length, dtype=torch.float32)[:, None]
@@ -252,7 +262,7 @@ class DualEncoderTransformer(nn.Module):
         self.context_embed = nn.Linear(N_TOKEN_FEATURES * (config.dof - 1), d)
         self.joint_embed = nn.Embedding(config.dof, d)
         self.condition_embed = nn.Linear(config.n_condition, d)
-        self.register_buffer("positional", sinusoidal_encoding(config.max_waypoints, d), persistent=False)
+        self.register_buffer("positional", sinusoidal_encoding(_padded(config.max_waypoints), d), persistent=False)
         layer_args: dict[str, Any] = {
             "d_model": d,
             "nhead": config.n_heads,
@@ -296,6 +306,10 @@ class DualEncoderTransformer(nn.Module):
         if longest > config.max_waypoints:
             raise ValueError(f"batch has {longest} waypoints, the model at most {config.max_waypoints}")
         padding = batch.padding  # (B, I)
+        real_longest, longest = longest, _padded(longest)
+        if longest > real_longest:
+            tokens = nn.functional.pad(tokens, (0, 0, 0, longest - real_longest))
+            padding = nn.functional.pad(padding, (0, longest - real_longest), value=True)
         joint_ids = torch.arange(dof, device=tokens.device)
         # (B, K, I, D): every joint's tokens embedded once, then reused as source and as context.
         embedded = (
@@ -330,9 +344,9 @@ class DualEncoderTransformer(nn.Module):
             hidden = source
             for layer in self.source:
                 hidden = layer(hidden, src_key_padding_mask=source_padding)
-        coef = self.coef_head(hidden).reshape(count, dof, longest)
-        knots = self.knot_head(hidden).reshape(count, dof, longest, 2)
-        real = (~padding)[:, None, :].float()  # (B, 1, I)
+        coef = self.coef_head(hidden).reshape(count, dof, longest)[..., :real_longest]
+        knots = self.knot_head(hidden).reshape(count, dof, longest, 2)[:, :, :real_longest]
+        real = (~batch.padding)[:, None, :].float()  # (B, 1, I)
         log_duration = (knots[..., 1] * real).sum(-1) / real.sum(-1)
         return {"coef": coef, "share_logits": knots[..., 0], "log_duration": log_duration}
 
