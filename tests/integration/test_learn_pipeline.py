@@ -7,6 +7,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
+from trajplan.core.evaluate import scaled
 from trajplan.core.model import ModelConfig
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
@@ -64,17 +65,19 @@ def test_generate_train_store_plan(tmp_path: Path) -> None:
     too_long = PlanProblem.create(profile, np.cumsum(rng.normal(scale=0.05, size=(9, 6)), axis=0), 0.5)
     predictions = predictor.predict([*problems, too_long])
     assert predictions[-1] is None  # 9 > max_waypoints: the caller falls back to the heuristic
-    # A prediction is None also where its path would leave a position range (this model trained 3 epochs).
-    assert any(p is not None for p in predictions[:-1])
+    assert all(p is not None and p.shape == (t.n_waypoints - 1,) and np.all(p > 0)
+               for p, t in zip(predictions[:-1], trajectories, strict=True))
     cache = SolverCache()
     for problem, intervals in zip([*problems, too_long], predictions, strict=True):
         result = plan(problem, cache, initial_intervals=intervals, warm_start="model",
                       model_version=predictor.version)
-        used = "model" if intervals is not None else "heuristic"
-        assert result.warm_start == used
-        assert result.model_version == ("tiny" if intervals is not None else None)
+        if intervals is None:
+            assert result.warm_start == "heuristic"
+        elif result.warm_start == "heuristic":  # only where the model's start leaves a position range
+            assert scaled(problem, intervals).hull_ratio["position"] > 1 + 1e-9
+        assert result.model_version == ("tiny" if result.warm_start == "model" else None)
         assert all(v <= 1 + 1e-6 for v in result.max_limit_ratio.values())
-        if intervals is not None:
+        if result.warm_start == "model":
             alone = plan(problem, cache, initial_intervals=intervals, warm_start="model", refine=False)
             assert alone.iterations == 0 and all(v <= 1 + 1e-6 for v in alone.max_limit_ratio.values())
 
@@ -86,7 +89,7 @@ def test_generate_train_store_plan(tmp_path: Path) -> None:
     for row in rows:
         # every prediction is scored, usable or not; every path has a model-start time (fallbacks included)
         assert row["joint_error_pct"] >= 0 and row["interval_shape_error"] >= 0
-        assert np.isfinite(row["model_ms"]) and row["model_fallback"] == (not row["model_usable"])
+        assert np.isfinite(row["model_ms"]) and row["model_usable"] and isinstance(row["model_fallback"], bool)
         assert row["best_objective"] <= row["heuristic_objective"] + 1e-9
     assert metrics["summary"]["speedup"]["n"] == len(rows)
     assert (tmp_path / "eval" / "planning_time.png").stat().st_size > 0

@@ -34,7 +34,6 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
-from trajplan.core.evaluate import evaluate
 from trajplan.core.model import (
     ModelConfig,
     Normalisation,
@@ -219,23 +218,19 @@ def load_model(
     )
 
 
-def _inside_position_limits(problem: PlanProblem, intervals: np.ndarray) -> bool:
-    return evaluate(problem, intervals).hull_ratio["position"] <= 1.0 + 1e-9
-
-
 class ModelWarmStart:
     """The learned warm start behind the core's `IntervalPredictor` protocol.
 
     `predict` runs the model over many problems in batched forward passes (up to `max_batch` paths each,
     grouped by length so little is padded) and returns, per problem, the shared time law's intervals
     (I − 1,) [s], or None where the model cannot serve it: another robot or DOF, more waypoints than
-    `max_waypoints`, a non-finite or non-positive prediction, or (with `check_position`) a time law whose
-    trajectory leaves a joint's position range between waypoints. Time scaling cannot repair that (it keeps
-    the path), so such a start would make `refine: false` fail and would start the SQP infeasible.
+    `max_waypoints`, a non-finite or non-positive prediction. Whether a start keeps the position limits is the
+    planner's to judge (`core.planner.plan` falls back to the heuristic start when that one is better): it
+    evaluates the start anyway, in the worker pool, rather than here in the batch's one model thread.
     """
 
     def __init__(
-        self, loaded: LoadedModel, *, max_batch: int = 64, threads: int | None = None, check_position: bool = True
+        self, loaded: LoadedModel, *, max_batch: int = 64, threads: int | None = None
     ) -> None:
         if max_batch < 1:
             raise ValueError("max_batch must be ≥ 1")
@@ -244,7 +239,6 @@ class ModelWarmStart:
         self.robot = loaded.robot
         self.max_waypoints = loaded.config.max_waypoints
         self.max_batch = max_batch
-        self.check_position = check_position
         self.last_inference_ms = 0.0
         self._device = next(loaded.model.parameters()).device
         self._lock = threading.Lock()
@@ -291,8 +285,6 @@ class ModelWarmStart:
             for row, i in enumerate(chunk):
                 intervals = duration[row] * shares[row, : problems[i].n_waypoints - 1]
                 if not (np.all(np.isfinite(intervals)) and np.all(intervals > 0) and math.isfinite(duration[row])):
-                    continue
-                if self.check_position and not _inside_position_limits(problems[i], intervals):
                     continue
                 out[i] = intervals
         self.last_inference_ms = (time.perf_counter() - start) * 1e3

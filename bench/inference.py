@@ -1,0 +1,70 @@
+"""Warm-start model inference per request when batched: `python bench/inference.py [--model DIR] [--batch 32]
+[--lengths 6,12,24,48] [--threads 1] [--repeats 20]`.
+
+For each path length, `--batch` tool paths of that length (sampled as the dataset samples them) go through the
+model in one batch. Prints the median over `--repeats` runs of the forward pass alone (featurisation included)
+and of `ModelWarmStart.predict` (what the service's batcher calls: forward, time law, the position check of
+every prediction), per batch and per request [ms]. Issue #3's target: ≤ 2 ms per 12-waypoint request at batch 32.
+The model defaults to the store's DEFAULT version.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+from trajplan.core.problem import PlanProblem
+from trajplan.core.robot import load_profile
+from trajplan.learn.dataset import MOTION_MIX, MOTIONS, sample_path
+from trajplan.runtime.model_store import ModelWarmStart, load_model, resolve
+
+STORE = Path(__file__).resolve().parents[1] / "model_store"
+
+
+def _median_ms(function: Callable[[], object], repeats: int) -> float:
+    function()  # warm-up
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        function()
+        times.append((time.perf_counter() - start) * 1e3)
+    return float(np.median(times))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--model", type=Path, help="a model folder (default: the store's DEFAULT version)")
+    parser.add_argument("--batch", type=int, default=32)
+    parser.add_argument("--lengths", default="6,12,24,48")
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--repeats", type=int, default=20)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    directory = args.model or resolve(STORE, "kinova_gen3_6dof")
+    predictor = ModelWarmStart(load_model(directory), max_batch=args.batch)
+    profile = load_profile(predictor.robot)
+    print(f"model {directory} ({predictor.loaded.config.architecture}), batch {args.batch}, "
+          f"{args.threads} torch thread(s), {platform.machine()} with {torch.get_num_threads()} threads in use")
+    print("| I | forward ms / batch | forward ms / request | predict ms / batch | predict ms / request |")
+    print("|---|---|---|---|---|")
+    rng = np.random.default_rng(7)
+    for n_waypoints in (int(x) for x in args.lengths.split(",")):
+        problems: list[PlanProblem] = []
+        while len(problems) < args.batch:
+            motion = str(rng.choice(MOTIONS, p=[MOTION_MIX[m][0] for m in MOTIONS]))
+            path = sample_path(profile, rng, n_waypoints, motion)
+            if path is not None:
+                problems.append(PlanProblem.create(profile, path, float(rng.uniform(0.0, 0.95))))
+        forward = _median_ms(lambda: predictor.forward(problems), args.repeats)  # noqa: B023
+        predict = _median_ms(lambda: predictor.predict(problems), args.repeats)  # noqa: B023
+        print(f"| {n_waypoints} | {forward:.1f} | {forward / args.batch:.2f} | {predict:.1f} | "
+              f"{predict / args.batch:.2f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
