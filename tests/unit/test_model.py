@@ -59,6 +59,9 @@ def test_forward_shapes(context: bool, norm: Normalisation) -> None:
         assert len(model.context.layers) == 6
         assert model.context.layers[0].self_attn.num_heads == 8
         assert model.context.layers[0].self_attn.embed_dim == 32
+    attentions = [m for m in model.modules() if isinstance(m, torch.nn.MultiheadAttention)]
+    assert len(attentions) == (18 if context else 6) and all(m.dropout == 0.0 for m in attentions)
+    assert {m.p for m in model.modules() if isinstance(m, torch.nn.Dropout)} == {0.1}
 
 
 @pytest.mark.parametrize(

@@ -78,7 +78,10 @@ class ModelConfig:
     n_source_layers: int = 6
     ffn_dim: int = 128
     head_hidden: int = 64
-    dropout: float = 0.1
+    dropout: float = 0.1  # on the embeddings' residual paths and in the feed-forward blocks, as torch's layers do
+    # on the attention probabilities: off, because on this CPU their dropout masks (B·K·heads·I² draws per layer)
+    # took about a third of a training step
+    attention_dropout: float = 0.0
     context_encoder: bool = True
     architecture: str = "transformer"  # or "lstm": the LSTM baseline (`LSTMWarmStart`)
     lstm_layers: int = 2
@@ -284,6 +287,9 @@ class DualEncoderTransformer(nn.Module):
             self.source = nn.ModuleList(
                 [nn.TransformerEncoderLayer(**layer_args) for _ in range(config.n_source_layers)]
             )
+        for module in self.modules():
+            if isinstance(module, nn.MultiheadAttention):
+                module.dropout = config.attention_dropout
         self.coef_head = _head(config, 1)
         self.knot_head = _head(config, 2)
 
