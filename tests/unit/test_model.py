@@ -158,3 +158,22 @@ def test_config_parsing() -> None:
         ModelConfig.from_dict({**config.to_dict(), "d_model": "32"})
     with pytest.raises(ValueError, match="divisible"):
         ModelConfig.from_dict({**config.to_dict(), "d_model": 30})
+
+
+@pytest.mark.parametrize("architecture", ["transformer", "lstm"])
+def test_time_law_prior_starts_from_the_minimum_time_shape(architecture: str, norm: Normalisation) -> None:
+    """With the knot head's output at zero, the prior model's time law is exactly the minimum-time shape."""
+    from trajplan.core.warm_start import minimum_time_shape
+
+    model = build_model(ModelConfig(architecture=architecture, time_law_prior=True)).eval()
+    last = model.knot_head[-1]
+    torch.nn.init.zeros_(last.weight)
+    torch.nn.init.zeros_(last.bias)
+    paths = _paths([7, 12], seed=5)
+    limits = load_profile("kinova_gen3_6dof").limits
+    with torch.no_grad():
+        shares, _ = shared_time_law(model(_batch(paths, norm)), torch.tensor([7, 12]), norm)
+    for row, path in enumerate(paths):
+        expected = minimum_time_shape(path, limits.velocity, limits.acceleration, limits.jerk)
+        np.testing.assert_allclose(shares[row, : len(path) - 1].numpy(), expected / expected.sum(), rtol=1e-5)
+        assert float(shares[row, len(path) - 1 :].abs().sum()) == 0.0

@@ -58,6 +58,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from trajplan.core.warm_start import minimum_time_shape
+
 N_TOKEN_FEATURES = 3
 # Shorter sequences are padded (and masked) to this many tokens inside the transformer: torch's CPU softmax,
 # which every attention runs over its key rows, is about 10x slower per row for rows shorter than 16 (measured
@@ -82,6 +84,9 @@ class ModelConfig:
     # on the attention probabilities: off, because on this CPU their dropout masks (B·K·heads·I² draws per layer)
     # took about a third of a training step
     attention_dropout: float = 0.0
+    # add log(minimum-time shares) (`core.warm_start.minimum_time_shape`) to the interval logits, so the time law
+    # is learned as a correction to that heuristic shape instead of from nothing
+    time_law_prior: bool = False
     context_encoder: bool = True
     architecture: str = "transformer"  # or "lstm": the LSTM baseline (`LSTMWarmStart`)
     lstm_layers: int = 2
@@ -182,15 +187,17 @@ class Normalisation:
 class Batch:
     """Model inputs for B paths padded to the longest, I_pad waypoints.
 
-    tokens: (B, K, I_pad, 3) features; lengths: (B,) waypoints per path; condition: (B, 1 + 3K).
+    tokens: (B, K, I_pad, 3) features; lengths: (B,) waypoints per path; condition: (B, 1 + 3K);
+    prior: (B, I_pad) log of the minimum-time interval shares (token i ↔ interval i, 0 past the last interval).
     """
 
     tokens: torch.Tensor
     lengths: torch.Tensor
     condition: torch.Tensor
+    prior: torch.Tensor
 
     def to(self, device: torch.device | str) -> Batch:
-        return Batch(self.tokens.to(device), self.lengths.to(device), self.condition.to(device))
+        return Batch(*(getattr(self, f).to(device) for f in ("tokens", "lengths", "condition", "prior")))
 
     @property
     def padding(self) -> torch.Tensor:
@@ -212,6 +219,7 @@ def featurize(
     longest = max(int(w.shape[0]) for w in waypoints)
     tokens = np.zeros((count, dof, longest, N_TOKEN_FEATURES), dtype=np.float32)
     condition = np.zeros((count, 1 + 3 * dof), dtype=np.float32)
+    prior = np.zeros((count, longest), dtype=np.float32)
     lengths = np.zeros(count, dtype=np.int64)
     for b, (way, lam, (vel, acc, jerk)) in enumerate(zip(waypoints, jerk_weights, limits, strict=True)):
         way = np.asarray(way, dtype=float)
@@ -225,7 +233,10 @@ def featurize(
         condition[b, 1 : 1 + dof] = np.log(np.asarray(vel) / norm.default_velocity)
         condition[b, 1 + dof : 1 + 2 * dof] = np.log(np.asarray(acc) / norm.default_acceleration)
         condition[b, 1 + 2 * dof :] = np.log(np.asarray(jerk) / norm.default_jerk)
-    return Batch(torch.from_numpy(tokens), torch.from_numpy(lengths), torch.from_numpy(condition))
+        if n > 1:
+            shape = minimum_time_shape(way, np.asarray(vel), np.asarray(acc), np.asarray(jerk))
+            prior[b, : n - 1] = np.log(shape / shape.sum())
+    return Batch(*(torch.from_numpy(x) for x in (tokens, lengths, condition, prior)))
 
 
 def _padded(length: int) -> int:
@@ -352,9 +363,7 @@ class DualEncoderTransformer(nn.Module):
                 hidden = layer(hidden, src_key_padding_mask=source_padding)
         coef = self.coef_head(hidden).reshape(count, dof, longest)[..., :real_longest]
         knots = self.knot_head(hidden).reshape(count, dof, longest, 2)[:, :, :real_longest]
-        real = (~batch.padding)[:, None, :].float()  # (B, 1, I)
-        log_duration = (knots[..., 1] * real).sum(-1) / real.sum(-1)
-        return {"coef": coef, "share_logits": knots[..., 0], "log_duration": log_duration}
+        return _outputs(config, batch, coef, knots)
 
 
 class LSTMWarmStart(nn.Module):
@@ -399,9 +408,15 @@ class LSTMWarmStart(nn.Module):
         hidden, _ = nn.utils.rnn.pad_packed_sequence(hidden, batch_first=True, total_length=longest)
         coef = self.coef_head(hidden).permute(0, 2, 1)  # (B, K, I)
         knots = self.knot_head(hidden).reshape(count, longest, dof, 2).permute(0, 2, 1, 3)
-        real = (~batch.padding)[:, None, :].float()
-        log_duration = (knots[..., 1] * real).sum(-1) / real.sum(-1)
-        return {"coef": coef, "share_logits": knots[..., 0], "log_duration": log_duration}
+        return _outputs(self.config, batch, coef, knots)
+
+
+def _outputs(config: ModelConfig, batch: Batch, coef: torch.Tensor, knots: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The models' output dict from the heads' coef (B, K, I) and knots (B, K, I, 2)."""
+    real = (~batch.padding)[:, None, :].float()  # (B, 1, I)
+    log_duration = (knots[..., 1] * real).sum(-1) / real.sum(-1)
+    logits = knots[..., 0] + batch.prior[:, None, :] if config.time_law_prior else knots[..., 0]
+    return {"coef": coef, "share_logits": logits, "log_duration": log_duration}
 
 
 WarmStartModel = DualEncoderTransformer | LSTMWarmStart

@@ -12,26 +12,31 @@ from trajplan.core.evaluate import Evaluation, scaled
 from trajplan.core.problem import PlanProblem
 
 
-def candidate_shapes(problem: PlanProblem) -> list[np.ndarray]:
-    """Relative interval shapes (I − 1,) from the waypoint steps, before time scaling.
+def minimum_time_shape(
+    waypoints: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, jerk: np.ndarray
+) -> np.ndarray:
+    """Per-segment minimum time (I − 1,), up to a common factor: the slowest joint's max(Δ/v, sqrt(Δ/a),
+    cbrt(Δ/j)) (each term is the time one limit alone needs for a step Δ, up to a constant). waypoints (I, K)
+    [rad]; limits (K,). Floored at 5 % of the longest, so a repeated waypoint still gets a positive share."""
+    step = np.abs(np.diff(np.asarray(waypoints, dtype=float), axis=0))
+    per_limit = np.maximum.reduce([step / velocity, np.sqrt(step / acceleration), np.cbrt(step / jerk)])
+    return _floored(per_limit.max(axis=1))
 
-    - per-segment minimum time: the slowest joint's max(Δ/v, sqrt(Δ/a), cbrt(Δ/j)) (each term is the time one
-      limit alone needs for a step Δ, up to a constant);
-    - limit-normalised chord length and its square root (centripetal); uniform.
-    Zero-length steps (a repeated waypoint) get a small positive share.
-    """
+
+def _floored(shape: np.ndarray) -> np.ndarray:
+    top = float(shape.max())
+    return np.maximum(shape, 0.05 * top) if top > 0 else np.ones_like(shape)
+
+
+def candidate_shapes(problem: PlanProblem) -> list[np.ndarray]:
+    """Relative interval shapes (I − 1,) from the waypoint steps, before time scaling: the per-segment minimum
+    time (`minimum_time_shape`), the limit-normalised chord length and its square root (centripetal), uniform.
+    Zero-length steps (a repeated waypoint) get a small positive share."""
     limits = problem.limits
     step = np.abs(np.diff(problem.waypoints, axis=0))
-    per_limit = np.maximum.reduce(
-        [step / limits.velocity, np.sqrt(step / limits.acceleration), np.cbrt(step / limits.jerk)]
-    )
     chord = np.linalg.norm(step / limits.velocity, axis=1)
-    shapes = [per_limit.max(axis=1), chord, np.sqrt(chord), np.ones(len(step))]
-    floored = []
-    for shape in shapes:
-        top = float(shape.max())
-        floored.append(np.maximum(shape, 0.05 * top) if top > 0 else np.ones_like(shape))
-    return floored
+    minimum = minimum_time_shape(problem.waypoints, limits.velocity, limits.acceleration, limits.jerk)
+    return [minimum] + [_floored(shape) for shape in (chord, np.sqrt(chord), np.ones(len(step)))]
 
 
 def heuristic_start(problem: PlanProblem) -> Evaluation:

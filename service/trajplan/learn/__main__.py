@@ -39,6 +39,8 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--variants", default="dual,source_only")
     tr.add_argument("--epochs", type=int, default=30)
     tr.add_argument("--batch-size", type=int, default=64)
+    tr.add_argument("--knot-loss", default="positions", choices=("positions", "log_intervals"),
+                    help="TrainSettings.knot_loss")
     tr.add_argument("--max-steps-per-epoch", type=int, default=0)
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--device", default="auto", help="auto, cpu, cuda")
@@ -47,6 +49,8 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--store", type=Path, help="model store root to export the dual model to")
     tr.add_argument("--version", help="version name of the exported model")
     tr.add_argument("--set-default", action="store_true")
+    tr.add_argument("--time-law-prior", action="store_true",
+                    help="learn the interval shares as a correction to the minimum-time shape (ModelConfig)")
     tr.add_argument("--no-progress", action="store_true")
 
     ev = sub.add_parser("evaluate", help="evaluate a stored model on the test split")
@@ -78,11 +82,11 @@ def main(argv: list[str] | None = None) -> int:
         from trajplan.learn.train import TrainSettings, run_training
 
         train_settings = TrainSettings(epochs=args.epochs, batch_size=args.batch_size, seed=args.seed,
-                                 max_steps_per_epoch=args.max_steps_per_epoch)
+                                       max_steps_per_epoch=args.max_steps_per_epoch, knot_loss=args.knot_loss)
         summary = run_training(args.data, args.run, variants=args.variants.split(","), settings=train_settings,
                                device=args.device, store=args.store, version=args.version,
                                set_default=args.set_default, threads=args.threads or None,
-                               progress=not args.no_progress)
+                               progress=not args.no_progress, time_law_prior=args.time_law_prior)
         print(json.dumps({v: {"best_val": s.get("best_val")} for v, s in summary.items() if isinstance(s, dict)}
                          | {"exported": summary.get("exported")}, indent=2))
     else:

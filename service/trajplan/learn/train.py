@@ -31,6 +31,7 @@ from trajplan.core.model import (
     Normalisation,
     build_model,
     featurize,
+    interval_mask,
     joint_shares,
     parameter_count,
 )
@@ -53,6 +54,9 @@ class TrainSettings:
     weight_decay: float = 1e-4
     theta_coef: float = 1.0
     theta_knot: float = 1.0
+    # "positions": L1 on the normalised interior knots (the paper's); "log_intervals": L1 on the log interval
+    # shares, which weighs every interval's share alike instead of the cumulative drift of the knots
+    knot_loss: str = "positions"
     plateau_patience: int = 2
     plateau_factor: float = 0.5
     seed: int = 0
@@ -122,23 +126,45 @@ def make_batch(trajectories: Sequence[Trajectory], norm: Normalisation) -> tuple
 
 
 def loss_terms(
-    outputs: dict[str, torch.Tensor], batch: Batch, targets: Targets
+    outputs: dict[str, torch.Tensor], batch: Batch, targets: Targets, knot_loss: str = "positions"
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """(coefficient loss, knot loss), each a mean over the real entries of every joint's item."""
+    """(coefficient loss, knot loss), each a mean over the real entries of every joint's item; `knot_loss` as
+    `TrainSettings.knot_loss`."""
     dof = outputs["coef"].shape[1]
     coef_mask = targets.coef_mask[:, None, :].expand_as(outputs["coef"])
     expected_coef = targets.coef.expand_as(outputs["coef"])
     coef_loss = nn.functional.smooth_l1_loss(outputs["coef"][coef_mask], expected_coef[coef_mask])
+    if knot_loss == "log_intervals":
+        return coef_loss, 0.5 * (_log_share_loss(outputs, batch, targets) + _duration_loss(outputs, targets))
     shares = joint_shares(outputs, batch.lengths)
     predicted = torch.cumsum(shares, dim=-1)  # (B, K, I): position i holds t_{i+1} / T
     knot_mask = targets.knot_mask[:, None, :].expand(-1, dof, -1)
     expected = targets.knots[:, None, :].expand(-1, dof, -1)
     if knot_mask.any():
-        knot_loss = nn.functional.l1_loss(predicted[knot_mask], expected[knot_mask])
+        knot_term = nn.functional.l1_loss(predicted[knot_mask], expected[knot_mask])
     else:  # only two-waypoint paths: no interior knot
-        knot_loss = predicted.sum() * 0.0
-    duration_loss = nn.functional.l1_loss(outputs["log_duration"], targets.log_duration[:, None].expand(-1, dof))
-    return coef_loss, 0.5 * (knot_loss + duration_loss)
+        knot_term = predicted.sum() * 0.0
+    return coef_loss, 0.5 * (knot_term + _duration_loss(outputs, targets))
+
+
+def _duration_loss(outputs: dict[str, torch.Tensor], targets: Targets) -> torch.Tensor:
+    votes = outputs["log_duration"]
+    return nn.functional.l1_loss(votes, targets.log_duration[:, None].expand_as(votes))
+
+
+def _log_share_loss(outputs: dict[str, torch.Tensor], batch: Batch, targets: Targets) -> torch.Tensor:
+    """L1 between every joint's predicted log interval shares and the optimum's, over the real intervals."""
+    logits = outputs["share_logits"]
+    longest = logits.shape[-1]
+    mask = interval_mask(batch.lengths, longest)  # (B, I)
+    index = torch.arange(longest, device=logits.device)[None, :]
+    last = (batch.lengths - 2)[:, None]
+    cumulative = torch.where(index < last, targets.knots, (index == last).to(targets.knots.dtype))
+    shares = cumulative - nn.functional.pad(cumulative, (1, 0))[:, :-1]
+    log_true = torch.log(shares.clamp_min(1e-12))
+    log_predicted = torch.log_softmax(logits.masked_fill(~mask[:, None, :], float("-inf")), dim=-1)
+    wide = mask[:, None, :].expand_as(log_predicted)
+    return nn.functional.l1_loss(log_predicted[wide], log_true[:, None, :].expand_as(log_predicted)[wide])
 
 
 def batches(
@@ -176,7 +202,7 @@ def _evaluate_loss(
         for group in batches(data, settings.batch_size, None):
             batch, targets = make_batch(group, norm)
             batch, targets = batch.to(device), targets.to(device)
-            coef, knot = loss_terms(model(batch), batch, targets)
+            coef, knot = loss_terms(model(batch), batch, targets, settings.knot_loss)
             loss = settings.theta_coef * coef + settings.theta_knot * knot
             for key, value in (("loss", loss), ("coef", coef), ("knot", knot)):
                 sums[key] += value.item() * len(group)
@@ -240,7 +266,7 @@ def train_variant(
             tick = time.perf_counter()
             batch, targets = make_batch(group, norm)
             batch, targets = batch.to(device), targets.to(device)
-            coef, knot = loss_terms(model(batch), batch, targets)
+            coef, knot = loss_terms(model(batch), batch, targets, settings.knot_loss)
             loss = settings.theta_coef * coef + settings.theta_knot * knot
             optimiser.zero_grad(set_to_none=True)
             loss.backward()
@@ -331,6 +357,7 @@ def run_training(
     set_default: bool = False,
     threads: int | None = None,
     progress: bool = True,
+    time_law_prior: bool = False,
 ) -> dict[str, Any]:
     """Train the variants on data_dir's train split (validation on val), plot both loss curves into
     run_dir/loss_curves.png and, with `store` and `version`, export the dual model to store/<robot>/<version>
@@ -351,7 +378,7 @@ def run_training(
         raise ValueError(f"{data_dir}: no training trajectories")
     norm = compute_normalisation(train, robot)
     base = model_config or ModelConfig(
-        dof=train[0].waypoints.shape[1], max_waypoints=MAX_LENGTH
+        dof=train[0].waypoints.shape[1], max_waypoints=MAX_LENGTH, time_law_prior=time_law_prior
     )
     (run_dir / "settings.json").write_text(json.dumps(
         {"train": asdict(settings), "model": base.to_dict(), "data_dir": str(data_dir)}, indent=2))

@@ -1,0 +1,43 @@
+"""The training loss: both knot-loss forms vanish at the optimum's time law and grow away from it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from trajplan.core.model import Batch
+from trajplan.learn.train import Targets, loss_terms
+
+K = 6
+
+
+def _batch_and_targets(intervals: list[np.ndarray]) -> tuple[Batch, Targets]:
+    count, longest = len(intervals), max(len(h) for h in intervals) + 1
+    lengths = torch.tensor([len(h) + 1 for h in intervals])
+    knots = torch.zeros(count, longest)
+    knot_mask = torch.zeros(count, longest, dtype=torch.bool)
+    for b, h in enumerate(intervals):
+        times = np.cumsum(h)
+        knots[b, : len(h) - 1] = torch.tensor(times[:-1] / times[-1], dtype=torch.float32)
+        knot_mask[b, : len(h) - 1] = True
+    batch = Batch(torch.zeros(count, K, longest, 3), lengths, torch.zeros(count, 1 + 3 * K),
+                  torch.zeros(count, longest))
+    coef_mask = torch.ones(count, longest, dtype=torch.bool)
+    targets = Targets(torch.zeros(count, K, longest), coef_mask, knots, knot_mask, torch.zeros(count))
+    return batch, targets
+
+
+@pytest.mark.parametrize("knot_loss", ["positions", "log_intervals"])
+def test_knot_loss_is_zero_at_the_optimum_and_positive_elsewhere(knot_loss: str) -> None:
+    rng = np.random.default_rng(0)
+    intervals = [rng.uniform(0.2, 2.0, size=n) for n in (5, 11, 3)]
+    batch, targets = _batch_and_targets(intervals)
+    longest = batch.tokens.shape[2]
+    exact = torch.full((len(intervals), K, longest), -30.0)
+    for b, h in enumerate(intervals):
+        exact[b, :, : len(h)] = torch.tensor(np.log(h / h.sum()), dtype=torch.float32)
+    outputs = {"coef": torch.zeros(len(intervals), K, longest), "log_duration": torch.zeros(len(intervals), K)}
+    _, at_optimum = loss_terms(outputs | {"share_logits": exact}, batch, targets, knot_loss)
+    _, uniform = loss_terms(outputs | {"share_logits": torch.zeros_like(exact)}, batch, targets, knot_loss)
+    assert float(at_optimum) < 1e-5
+    assert float(uniform) > 1e-2
