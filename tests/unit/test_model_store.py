@@ -55,6 +55,8 @@ def test_round_trip_and_default(store: Path) -> None:
     directory = resolve(store, ROBOT)
     assert directory == store / ROBOT / "v1"
     assert sorted(p.name for p in directory.iterdir()) == sorted((*model_store.FILES, model_store.CHECKSUMS))
+    # every file readable by others: the Docker image runs the service as a user that did not write them
+    assert all(p.stat().st_mode & 0o044 == 0o044 for p in directory.iterdir())
     loaded = load_model(directory, robot=ROBOT, dof=6)
     assert loaded.config == CONFIG and loaded.version == "v1" and not loaded.model.training
     torch.manual_seed(0)

@@ -90,6 +90,8 @@ def save_model(
     tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     save_file(tensors, str(directory / WEIGHTS), metadata={"format": str(FORMAT), "robot": robot,
                                                           "version": version})
+    # safetensors writes the file owner-only (0600); the image runs the service as another user
+    os.chmod(directory / WEIGHTS, 0o644)
     _write_json(directory / CONFIG, {"format": FORMAT, "robot": robot, "version": version,
                                      "model": model.config.to_dict()})
     _write_json(directory / NORMALISATION, normalisation.to_dict())
