@@ -14,7 +14,14 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def test_store_without_a_default_model_means_heuristic(tmp_path: Path) -> None:
     assert model_location(Settings(model_dir=tmp_path)) is None
-    assert model_location(Settings(model_dir=ROOT / "model_store")) is None  # the shipped store, no model yet
+
+
+def test_the_shipped_store_serves_its_default_model() -> None:
+    location = model_location(Settings(model_dir=ROOT / "model_store"))
+    assert location == ROOT / "model_store"
+    predictor = load_predictor(location)
+    assert predictor.version == (ROOT / "model_store" / "kinova_gen3_6dof" / "DEFAULT").read_text().strip()
+    assert predictor.max_waypoints == 48
 
 
 def test_default_pointer_to_a_missing_version_fails_loudly(tmp_path: Path) -> None:
