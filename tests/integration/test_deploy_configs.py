@@ -150,8 +150,6 @@ def test_copied_paths_exist_and_the_build_context_admits_them() -> None:
         for source in sources:
             path = source.rstrip("/")
             assert any(path == a or path.startswith(a + "/") for a in allowed), f"{source} is dockerignored"
-            if path == "model_store" and not (ROOT / path).is_dir():
-                pytest.skip("model_store/ is not in the repository yet (the trained model): the image needs it")
             assert (ROOT / path).exists(), f"COPY source {source} missing"
 
 
@@ -338,12 +336,8 @@ def _image_env() -> dict[str, str]:
         if keyword == "ENV":
             env.update(part.split("=", 1) for part in shlex.split(args))
     env.pop("PATH", None)
-    if "TRAJPLAN_MODEL_DIR" in env:
-        local = ROOT / Path(env["TRAJPLAN_MODEL_DIR"]).relative_to("/app")
-        if local.is_dir():
-            env["TRAJPLAN_MODEL_DIR"] = str(local)
-        else:
-            del env["TRAJPLAN_MODEL_DIR"]  # no model shipped yet: the service falls back to its heuristic start
+    if "TRAJPLAN_MODEL_DIR" in env:  # the image's path of the shipped model store, here in the checkout
+        env["TRAJPLAN_MODEL_DIR"] = str(ROOT / Path(env["TRAJPLAN_MODEL_DIR"]).relative_to("/app"))
     return env
 
 
