@@ -35,10 +35,11 @@ def _paths(lengths: list[int], seed: int = 0) -> list[np.ndarray]:
     return [np.cumsum(rng.normal(scale=0.2, size=(n, K)), axis=0) for n in lengths]
 
 
-def _batch(paths: list[np.ndarray], norm: Normalisation, weights: list[float] | None = None):
+def _batch(paths: list[np.ndarray], norm: Normalisation, weights: list[float] | None = None,
+           with_prior: bool = False):
     limits = load_profile("kinova_gen3_6dof").limits
     lims = [(limits.velocity, limits.acceleration, limits.jerk)] * len(paths)
-    return featurize(paths, weights or [0.5] * len(paths), lims, norm)
+    return featurize(paths, weights or [0.5] * len(paths), lims, norm, with_prior=with_prior)
 
 
 @pytest.mark.parametrize("context", [True, False], ids=["dual", "source_only"])
@@ -172,7 +173,7 @@ def test_time_law_prior_starts_from_the_minimum_time_shape(architecture: str, no
     paths = _paths([7, 12], seed=5)
     limits = load_profile("kinova_gen3_6dof").limits
     with torch.no_grad():
-        shares, _ = shared_time_law(model(_batch(paths, norm)), torch.tensor([7, 12]), norm)
+        shares, _ = shared_time_law(model(_batch(paths, norm, with_prior=True)), torch.tensor([7, 12]), norm)
     for row, path in enumerate(paths):
         expected = minimum_time_shape(path, limits.velocity, limits.acceleration, limits.jerk)
         np.testing.assert_allclose(shares[row, : len(path) - 1].numpy(), expected / expected.sum(), rtol=1e-5)

@@ -16,14 +16,15 @@ def _batch_and_targets(intervals: list[np.ndarray]) -> tuple[Batch, Targets]:
     lengths = torch.tensor([len(h) + 1 for h in intervals])
     knots = torch.zeros(count, longest)
     knot_mask = torch.zeros(count, longest, dtype=torch.bool)
+    log_shares = torch.zeros(count, longest)
     for b, h in enumerate(intervals):
         times = np.cumsum(h)
         knots[b, : len(h) - 1] = torch.tensor(times[:-1] / times[-1], dtype=torch.float32)
         knot_mask[b, : len(h) - 1] = True
-    batch = Batch(torch.zeros(count, K, longest, 3), lengths, torch.zeros(count, 1 + 3 * K),
-                  torch.zeros(count, longest))
+        log_shares[b, : len(h)] = torch.tensor(np.log(h / times[-1]), dtype=torch.float32)
+    batch = Batch(torch.zeros(count, K, longest, 3), lengths, torch.zeros(count, 1 + 3 * K))
     coef_mask = torch.ones(count, longest, dtype=torch.bool)
-    targets = Targets(torch.zeros(count, K, longest), coef_mask, knots, knot_mask, torch.zeros(count))
+    targets = Targets(torch.zeros(count, K, longest), coef_mask, knots, knot_mask, torch.zeros(count), log_shares)
     return batch, targets
 
 

@@ -188,16 +188,18 @@ class Batch:
     """Model inputs for B paths padded to the longest, I_pad waypoints.
 
     tokens: (B, K, I_pad, 3) features; lengths: (B,) waypoints per path; condition: (B, 1 + 3K);
-    prior: (B, I_pad) log of the minimum-time interval shares (token i ↔ interval i, 0 past the last interval).
+    prior: (B, I_pad) log of the minimum-time interval shares (token i ↔ interval i, 0 past the last interval),
+    only for a model with `time_law_prior` (None otherwise).
     """
 
     tokens: torch.Tensor
     lengths: torch.Tensor
     condition: torch.Tensor
-    prior: torch.Tensor
+    prior: torch.Tensor | None = None
 
     def to(self, device: torch.device | str) -> Batch:
-        return Batch(*(getattr(self, f).to(device) for f in ("tokens", "lengths", "condition", "prior")))
+        prior = self.prior.to(device) if self.prior is not None else None
+        return Batch(self.tokens.to(device), self.lengths.to(device), self.condition.to(device), prior)
 
     @property
     def padding(self) -> torch.Tensor:
@@ -211,9 +213,11 @@ def featurize(
     jerk_weights: Sequence[float],
     limits: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]],
     norm: Normalisation,
+    with_prior: bool = False,
 ) -> Batch:
     """Build a batch. waypoints: per path (I_b, K) [rad]; jerk_weights: λ per path; limits: per path
-    (velocity, acceleration, jerk), each (K,). Pads to the longest path in the batch."""
+    (velocity, acceleration, jerk), each (K,). Pads to the longest path in the batch. `with_prior`: also the
+    time-law prior (for a model with `time_law_prior`)."""
     count = len(waypoints)
     dof = norm.value_mean.shape[0]
     longest = max(int(w.shape[0]) for w in waypoints)
@@ -233,10 +237,11 @@ def featurize(
         condition[b, 1 : 1 + dof] = np.log(np.asarray(vel) / norm.default_velocity)
         condition[b, 1 + dof : 1 + 2 * dof] = np.log(np.asarray(acc) / norm.default_acceleration)
         condition[b, 1 + 2 * dof :] = np.log(np.asarray(jerk) / norm.default_jerk)
-        if n > 1:
+        if with_prior and n > 1:
             shape = minimum_time_shape(way, np.asarray(vel), np.asarray(acc), np.asarray(jerk))
             prior[b, : n - 1] = np.log(shape / shape.sum())
-    return Batch(*(torch.from_numpy(x) for x in (tokens, lengths, condition, prior)))
+    return Batch(torch.from_numpy(tokens), torch.from_numpy(lengths), torch.from_numpy(condition),
+                 torch.from_numpy(prior) if with_prior else None)
 
 
 def _padded(length: int) -> int:
@@ -415,7 +420,11 @@ def _outputs(config: ModelConfig, batch: Batch, coef: torch.Tensor, knots: torch
     """The models' output dict from the heads' coef (B, K, I) and knots (B, K, I, 2)."""
     real = (~batch.padding)[:, None, :].float()  # (B, 1, I)
     log_duration = (knots[..., 1] * real).sum(-1) / real.sum(-1)
-    logits = knots[..., 0] + batch.prior[:, None, :] if config.time_law_prior else knots[..., 0]
+    logits = knots[..., 0]
+    if config.time_law_prior:
+        if batch.prior is None:
+            raise ValueError("this model adds the time-law prior: build its batches with featurize(with_prior=True)")
+        logits = logits + batch.prior[:, None, :]
     return {"coef": coef, "share_logits": logits, "log_duration": log_duration}
 
 

@@ -85,7 +85,7 @@ def plan(
     Raises InfeasibleProblem when no trajectory inside the position limits was found.
     """
     start = time.perf_counter()
-    if not _usable_intervals(initial_intervals, problem.n_waypoints):
+    if not usable_intervals(initial_intervals, problem.n_waypoints):
         warm_start, model_version = "heuristic", None
         initial = heuristic_start(problem)
     else:
@@ -108,7 +108,7 @@ def plan(
             build_ms += outcome.build_ms
             sqp_ms += outcome.solve_ms
             solver_status = outcome.return_status
-            if not _usable_intervals(outcome.intervals, problem.n_waypoints):
+            if not usable_intervals(outcome.intervals, problem.n_waypoints):
                 break
             reached = evaluate(problem, outcome.intervals)
             candidate = _repaired(problem, reached)
@@ -159,7 +159,7 @@ def plan(
     )
 
 
-def _usable_intervals(intervals: np.ndarray | None, n_waypoints: int) -> bool:
+def usable_intervals(intervals: np.ndarray | None, n_waypoints: int) -> bool:
     """Whether `intervals` can start or end a plan: (I − 1,) finite and positive."""
     if intervals is None:
         return False

@@ -29,7 +29,7 @@ import torch
 from scipy.interpolate import BSpline
 
 from trajplan.core.model import control_points
-from trajplan.core.planner import plan
+from trajplan.core.planner import plan, usable_intervals
 from trajplan.core.robot import load_profile
 from trajplan.core.spline import DEGREE, knot_vector, times_from_intervals
 from trajplan.core.sqp import SolverCache, SolverSettings
@@ -64,10 +64,6 @@ def interval_shape_error(truth: np.ndarray, predicted: np.ndarray) -> float:
     log(ĥ_i / h_i) over the intervals. The planner time-scales every start, so a common factor does not count;
     `bench/warm_start_oracle.py` perturbs the optimum by exp(σ·N(0, 1)), i.e. a shape error of about σ."""
     return float(np.std(np.log(np.asarray(predicted) / np.asarray(truth))))
-
-
-def _positive(intervals: np.ndarray) -> bool:
-    return intervals.size > 0 and bool(np.all(np.isfinite(intervals)) and np.all(intervals > 0))
 
 
 def _stats(values: Sequence[float]) -> dict[str, float]:
@@ -142,7 +138,7 @@ def run_evaluation(
                        heuristic_status=f"error: {error}")
         start = intervals[i]
         row["model_usable"] = start is not None
-        if _positive(raw_intervals[i]) and coefficients[i] is not None:
+        if usable_intervals(raw_intervals[i], t.n_waypoints) and coefficients[i] is not None:
             row["joint_error_pct"] = joint_error(t, np.asarray(coefficients[i]), raw_intervals[i])
             row["interval_shape_error"] = interval_shape_error(t.intervals, raw_intervals[i])
         # An unusable prediction costs its inference and then plans from the heuristic start, as in the service.

@@ -29,6 +29,7 @@ from trajplan.core.model import (
     Batch,
     ModelConfig,
     Normalisation,
+    WarmStartModel,
     build_model,
     featurize,
     interval_mask,
@@ -87,25 +88,30 @@ def compute_normalisation(train: Sequence[Trajectory], robot: str) -> Normalisat
 @dataclass
 class Targets:
     """coef: (B, K, I_pad) normalised offsets; coef_mask: (B, I_pad) interior waypoints; knots: (B, I_pad)
-    normalised interior knots at positions 0..I−3; knot_mask: (B, I_pad); log_duration: (B,) z-scored."""
+    normalised interior knots at positions 0..I−3; knot_mask: (B, I_pad); log_duration: (B,) z-scored;
+    log_shares: (B, I_pad) log(h_i / T) at the real intervals 0..I−2 (0 elsewhere)."""
 
     coef: torch.Tensor
     coef_mask: torch.Tensor
     knots: torch.Tensor
     knot_mask: torch.Tensor
     log_duration: torch.Tensor
+    log_shares: torch.Tensor
 
     def to(self, device: torch.device | str) -> Targets:
         return Targets(*(getattr(self, f).to(device) for f in
-                         ("coef", "coef_mask", "knots", "knot_mask", "log_duration")))
+                         ("coef", "coef_mask", "knots", "knot_mask", "log_duration", "log_shares")))
 
 
-def make_batch(trajectories: Sequence[Trajectory], norm: Normalisation) -> tuple[Batch, Targets]:
+def make_batch(
+    trajectories: Sequence[Trajectory], norm: Normalisation, with_prior: bool = False
+) -> tuple[Batch, Targets]:
     batch = featurize(
         [t.waypoints for t in trajectories],
         [t.jerk_weight for t in trajectories],
         [(t.limits[0], t.limits[1], t.limits[2]) for t in trajectories],
         norm,
+        with_prior=with_prior,
     )
     count, dof, longest = len(trajectories), norm.value_mean.shape[0], batch.tokens.shape[2]
     coef = np.zeros((count, dof, longest), dtype=np.float32)
@@ -113,6 +119,7 @@ def make_batch(trajectories: Sequence[Trajectory], norm: Normalisation) -> tuple
     knots = np.zeros((count, longest), dtype=np.float32)
     knot_mask = np.zeros((count, longest), dtype=bool)
     log_t = np.zeros(count, dtype=np.float32)
+    log_shares = np.zeros((count, longest), dtype=np.float32)
     for b, t in enumerate(trajectories):
         n = t.n_waypoints
         coef[b, :, 1 : n - 1] = ((t.coefficients[3:-3] - t.waypoints[1:-1]) / norm.coef_std).T
@@ -120,8 +127,9 @@ def make_batch(trajectories: Sequence[Trajectory], norm: Normalisation) -> tuple
         times = np.cumsum(t.intervals)
         knots[b, : n - 2] = times[:-1] / times[-1]
         knot_mask[b, : n - 2] = True
+        log_shares[b, : n - 1] = np.log(t.intervals / times[-1])
         log_t[b] = (math.log(t.duration) - norm.log_duration_mean) / norm.log_duration_std
-    targets = Targets(*(torch.from_numpy(x) for x in (coef, coef_mask, knots, knot_mask, log_t)))
+    targets = Targets(*(torch.from_numpy(x) for x in (coef, coef_mask, knots, knot_mask, log_t, log_shares)))
     return batch, targets
 
 
@@ -155,16 +163,9 @@ def _duration_loss(outputs: dict[str, torch.Tensor], targets: Targets) -> torch.
 def _log_share_loss(outputs: dict[str, torch.Tensor], batch: Batch, targets: Targets) -> torch.Tensor:
     """L1 between every joint's predicted log interval shares and the optimum's, over the real intervals."""
     logits = outputs["share_logits"]
-    longest = logits.shape[-1]
-    mask = interval_mask(batch.lengths, longest)  # (B, I)
-    index = torch.arange(longest, device=logits.device)[None, :]
-    last = (batch.lengths - 2)[:, None]
-    cumulative = torch.where(index < last, targets.knots, (index == last).to(targets.knots.dtype))
-    shares = cumulative - nn.functional.pad(cumulative, (1, 0))[:, :-1]
-    log_true = torch.log(shares.clamp_min(1e-12))
-    log_predicted = torch.log_softmax(logits.masked_fill(~mask[:, None, :], float("-inf")), dim=-1)
-    wide = mask[:, None, :].expand_as(log_predicted)
-    return nn.functional.l1_loss(log_predicted[wide], log_true[:, None, :].expand_as(log_predicted)[wide])
+    mask = interval_mask(batch.lengths, logits.shape[-1])[:, None, :].expand_as(logits)
+    log_predicted = torch.log_softmax(logits.masked_fill(~mask, float("-inf")), dim=-1)
+    return nn.functional.l1_loss(log_predicted[mask], targets.log_shares[:, None, :].expand_as(logits)[mask])
 
 
 def batches(
@@ -192,7 +193,7 @@ def pick_device(name: str) -> torch.device:
 
 
 def _evaluate_loss(
-    model: nn.Module, data: Sequence[Trajectory], norm: Normalisation, settings: TrainSettings,
+    model: WarmStartModel, data: Sequence[Trajectory], norm: Normalisation, settings: TrainSettings,
     device: torch.device,
 ) -> dict[str, float]:
     model.eval()
@@ -200,7 +201,7 @@ def _evaluate_loss(
     count = 0
     with torch.no_grad():
         for group in batches(data, settings.batch_size, None):
-            batch, targets = make_batch(group, norm)
+            batch, targets = make_batch(group, norm, model.config.time_law_prior)
             batch, targets = batch.to(device), targets.to(device)
             coef, knot = loss_terms(model(batch), batch, targets, settings.knot_loss)
             loss = settings.theta_coef * coef + settings.theta_knot * knot
@@ -264,7 +265,7 @@ def train_variant(
                    leave=False)
         for group in bar:
             tick = time.perf_counter()
-            batch, targets = make_batch(group, norm)
+            batch, targets = make_batch(group, norm, model.config.time_law_prior)
             batch, targets = batch.to(device), targets.to(device)
             coef, knot = loss_terms(model(batch), batch, targets, settings.knot_loss)
             loss = settings.theta_coef * coef + settings.theta_knot * knot

@@ -269,6 +269,7 @@ class ModelWarmStart:
             [p.jerk_weight for p in problems],
             [(p.limits.velocity, p.limits.acceleration, p.limits.jerk) for p in problems],
             self.loaded.normalisation,
+            with_prior=self.loaded.config.time_law_prior,
         ).to(self._device)
         with self._lock, torch.inference_mode():
             outputs = self.loaded.model(batch)
