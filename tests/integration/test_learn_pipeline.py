@@ -88,7 +88,7 @@ def test_generate_train_store_plan(tmp_path: Path) -> None:
     assert metrics["paths"] == len(rows) == sum(t.split == "train" for t in trajectories)
     for row in rows:
         # every prediction is scored, usable or not; every path has a model-start time (fallbacks included)
-        assert row["joint_error_pct"] >= 0 and row["interval_shape_error"] >= 0
+        assert row["joint_error_pct"] >= 0 and row["interval_shape_error"] >= 0 and row["heuristic_shape_error"] >= 0
         assert np.isfinite(row["model_ms"]) and row["model_usable"] and isinstance(row["model_fallback"], bool)
         assert row["best_objective"] <= row["heuristic_objective"] + 1e-9
     assert metrics["summary"]["speedup"]["n"] == len(rows)

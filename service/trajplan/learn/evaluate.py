@@ -4,7 +4,8 @@
   optimal (ground-truth) B-spline, both sampled at 201 instants of normalised time s ∈ [0, 1]; the error of a
   path is max over instants and joints of |q̂ − q| divided by the largest joint range max_k (max q_k − min q_k)
   of the ground truth, in %. Reported as median, p90 and worst (the paper: 5.26 % best, 23.47 % worst). It and
-  the interval shape error (`interval_shape_error`) cover every prediction, usable by the planner or not.
+  the interval shape error (`interval_shape_error`) cover every prediction, usable by the planner or not; the
+  heuristic start's shape error (`heuristic_shape_error`) is the yardstick a useful model must beat.
 - per path length: planning time (total, inference included; solver builds excluded, each length's solver is
   built before timing) and SQP iterations from the model start versus the heuristic start, the speed-up, and
   the objective gap of each to the best known optimum (the lowest of ground truth, heuristic + SQP, model + SQP);
@@ -33,6 +34,7 @@ from trajplan.core.planner import plan, usable_intervals
 from trajplan.core.robot import load_profile
 from trajplan.core.spline import DEGREE, knot_vector, times_from_intervals
 from trajplan.core.sqp import SolverCache, SolverSettings
+from trajplan.core.warm_start import heuristic_start
 from trajplan.errors import TrajplanError
 from trajplan.learn.dataset import Trajectory, load_dataset
 from trajplan.runtime.model_store import ModelWarmStart, load_model, update_metrics
@@ -141,6 +143,7 @@ def run_evaluation(
         if usable_intervals(raw_intervals[i], t.n_waypoints) and coefficients[i] is not None:
             row["joint_error_pct"] = joint_error(t, np.asarray(coefficients[i]), raw_intervals[i])
             row["interval_shape_error"] = interval_shape_error(t.intervals, raw_intervals[i])
+        row["heuristic_shape_error"] = interval_shape_error(t.intervals, heuristic_start(problem).intervals)
         # An unusable prediction costs its inference and then plans from the heuristic start, as in the service.
         try:
             refined = plan(problem, cache, initial_intervals=start, warm_start="model",
@@ -186,6 +189,7 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {
         "joint_error_pct": _stats(column(rows, "joint_error_pct")),
         "interval_shape_error": _stats(column(rows, "interval_shape_error")),
+        "heuristic_shape_error": _stats(column(rows, "heuristic_shape_error")),
         "model_usable_fraction": float(np.mean([r["model_usable"] for r in rows])),
         "model_fallback_fraction": float(np.mean([r.get("model_fallback", True) for r in rows])),
         "speedup": _stats(column(rows, "speedup")),
@@ -203,7 +207,7 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
                 field: _stats(column(items, field)) for field in (
                     "heuristic_ms", "model_ms", "alone_ms", "inference_ms", "speedup", "heuristic_iterations",
                     "model_iterations", "heuristic_gap_pct", "model_gap_pct", "alone_gap_pct", "joint_error_pct",
-                    "interval_shape_error")
+                    "interval_shape_error", "heuristic_shape_error")
             }
     return out
 
