@@ -4,8 +4,9 @@ One run:   python -m loadtest --target 127.0.0.1:8000 --protocol rest --rate 50 
 Find max:  python -m loadtest --target 127.0.0.1:8000 --protocol rest --rate 20 --duration 10 --out runs/lt \\
                --find-max --rate-step 20 --max-rate 400 --p99-ms 100 --waypoints 12
 
-Writes OUT/summary.json (`sent`, `ok`, `errors`, `throughput_rps`, `latency_ms` {p50, p90, p99, max}, ...)
-and OUT/latency.png; with --find-max also OUT/steps.png, the steps in summary.json's `steps`, the highest rate
+Writes OUT/summary.json (`sent`, `ok`, `errors`, `throughput_rps`, `latency_ms` {p50, p90, p99, max}, how late
+the client itself sent: `schedule_lag_ms` {p50, p99, max}, `sent_late`, `behind_schedule`, ...) and
+OUT/latency.png; with --find-max also OUT/steps.png, the steps in summary.json's `steps`, the highest rate
 held (p99 ≤ --p99-ms and no errors) in `max_rate_held`, and the top-level fields taken from that step.
 """
 
@@ -20,7 +21,7 @@ from typing import Any
 
 from loadtest.cases import make_requests
 from loadtest.clients import GrpcSender, RestSender
-from loadtest.runner import Outcome, passes, request_count, run_open_loop, summarize
+from loadtest.runner import LATE_MS, Outcome, passes, request_count, run_open_loop, summarize
 
 MAX_STEPS = 40
 CASE_POOL = 512
@@ -56,6 +57,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=1024,
         help="outstanding requests beyond this count as client_overflow errors",
     )
+    parser.add_argument(
+        "--late-ms",
+        type=float,
+        default=LATE_MS,
+        help="a request sent this much past its intended time is late; a run whose schedule lag p99 exceeds it "
+        "is flagged behind_schedule (its latencies include the client's own delay)",
+    )
     parser.add_argument("--warmup", type=int, default=5, help="requests sent one by one before measuring, not counted")
     parser.add_argument(
         "--find-max",
@@ -84,18 +92,39 @@ def make_sender(args: argparse.Namespace, requests: list[dict[str, Any]]) -> Res
 
 
 def _line(summary: dict[str, Any]) -> str:
-    latency = summary["latency_ms"]
+    """One stdout line per run; a second, a warning, when the client fell behind its schedule."""
+    latency, lag = summary["latency_ms"], summary["schedule_lag_ms"]
 
     def ms(value: float | None) -> str:
         return "-" if value is None else f"{value:.1f}"
 
     kinds = ", ".join(f"{k}: {v}" for k, v in summary["error_kinds"].items())
-    return (
+    line = (
         f"rate {summary['offered_rps']:g}/s: sent {summary['sent']} ok {summary['ok']} "
         f"errors {summary['errors']}{f' ({kinds})' if kinds else ''}; {summary['throughput_rps']:.1f} ok/s; "
         f"latency ms p50 {ms(latency['p50'])} p90 {ms(latency['p90'])} p99 {ms(latency['p99'])} "
-        f"max {ms(latency['max'])}"
+        f"max {ms(latency['max'])}; schedule lag ms p99 {ms(lag['p99'])} max {ms(lag['max'])}"
     )
+    if summary["behind_schedule"]:
+        waits = summary.get("client", {}).get("connection_waits", 0)
+        cause = f"; {waits} requests waited for a free connection (--connections)" if waits else ""
+        line += (
+            f"\nWARNING: the load generator fell behind its schedule: {summary['sent_late']} of {summary['sent']} "
+            f"requests left more than {summary['late_ms']:g} ms late{cause}. The latencies include the client's "
+            "own delay; this run does not measure the server at this rate."
+        )
+    return line
+
+
+def _stats(send: Any) -> dict[str, int]:
+    stats = getattr(send, "stats", None)
+    return dict(stats()) if stats is not None else {}
+
+
+def _client_delta(before: dict[str, int], after: dict[str, int]) -> dict[str, int]:
+    """The sender's counters over one run (the cap and channel counts as they are)."""
+    counted = ("connections_made", "connection_waits")
+    return {k: v - before.get(k, 0) if k in counted else v for k, v in after.items()}
 
 
 async def _run(args: argparse.Namespace) -> dict[str, Any]:
@@ -111,13 +140,14 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
     async with make_sender(args, requests) as send:
         for i in range(args.warmup):  # the first plans may build solvers; keep that out of the measurement
             try:
-                ok, status = await asyncio.wait_for(send(len(requests) - 1 - i), timeout=max(args.timeout_s, 30.0))
+                ok, status, _ = await asyncio.wait_for(send(len(requests) - 1 - i), timeout=max(args.timeout_s, 30.0))
             except Exception as exc:
                 raise RuntimeError(f"warm-up request to {args.target} failed: {exc!r}") from exc
             if not ok:
                 raise RuntimeError(f"warm-up request to {args.target} answered {status}")
 
         async def step(rate: float) -> tuple[dict[str, Any], list[Outcome]]:
+            before = _stats(send)
             outcomes = await run_open_loop(
                 send,
                 request_count(rate, args.duration),
@@ -125,7 +155,8 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
                 timeout_s=args.timeout_s,
                 max_in_flight=args.max_in_flight,
             )
-            summary = summarize(outcomes, rate)
+            summary = summarize(outcomes, rate, args.late_ms)
+            summary["client"] = _client_delta(before, _stats(send))
             summary["passed"] = passes(summary, args.p99_ms)
             print(_line(summary), flush=True)
             return summary, outcomes

@@ -1,6 +1,7 @@
-"""REST and gRPC senders for the open-loop runner.
+"""REST and gRPC senders for the open-loop runner: `await send(i)` → (ok, status, sent_at), sent_at the loop time
+[s] the request left (None: when the call began).
 
-Request bodies are serialised once, up front, so the client's own CPU use per request stays small (it shares
+Requests are serialised once, up front, so the client's own CPU use per request stays small (it shares
 the machine with the server in a one-box measurement)."""
 
 from __future__ import annotations
@@ -8,9 +9,10 @@ from __future__ import annotations
 import importlib
 import json
 import pkgutil
-import socket
 from typing import Any
 from urllib.parse import urlsplit, urlunsplit
+
+from loadtest.http1 import Http1Pool
 
 PLAN_METHOD = "/trajplan.v1.Planner/Plan"
 PLANNER_SERVICE = "trajplan.v1.Planner"
@@ -40,7 +42,10 @@ def grpc_target(target: str) -> str:
 
 
 class RestSender:
-    """POST /plan over keep-alive HTTP/1.1 connections (httpx async). ok = HTTP 200; status = the code."""
+    """POST /plan over keep-alive HTTP/1.1 connections (`loadtest.http1`, at most `connections` open).
+    ok = HTTP 200; status = the code; the third value is when the request's bytes were written (loop time [s]).
+
+    Every request is serialised whole (head and body) up front, so a send is one socket write."""
 
     def __init__(
         self, target: str, requests: list[dict[str, Any]], *, connections: int = 64, timeout_s: float = 10.0
@@ -48,33 +53,45 @@ class RestSender:
         if not requests:
             raise ValueError("no requests")
         self.url = rest_url(target)
-        self.bodies = [json.dumps(r, separators=(",", ":")).encode() for r in requests]
+        parts = urlsplit(self.url)
+        self.tls = parts.scheme == "https"
+        self.host = parts.hostname or "127.0.0.1"
+        self.port = parts.port or (443 if self.tls else 80)
+        path = parts.path + (f"?{parts.query}" if parts.query else "")
+        self.messages = [_post(path, parts.netloc, json.dumps(r, separators=(",", ":")).encode()) for r in requests]
         self.connections = connections
         self.timeout_s = timeout_s
-        self._client: Any = None
+        self._pool: Http1Pool | None = None
 
     async def __aenter__(self) -> RestSender:
-        import httpx
-
-        limits = httpx.Limits(max_connections=self.connections, max_keepalive_connections=self.connections)
-        # TCP_NODELAY: httpx writes headers and body separately; with Nagle's algorithm against the server's
-        # delayed ACK that adds ~40 ms to every other request on a keep-alive connection.
-        transport = httpx.AsyncHTTPTransport(
-            limits=limits, socket_options=[(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)]
-        )
-        self._client = httpx.AsyncClient(
-            timeout=httpx.Timeout(self.timeout_s),
-            transport=transport,
-            headers={"content-type": "application/json"},
-        )
+        self._pool = Http1Pool(self.host, self.port, tls=self.tls, max_connections=self.connections)
         return self
 
     async def __aexit__(self, *exc: object) -> None:
-        await self._client.aclose()
+        if self._pool is not None:
+            self._pool.close()
 
-    async def __call__(self, index: int) -> tuple[bool, str]:
-        response = await self._client.post(self.url, content=self.bodies[index % len(self.bodies)])
-        return response.status_code == 200, str(response.status_code)
+    async def __call__(self, index: int) -> tuple[bool, str, float | None]:
+        assert self._pool is not None, "use RestSender inside `async with`"
+        status, sent = await self._pool.request(self.messages[index % len(self.messages)])
+        return status == 200, str(status), sent
+
+    def stats(self) -> dict[str, int]:
+        """Connection counts for the summary: the cap, connections made, requests that waited for one."""
+        pool = self._pool
+        return {
+            "max_connections": self.connections,
+            "connections_made": pool.connections_made if pool else 0,
+            "connection_waits": pool.connection_waits if pool else 0,
+        }
+
+
+def _post(path: str, host: str, body: bytes) -> bytes:
+    head = (
+        f"POST {path} HTTP/1.1\r\nhost: {host}\r\ncontent-type: application/json\r\n"
+        f"content-length: {len(body)}\r\n\r\n"
+    )
+    return head.encode("ascii") + body
 
 
 def plan_messages() -> tuple[type, type]:
@@ -143,12 +160,17 @@ class GrpcSender:
         for channel in self._channels:
             await channel.close()
 
-    async def __call__(self, index: int) -> tuple[bool, str]:
+    async def __call__(self, index: int) -> tuple[bool, str, float | None]:
+        """One Plan call; the third value is None (grpc does not say when its bytes left: the call's start)."""
         import grpc
 
         call = self._calls[index % len(self._calls)]
         try:
             await call(self.payloads[index % len(self.payloads)], timeout=self.timeout_s)
         except grpc.aio.AioRpcError as exc:
-            return False, exc.code().name
-        return True, "OK"
+            return False, exc.code().name, None
+        return True, "OK", None
+
+    def stats(self) -> dict[str, int]:
+        """Channel count for the summary."""
+        return {"channels": self.channel_count}

@@ -6,23 +6,32 @@ without waiting for earlier ones, and its latency is `done - intended`, so time 
 server (or behind a late client) is counted. Each run is bounded: `count` requests, each cut off after
 `timeout_s`, so a run ends by `count / rate + timeout_s` at the latest.
 
-The sender is injected (`send(i) -> (ok, status)`), so this module knows nothing of HTTP or gRPC.
+The sender is injected (`send(i) -> (ok, status, sent_at)`, sent_at the loop time [s] the request's bytes left,
+or None for "when the call began"), so this module knows nothing of HTTP or gRPC.
+
+The client can fall behind its own schedule (its CPU saturated, its event loop stalled, every connection busy):
+then a request leaves later than intended and its latency includes the client's own delay. Each request's
+schedule lag (sent - intended) is recorded, and `summarize` flags a run whose lag p99 exceeds `late_ms` as
+`behind_schedule`, so such a run is reported as the client's limit, not as the server's latency.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import gc
 import math
 from collections import Counter
-from collections.abc import Awaitable, Callable, Sequence
+from collections.abc import Awaitable, Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-Sender = Callable[[int], Awaitable[tuple[bool, str]]]
+Sender = Callable[[int], Awaitable[tuple[bool, str, float | None]]]
 
 MAX_REQUESTS_PER_RUN = 200_000
+LATE_MS = 10.0  # a request sent more than this after its intended time [ms] is late
 OVERFLOW = "client_overflow"
 TIMEOUT = "timeout"
 
@@ -33,7 +42,7 @@ class Outcome:
 
     index: int
     intended_s: float
-    sent_s: float
+    sent_s: float  # when its bytes left (or its call began)
     done_s: float
     ok: bool
     status: str
@@ -66,6 +75,9 @@ async def run_open_loop(
 ) -> list[Outcome]:
     """Send `count` requests at `rate` [1/s], open loop; returns their outcomes in index order.
 
+    Python's cyclic garbage collector is paused for the run (a full collection over a run's objects stalls the
+    loop for ~20 ms, which made every request due meanwhile late); the run is bounded, so is its garbage.
+
     A request that cannot start because `max_in_flight` are outstanding is not delayed (that would close the
     loop): it is recorded at once as an error with status `client_overflow`. A request still running after
     `timeout_s` [s] is cancelled and recorded with status `timeout`; an exception from `send` becomes an error
@@ -85,7 +97,8 @@ async def run_open_loop(
         sent = loop.time()
         try:
             async with asyncio.timeout(timeout_s):
-                ok, status = await send(index)
+                ok, status, sent_at = await send(index)
+            sent = sent if sent_at is None else sent_at
         except TimeoutError:
             ok, status = False, TIMEOUT
         except Exception as exc:  # noqa: BLE001 - any failure of one request is that request's error
@@ -95,19 +108,33 @@ async def run_open_loop(
         outcomes[index] = Outcome(index, intended - start, sent - start, loop.time() - start, ok, status)
 
     tasks = []
-    for index in range(count):
-        intended = start + index / rate
-        delay = intended - loop.time()
-        if delay > 0:
-            await asyncio.sleep(delay)
-        if in_flight >= max_in_flight:
-            now = loop.time() - start
-            outcomes[index] = Outcome(index, intended - start, now, now, False, OVERFLOW)
-            continue
-        in_flight += 1
-        tasks.append(asyncio.create_task(one(index, intended)))
-    await asyncio.gather(*tasks)
+    with _gc_paused():
+        for index in range(count):
+            intended = start + index / rate
+            delay = intended - loop.time()
+            if delay > 0:
+                await asyncio.sleep(delay)
+            if in_flight >= max_in_flight:
+                now = loop.time() - start
+                outcomes[index] = Outcome(index, intended - start, now, now, False, OVERFLOW)
+                continue
+            in_flight += 1
+            tasks.append(asyncio.create_task(one(index, intended)))
+        await asyncio.gather(*tasks)
     return [outcome for outcome in outcomes if outcome is not None]
+
+
+@contextlib.contextmanager
+def _gc_paused() -> Iterator[None]:
+    """Pause the cyclic garbage collector (if it was on), collect once afterwards."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+            gc.collect()
 
 
 def percentile(values: Sequence[float] | np.ndarray, q: float) -> float:
@@ -119,30 +146,21 @@ def percentile(values: Sequence[float] | np.ndarray, q: float) -> float:
     return float(array[rank - 1])
 
 
-def summarize(outcomes: Sequence[Outcome], rate: float) -> dict[str, Any]:
+def summarize(outcomes: Sequence[Outcome], rate: float, late_ms: float = LATE_MS) -> dict[str, Any]:
     """The contract's summary of one run, plus diagnostics.
 
     `latency_ms` {p50, p90, p99, max} is over the successful requests (nearest-rank percentiles; null when
     none succeeded). `throughput_rps` is successful requests per second of wall time from the first intended
-    send to the last completion. `send_lag_ms` shows how late the client itself launched requests: when its
-    p99 is not small against the latencies, the load generator, not the server, was the bottleneck.
+    send to the last completion. `schedule_lag_ms` {p50, p99, max} is how late the client itself sent (sent -
+    intended); `sent_late` counts requests more than `late_ms` late, and `behind_schedule` is true when the lag
+    p99 exceeds `late_ms`: the load generator, not only the server, then set the latencies.
     """
     sent = len(outcomes)
     ok = [o for o in outcomes if o.ok]
     latencies = np.array([o.latency_s for o in ok]) * 1e3
     lags = np.array([o.sent_s - o.intended_s for o in outcomes]) * 1e3
     span = max((o.done_s for o in outcomes), default=0.0)
-    latency: dict[str, float | None]
-    if latencies.size:
-        latency = {
-            "p50": percentile(latencies, 50),
-            "p90": percentile(latencies, 90),
-            "p99": percentile(latencies, 99),
-            "max": float(latencies.max()),
-            "mean": float(latencies.mean()),
-        }
-    else:
-        latency = dict.fromkeys(("p50", "p90", "p99", "max", "mean"))
+    lag = _quantiles(lags, ("p50", "p99"))
     return {
         "offered_rps": rate,
         "sent": sent,
@@ -151,15 +169,29 @@ def summarize(outcomes: Sequence[Outcome], rate: float) -> dict[str, Any]:
         "error_kinds": dict(Counter(o.status for o in outcomes if not o.ok)),
         "throughput_rps": len(ok) / span if span > 0 else 0.0,
         "wall_s": span,
-        "latency_ms": latency,
-        "send_lag_ms": {
-            "p99": percentile(lags, 99) if lags.size else None,
-            "max": float(lags.max()) if lags.size else None,
-        },
+        "latency_ms": _quantiles(latencies, ("p50", "p90", "p99"), mean=True),
+        "schedule_lag_ms": lag,
+        "late_ms": late_ms,
+        "sent_late": int(np.count_nonzero(lags > late_ms)),
+        "behind_schedule": lag["p99"] is not None and lag["p99"] > late_ms,
     }
 
 
+def _quantiles(values: np.ndarray, names: Sequence[str], mean: bool = False) -> dict[str, float | None]:
+    """{name: nearest-rank percentile} for names "pNN", plus "max" (and "mean"); None for each when empty."""
+    keys = [*names, "max", *(["mean"] if mean else [])]
+    if values.size == 0:
+        return dict.fromkeys(keys)
+    result: dict[str, float | None] = {name: percentile(values, float(name[1:])) for name in names}
+    result["max"] = float(values.max())
+    if mean:
+        result["mean"] = float(values.mean())
+    return result
+
+
 def passes(summary: dict[str, Any], p99_bound_ms: float) -> bool:
-    """True when a run had no errors and its p99 latency was at most `p99_bound_ms`."""
+    """True when a run had no errors, its p99 latency was at most `p99_bound_ms`, and the client kept to its
+    schedule (a rate the load generator could not offer is not a rate the server held)."""
     p99 = summary["latency_ms"]["p99"]
-    return summary["errors"] == 0 and p99 is not None and p99 <= p99_bound_ms
+    on_time = not summary.get("behind_schedule", False)
+    return summary["errors"] == 0 and p99 is not None and p99 <= p99_bound_ms and on_time

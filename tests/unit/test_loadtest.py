@@ -1,15 +1,21 @@
-"""The load generator: case generation, open-loop scheduling, summary maths, and whole runs against a tiny real
-HTTP server started here on a loopback port. Every run is bounded (a few dozen requests, under a second)."""
+"""The load generator: case generation, open-loop scheduling, summary maths, the HTTP/1.1 client, schedule-lag
+detection, and whole runs against a tiny real HTTP server started here on a loopback port and against the stub
+servers (`python -m loadtest.stub`). Every run is bounded (at most a few hundred requests, about a second)."""
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import io
 import json
 import socket
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pytest
@@ -19,7 +25,7 @@ from starlette.requests import Request
 from starlette.responses import JSONResponse
 from starlette.routing import Route
 
-from loadtest import cases
+from loadtest import cases, http1
 from loadtest.cli import main
 from loadtest.clients import RestSender, grpc_target, rest_url, to_grpc_dict
 from loadtest.runner import OVERFLOW, TIMEOUT, Outcome, passes, percentile, run_open_loop, summarize
@@ -95,7 +101,14 @@ def test_summary_counts_latency_from_intended_send_and_errors_apart() -> None:
     assert summary["latency_ms"]["p99"] == pytest.approx(99.0)
     assert summary["latency_ms"]["max"] == pytest.approx(100.0)
     assert summary["throughput_rps"] == pytest.approx(100 / 1.5)
-    assert summary["send_lag_ms"]["max"] == pytest.approx(10.0)
+    assert summary["schedule_lag_ms"]["max"] == pytest.approx(10.0)
+    one_late = summarize(outcomes, rate=100.0, late_ms=5.0)
+    assert one_late["sent_late"] == 1 and not one_late["behind_schedule"]  # 1 of 102 late: the lag p99 is 0
+    drifting = [Outcome(i, i * 0.01, i * 0.012, i * 0.012 + 0.001, True, "200") for i in range(100)]
+    behind = summarize(drifting, rate=100.0, late_ms=5.0)  # request i leaves 2·i ms late
+    assert behind["behind_schedule"] and behind["sent_late"] == 97  # i = 3..99 are more than 5 ms late
+    assert behind["schedule_lag_ms"]["max"] == pytest.approx(198.0)
+    assert not passes(behind, 1e9)  # a rate the client could not offer is not held
     assert not passes(summary, 1000.0)  # errors fail a step whatever the latency
     clean = summarize(outcomes[:100], rate=100.0)
     assert passes(clean, 99.0) and not passes(clean, 98.9)
@@ -114,11 +127,11 @@ def test_open_loop_sends_on_schedule_while_responses_are_held() -> None:
     async def scenario() -> list[Outcome]:
         release = asyncio.Event()
 
-        async def send(index: int) -> tuple[bool, str]:
+        async def send(index: int) -> tuple[bool, str, float | None]:
             if index == count - 1:
                 release.set()
             await release.wait()
-            return True, "held"
+            return True, "held", None
 
         return await run_open_loop(send, count, rate, timeout_s=5.0)
 
@@ -136,11 +149,11 @@ def test_timeouts_overflow_and_exceptions_are_errors_and_the_run_ends() -> None:
     async def scenario() -> list[Outcome]:
         never = asyncio.Event()
 
-        async def send(index: int) -> tuple[bool, str]:
+        async def send(index: int) -> tuple[bool, str, float | None]:
             if index == 4:
                 raise ConnectionResetError("boom")
             await never.wait()
-            return True, "unreachable"
+            return True, "unreachable", None
 
         return await run_open_loop(send, 5, 100.0, timeout_s=0.3, max_in_flight=2)
 
@@ -151,7 +164,7 @@ def test_timeouts_overflow_and_exceptions_are_errors_and_the_run_ends() -> None:
     assert not any(o.ok for o in outcomes)
 
     async def failing() -> list[Outcome]:
-        async def send(index: int) -> tuple[bool, str]:
+        async def send(index: int) -> tuple[bool, str, float | None]:
             raise ConnectionResetError("boom")
 
         return await run_open_loop(send, 3, 100.0, timeout_s=1.0)
@@ -160,8 +173,8 @@ def test_timeouts_overflow_and_exceptions_are_errors_and_the_run_ends() -> None:
 
 
 def test_run_arguments_are_bounded() -> None:
-    async def send(index: int) -> tuple[bool, str]:
-        return True, "ok"
+    async def send(index: int) -> tuple[bool, str, float | None]:
+        return True, "ok", None
 
     with pytest.raises(ValueError):
         asyncio.run(run_open_loop(send, 0, 10.0))
@@ -349,3 +362,122 @@ def test_grpc_sender_against_a_local_planner_server() -> None:
     assert summary["error_kinds"] == {"RESOURCE_EXHAUSTED": 4}
     assert 6 <= len(received[0].waypoints) <= 24 and len(received[0].waypoints[0].positions) == 6
     assert received[0].robot == "kinova_gen3_6dof"
+
+
+# ---------------------------------------------------------------------------------------------- HTTP/1.1 client
+
+
+def _parse(pieces: list[bytes]) -> tuple[Any, bytearray]:
+    """Feed `pieces` one by one to a fresh response parser; (parser, what is left in its buffer)."""
+    response, buffer = http1._Response(), bytearray()
+    for piece in pieces:
+        buffer += piece
+        response.feed(buffer)
+    return response, buffer
+
+
+def test_http1_parser_finds_the_end_of_every_body_kind_however_the_bytes_arrive() -> None:
+    fixed = b"HTTP/1.1 503 Service Unavailable\r\ncontent-length: 5\r\nretry-after: 1\r\n\r\nbusy!"
+    chunked = b"HTTP/1.1 200 OK\r\ntransfer-encoding: chunked\r\n\r\n4\r\nWiki\r\n5;x=y\r\npedia\r\n0\r\n\r\n"
+    interim = b"HTTP/1.1 100 Continue\r\n\r\nHTTP/1.1 204 No Content\r\n\r\n"
+    for message, status in ((fixed, 503), (chunked, 200), (interim, 204)):
+        for size in (1, 3, len(message)):
+            pieces = [message[i : i + size] for i in range(0, len(message), size)]
+            response, rest = _parse([*pieces, b"HTTP/1.1 200"])  # the next response's start stays buffered
+            assert (response.done, response.status, response.keep_alive) == (True, status, True), (message, size)
+            assert bytes(rest) == b"HTTP/1.1 200"
+    partial, _ = _parse([fixed[:-1]])
+    assert not partial.done and partial.status == 503
+    closing, _ = _parse([b"HTTP/1.1 200 OK\r\nconnection: close\r\ncontent-length: 2\r\n\r\nok"])
+    assert closing.done and not closing.keep_alive
+    until_close, _ = _parse([b"HTTP/1.0 200 OK\r\n\r\nsome body"])
+    assert not until_close.done and until_close.until_close and not until_close.keep_alive
+    with pytest.raises(http1.ProtocolError):
+        _parse([b"SSH-2.0-OpenSSH\r\n\r\n"])
+
+
+def test_cancelled_requests_give_their_connections_back(server: LocalServer) -> None:
+    """Six requests time out on two connections (the server holds each 0.3 s): every slot comes back, so the next
+    request opens a connection and succeeds instead of waiting forever for a cancelled one."""
+    server.behaviour.service_s = 0.3
+
+    async def scenario() -> tuple[list[Outcome], int, tuple[bool, str, float | None]]:
+        requests = cases.make_requests(2, seed=0, waypoints=6)
+        async with RestSender(f"127.0.0.1:{server.port}", requests, connections=2) as send:
+            outcomes = await run_open_loop(send, 6, 100.0, timeout_s=0.1)
+            assert send._pool is not None
+            left_open = send._pool.opened
+            server.behaviour.service_s = 0.0
+            return outcomes, left_open, await asyncio.wait_for(send(0), 30)
+
+    outcomes, left_open, reply = asyncio.run(scenario())
+    assert [o.status for o in outcomes] == [TIMEOUT] * 6
+    assert left_open == 0  # every timed-out request closed its connection and freed its slot
+    assert reply[:2] == (True, "200")
+
+
+# ---------------------------------------------------------------------------------------------- schedule lag
+
+
+def test_a_client_held_back_by_its_connection_cap_says_it_is_behind_schedule(server: LocalServer, tmp_path) -> None:
+    """One connection to a server that takes 20 ms per request, 100 requests/s offered: request n cannot leave
+    before ~20·n ms although it is due at 10·n ms, so most requests leave late whatever the machine's speed.
+    The run must say so (summary and stdout) and must not count the rate as held."""
+    server.behaviour.service_s = 0.02
+    out = tmp_path / "capped"
+    stdout = io.StringIO()
+    with contextlib.redirect_stdout(stdout):
+        code = main(
+            f"--target 127.0.0.1:{server.port} --rate 100 --duration 0.5 --connections 1 --warmup 1 "
+            f"--waypoints 6 --out {out}".split()
+        )
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["sent"] == 50 and summary["ok"] == 50
+    assert summary["behind_schedule"] is True
+    assert summary["sent_late"] >= 40 and summary["schedule_lag_ms"]["p99"] > summary["late_ms"] == 10.0
+    assert summary["client"]["max_connections"] == 1 and summary["client"]["connection_waits"] >= 40
+    assert "WARNING: the load generator fell behind its schedule" in stdout.getvalue()
+    assert "--connections" in stdout.getvalue()
+
+
+# ---------------------------------------------------------------------------------------------- the stub servers
+
+
+@contextlib.contextmanager
+def stub_server(protocol: str) -> Iterator[str]:
+    """`python -m loadtest.stub` in its own process on a free port; yields its host:port."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", "loadtest.stub", "--protocol", protocol, "--port", "0"],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert process.stdout is not None
+        line = process.stdout.readline()  # "listening on HOST:PORT", or "" if it died
+        assert line.startswith("listening on "), f"stub did not start (exit code {process.poll()})"
+        yield line.split()[-1]
+    finally:
+        process.terminate()
+        process.wait(timeout=10)
+
+
+@pytest.mark.parametrize("protocol", ["rest", "grpc"])
+def test_cli_against_the_stub_sends_the_schedule_and_reports_its_lag(protocol: str, tmp_path) -> None:
+    """200 requests/s for 1 s against the stub: exactly rate × duration requests, every one answered, and the
+    schedule lag reported in summary.json and on stdout (its size depends on the machine: not asserted)."""
+    out = tmp_path / protocol
+    stdout = io.StringIO()
+    with stub_server(protocol) as target, contextlib.redirect_stdout(stdout):
+        code = main(f"--target {target} --protocol {protocol} --rate 200 --duration 1 --out {out}".split())
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert (summary["sent"], summary["ok"], summary["errors"]) == (200, 200, 0)
+    lag = summary["schedule_lag_ms"]
+    assert 0 <= lag["p50"] <= lag["p99"] <= lag["max"]
+    assert 0 <= summary["sent_late"] <= summary["sent"] and isinstance(summary["behind_schedule"], bool)
+    assert summary["behind_schedule"] == (lag["p99"] > summary["late_ms"])
+    assert 0 < summary["latency_ms"]["p50"] <= summary["latency_ms"]["max"]
+    assert "schedule lag ms p99" in stdout.getvalue()
+    if protocol == "rest":  # connections opened during the run (the warm-up's one is reused), at most the cap
+        assert 0 <= summary["client"]["connections_made"] <= summary["client"]["max_connections"] == 64
