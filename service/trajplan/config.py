@@ -3,6 +3,7 @@ validated at start so an unsafe value stops the service before it serves anythin
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -10,6 +11,21 @@ from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 MIB = 1024 * 1024
+
+
+def default_workers() -> int:
+    """SQP worker processes when none is configured: the cores this process may use, at least 2, at most 4.
+
+    At least 2 so that one long plan never holds every worker (with `long_plan_waypoints` at most workers - 1 run
+    long plans; on one core the OS time-shares the two). At most 4: each worker holds its own solvers and costs
+    its own memory, and one event loop (HTTP, gRPC, the model) feeds them all, so more workers than that add
+    memory before they add throughput on the small replicas this service is sized for.
+    """
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # no affinity call (macOS)
+        cores = os.cpu_count() or 1
+    return max(2, min(cores, 4))
 
 
 class Settings(BaseSettings):
@@ -21,7 +37,16 @@ class Settings(BaseSettings):
     http_port: int = Field(default=8000, ge=0, le=65535, description="REST port; 0 picks a free one")
     grpc_port: int = Field(default=50051, ge=0, le=65535, description="gRPC port; 0 picks a free one")
 
-    workers: int = Field(default=1, ge=1, le=64, description="SQP worker processes")
+    workers: int = Field(
+        default_factory=default_workers, ge=1, le=64,
+        description="SQP worker processes; default: the usable cores, at least 2, at most 4 (default_workers)",
+    )
+    worker_max_rss_mb: float = Field(
+        default=2048.0, ge=0, description="a worker whose RSS exceeds this after a job is replaced [MiB]; 0: never"
+    )
+    long_plan_waypoints: int = Field(
+        default=32, ge=2, description="plans with more waypoints are long: at most workers - 1 run at once"
+    )
     worker_start_timeout_s: float = Field(default=120.0, gt=0, description="time a worker has to get ready")
     prebuild_waypoints: list[int] = Field(
         default=[6, 12, 24], description="waypoint counts whose solvers each worker builds at start"

@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import pytest
 from pydantic import ValidationError
-from trajplan.config import Settings
+from trajplan.config import Settings, default_workers
 
 
 def test_defaults_are_safe_for_a_two_core_machine(monkeypatch: pytest.MonkeyPatch) -> None:
     for name in ("TRAJPLAN_WORKERS", "TRAJPLAN_MODEL_DIR", "TRAJPLAN_PREBUILD_WAYPOINTS"):
         monkeypatch.delenv(name, raising=False)
     settings = Settings()
-    assert settings.workers == 1 and settings.max_batch_size == 32
+    assert settings.workers == default_workers() >= 2 and settings.max_batch_size == 32  # fair share: item 5
+    assert settings.worker_max_rss_mb == 2048 and settings.long_plan_waypoints == 32
     assert settings.max_body_bytes == 4 * 1024 * 1024 and settings.model_dir is None
     assert 0 < settings.max_wait_ms <= 10
 
@@ -29,6 +30,8 @@ def test_environment_then_flags(monkeypatch: pytest.MonkeyPatch) -> None:
     "overrides",
     [
         {"workers": 0},
+        {"worker_max_rss_mb": -1},
+        {"long_plan_waypoints": 1},
         {"max_batch_size": 0},
         {"max_wait_ms": -1},
         {"queue_size": 0},

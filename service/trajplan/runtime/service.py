@@ -94,6 +94,8 @@ class PlanningService:
             queue_size=settings.queue_size,
             abandon_grace_s=settings.abandon_grace_ms / 1e3,
             start_timeout_s=settings.worker_start_timeout_s,
+            max_rss_bytes=int(settings.worker_max_rss_mb * 2**20) if settings.worker_max_rss_mb > 0 else None,
+            long_waypoints=settings.long_plan_waypoints,
             on_restart=lambda reason: metrics.worker_restarts.labels(reason=reason).inc(),
             on_depth=metrics.queue_depth.labels(queue="sqp").set,
             on_ready=self._workers_ready,

@@ -9,6 +9,14 @@ it held is retried once on another worker, or fails with `Unavailable`. A job pa
 `DeadlineExceeded` at the deadline; if its worker is still busy with it `abandon_grace_s` later (CasADi cannot be
 interrupted), the worker is killed and replaced so it is not occupied forever.
 
+Memory: each worker reports its resident set size with every reply (`worker_rss_bytes`, read after the job). A
+worker over `max_rss_bytes` is recycled between jobs, never mid-job: its reply is delivered first, then it is
+asked to exit and a replacement is started in its slot (a restart with reason "memory").
+
+Fair share: a job whose problem has more than `long_waypoints` waypoints is long, and at most `size - 1` workers
+run long jobs at once (with one worker, the one); a long job waits while that many run, and short jobs queued
+behind it go ahead, so one long path (or a stream of them) cannot occupy every worker.
+
 This module's top level imports nothing heavy: a spawned worker sets its thread counts before numpy loads.
 """
 
@@ -86,7 +94,29 @@ def _worker_main(conn: Connection, robots: Sequence[str], prebuild_waypoints: Se
             reply = (job_id, False, exc.to_dict())
         except Exception as exc:  # a bug in the core: report it, keep the worker
             reply = (job_id, False, {"type": "internal", "message": f"planning failed: {exc!r}"})
-        conn.send(reply)
+        conn.send(_with_rss(reply))
+
+
+def _with_rss(reply: tuple[Any, ...]) -> tuple[Any, ...]:
+    """A worker's reply with its resident set size after the job appended [bytes] (the pool's memory ceiling)."""
+    return (*reply, worker_rss_bytes())
+
+
+def worker_rss_bytes() -> int:
+    """This process's resident set size now [bytes]: VmRSS from /proc/self/status, or where there is no /proc the
+    peak RSS from getrusage (never falls, so a ceiling on it errs towards recycling)."""
+    try:
+        with open("/proc/self/status", "rb") as status:
+            for line in status:
+                if line.startswith(b"VmRSS:"):
+                    return int(line.split()[1]) * 1024  # the kernel writes kB (KiB)
+    except OSError:
+        pass
+    import resource
+    import sys
+
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return int(peak) if sys.platform == "darwin" else int(peak) * 1024  # macOS: bytes; Linux, BSD: KiB
 
 
 def error_from_dict(error: dict[str, Any]) -> TrajplanError:
@@ -114,6 +144,7 @@ class _Job:
     deadline: float | None  # time.monotonic() [s]
     future: asyncio.Future[dict[str, Any]]
     enqueued: float
+    long: bool = False  # more waypoints than the pool's long_waypoints: runs in the long lane
     attempts: int = 0
     queue_ms: float = 0.0
     timers: list[asyncio.TimerHandle] = field(default_factory=list)
@@ -129,14 +160,18 @@ class _Worker:
     dead: bool = False
     job: _Job | None = None
     ready_future: asyncio.Future[None] | None = None
+    rss_bytes: int | None = None  # reported with its last reply
 
 
 class WorkerPool:
     """`size` SQP worker processes behind one bounded queue. Use inside one event loop: `await start()`,
     `await submit(...)`, `await stop()`.
 
-    on_restart(reason) is called when a worker is replaced ("crash" or "deadline"); on_depth(n) when the number of
-    pending jobs changes; on_ready(n) when the number of ready workers changes.
+    on_restart(reason) is called when a worker is replaced ("crash", "deadline" or "memory"); on_depth(n) when the
+    number of pending jobs changes; on_ready(n) when the number of ready workers changes.
+
+    max_rss_bytes: a worker whose RSS after a job exceeds it is recycled (None: never). long_waypoints: jobs whose
+    problem (its `n_waypoints`) has more waypoints are long; at most `long_slots` = max(1, size - 1) run at once.
     """
 
     def __init__(
@@ -148,6 +183,8 @@ class WorkerPool:
         queue_size: int,
         abandon_grace_s: float = 1.0,
         start_timeout_s: float = 120.0,
+        max_rss_bytes: int | None = None,
+        long_waypoints: int | None = None,
         on_restart: Callable[[str], None] | None = None,
         on_depth: Callable[[int], None] | None = None,
         on_ready: Callable[[int], None] | None = None,
@@ -162,6 +199,9 @@ class WorkerPool:
         self.queue_size = queue_size
         self.abandon_grace_s = abandon_grace_s
         self.start_timeout_s = start_timeout_s
+        self.max_rss_bytes = max_rss_bytes
+        self.long_waypoints = long_waypoints
+        self.long_slots = max(1, size - 1)
         self._on_restart = on_restart
         self._on_depth = on_depth
         self._on_ready = on_ready
@@ -229,6 +269,19 @@ class WorkerPool:
     def depth(self) -> int:
         return len(self._pending)
 
+    @property
+    def running_long(self) -> int:
+        """Workers running a long job now."""
+        return sum(w.job is not None and w.job.long for w in self._workers)
+
+    def busy_pids(self) -> list[int]:
+        """Process ids of the workers running a job now."""
+        return [w.process.pid for w in self._workers if w.job is not None and w.process.pid is not None]
+
+    def worker_rss_bytes(self) -> dict[int, int | None]:
+        """{pid: RSS [bytes] the worker reported with its last reply (None before its first)} of current workers."""
+        return {w.process.pid: w.rss_bytes for w in self._workers if w.process.pid is not None and not w.dead}
+
     def pids(self) -> list[int]:
         """Process ids of the current workers (ready or starting)."""
         return [w.process.pid for w in self._workers if w.process.pid is not None and not w.dead]
@@ -263,7 +316,7 @@ class WorkerPool:
         now = time.monotonic()
         if deadline is not None and now >= deadline:
             raise DeadlineExceeded("deadline passed before planning started")
-        job = _Job(next(self._ids), problem, options, deadline, self._loop.create_future(), now)
+        job = _Job(next(self._ids), problem, options, deadline, self._loop.create_future(), now, self._is_long(problem))
         if deadline is not None:
             job.timers.append(self._loop.call_later(deadline - now, self._on_deadline, job))
         self._pending.append(job)
@@ -274,6 +327,10 @@ class WorkerPool:
         finally:
             for timer in job.timers:
                 timer.cancel()
+
+    def _is_long(self, problem: Any) -> bool:
+        count = getattr(problem, "n_waypoints", None)
+        return self.long_waypoints is not None and isinstance(count, int) and count > self.long_waypoints
 
     def _dispatch(self) -> None:
         for worker in list(self._workers):
@@ -291,10 +348,16 @@ class WorkerPool:
                 self._died(worker, "crash")
 
     def _next_job(self) -> _Job | None:
-        while self._pending:
-            job = self._pending.popleft()
-            self._depth_changed()
-            if not job.future.done():
+        """The oldest pending job this worker may take: long jobs only while fewer than `long_slots` run (the
+        others stay queued in order, and short jobs behind them go ahead). Finished (expired) jobs are dropped."""
+        long_free = self.running_long < self.long_slots
+        for job in list(self._pending):
+            if job.future.done():
+                self._pending.remove(job)
+                self._depth_changed()
+            elif long_free or not job.long:
+                self._pending.remove(job)
+                self._depth_changed()
                 return job
         return None
 
@@ -347,7 +410,7 @@ class WorkerPool:
             self._ready_changed()
             self._dispatch()
             return
-        job_id, ok, payload = message
+        job_id, ok, payload, *rss = message
         job, worker.job = worker.job, None
         if job is not None and job.id == job_id and not job.future.done():
             if ok:
@@ -355,7 +418,25 @@ class WorkerPool:
                 job.future.set_result(payload)
             else:
                 job.future.set_exception(error_from_dict(payload))
+        worker.rss_bytes = int(rss[0]) if rss else None
+        if self.max_rss_bytes is not None and worker.rss_bytes is not None and worker.rss_bytes > self.max_rss_bytes:
+            self._recycle(worker)
         self._dispatch()
+
+    def _recycle(self, worker: _Worker) -> None:
+        """Replace an idle worker over the memory ceiling: ask it to exit (it has replied), start its successor."""
+        log.warning("recycling SQP worker %d: RSS %.0f MiB after a job, the ceiling is %.0f MiB",
+                    worker.process.pid or -1, (worker.rss_bytes or 0) / 2**20, (self.max_rss_bytes or 0) / 2**20)
+        worker.dead, worker.ready = True, False
+        self._detach(worker)
+        with contextlib.suppress(OSError, ValueError):
+            worker.conn.send(None)
+        self._track(asyncio.ensure_future(asyncio.to_thread(self._reap, worker, 5.0)))
+        self._ready_changed()
+        if self._closing or worker not in self._workers:
+            return
+        self._count_restart("memory")
+        self._workers[self._workers.index(worker)] = self._spawn(worker.index)
 
     def _died(self, worker: _Worker, reason: str) -> None:
         if worker.dead:
@@ -383,17 +464,20 @@ class WorkerPool:
         self._ready_changed()
         if self._closing or not self._started or worker not in self._workers:
             return
-        self.restarts += 1
         log.warning("SQP worker %d exited (%s, exit code %s); replacing it", worker.process.pid or -1, reason,
                     worker.process.exitcode)
-        if self._on_restart is not None:
-            self._on_restart(reason)
+        self._count_restart(reason)
         position = self._workers.index(worker)
         if was_ready or reason == "deadline":
             self._workers[position] = self._spawn(worker.index)
         else:  # died while starting: do not spin
             assert self._loop is not None
             self._loop.call_later(_RESTART_BACKOFF_S, self._replace, worker)
+
+    def _count_restart(self, reason: str) -> None:
+        self.restarts += 1
+        if self._on_restart is not None:
+            self._on_restart(reason)
 
     def _replace(self, worker: _Worker) -> None:
         if not self._closing and worker in self._workers:
