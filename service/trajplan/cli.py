@@ -7,7 +7,7 @@ import json
 import sys
 from typing import Any
 
-from trajplan.errors import InvalidRequest, TrajplanError
+from trajplan.errors import TrajplanError
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -101,18 +101,24 @@ def _plan(path: str) -> int:
 
 
 def _plan_one(cache: Any, data: Any) -> dict[str, Any]:
+    """One request's response dict, or {"error": ...}; samples stay under the service's default cap."""
     from trajplan.api.schemas import parse_request
     from trajplan.core.planner import plan
+    from trajplan.core.problem import DEFAULT_MAX_SAMPLES
+    from trajplan.runtime.service import capped_samples
 
     try:
         request = parse_request(data)
         problem = request.to_problem()
-        result = plan(problem, cache, refine=request.refine, sample_rate_hz=request.sample_rate_hz)
-    except InvalidRequest as exc:
-        return {"error": exc.to_dict()}
+        rate = request.sample_rate_hz
+        if rate is not None:
+            problem.check_sample_budget(rate, DEFAULT_MAX_SAMPLES)
+        result = plan(problem, cache, refine=request.refine, sample_rate_hz=None).to_dict()
+        if rate is not None:
+            result["samples"] = capped_samples(result["knots"], result["coefficients"], rate, DEFAULT_MAX_SAMPLES)
     except TrajplanError as exc:
         return {"error": exc.to_dict()}
-    return result.to_dict()
+    return result
 
 
 if __name__ == "__main__":

@@ -65,6 +65,34 @@ class Settings(BaseSettings):
     max_body_bytes: int = Field(default=4 * MIB, ge=1024, le=256 * MIB, description="largest REST body")
     grace_period_s: float = Field(default=20.0, ge=0, le=600, description="time in-flight requests get on stop")
 
+    # Request bounds (issue 11): each refusal is 422 / INVALID_ARGUMENT naming the field and the bound.
+    max_timeout_ms: float = Field(default=60_000.0, gt=0, le=3_600_000, description="largest timeout_ms accepted")
+    max_waypoints: int = Field(default=1000, ge=2, le=100_000, description="most waypoints in one request")
+    max_samples: int = Field(  # the defaults are core.problem's DEFAULT_MAX_WAYPOINTS and DEFAULT_MAX_SAMPLES
+        default=2_000_000, ge=1000, le=100_000_000,
+        description="most sample values (duration × sample_rate_hz × joints) in one response",
+    )
+    robots_dir: Path | None = Field(
+        default=None, description="an operator's folder of robot profiles (<name>/profile.json) beside the shipped ones"
+    )
+
+    # HTTP connection hygiene (uvicorn, h11): a request's head and body must arrive within these times.
+    http_header_timeout_s: float = Field(
+        default=10.0, gt=0, le=600, description="time from connection (or a request's first byte) to its full head"
+    )
+    http_body_timeout_s: float = Field(
+        default=30.0, gt=0, le=3600, description="time from a request's head to the end of its body"
+    )
+    http_keep_alive_s: int = Field(
+        default=5, ge=1, le=3600, description="idle time before a keep-alive connection closes"
+    )
+    http_max_connections: int = Field(
+        default=1000, ge=1, le=100_000, description="open HTTP connections; one more is refused (503) and closed"
+    )
+    http_max_header_bytes: int = Field(
+        default=16 * 1024, ge=1024, le=MIB, description="largest request head (h11's max incomplete event size)"
+    )
+
     warm_start_model: bool = Field(
         default=True, description="load the learned warm start (false: always the heuristic start)"
     )
@@ -88,6 +116,21 @@ class Settings(BaseSettings):
         if value is not None and not value.is_dir():
             raise ValueError(f"model_dir {str(value)!r} is not a folder")
         return value
+
+    @field_validator("robots_dir")
+    @classmethod
+    def _robots_dir_exists(cls, value: Path | None) -> Path | None:
+        if value is not None and not value.is_dir():
+            raise ValueError(f"robots_dir {str(value)!r} is not a folder")
+        return value
+
+    @model_validator(mode="after")
+    def _default_timeout_within_max(self) -> Settings:
+        if self.default_timeout_ms > self.max_timeout_ms:
+            raise ValueError(
+                f"default_timeout_ms {self.default_timeout_ms:g} is over max_timeout_ms {self.max_timeout_ms:g}"
+            )
+        return self
 
     @model_validator(mode="after")
     def _ports_differ(self) -> Settings:

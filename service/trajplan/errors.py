@@ -39,8 +39,11 @@ class InvalidRequest(TrajplanError):
 class UnknownRobot(InvalidRequest):
     """The request names a robot profile that is not installed."""
 
+    MAX_SHOWN = 64  # characters of the requested name echoed in the message
+
     def __init__(self, name: str, known: list[str]) -> None:
-        super().__init__("robot", f"unknown robot {name!r}; known robots: {', '.join(sorted(known))}")
+        shown = name if len(name) <= self.MAX_SHOWN else name[: self.MAX_SHOWN] + "…"
+        super().__init__("robot", f"unknown robot {shown!r}; known robots: {', '.join(sorted(known))}")
 
 
 class InfeasibleProblem(TrajplanError):

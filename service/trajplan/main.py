@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 from pydantic import ValidationError
 
 from trajplan.api.grpc import GrpcServer, create_server
+from trajplan.api.http_protocol import ConnectionLimits, guarded_protocol
 from trajplan.api.rest import create_app
 from trajplan.config import Settings
 from trajplan.metrics import Metrics
@@ -68,7 +69,7 @@ class Application:
         settings = self.settings
         self.grpc = create_server(
             self.service, self.metrics, host=settings.host, port=settings.grpc_port,
-            max_message_bytes=settings.max_body_bytes,
+            max_message_bytes=settings.max_body_bytes, max_samples=settings.max_samples,
         )
         await self.grpc.set_serving(False)
         await self.grpc.start()
@@ -105,13 +106,17 @@ class Application:
         import uvicorn
 
         self.http_port = sock.getsockname()[1]
+        settings = self.settings
         config = uvicorn.Config(
             self.app,
+            http=self._http_protocol(),
             lifespan="on",
             log_config=None,
             access_log=False,
-            timeout_graceful_shutdown=max(1, int(self.settings.grace_period_s)),
-            limit_concurrency=None,
+            timeout_graceful_shutdown=max(1, int(settings.grace_period_s)),
+            timeout_keep_alive=settings.http_keep_alive_s,
+            limit_concurrency=settings.http_max_connections,
+            h11_max_incomplete_event_size=settings.http_max_header_bytes,
         )
         self._uvicorn = _Server(config)
         try:
@@ -121,6 +126,17 @@ class Application:
             await self.service.stop()
         if not self._uvicorn.started:
             self.exit_code = 1
+
+    def _http_protocol(self) -> type[asyncio.Protocol]:
+        """uvicorn's h11 protocol with head and body read deadlines and the connection cap (see http_protocol)."""
+        settings = self.settings
+        counter = self.metrics.http_connections_closed
+        return guarded_protocol(ConnectionLimits(
+            header_timeout_s=settings.http_header_timeout_s,
+            body_timeout_s=settings.http_body_timeout_s,
+            max_connections=settings.http_max_connections,
+            on_close=lambda reason: counter.labels(reason=reason).inc(),
+        ))
 
     @property
     def shutting_down(self) -> bool:

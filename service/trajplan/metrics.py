@@ -18,11 +18,15 @@ STAGES = ("queue", "inference", "sqp", "solver_build", "total")
 QUEUES = ("inference", "sqp")
 REJECTION_REASONS = ("overloaded", "draining", "deadline_exceeded")
 RESTART_REASONS = ("crash", "deadline")
+# Why the HTTP server closed a connection itself (trajplan.api.http_protocol.CLOSE_REASONS).
+CONNECTION_CLOSE_REASONS = ("header_timeout", "body_timeout", "over_limit")
 
 
 class Metrics:
     """All trajplan metrics on one registry. Label values are fixed sets (the tuples above; `status` of a
-    request is "ok" or an error kind of `trajplan.errors`)."""
+    request is "ok" or an error kind of the error table `trajplan.api.errors.ERROR_TABLE`: 4xx outcomes such as
+    `invalid_argument` (422, 413) and `method_not_allowed` (405), and `client_disconnect` for a client that went
+    away before its response, apart from `internal`)."""
 
     def __init__(self, registry: CollectorRegistry | None = None) -> None:
         self.registry = registry if registry is not None else CollectorRegistry(auto_describe=True)
@@ -62,12 +66,20 @@ class Metrics:
             "trajplan_rejections", "Requests refused before planning", ["reason"], registry=r
         )
         self.ready = Gauge("trajplan_ready", "1 when the service is ready to serve", registry=r)
+        self.http_connections_closed = Counter(
+            "trajplan_http_connections_closed",
+            "HTTP connections the server closed: a request head or body too slow, or too many connections",
+            ["reason"],
+            registry=r,
+        )
         for queue in QUEUES:
             self.queue_depth.labels(queue=queue)
         for reason in REJECTION_REASONS:
             self.rejections.labels(reason=reason)
         for reason in RESTART_REASONS:
             self.worker_restarts.labels(reason=reason)
+        for reason in CONNECTION_CLOSE_REASONS:
+            self.http_connections_closed.labels(reason=reason)
 
     def observe_request(self, protocol: str, status: str, seconds: float) -> None:
         self.request_duration.labels(protocol=protocol, status=status).observe(seconds)

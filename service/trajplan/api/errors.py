@@ -25,7 +25,19 @@ ERROR_TABLE: dict[str, ErrorCodes] = {
     "deadline_exceeded": ErrorCodes(504, grpc.StatusCode.DEADLINE_EXCEEDED),
     "unavailable": ErrorCodes(503, grpc.StatusCode.UNAVAILABLE),
     "internal": ErrorCodes(500, grpc.StatusCode.INTERNAL),
+    # Outcomes no handler raises, listed so that every outcome a request can have is in this one table (and in
+    # the `status` label of trajplan_request_duration_seconds): a REST method other than the route's, and a
+    # client that went away before its answer (499, as nginx logs it; gRPC's cancelled call).
+    "method_not_allowed": ErrorCodes(405, grpc.StatusCode.UNIMPLEMENTED),
+    "client_disconnect": ErrorCodes(499, grpc.StatusCode.CANCELLED),
 }
+
+
+def kind_for_http_status(status: int) -> str:
+    """The error kind of an HTTP error the web framework raised itself (routing, body parsing)."""
+    if status == ERROR_TABLE["method_not_allowed"].http_status:
+        return "method_not_allowed"
+    return "invalid_argument" if status < 500 else "internal"
 
 # Seconds a client should wait before retrying a 503 when the error does not say.
 DEFAULT_RETRY_AFTER_S = 1.0

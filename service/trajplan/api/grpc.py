@@ -4,11 +4,13 @@ errors are mapped through the one table in `trajplan.api.errors`."""
 
 from __future__ import annotations
 
+import asyncio
 import contextvars
+import logging
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NoReturn
 
 import grpc
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
@@ -17,11 +19,12 @@ from grpc_reflection.v1alpha import reflection
 from trajplan.api.errors import codes_for
 from trajplan.api.proto import planner_pb2, planner_pb2_grpc
 from trajplan.api.schemas import parse_request
-from trajplan.core.problem import LIMIT_FIELDS
+from trajplan.core.problem import DEFAULT_MAX_SAMPLES, LIMIT_FIELDS
 from trajplan.errors import InvalidRequest, TrajplanError
 from trajplan.metrics import Metrics
 from trajplan.runtime.service import PlanningService
 
+log = logging.getLogger(__name__)
 SERVICE_NAME = planner_pb2.DESCRIPTOR.services_by_name["Planner"].full_name  # "trajplan.v1.Planner"
 PLAN_METHOD = f"/{SERVICE_NAME}/Plan"
 ERROR_TYPE_KEY = "trajplan-error-type"
@@ -130,16 +133,21 @@ class PlannerServicer(planner_pb2_grpc.PlannerServicer):
         self, request: planner_pb2.PlanRequest, context: grpc.aio.ServicerContext
     ) -> planner_pb2.PlanResponse:
         remaining = context.time_remaining()
-        deadline = time.monotonic() + remaining - DEADLINE_MARGIN_S if remaining is not None else None
+        deadline = time.monotonic() + remaining if remaining is not None else None
         try:
-            result = await self.service.plan(parse_request(request_to_dict(request)), deadline=deadline)
+            parsed = parse_request(request_to_dict(request))
+            result = await self.service.plan(parsed, deadline=deadline, margin_s=DEADLINE_MARGIN_S)
+            reply = response_from_dict(result)
         except TrajplanError as exc:
             await abort(context, exc)
+        except Exception:  # a bug, not the input: logged, and the client learns nothing of the internals
+            log.exception("Plan failed")
+            await abort(context, TrajplanError("internal error; the server logged the details"))
         _outcome.set("ok")
-        return response_from_dict(result)
+        return reply
 
 
-async def abort(context: grpc.aio.ServicerContext, error: TrajplanError) -> None:
+async def abort(context: grpc.aio.ServicerContext, error: TrajplanError) -> NoReturn:
     """End the RPC with the table's code for `error`; its type (and field) go in the trailing metadata."""
     _outcome.set(error.kind)
     metadata = [(ERROR_TYPE_KEY, error.kind)]
@@ -147,10 +155,13 @@ async def abort(context: grpc.aio.ServicerContext, error: TrajplanError) -> None
         metadata.append((ERROR_FIELD_KEY, error.field))
     context.set_trailing_metadata(tuple(metadata))
     await context.abort(codes_for(error).grpc_code, error.message)
+    raise AssertionError("grpc's abort returned")  # it raises; this tells the type checker
 
 
 class MetricsInterceptor(grpc.aio.ServerInterceptor):
-    """Records `trajplan_request_duration_seconds{protocol="grpc", status}` for every Plan call."""
+    """Records `trajplan_request_duration_seconds{protocol="grpc", status}` for every Plan call, and decodes its
+    request itself so that bytes that are no PlanRequest end as INVALID_ARGUMENT (grpc's own decoding would
+    answer UNKNOWN). A call the client cancels is counted as `client_disconnect`."""
 
     def __init__(self, metrics: Metrics) -> None:
         self.metrics = metrics
@@ -164,22 +175,35 @@ class MetricsInterceptor(grpc.aio.ServerInterceptor):
         if handler is None or handler_call_details.method != PLAN_METHOD or handler.unary_unary is None:
             return handler
         inner = handler.unary_unary
+        decode = handler.request_deserializer or planner_pb2.PlanRequest.FromString
         metrics = self.metrics
 
-        async def timed(request: Any, context: grpc.aio.ServicerContext) -> Any:
+        async def timed(raw: bytes, context: grpc.aio.ServicerContext) -> Any:
             start = time.perf_counter()
             token = _outcome.set("internal")
             try:
+                request = _decoded(decode, raw)
+                if request is None:
+                    await abort(context, InvalidRequest("body", "the bytes are not a trajplan.v1.PlanRequest"))
                 return await inner(request, context)
+            except asyncio.CancelledError:
+                _outcome.set("client_disconnect")
+                raise
             finally:
                 metrics.observe_request("grpc", _outcome.get(), time.perf_counter() - start)
                 _outcome.reset(token)
 
         return grpc.unary_unary_rpc_method_handler(
-            timed,
-            request_deserializer=handler.request_deserializer,
-            response_serializer=handler.response_serializer,
+            timed, request_deserializer=None, response_serializer=handler.response_serializer
         )
+
+
+def _decoded(decode: Callable[[bytes], Any], raw: bytes) -> Any:
+    """The message `raw` decodes to, or None when it is not a valid encoding (any parse error)."""
+    try:
+        return decode(raw)
+    except Exception:
+        return None
 
 
 # ---------------------------------------------------------------------------------------------- server
@@ -207,16 +231,24 @@ class GrpcServer:
         await self.server.stop(grace_s)
 
 
+def max_reply_bytes(max_samples: int) -> int:
+    """The largest PlanResponse [bytes] a plan within `max_samples` sample values can give: ≤ 12 bytes per value
+    in each of the 4 sample series plus the times, with 64 MiB for the rest."""
+    return 64 * 1024 * 1024 + 5 * 12 * max_samples
+
+
 def create_server(
-    service: PlanningService, metrics: Metrics, *, host: str, port: int, max_message_bytes: int
+    service: PlanningService, metrics: Metrics, *, host: str, port: int, max_message_bytes: int,
+    max_samples: int = DEFAULT_MAX_SAMPLES,
 ) -> GrpcServer:
     """A grpc.aio server (not started) bound to host:port (0 picks a free port) serving Planner, health and
-    reflection. Health reports NOT_SERVING until `set_serving(True)`."""
+    reflection. Health reports NOT_SERVING until `set_serving(True)`. Requests are at most `max_message_bytes`;
+    replies may be as large as `max_samples` sample values need."""
     server = grpc.aio.server(
         interceptors=[MetricsInterceptor(metrics)],
         options=[
             ("grpc.max_receive_message_length", max_message_bytes),
-            ("grpc.max_send_message_length", max(max_message_bytes, 64 * 1024 * 1024)),
+            ("grpc.max_send_message_length", max(max_message_bytes, max_reply_bytes(max_samples))),
             ("grpc.so_reuseport", 0),
         ],
     )

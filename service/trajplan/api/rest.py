@@ -17,13 +17,14 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from trajplan import __version__
-from trajplan.api.errors import codes_for, codes_for_kind, retry_after_s
+from trajplan.api.errors import codes_for, codes_for_kind, kind_for_http_status, retry_after_s
 from trajplan.api.schemas import EXAMPLE_REQUEST, PlanRequestModel, PlanResponseModel, error_field
 from trajplan.errors import TrajplanError
 from trajplan.metrics import CONTENT_TYPE, Metrics
 from trajplan.runtime.service import PlanningService
 
 PLAN_PATH = "/plan"
+INTERNAL_MESSAGE = "internal error; the server logged the details"
 _ERROR_SCHEMA = {
     "description": "error",
     "content": {
@@ -79,12 +80,20 @@ def create_app(
 
     @app.exception_handler(StarletteHTTPException)
     async def _http_error(request: Request, exc: StarletteHTTPException) -> Response:
+        kind = kind_for_http_status(exc.status_code)
+        _set_outcome(request, kind)
+        body = {"type": kind, "message": str(exc.detail) if exc.status_code < 500 else INTERNAL_MESSAGE}
         if exc.status_code == 413:
-            _set_outcome(request, "invalid_argument")
-            body = {"type": "invalid_argument", "field": "body", "message": str(exc.detail)}
-        else:
-            body = {"type": "invalid_argument" if exc.status_code < 500 else "internal", "message": str(exc.detail)}
+            body["field"] = "body"
         return JSONResponse({"error": body}, status_code=exc.status_code, headers=exc.headers)
+
+    @app.exception_handler(Exception)
+    async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
+        # A bug, not the input: uvicorn logs the traceback (Starlette re-raises after this response); the body
+        # says nothing of the exception or the installation.
+        _set_outcome(request, "internal")
+        body = {"type": "internal", "message": INTERNAL_MESSAGE}
+        return JSONResponse({"error": body}, status_code=codes_for_kind("internal").http_status)
 
     @app.exception_handler(TrajplanError)
     async def _trajplan_error(request: Request, exc: TrajplanError) -> JSONResponse:
@@ -143,7 +152,8 @@ def _set_outcome(request: Request, outcome: str) -> None:
 
 class PlanMiddleware:
     """For `POST /plan`: refuses a body over `max_body_bytes` with 413 before it is parsed (by Content-Length,
-    or while it streams in), and records the request's duration by protocol and outcome."""
+    or while it streams in), and records the request's duration by protocol and outcome (a client that went away
+    before its response started is `client_disconnect`, never `internal`)."""
 
     def __init__(self, app: ASGIApp, *, metrics: Metrics, max_body_bytes: int) -> None:
         self.app = app
@@ -166,22 +176,33 @@ class PlanMiddleware:
             return
 
         received = 0
-        too_large = False
+        too_large = disconnected = responded = False
 
         async def limited_receive() -> Message:
-            nonlocal received, too_large
+            nonlocal received, too_large, disconnected
             message = await receive()
-            if message["type"] == "http.request":
+            if message["type"] == "http.disconnect" and not responded:
+                disconnected = True
+            elif message["type"] == "http.request":
                 received += len(message.get("body", b""))
                 if received > self.max_body_bytes:
                     too_large = True
                     raise StarletteHTTPException(413, f"request body over {self.max_body_bytes} bytes")
             return message
 
+        async def watched_send(message: Message) -> None:
+            nonlocal responded
+            responded = responded or message["type"] == "http.response.start"
+            await send(message)
+
         try:
-            await self.app(scope, limited_receive, send)
+            await self.app(scope, limited_receive, watched_send)
         finally:  # an unexpected exception (a 500) is still counted, as "internal"
-            outcome = "invalid_argument" if too_large else state.get("trajplan_outcome", "internal")
+            outcome = state.get("trajplan_outcome", "internal")
+            if too_large:
+                outcome = "invalid_argument"
+            elif disconnected:
+                outcome = "client_disconnect"
             self.metrics.observe_request("rest", outcome, time.perf_counter() - start)
 
     async def _too_large(self, send: Send) -> None:

@@ -10,11 +10,11 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from trajplan.core.problem import PlanProblem
-from trajplan.core.robot import load_profile
+from trajplan.core.problem import DEFAULT_MAX_WAYPOINTS, PlanProblem
+from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry, shipped_robots
 from trajplan.errors import InvalidRequest
 
-DEFAULT_ROBOT = "kinova_gen3_6dof"
+MAX_SAMPLE_RATE_HZ = 10_000.0
 
 EXAMPLE_REQUEST: dict[str, Any] = {
     "robot": DEFAULT_ROBOT,
@@ -46,16 +46,24 @@ class PlanRequestModel(BaseModel):
         default=None, description='"model" (default when a model is loaded) or "heuristic"'
     )
     refine: bool = Field(default=True, description="false: return the warm start itself, no SQP")
-    sample_rate_hz: float | None = Field(default=None, gt=0, le=10000, description="also return samples")
-    timeout_ms: float | None = Field(default=None, gt=0, description="deadline for the whole plan")
+    sample_rate_hz: float | None = Field(
+        default=None, gt=0, le=MAX_SAMPLE_RATE_HZ, description="also return samples at this rate [Hz], in (0, 10000]"
+    )
+    timeout_ms: float | None = Field(
+        default=None, gt=0, description="deadline for the whole plan [ms], at most the server's max_timeout_ms"
+    )
 
     def limit_overrides(self) -> dict[str, list[float] | None]:
         return self.limits.model_dump() if self.limits is not None else {}
 
-    def to_problem(self) -> PlanProblem:
-        """Validate against the robot profile. Raises InvalidRequest (or UnknownRobot) naming the field."""
+    def to_problem(
+        self, robots: RobotRegistry | None = None, *, max_waypoints: int = DEFAULT_MAX_WAYPOINTS
+    ) -> PlanProblem:
+        """Validate against the robot profile, looked up by name in `robots` (default: the shipped profiles).
+        Raises InvalidRequest (or UnknownRobot) naming the field."""
+        profile = (robots or shipped_robots()).load(self.robot)
         return PlanProblem.create(
-            load_profile(self.robot), self.waypoints, self.jerk_weight, self.limit_overrides()
+            profile, self.waypoints, self.jerk_weight, self.limit_overrides(), max_waypoints=max_waypoints
         )
 
 

@@ -9,6 +9,7 @@ no position limit and may turn many revolutions; trajplan works in joint angles 
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -19,6 +20,8 @@ import pinocchio as pin
 from trajplan.errors import UnknownRobot
 
 ROBOTS_DIR = Path(__file__).resolve().parent.parent / "robots"
+# The robot a request plans for when it names none (the contract's default); the one place this name lives.
+DEFAULT_ROBOT = "kinova_gen3_6dof"
 
 
 @dataclass(frozen=True)
@@ -101,19 +104,62 @@ class RobotProfile:
         return None
 
 
-def available_robots() -> list[str]:
-    """Names of the installed robot profiles."""
-    return sorted(p.parent.name for p in ROBOTS_DIR.glob("*/profile.json"))
+@dataclass(frozen=True)
+class RobotRegistry:
+    """The robot profiles a process may load: profile name → its folder, listed once (at start).
+
+    A request names a robot; the name is only ever looked up in `folders`, never joined to a path, so no
+    request string reaches the file system. Loaded profiles are cached per folder (one entry per real profile).
+    """
+
+    folders: Mapping[str, Path]
+
+    @classmethod
+    def scan(cls, *extra_dirs: Path) -> RobotRegistry:
+        """The shipped profiles plus those in `extra_dirs` (operator folders, each holding `<name>/profile.json`).
+
+        Raises ValueError when a name is found twice (an operator profile may not shadow another one).
+        """
+        folders: dict[str, Path] = {}
+        for base in (ROBOTS_DIR, *extra_dirs):
+            for spec in sorted(Path(base).glob("*/profile.json")):
+                name = spec.parent.name
+                if name in folders:
+                    raise ValueError(f"robot profile {name!r} is in both {folders[name].parent} and {base}")
+                folders[name] = spec.parent.resolve()
+        return cls(folders)
+
+    @property
+    def names(self) -> list[str]:
+        return sorted(self.folders)
+
+    def load(self, name: object) -> RobotProfile:
+        """The profile called `name`. Raises UnknownRobot (listing the known names) for any other value."""
+        if not isinstance(name, str) or name not in self.folders:
+            raise UnknownRobot(str(name), self.names)
+        return _load_folder(name, self.folders[name])
 
 
 @cache
+def shipped_robots() -> RobotRegistry:
+    """The profiles installed with the package (`trajplan/robots/`)."""
+    return RobotRegistry.scan()
+
+
+def available_robots() -> list[str]:
+    """Names of the installed robot profiles."""
+    return shipped_robots().names
+
+
 def load_profile(name: str) -> RobotProfile:
-    """Load the robot profile `name` from the package's robots folder. Raises UnknownRobot."""
-    folder = ROBOTS_DIR / name
-    spec_path = folder / "profile.json"
-    if not spec_path.is_file():
-        raise UnknownRobot(name, available_robots())
-    spec = json.loads(spec_path.read_text())
+    """Load the installed robot profile `name`. Raises UnknownRobot for a name that is not installed."""
+    return shipped_robots().load(name)
+
+
+@cache
+def _load_folder(name: str, folder: Path) -> RobotProfile:
+    """Parse the profile in `folder` (a folder listed by a registry, never a request string)."""
+    spec = json.loads((folder / "profile.json").read_text())
     model = pin.buildModelFromUrdf(str(folder / spec["urdf"]))
     lower, upper, velocity, names = [], [], [], []
     for joint_id in range(1, model.njoints):

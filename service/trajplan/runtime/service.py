@@ -9,11 +9,14 @@ import logging
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from trajplan.config import Settings
-from trajplan.errors import DeadlineExceeded, ModelError, Overloaded, TrajplanError, Unavailable
+from trajplan.core.problem import check_sample_count
+from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry
+from trajplan.errors import DeadlineExceeded, InvalidRequest, ModelError, Overloaded, TrajplanError, Unavailable
 from trajplan.metrics import Metrics
 from trajplan.runtime.batcher import MicroBatcher
 from trajplan.runtime.workers import WorkerPool
@@ -27,7 +30,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-ROBOTS = ("kinova_gen3_6dof",)
+ROBOTS = (DEFAULT_ROBOT,)  # the profiles whose solvers every worker pre-builds
 # The model store shipped with a checkout: <repo>/model_store/<robot>/DEFAULT names the default version.
 SHIPPED_STORE = Path(__file__).resolve().parents[3] / "model_store"
 
@@ -40,10 +43,10 @@ def model_location(settings: Settings) -> Path | None:
     if settings.model_dir is not None:
         if _is_store_without_default(settings.model_dir):
             log.warning("model store %s has no default model for %s: heuristic warm start",
-                        settings.model_dir, ROBOTS[0])
+                        settings.model_dir, DEFAULT_ROBOT)
             return None
         return settings.model_dir
-    if (SHIPPED_STORE / ROBOTS[0] / "DEFAULT").is_file():
+    if (SHIPPED_STORE / DEFAULT_ROBOT / "DEFAULT").is_file():
         return SHIPPED_STORE
     return None
 
@@ -51,7 +54,7 @@ def model_location(settings: Settings) -> Path | None:
 def _is_store_without_default(location: Path) -> bool:
     """A model store (not one version's folder) holding no DEFAULT pointer for the robot, e.g. the image's
     store before a model ships. A DEFAULT that names a missing or broken version still fails loudly."""
-    return not (location / "config.json").is_file() and not (location / ROBOTS[0] / "DEFAULT").is_file()
+    return not (location / "config.json").is_file() and not (location / DEFAULT_ROBOT / "DEFAULT").is_file()
 
 
 def load_predictor(location: Path, *, torch_threads: int = 1, max_batch: int = 32) -> IntervalPredictor:
@@ -68,11 +71,34 @@ def load_predictor(location: Path, *, torch_threads: int = 1, max_batch: int = 3
     except ImportError as exc:
         raise ModelError(f"a model is configured but the model store cannot be imported: {exc}") from exc
     if (location / model_store.CONFIG).is_file():
-        loaded = model_store.load_model(location, robot=ROBOTS[0])
+        loaded = model_store.load_model(location, robot=DEFAULT_ROBOT)
         return model_store.ModelWarmStart(loaded, max_batch=max_batch, threads=torch_threads)
     return model_store.ModelWarmStart.from_store(
-        location, ROBOTS[0], max_batch=max_batch, threads=torch_threads
+        location, DEFAULT_ROBOT, max_batch=max_batch, threads=torch_threads
     )
+
+
+def capped_samples(
+    knots: list[float], coefficients: list[list[float]], rate_hz: float, max_samples: int
+) -> dict[str, Any]:
+    """Samples of the trajectory `BSpline(knots, coefficients, 5)` at `rate_hz` [Hz], refused (InvalidRequest on
+    `sample_rate_hz`) when they would be more than `max_samples` values (duration × rate × joints)."""
+    import numpy as np
+    from scipy.interpolate import BSpline
+
+    from trajplan.core.feasibility import sample
+    from trajplan.core.spline import DEGREE
+
+    check_sample_count(float(knots[-1]), rate_hz, len(coefficients[0]), max_samples)
+    return sample(BSpline(np.asarray(knots), np.asarray(coefficients), DEGREE), rate_hz)
+
+
+@dataclass(frozen=True)
+class Deadline:
+    """When a plan must be done (`at`, time.monotonic() [s]) and how to name it in a DeadlineExceeded message."""
+
+    at: float
+    quoted: str
 
 
 class PlanningService:
@@ -87,6 +113,8 @@ class PlanningService:
         self.settings = settings
         self.metrics = metrics
         self.predictor = predictor
+        # Requests name robots from this list only (the shipped profiles and the operator's robots_dir).
+        self.robots = RobotRegistry.scan(*([settings.robots_dir] if settings.robots_dir is not None else []))
         self.pool = WorkerPool(
             settings.workers,
             robots=ROBOTS,
@@ -122,7 +150,10 @@ class PlanningService:
     # ------------------------------------------------------------------ lifecycle
 
     async def start(self) -> None:
-        """Load the model (if configured and none was given), start the batcher and the workers."""
+        """Load the robot profiles and the model (if configured and none was given), start the batcher and the
+        workers. A broken profile or model stops the start."""
+        for name in self.robots.names:
+            self.robots.load(name)
         location = model_location(self.settings)
         if self.predictor is None and location is not None:
             self.predictor = await asyncio.to_thread(
@@ -181,21 +212,22 @@ class PlanningService:
 
     # ------------------------------------------------------------------ planning
 
-    async def plan(self, request: PlanRequestModel, *, deadline: float | None = None) -> dict[str, Any]:
-        """Plan one validated request. deadline: time.monotonic() [s] of the caller (e.g. a gRPC deadline);
-        the earlier of it and the request's `timeout_ms` (or the default) applies.
+    async def plan(
+        self, request: PlanRequestModel, *, deadline: float | None = None, margin_s: float = 0.0
+    ) -> dict[str, Any]:
+        """Plan one validated request. deadline: time.monotonic() [s] of the caller (e.g. a gRPC client's
+        deadline), which the service aims to meet `margin_s` [s] early; the earlier of it and the request's
+        `timeout_ms` (or the default) applies, and a DeadlineExceeded message names the one that did.
 
         Returns the contract's response dict. Raises TrajplanError (InvalidRequest, InfeasibleProblem,
-        Overloaded, DeadlineExceeded, Unavailable).
+        Overloaded, DeadlineExceeded, Unavailable; an internal failure's details are logged, not returned).
         """
         start = time.monotonic()
         if self.draining or not self._started:
             self.metrics.rejections.labels(reason="draining").inc()
             raise Unavailable("the service is shutting down" if self.draining else "the service is starting")
-        problem = request.to_problem()
-        timeout_ms = request.timeout_ms if request.timeout_ms is not None else self.settings.default_timeout_ms
-        own_deadline = start + timeout_ms / 1e3
-        deadline = own_deadline if deadline is None else min(deadline, own_deadline)
+        problem = self._problem(request)
+        budget = self._deadline(request, start, deadline, margin_s)
         if self._inflight >= self.settings.queue_size:
             self.metrics.rejections.labels(reason="overloaded").inc()
             raise Overloaded(
@@ -205,20 +237,49 @@ class PlanningService:
         self._admit()
         try:
             loop = asyncio.get_running_loop()
-            async with asyncio.timeout_at(loop.time() + (deadline - time.monotonic())):
-                return await self._plan(request, problem, start, deadline)
-        except TimeoutError:
+            async with asyncio.timeout_at(loop.time() + (budget.at - time.monotonic())):
+                return await self._plan(request, problem, start, budget.at)
+        except (TimeoutError, DeadlineExceeded):
             self.metrics.rejections.labels(reason="deadline_exceeded").inc()
-            raise DeadlineExceeded(f"the plan did not finish within {timeout_ms:g} ms") from None
-        except DeadlineExceeded:
-            self.metrics.rejections.labels(reason="deadline_exceeded").inc()
-            raise
+            raise DeadlineExceeded(f"the plan did not finish within {budget.quoted}") from None
         except Overloaded as exc:
             self.metrics.rejections.labels(reason="overloaded").inc()
             exc.retry_after_s = self.settings.retry_after_s
             raise
+        except TrajplanError as exc:
+            if exc.kind != "internal":
+                raise
+            log.error("planning failed: %s", exc.message)  # the details stay in the log, not the response
+            raise TrajplanError("internal error while planning; the server logged the details") from None
         finally:
             self._release()
+
+    def _problem(self, request: PlanRequestModel) -> PlanProblem:
+        """The request's problem within the configured bounds. Raises InvalidRequest naming the field."""
+        problem = request.to_problem(self.robots, max_waypoints=self.settings.max_waypoints)
+        if request.timeout_ms is not None and request.timeout_ms > self.settings.max_timeout_ms:
+            raise InvalidRequest(
+                "timeout_ms",
+                f"must be at most {self.settings.max_timeout_ms:g} ms (the server's maximum), "
+                f"got {request.timeout_ms:g}",
+            )
+        if request.sample_rate_hz is not None:
+            problem.check_sample_budget(request.sample_rate_hz, self.settings.max_samples)
+        return problem
+
+    def _deadline(
+        self, request: PlanRequestModel, start: float, caller: float | None, margin_s: float
+    ) -> Deadline:
+        """The deadline that applies: timeout_ms (or the default), or the caller's if that is earlier."""
+        if request.timeout_ms is not None:
+            own = Deadline(start + request.timeout_ms / 1e3, f"its timeout_ms of {request.timeout_ms:g} ms")
+        else:
+            default_ms = self.settings.default_timeout_ms
+            own = Deadline(start + default_ms / 1e3, f"the server's default timeout of {default_ms:g} ms")
+        if caller is None or caller - margin_s >= own.at:
+            return own
+        left_ms = max(0.0, (caller - start) * 1e3)
+        return Deadline(caller - margin_s, f"the client's deadline ({left_ms:.3g} ms were left when it arrived)")
 
     async def _plan(
         self, request: PlanRequestModel, problem: PlanProblem, start: float, deadline: float
@@ -229,11 +290,18 @@ class PlanningService:
             "warm_start": warm_start,
             "model_version": self.model_version if intervals is not None else None,
             "refine": request.refine,
-            "sample_rate_hz": request.sample_rate_hz,
+            "sample_rate_hz": None,  # sampled here, once the duration is known to keep them under max_samples
             "inference_ms": inference_ms,
         }
         result = await self.pool.submit(problem, options, deadline)
         timings: dict[str, float] = result["timings_ms"]
+        if request.sample_rate_hz is not None:
+            begin = time.monotonic()
+            result["samples"] = await asyncio.to_thread(
+                capped_samples, result["knots"], result["coefficients"], request.sample_rate_hz,
+                self.settings.max_samples,
+            )
+            timings["samples"] = (time.monotonic() - begin) * 1e3
         build_ms = float(timings.get("solver_build", 0.0))
         timings["total"] = (time.monotonic() - start) * 1e3 - build_ms
         for stage in ("queue", "inference", "sqp", "total"):
