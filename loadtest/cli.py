@@ -110,8 +110,9 @@ def _line(summary: dict[str, Any]) -> str:
         cause = f"; {waits} requests waited for a free connection (--connections)" if waits else ""
         line += (
             f"\nWARNING: the load generator fell behind its schedule: {summary['sent_late']} of {summary['sent']} "
-            f"requests left more than {summary['late_ms']:g} ms late{cause}. The latencies include the client's "
-            "own delay; this run does not measure the server at this rate."
+            f"requests left more than {summary['late_ms']:g} ms late (schedule lag p99 {ms(lag['p99'])} ms, max "
+            f"{ms(lag['max'])} ms){cause}. Latencies count from the intended send time, so they include that delay, "
+            "and the server saw less than the offered load on schedule: the rate is not counted as held."
         )
     return line
 
