@@ -222,19 +222,26 @@ class Http1Pool:
             try:
                 handed = await waiter
             except asyncio.CancelledError:
-                if waiter.done() and not waiter.cancelled() and waiter.result() is not None:
-                    self._release(waiter.result())  # handed over just as we were cancelled: pass it on
-                elif waiter.done() and not waiter.cancelled():
-                    self.opened -= 1  # a slot was handed over: give it back
-                    self._wake()
-                with contextlib.suppress(ValueError):
-                    self._waiters.remove(waiter)
+                self._give_back(waiter)
                 raise
             if handed is not None:
                 return handed
         else:
             self.opened += 1  # the slot handed over (handed None) is already counted
         return await self._open(loop)
+
+    def _give_back(self, waiter: asyncio.Future[_Connection | None]) -> None:
+        """A waiter was cancelled: pass on whatever it was handed just before (a connection or a free slot)."""
+        with contextlib.suppress(ValueError):
+            self._waiters.remove(waiter)
+        if not waiter.done() or waiter.cancelled():
+            return
+        handed = waiter.result()
+        if handed is not None:
+            self._release(handed)
+        else:
+            self.opened -= 1
+            self._wake()
 
     async def _open(self, loop: asyncio.AbstractEventLoop) -> _Connection:
         try:
