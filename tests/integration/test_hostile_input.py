@@ -17,10 +17,12 @@ from typing import Any
 
 import grpc
 import httpx
+import numpy as np
 import pytest
 from service_harness import HeuristicPredictor, RunningServer, metric_value, settings, wait_until
 from trajplan.api.grpc import ERROR_FIELD_KEY, PLAN_METHOD, request_from_dict, response_to_dict
 from trajplan.api.proto import planner_pb2_grpc
+from trajplan.api.schemas import parse_request
 from trajplan.core.robot import ROBOTS_DIR
 from trajplan.errors import TrajplanError
 
@@ -353,3 +355,16 @@ def test_many_rows_in_a_row_leave_memory_alone(rest: httpx.Client, stub: planner
         assert rest.post("/plan", json=body).status_code == 422
     assert robot._load_folder.cache_info().currsize == before
     assert_still_serving(rest, stub)
+
+
+def test_every_accepted_plan_lasts_at_least_the_up_front_bound(rest: httpx.Client) -> None:
+    """The sample budget is checked before planning against `min_duration`: it must be a true lower bound."""
+    rng = np.random.default_rng(11)
+    for _ in range(6):
+        end = rng.uniform(-1.0, 1.0, 6).round(4).tolist()
+        body = {"waypoints": [ZERO, end], "jerk_weight": float(rng.uniform(0, 0.9)),
+                "limits": {"velocity": rng.uniform(0.05, 2.0, 6).round(4).tolist()}}
+        response = rest.post("/plan", json=body)
+        assert response.status_code == 200, response.text
+        bound = parse_request(body).to_problem().min_duration
+        assert bound <= response.json()["duration"] * (1 + 1e-9), (bound, response.json()["duration"])

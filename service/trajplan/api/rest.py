@@ -3,6 +3,7 @@ the one table in `trajplan.api.errors`; it holds no planning logic."""
 
 from __future__ import annotations
 
+import asyncio
 import json
 import math
 import time
@@ -42,6 +43,21 @@ def error_response(error: TrajplanError) -> JSONResponse:
     if retry is not None:
         headers["Retry-After"] = str(max(1, math.ceil(retry)))
     return JSONResponse({"error": error.to_dict()}, status_code=codes_for(error).http_status, headers=headers)
+
+
+def encode_in_slices(result: dict[str, Any], rows_per_slice: int = 4096) -> bytes:
+    """`json.dumps(result)` as bytes, its `samples` series encoded `rows_per_slice` rows per call: one json.dumps
+    call holds the GIL throughout (over a second for 2 M values), a slice only for a few milliseconds."""
+    samples: dict[str, list[Any]] = result["samples"]
+    head = json.dumps({k: v for k, v in result.items() if k != "samples"})
+    parts = [head[:-1], ', "samples": {'] if head != "{}" else ['{"samples": {']
+    for index, (name, series) in enumerate(samples.items()):
+        parts.append(f'{", " if index else ""}{json.dumps(name)}: [')
+        slices = (json.dumps(series[i : i + rows_per_slice])[1:-1] for i in range(0, len(series), rows_per_slice))
+        parts.append(", ".join(slices))
+        parts.append("]")
+    parts.append("}}")
+    return "".join(parts).encode()
 
 
 def get_service(request: Request) -> PlanningService:
@@ -122,7 +138,11 @@ def create_app(
     ) -> Response:
         result = await service.plan(body)
         _set_outcome(request, "ok")
-        return Response(json.dumps(result), media_type="application/json")
+        if "samples" not in result:
+            return Response(json.dumps(result), media_type="application/json")
+        # Samples can be tens of MB of JSON (up to max_samples values): encoded in a thread, a slice at a time,
+        # so that the event loop keeps serving (probes, other requests) meanwhile.
+        return Response(await asyncio.to_thread(encode_in_slices, result), media_type="application/json")
 
     @app.get("/livez", summary="Liveness: the process serves HTTP")
     async def livez() -> dict[str, str]:
