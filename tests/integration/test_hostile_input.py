@@ -98,7 +98,6 @@ def gate() -> threading.Event:
 def server(profile_copy: Path, gate: threading.Event) -> Iterator[RunningServer]:
     running = RunningServer(
         settings(
-            prebuild_waypoints=[2],
             http_header_timeout_s=HEADER_TIMEOUT_S,
             http_body_timeout_s=BODY_TIMEOUT_S,
             http_max_connections=MAX_CONNECTIONS,
@@ -205,6 +204,23 @@ def test_deadline_messages_quote_the_deadline_that_applied(
         assert "client's deadline" in details and "10000" not in details, details
     finally:
         gate.set()
+    assert_still_serving(rest, stub)
+
+
+def test_a_cancelled_grpc_call_is_a_client_disconnect(
+    server: RunningServer, rest: httpx.Client, stub: planner_pb2_grpc.PlannerStub, gate: threading.Event
+) -> None:
+    internal = requests_counted(rest, "internal", "grpc")
+    cancelled = requests_counted(rest, "client_disconnect", "grpc")
+    gate.clear()  # held in the warm-start model until the client gives up
+    try:
+        call = stub.Plan.future(request_from_dict(NORMAL), timeout=30)
+        wait_until(lambda: server.service.inflight == 1, 10, "the call in flight")
+        call.cancel()
+        wait_until(lambda: requests_counted(rest, "client_disconnect", "grpc") == cancelled + 1, 10, "the cancel")
+    finally:
+        gate.set()
+    assert requests_counted(rest, "internal", "grpc") == internal
     assert_still_serving(rest, stub)
 
 
