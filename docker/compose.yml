@@ -16,7 +16,7 @@ services:
       dockerfile: docker/Dockerfile
     image: trajplan:0.1.0
     environment:
-      TRAJPLAN_WORKERS: ${TRAJPLAN_WORKERS:-1}
+      TRAJPLAN_WORKERS: ${TRAJPLAN_WORKERS:-2}
       TRAJPLAN_MAX_BATCH_SIZE: ${TRAJPLAN_MAX_BATCH_SIZE:-32}
     expose:
       - "8000"

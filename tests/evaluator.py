@@ -58,7 +58,8 @@ def check_response(
     # J by 8-point Gauss-Legendre per knot span (q''' is quadratic there, so this is exact up to rounding)
     nodes, weights = np.polynomial.legendre.leggauss(8)
     integral = np.zeros(waypoints.shape[1])
-    for t0, t1 in zip(times[:-1], times[1:], strict=True):
+    spans = np.unique(knots)
+    for t0, t1 in zip(spans[:-1], spans[1:], strict=True):
         t = (t1 - t0) / 2 * nodes + (t1 + t0) / 2
         integral += (t1 - t0) / 2 * np.sum(weights[:, None] * spline(t, 3) ** 2, axis=0)
     jerk_metric = float(np.sum(np.sqrt(integral / duration)))

@@ -82,9 +82,9 @@ def _plan(path: str) -> int:
         print(f"trajplan: {path} is not JSON: {exc.msg} at line {exc.lineno} column {exc.colno}", file=sys.stderr)
         return 2
 
-    from trajplan.core.sqp import SolverCache
+    from trajplan.core.sqp import SqpSolver
 
-    cache = SolverCache()  # one solver per waypoint count, shared by every request of the file
+    cache = SqpSolver()
     if isinstance(data, list):
         json.dump([_plan_one(cache, item) for item in data], sys.stdout)
         sys.stdout.write("\n")

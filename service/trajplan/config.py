@@ -48,9 +48,6 @@ class Settings(BaseSettings):
         default=32, ge=2, description="plans with more waypoints are long: at most workers - 1 run at once"
     )
     worker_start_timeout_s: float = Field(default=120.0, gt=0, description="time a worker has to get ready")
-    prebuild_waypoints: list[int] = Field(
-        default=[6, 12, 24], description="waypoint counts whose solvers each worker builds at start"
-    )
     abandon_grace_ms: float = Field(
         default=1000.0, ge=0, description="a plan still running this long past its deadline has its worker killed"
     )
@@ -101,14 +98,6 @@ class Settings(BaseSettings):
         description="a model store (model_store/, its robot's DEFAULT version is loaded) or one model version's "
         "folder; unset: the model_store/ shipped beside the package when it holds a default model, else none",
     )
-
-    @field_validator("prebuild_waypoints")
-    @classmethod
-    def _waypoint_counts(cls, value: list[int]) -> list[int]:
-        for count in value:
-            if not 2 <= count <= 200:
-                raise ValueError(f"each waypoint count must be in [2, 200], got {count}")
-        return sorted(set(value))
 
     @field_validator("model_dir")
     @classmethod

@@ -28,7 +28,6 @@ TEST_SETTINGS: dict[str, Any] = {
     "http_port": 0,
     "grpc_port": 0,
     "workers": 1,
-    "prebuild_waypoints": [3],
     "grace_period_s": 10.0,
     "worker_start_timeout_s": 60.0,
     "warm_start_model": False,  # the tests inject their predictor (or none), never the shipped model

@@ -360,7 +360,7 @@ def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
     command[command.index("--http-port") + 1] = str(http_port)
     command[command.index("--grpc-port") + 1] = str(grpc_port)
     log = tmp_path_factory.mktemp("serve") / "serve.log"
-    env = {**os.environ, **_image_env(), "TRAJPLAN_PREBUILD_WAYPOINTS": "[12]"}
+    env = {**os.environ, **_image_env()}
     with log.open("wb") as sink:
         process = subprocess.Popen(command, stdout=sink, stderr=subprocess.STDOUT, env=env, cwd=ROOT)
     server = Served(process, http_port, grpc_port, log)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -11,7 +9,7 @@ from hypothesis import strategies as st
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import RobotProfile
-from trajplan.core.sqp import SolverCache
+from trajplan.core.sqp import SqpSolver
 from trajplan.errors import InfeasibleProblem
 from trajplan.learn.cases import random_walk
 
@@ -22,12 +20,12 @@ CASES = [(2, 0.0), (2, 0.7), (3, 0.3), (4, 0.05), (5, 0.95), (6, 0.0), (6, 0.5),
 
 
 @pytest.fixture(scope="module")
-def cache() -> SolverCache:
-    return SolverCache()
+def cache() -> SqpSolver:
+    return SqpSolver()
 
 
 @pytest.mark.parametrize(("n_waypoints", "jerk_weight"), CASES)
-def test_sweep_invariants(gen3: RobotProfile, cache: SolverCache, n_waypoints: int, jerk_weight: float) -> None:
+def test_sweep_invariants(gen3: RobotProfile, cache: SqpSolver, n_waypoints: int, jerk_weight: float) -> None:
     rng = np.random.default_rng(1000 + n_waypoints * 7 + int(jerk_weight * 100))
     waypoints = random_walk(gen3, n_waypoints, rng)
     problem = PlanProblem.create(gen3, waypoints, jerk_weight)
@@ -37,7 +35,7 @@ def test_sweep_invariants(gen3: RobotProfile, cache: SolverCache, n_waypoints: i
     check_response(result, waypoints, gen3, jerk_weight)
 
 
-def test_refinement_never_worse_than_its_start(gen3: RobotProfile, cache: SolverCache) -> None:
+def test_refinement_never_worse_than_its_start(gen3: RobotProfile, cache: SqpSolver) -> None:
     rng = np.random.default_rng(7)
     for n_waypoints in (6, 12):
         waypoints = random_walk(gen3, n_waypoints, rng)
@@ -49,7 +47,7 @@ def test_refinement_never_worse_than_its_start(gen3: RobotProfile, cache: Solver
         assert refined.objective <= start.objective + 1e-9
 
 
-def test_poor_start_still_converges(gen3: RobotProfile, cache: SolverCache) -> None:
+def test_poor_start_still_converges(gen3: RobotProfile, cache: SqpSolver) -> None:
     """A start far from the optimum (uniform 10 s intervals, or tiny infeasible ones) still ends feasible."""
     rng = np.random.default_rng(11)
     waypoints = random_walk(gen3, 8, rng)
@@ -63,7 +61,7 @@ def test_poor_start_still_converges(gen3: RobotProfile, cache: SolverCache) -> N
 
 
 @pytest.mark.parametrize("jerk_weight", [0.0, 0.5])
-def test_three_waypoints_match_a_grid_search(gen3: RobotProfile, cache: SolverCache, jerk_weight: float) -> None:
+def test_three_waypoints_match_a_grid_search(gen3: RobotProfile, cache: SqpSolver, jerk_weight: float) -> None:
     """With two intervals the optimum is a 1-D search over their ratio (the scale is then analytic)."""
     from trajplan.core.evaluate import scaled
 
@@ -78,7 +76,7 @@ def test_three_waypoints_match_a_grid_search(gen3: RobotProfile, cache: SolverCa
 def test_early_stop_is_reported_as_feasible_not_optimal(gen3: RobotProfile) -> None:
     from trajplan.core.sqp import SolverSettings
 
-    capped = SolverCache(SolverSettings(max_iterations=2))
+    capped = SqpSolver(SolverSettings(max_iterations=2))
     waypoints = random_walk(gen3, 12, np.random.default_rng(21))
     result = plan(PlanProblem.create(gen3, waypoints, 0.3), capped)
     assert result.status == "feasible"
@@ -86,31 +84,51 @@ def test_early_stop_is_reported_as_feasible_not_optimal(gen3: RobotProfile) -> N
     check_response(result.to_dict(), waypoints, gen3, 0.3)
 
 
-def test_solver_build_is_reported_apart_from_total(gen3: RobotProfile) -> None:
-    class SlowBuild(SolverCache):
-        """Building takes at least 0.5 s more, so a total that included it could not stay under 0.4 s."""
+@pytest.mark.parametrize("knots_per_interval", [2, 4])
+def test_more_knots_per_interval_never_worse(gen3: RobotProfile, cache: SqpSolver, knots_per_interval: int) -> None:
+    """Refined knots start from the same curve (written on more spans), so the optimum can only improve; the
+    trajectory still passes every waypoint at its waypoint time and keeps every limit."""
+    waypoints = random_walk(gen3, 7, np.random.default_rng(5))
+    problem = PlanProblem.create(gen3, waypoints, 0.2)
+    coarse = plan(problem, cache)
+    fine = plan(problem, cache, knots_per_interval=knots_per_interval)
+    assert fine.objective <= coarse.objective * (1 + 1e-5)  # both converge to 1e-6 of the objective
+    assert len(fine.knots) == knots_per_interval * (len(waypoints) - 1) + 11
+    assert len(fine.waypoint_times) == len(waypoints)
+    check_response(fine.to_dict(), waypoints, gen3, 0.2)
 
-        def get(self, n_waypoints: int, bounded: tuple[bool, ...]):  # type: ignore[no-untyped-def]
-            solver, build_ms = super().get(n_waypoints, bounded)
-            if build_ms:
-                time.sleep(0.5)
-                build_ms += 500.0
-            return solver, build_ms
 
-    fresh = SlowBuild()
-    waypoints = random_walk(gen3, 9, np.random.default_rng(4))
-    first = plan(PlanProblem.create(gen3, waypoints, 0.5), fresh).timings_ms
-    second = plan(PlanProblem.create(gen3, waypoints, 0.5), fresh).timings_ms
-    assert first["solver_build"] >= 500.0 and second["solver_build"] == 0.0
-    assert first["total"] < 400.0
-    for timings in (first, second):
-        assert {"inference", "sqp", "total"} <= set(timings)
-        assert timings["total"] >= timings["sqp"]
+def test_two_waypoints_approach_the_jerk_limited_time_optimum(gen3: RobotProfile, cache: SqpSolver) -> None:
+    """At jerk_weight 0 a rest-to-rest move with 8 spans is within 10 % of ruckig's time-optimal duration (one
+    span, the shape of a single quintic, is 35-42 % slower)."""
+    ruckig = pytest.importorskip("ruckig")
+    waypoints = np.zeros((2, 6))
+    waypoints[1, 0] = 1.5
+    problem = PlanProblem.create(gen3, waypoints, 0.0)
+    fine = plan(problem, cache, knots_per_interval=8)
+    check_response(fine.to_dict(), waypoints, gen3, 0.0)
+    otg = ruckig.Ruckig(1)
+    state = ruckig.InputParameter(1)
+    state.current_position, state.target_position = [0.0], [1.5]
+    state.max_velocity = [gen3.limits.velocity[0]]
+    state.max_acceleration = [gen3.limits.acceleration[0]]
+    state.max_jerk = [gen3.limits.jerk[0]]
+    trajectory = ruckig.Trajectory(1)
+    otg.calculate(state, trajectory)
+    assert fine.duration <= 1.10 * trajectory.duration
+
+
+def test_long_path_plans(gen3: RobotProfile, cache: SqpSolver) -> None:
+    waypoints = random_walk(gen3, 150, np.random.default_rng(3), step=0.15)
+    problem = PlanProblem.create(gen3, waypoints, 0.5)
+    result = plan(problem, cache)
+    assert result.status in ("optimal", "feasible")
+    check_response(result.to_dict(), waypoints, gen3, 0.5)
 
 
 @pytest.mark.parametrize("bad", [np.full(5, np.nan), np.array([1.0, -1.0, 1.0, 1.0, 1.0]), np.ones(3)])
 def test_unusable_warm_start_falls_back_to_the_heuristic(
-    gen3: RobotProfile, cache: SolverCache, bad: np.ndarray
+    gen3: RobotProfile, cache: SqpSolver, bad: np.ndarray
 ) -> None:
     waypoints = random_walk(gen3, 6, np.random.default_rng(8))
     result = plan(PlanProblem.create(gen3, waypoints, 0.5), cache, initial_intervals=bad, warm_start="model",
@@ -119,7 +137,7 @@ def test_unusable_warm_start_falls_back_to_the_heuristic(
     check_response(result.to_dict(), waypoints, gen3, 0.5)
 
 
-def test_start_outside_a_position_range_falls_back_to_the_heuristic(gen3: RobotProfile, cache: SolverCache) -> None:
+def test_start_outside_a_position_range_falls_back_to_the_heuristic(gen3: RobotProfile, cache: SqpSolver) -> None:
     """Near a limit, badly proportioned intervals overshoot it; refine=False must still return a safe plan."""
     upper = gen3.limits.position_upper
     waypoints = np.zeros((4, 6))
@@ -162,4 +180,4 @@ def test_any_request_inside_the_limits_plans_or_says_infeasible(
     check_response(result.to_dict(), waypoints, gen3, jerk_weight)
 
 
-_SHARED_CACHE = SolverCache()
+_SHARED_CACHE = SqpSolver()

@@ -27,7 +27,7 @@ def test_readme_cli_example_plans() -> None:
 
 def test_readme_grpc_client_example_runs() -> None:
     block = next(b for b in code_blocks("python") if "PlannerStub" in b)
-    running = RunningServer(settings(prebuild_waypoints=[2])).start()
+    running = RunningServer(settings()).start()
     try:
         code = block.replace('"localhost:50051"', repr(running.grpc_target))
         completed = subprocess.run(

@@ -55,8 +55,7 @@ def test_model_from_the_store_serves_batched_warm_starts(store: Path) -> None:
 def test_tampered_model_stops_the_start(store: Path) -> None:
     weights = store / ROBOT / "tiny-1" / WEIGHTS
     weights.write_bytes(weights.read_bytes()[:-8] + b"\0" * 8)
-    env = os.environ | {"TRAJPLAN_MODEL_DIR": str(store), "TRAJPLAN_WORKERS": "1",
-                        "TRAJPLAN_PREBUILD_WAYPOINTS": "[3]"}
+    env = os.environ | {"TRAJPLAN_MODEL_DIR": str(store), "TRAJPLAN_WORKERS": "1"}
     command = [sys.executable, "-m", "trajplan.cli", "serve", "--http-port", "0", "--grpc-port", "0"]
     done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode != 0

@@ -21,7 +21,7 @@ SERVING = re.compile(r"serving REST on http://([\d.]+):(\d+) and gRPC on [\d.]+:
 
 @pytest.fixture
 def served() -> Iterator[tuple[subprocess.Popen[str], str, list[str]]]:
-    env = os.environ | {"TRAJPLAN_WORKERS": "1", "TRAJPLAN_PREBUILD_WAYPOINTS": "[3]", "TRAJPLAN_GRACE_PERIOD_S": "30",
+    env = os.environ | {"TRAJPLAN_WORKERS": "1", "TRAJPLAN_GRACE_PERIOD_S": "30",
                         "TRAJPLAN_WARM_START_MODEL": "false"}
     command = [sys.executable, "-m", "trajplan.cli", "serve", "--host", "127.0.0.1", "--http-port", "0",
                "--grpc-port", "0"]

@@ -8,7 +8,7 @@ from trajplan.config import Settings, default_workers
 
 
 def test_defaults_are_safe_for_a_two_core_machine(monkeypatch: pytest.MonkeyPatch) -> None:
-    for name in ("TRAJPLAN_WORKERS", "TRAJPLAN_MODEL_DIR", "TRAJPLAN_PREBUILD_WAYPOINTS"):
+    for name in ("TRAJPLAN_WORKERS", "TRAJPLAN_MODEL_DIR"):
         monkeypatch.delenv(name, raising=False)
     settings = Settings()
     assert settings.workers == default_workers() >= 2 and settings.max_batch_size == 32  # fair share: item 5
@@ -19,10 +19,10 @@ def test_defaults_are_safe_for_a_two_core_machine(monkeypatch: pytest.MonkeyPatc
 
 def test_environment_then_flags(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("TRAJPLAN_HTTP_PORT", "9000")
-    monkeypatch.setenv("TRAJPLAN_PREBUILD_WAYPOINTS", "[12, 6, 6]")
+    monkeypatch.setenv("TRAJPLAN_QUEUE_SIZE", "17")
     settings = Settings.load(http_port=None, grpc_port=9001)
     assert settings.http_port == 9000 and settings.grpc_port == 9001
-    assert settings.prebuild_waypoints == [6, 12]
+    assert settings.queue_size == 17
     assert Settings.load(http_port=8080).http_port == 8080
 
 
@@ -37,7 +37,6 @@ def test_environment_then_flags(monkeypatch: pytest.MonkeyPatch) -> None:
         {"queue_size": 0},
         {"http_port": 70000},
         {"http_port": 9000, "grpc_port": 9000},
-        {"prebuild_waypoints": [1]},
         {"max_body_bytes": 10},
         {"model_dir": "/no/such/folder"},
         {"no_such_setting": 1},

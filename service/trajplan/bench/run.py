@@ -25,7 +25,7 @@ from trajplan.bench.judge import Trajectory, judge
 from trajplan.core.planner import PlanResult, plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import RobotProfile, load_profile
-from trajplan.core.sqp import SolverCache
+from trajplan.core.sqp import SqpSolver
 from trajplan.core.warm_start import IntervalPredictor
 from trajplan.learn.dataset import MOTION_MIX, MOTIONS, sample_path
 
@@ -86,15 +86,12 @@ class Methods:
     """Holds each method's one-time resources and plans one problem: name → (trajectory, detail)."""
 
     def __init__(self, predictors: dict[str, IntervalPredictor]) -> None:
-        self.cache = SolverCache()
+        self.cache = SqpSolver()
         self.predictors = predictors
 
     def available(self) -> list[str]:
         needs = {"transformer+sqp": "transformer", "transformer": "transformer", "lstm+sqp": "lstm"}
         return [m for m in METHODS if m not in LEARNED or needs[m] in self.predictors]
-
-    def prepare(self, profile: RobotProfile, length: int) -> None:
-        self.cache.prebuild(length, tuple(bool(b) for b in profile.limits.bounded))
 
     def run(self, method: str, problem: PlanProblem) -> tuple[Trajectory, str]:
         if method == "sqp":
@@ -127,7 +124,6 @@ def run_benchmark(
     samples: dict[str, Trajectory] = {}
     sample_case: Case | None = None
     for length in lengths:
-        runner.prepare(profile, length)
         for index, case in enumerate(make_cases(profile, length, cases)):
             problem = PlanProblem.create(profile, case.waypoints, case.jerk_weight)
             for method in chosen:

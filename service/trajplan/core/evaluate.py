@@ -18,13 +18,15 @@ LIMIT_KINDS = ("position", "velocity", "acceleration", "jerk")
 class Evaluation:
     """A time law's trajectory and its figures.
 
-    intervals: (I − 1,) [s]; hull_ratio: per limit kind, the largest Bézier-hull |value| / limit over all joints
+    intervals: (I − 1,) [s] between waypoints; times: (I,) [s] waypoint times; knot_times: (S + 1,) [s], every
+    knot of the spline (S = m·(I − 1) spans for m knots per interval; waypoint i at knot i·m); hull_ratio: per limit kind, the largest Bézier-hull |value| / limit over all joints
     and instants (an upper bound of the true ratio, exact at the knots; position measured from the middle of the
     range over half the range); duration T [s]; jerk J [rad/s³]; objective λ·J + (1 − λ)·T.
     """
 
     intervals: np.ndarray
     times: np.ndarray
+    knot_times: np.ndarray
     spline: BSpline
     hull_ratio: dict[str, float]
     duration: float
@@ -37,20 +39,44 @@ class Evaluation:
 
 
 def evaluate(problem: PlanProblem, intervals: np.ndarray) -> Evaluation:
-    """Build and measure the interpolating quintic for `intervals` (I − 1,) [s]."""
-    intervals = np.asarray(intervals, dtype=float)
-    times = times_from_intervals(intervals)
-    spline = interpolate(times, problem.waypoints)
-    ratio = hull_limit_ratios(problem, spline, times)
-    duration = float(times[-1])
-    jerk = jerk_metric(spline, times)
+    """Build and measure the interpolating quintic with knots at the waypoints, `intervals` (I − 1,) [s] apart."""
+    times = times_from_intervals(np.asarray(intervals, dtype=float))
+    return evaluate_knots(problem, times, problem.waypoints, 1)
+
+
+def evaluate_knots(
+    problem: PlanProblem, knot_times: np.ndarray, knot_positions: np.ndarray, knots_per_interval: int
+) -> Evaluation:
+    """Build and measure the quintic through `knot_positions` (S + 1, K) [rad] at `knot_times` (S + 1,) [s], at
+    rest at both ends; knot i·m must be waypoint i (m = `knots_per_interval`)."""
+    knot_times = np.asarray(knot_times, dtype=float)
+    spline = interpolate(knot_times, np.asarray(knot_positions, dtype=float))
+    times = knot_times[::knots_per_interval]
+    ratio = hull_limit_ratios(problem, spline, knot_times)
+    duration = float(knot_times[-1])
+    jerk = jerk_metric(spline, knot_times)
     lam = problem.jerk_weight
-    return Evaluation(intervals, times, spline, ratio, duration, jerk, lam * jerk + (1 - lam) * duration)
+    return Evaluation(np.diff(times), times, knot_times, spline, ratio, duration, jerk, lam * jerk + (1 - lam) * duration)
 
 
-def hull_limit_ratios(problem: PlanProblem, spline: BSpline, times: np.ndarray) -> dict[str, float]:
-    """Bézier-hull bound of |value| / limit for each limit kind (position: bounded joints only)."""
-    return limit_ratios(problem.limits, *span_ordinates(spline, times))
+def refined_knots(
+    evaluation: Evaluation, waypoints: np.ndarray, knots_per_interval: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The same trajectory written on m = `knots_per_interval` equal spans per waypoint interval: knot times
+    (m·(I − 1) + 1,) [s] and the spline's positions there (the refined spline through them is the same curve)."""
+    times = evaluation.times
+    fractions = np.arange(knots_per_interval) / knots_per_interval
+    inner = (times[:-1, None] + np.diff(times)[:, None] * fractions[None, :]).ravel()
+    knot_times = np.append(inner, times[-1])
+    positions = evaluation.spline(knot_times)
+    positions[::knots_per_interval] = waypoints  # exactly, not the spline's rounding of them
+    return knot_times, positions
+
+
+def hull_limit_ratios(problem: PlanProblem, spline: BSpline, knot_times: np.ndarray) -> dict[str, float]:
+    """Bézier-hull bound of |value| / limit for each limit kind (position: bounded joints only) over the spans
+    between `knot_times` (every knot of the spline)."""
+    return limit_ratios(problem.limits, *span_ordinates(spline, knot_times))
 
 
 def scale_factor(evaluation: Evaluation, jerk_weight: float, optimal: bool = True) -> float:
@@ -95,6 +121,7 @@ def time_scaled(evaluation: Evaluation, factor: float, jerk_weight: float) -> Ev
     return Evaluation(
         intervals=evaluation.intervals * factor,
         times=evaluation.times * factor,
+        knot_times=evaluation.knot_times * factor,
         spline=spline,
         hull_ratio=ratio,
         duration=duration,

@@ -7,14 +7,24 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.interpolate import BSpline
 
-from trajplan.core.evaluate import LIMIT_KINDS, Evaluation, evaluate, scale_factor, scaled, time_scaled
+from trajplan.core.evaluate import (
+    LIMIT_KINDS,
+    Evaluation,
+    evaluate_knots,
+    hull_limit_ratios,
+    refined_knots,
+    scale_factor,
+    scaled,
+    time_scaled,
+)
 from trajplan.core.feasibility import dense_limit_ratios, sample
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import DEGREE
-from trajplan.core.sqp import SolverCache
+from trajplan.core.sqp import SqpSolver
 from trajplan.core.warm_start import heuristic_start
-from trajplan.errors import InfeasibleProblem
+from trajplan.errors import InfeasibleProblem, InvalidRequest, TrajplanError
 
 # A solve whose hull exceeds a limit by at most this much is brought back inside by uniform time scaling
 # (exact for velocity, acceleration and jerk); beyond it the SQP is taken as failed.
@@ -66,9 +76,15 @@ class PlanResult:
         return out
 
 
+DEFAULT_KNOTS_PER_INTERVAL = 1
+MAX_KNOTS_PER_INTERVAL = 16
+WAYPOINT_TOLERANCE_RAD = 1e-6
+END_STATE_TOLERANCE = 1e-9
+
+
 def plan(
     problem: PlanProblem,
-    cache: SolverCache,
+    solver: SqpSolver,
     *,
     initial_intervals: np.ndarray | None = None,
     warm_start: str = "heuristic",
@@ -76,64 +92,48 @@ def plan(
     refine: bool = True,
     sample_rate_hz: float | None = None,
     inference_ms: float = 0.0,
+    knots_per_interval: int = DEFAULT_KNOTS_PER_INTERVAL,
+    deadline: float | None = None,
 ) -> PlanResult:
     """Plan `problem`.
 
     initial_intervals: (I − 1,) [s] from a learned warm start (labelled `warm_start`, e.g. "model"); None, or
     intervals that are not finite and positive, use the heuristic (and say so in the result's `warm_start`).
-    With `refine` False the (time-scaled, hence feasible) start itself is returned.
-    Raises InfeasibleProblem when no trajectory inside the position limits was found.
+    With `refine` False the (time-scaled, hence feasible) start itself is returned. knots_per_interval: spans of
+    the spline per waypoint interval (1 to MAX_KNOTS_PER_INTERVAL). deadline: time.monotonic() [s] after which
+    the SQP stops and its best feasible iterate is returned.
+    Raises InfeasibleProblem when no trajectory inside the position limits was found, TrajplanError when a
+    trajectory fails the final check (never returned).
     """
     start = time.perf_counter()
-    if not usable_intervals(initial_intervals, problem.n_waypoints):
-        warm_start, model_version = "heuristic", None
-        initial = heuristic_start(problem)
-    else:
-        initial = scaled(problem, np.asarray(initial_intervals, dtype=float))
-        if initial.hull_ratio["position"] > 1.0 + _POSITION_TOLERANCE:
-            # a learned start whose path leaves a position range: the heuristic may not
-            fallback = heuristic_start(problem)
-            if fallback.hull_ratio["position"] < initial.hull_ratio["position"]:
-                warm_start, model_version, initial = "heuristic", None, fallback
+    if not 1 <= knots_per_interval <= MAX_KNOTS_PER_INTERVAL:
+        raise InvalidRequest("knots_per_interval", f"must be an integer in [1, {MAX_KNOTS_PER_INTERVAL}], got {knots_per_interval}")
+    warm_start, model_version, initial = _start(problem, initial_intervals, warm_start, model_version)
     heuristic_ms = (time.perf_counter() - start) * 1e3
 
-    iterations, build_ms, sqp_ms = 0, 0.0, 0.0
+    iterations, sqp_ms = 0, 0.0
     status, solver_status = "feasible", "not refined"
     final = initial
     if refine:
-        start_point = initial
-        for attempt in range(2):
-            outcome = cache.solve(problem, start_point.intervals, start_point.hull_ratio["position"] - 1.0)
-            iterations += outcome.iterations
-            build_ms += outcome.build_ms
-            sqp_ms += outcome.solve_ms
-            solver_status = outcome.return_status
-            if not usable_intervals(outcome.intervals, problem.n_waypoints):
-                break
-            reached = evaluate(problem, outcome.intervals)
-            candidate = _repaired(problem, reached)
-            if candidate is not None:
-                start_inside = initial.hull_ratio["position"] <= 1.0 + _POSITION_TOLERANCE
-                if outcome.converged or not start_inside or candidate.objective <= initial.objective:
-                    final = candidate
-                    status = "optimal" if outcome.converged else "feasible"
-                break
-            # Still outside a position range: one restart from where the SQP stopped, if it got closer (a
-            # fresh BFGS model from there often finishes what the first run could not).
-            if attempt == 0 and reached.hull_ratio["position"] < start_point.hull_ratio["position"]:
-                start_point = reached
-                continue
-            break
-    if final.hull_ratio["position"] > 1.0 + _POSITION_TOLERANCE:
+        knot_times, positions = refined_knots(initial, problem.waypoints, knots_per_interval)
+        outcome = solver.solve(problem, np.diff(knot_times), positions, knots_per_interval, deadline)
+        iterations, sqp_ms, solver_status = outcome.iterations, outcome.solve_ms, outcome.return_status
+        reached = evaluate_knots(problem, _times(outcome.spans), outcome.knot_positions, knots_per_interval)
+        candidate = _repaired(problem, reached)
+        if candidate is not None and (outcome.converged or candidate.objective <= final.objective
+                                      or not _inside_positions(final)):
+            final = candidate
+            status = "optimal" if outcome.converged else "feasible"
+    if not _inside_positions(final):
         raise InfeasibleProblem(
             "no trajectory through these waypoints inside the position limits was found "
             f"(best start exceeds a position limit by {100 * (final.hull_ratio['position'] - 1):.3g} % of its range)"
         )
     result_ms = time.perf_counter()
-    ratios = dense_limit_ratios(problem, final.spline, final.times)
+    ratios = final_check(problem, final)
     samples = sample(final.spline, sample_rate_hz) if sample_rate_hz else None
     post_ms = (time.perf_counter() - result_ms) * 1e3
-    total_ms = (time.perf_counter() - start) * 1e3 - build_ms + inference_ms
+    total_ms = (time.perf_counter() - start) * 1e3 + inference_ms
     return PlanResult(
         status=status,
         knots=np.asarray(final.spline.t, dtype=float),
@@ -152,11 +152,75 @@ def plan(
             "sqp": sqp_ms,
             "check": post_ms,
             "total": total_ms,
-            "solver_build": build_ms,
         },
         samples=samples,
         solver_status=solver_status,
     )
+
+
+def _start(
+    problem: PlanProblem, initial_intervals: np.ndarray | None, warm_start: str, model_version: str | None
+) -> tuple[str, str | None, Evaluation]:
+    """The time-scaled start and its label: the given intervals, or the heuristic where they are unusable or
+    leave a position range that the heuristic keeps."""
+    if not usable_intervals(initial_intervals, problem.n_waypoints):
+        return "heuristic", None, heuristic_start(problem)
+    initial = scaled(problem, np.asarray(initial_intervals, dtype=float))
+    if initial.hull_ratio["position"] > 1.0 + _POSITION_TOLERANCE:
+        fallback = heuristic_start(problem)
+        if fallback.hull_ratio["position"] < initial.hull_ratio["position"]:
+            return "heuristic", None, fallback
+    return warm_start, model_version, initial
+
+
+def _times(spans: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(spans)])
+
+
+def _inside_positions(evaluation: Evaluation) -> bool:
+    return evaluation.hull_ratio["position"] <= 1.0 + _POSITION_TOLERANCE
+
+
+def final_check(problem: PlanProblem, evaluation: Evaluation) -> dict[str, float]:
+    """The last step before any trajectory leaves the core: recompute, from the spline alone, that it passes
+    every waypoint (≤ 1e-6 rad) at its waypoint time, rests at both ends (≤ 1e-9) and keeps every limit on the
+    Bézier hull of every span (hence at every instant). Returns the dense-grid limit ratios for the response.
+    Raises TrajplanError (an internal error, never a wrong plan) when any of these fails."""
+    spline, times = evaluation.spline, evaluation.times
+    knots = np.asarray(spline.t, dtype=float)
+    if not (np.all(np.isfinite(knots)) and np.all(np.isfinite(spline.c)) and np.all(np.diff(times) > 0)):
+        raise TrajplanError("the planned trajectory is not finite; no plan is returned")
+    passing = float(np.max(np.abs(spline(times) - problem.waypoints)))
+    if passing > WAYPOINT_TOLERANCE_RAD:
+        raise TrajplanError(f"the planned trajectory misses a waypoint by {passing:.3g} rad; no plan is returned")
+    velocity, acceleration = _end_derivatives(spline)
+    limits = problem.limits
+    if np.any(np.abs(velocity) > END_STATE_TOLERANCE * limits.velocity) or np.any(
+        np.abs(acceleration) > END_STATE_TOLERANCE * limits.acceleration
+    ):
+        raise TrajplanError("the planned trajectory does not start and end at rest; no plan is returned")
+    hull = hull_limit_ratios(problem, spline, _spline_knots(spline))
+    if any(ratio > 1.0 + 1e-9 for ratio in hull.values()):
+        worst = max(hull, key=lambda kind: hull[kind])
+        raise TrajplanError(f"the planned trajectory exceeds its {worst} limit ({hull[worst]:.6g}); no plan is returned")
+    return dense_limit_ratios(problem, spline, _spline_knots(spline))
+
+
+def _end_derivatives(spline: BSpline) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity and acceleration (2, K) at both ends of a clamped quintic, straight from its control points
+    (exact: the derivative of a clamped B-spline at an end depends on its three end control points only;
+    evaluating near-equal points through the basis would add rounding amplified by 1/h²)."""
+    t, c = np.asarray(spline.t, dtype=float), np.asarray(spline.c, dtype=float)
+    first = 5 * (c[1] - c[0]) / (t[6] - t[1]), 5 * (c[2] - c[1]) / (t[7] - t[2])
+    last = 5 * (c[-1] - c[-2]) / (t[-2] - t[-7]), 5 * (c[-2] - c[-3]) / (t[-3] - t[-8])
+    velocity = np.stack([first[0], last[0]])
+    acceleration = np.stack([4 * (first[1] - first[0]) / (t[6] - t[2]), 4 * (last[0] - last[1]) / (t[-3] - t[-7])])
+    return velocity, acceleration
+
+
+def _spline_knots(spline: BSpline) -> np.ndarray:
+    """The distinct knots of a spline: its span boundaries [s]."""
+    return np.unique(np.asarray(spline.t, dtype=float))
 
 
 def usable_intervals(intervals: np.ndarray | None, n_waypoints: int) -> bool:

@@ -1,282 +1,492 @@
-"""The SQP refinement: CasADi `sqpmethod` over the waypoint intervals, one solver per problem shape.
+"""The engine: a sparse SQP over the knot spans, with every constraint local to one span.
 
-Decision variables: the I − 1 waypoint intervals h [s], as multiples of the start's, and one slack on the
-position constraints (an exact l1 penalty, so a start that leaves a position range still gives feasible QPs).
-The control points follow from the interpolation system (`spline.knot_states`, symbolic), so every iterate
-passes every waypoint and is at rest at both ends. Constraints: the Bézier ordinates (`spline.hull_ordinates`)
-of every span's position (bounded joints), velocity, acceleration and jerk, each scaled by its limit into
-[−1, 1]; by the convex-hull property they bound the trajectory at every instant.
-Objective: λ·J + (1 − λ)·T with J's span integrals exact (q''' is quadratic on a span).
+Variables: the span lengths h (S,) [s] and, at the S − 1 inner knots, each joint's velocity and acceleration;
+with `knots_per_interval` m > 1 also the position at every knot that is not a waypoint. Each span's quintic
+follows from its end states, so every hull row (`span_kernel`) touches one span and its two knots, and C⁴
+continuity (jerk and snap equal on both sides of an inner knot) is an equality on two neighbouring spans: the
+QP is banded, and its cost is linear in the path length. No solver is built per path length: the kernel is
+closed-form numpy and the QP goes to PIQP (a proximal interior-point method on the sparse KKT system).
 
-A solver is built once per (I, which joints are bounded) with waypoints, limits and λ as parameters and cached,
-so the build cost (reported apart as `build_ms`) is paid once per waypoint count in a process.
+Each iteration:
+1. the iterate is projected onto the interpolation conditions: the knot velocities and accelerations are those
+   of the interpolating spline through the knot positions (`spline.interpolate`), so every iterate passes every
+   waypoint exactly and is C⁴;
+2. the QP takes the rows near activity (|row| ≥ `screen_threshold` of its limit, or active in the last QP); a
+   step that leaves a row outside is re-solved with that row added, so nothing is dropped unseen;
+3. its Hessian is the exact Hessian of the Lagrangian (the kernel's second derivatives weighted by the last
+   QP's multipliers, plus the jerk term's span curvature), eigen-clipped per span and joint so the QP is convex;
+4. a backtracking line search on the l1 merit f + ρ·(violation) accepts the step.
+One elastic variable (priced `ELASTIC_PRICE` per unit of limit) keeps every QP feasible from a start outside a
+position range.
 """
 
 from __future__ import annotations
 
 import os
-import sys
-import threading
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any
 
-import casadi as ca
 import numpy as np
+import piqp
+import scipy.sparse as sp
 
+from trajplan.core import span_kernel as kernel
 from trajplan.core.problem import PlanProblem
-from trajplan.core.spline import hull_ordinates, knot_states, span_bezier, span_jerk_energy
+from trajplan.core.spline import interpolate
 
-MIN_INTERVAL_S = 1e-3
-# An interval may grow to this multiple of its start: the starts are already time-scaled to be optimal, and an
-# unbounded step from a start that violates a position limit was seen to run the intervals off to 1e17 s.
-MAX_GROWTH = 100.0
-# Constraints are imposed on [−(1 − δ), 1 − δ] so that a solution accepted at the primal tolerance still keeps
-# every limit: position cannot be repaired afterwards by time scaling, velocity to jerk can.
+_DEBUG = bool(os.environ.get('SQP_DEBUG'))
+MIN_SPAN_S = 1e-3
+MAX_STEP_GROWTH = 1.0  # a span may grow by this fraction of itself per iteration, and shrink by half
+MAX_POSITION_STEP = 0.5  # rad, per iteration, for a knot position that is no waypoint
+ELASTIC_PRICE = 1e4
+# Rows are imposed on [−(1 − δ), 1 − δ]: a solution accepted at the primal tolerance still keeps every limit.
 _BOUND = 1.0 - 2e-6
-POSITION_PENALTY = 1e5  # objective units per unit of position slack (limit-relative)
-_BOTH, _UPPER, _LOWER = 0, 1, 2  # which side of a constraint row is bounded
-# J = Σ sqrt(S_k/T + ε): ε keeps the gradient finite for a joint that does not move (S_k ≡ 0). It only shifts the
-# optimiser's objective by at most K·sqrt(ε); reported figures are recomputed exactly from the spline.
-_SQRT_EPS = 1e-10
+_SQRT_EPS = 1e-10  # J = Σ sqrt(E_k/T + ε) keeps the gradient finite for a joint that does not move
 
 
 @dataclass(frozen=True)
 class SolverSettings:
-    """Options of the SQP; `max_iterations` caps the iterations of one solve."""
+    """Options of the SQP."""
 
-    max_iterations: int = 100
+    max_iterations: int = 60
     tolerance: float = 1e-6  # primal: constraint violation, in units of the limits
-    optimality_tolerance: float = 1e-4  # dual: stationarity; 1e-6 took ~15 % more iterations for < 1e-5 objective
-    hessian: str = "limited-memory"  # BFGS; "exact" (CasADi's Hessian of the whole graph) was slower in every run
-    # daqp (dual active set) rather than qpOASES: equally fast here, and a failed solve leaves no state behind,
-    # whereas qpOASES hot-starts the next problem from a broken working set (measured: after one failure, 6 of
-    # 7 following 48-waypoint solves ended after 1–4 iterations with Non_Regular_Sensitivities).
-    qp_solver: str = "daqp"
+    optimality_tolerance: float = 1e-6  # the QP's predicted decrease, relative to the objective
+    screen_threshold: float = 0.5  # rows at or above this fraction of their limit enter the QP
 
 
 @dataclass(frozen=True)
 class SqpOutcome:
-    """What one SQP solve returned. intervals: (I − 1,) [s]."""
+    """What one solve returned: span lengths (S,) [s] and knot positions (S + 1, K) [rad]."""
 
-    intervals: np.ndarray
+    spans: np.ndarray
+    knot_positions: np.ndarray
     converged: bool
     iterations: int
     return_status: str
     solve_ms: float
-    build_ms: float
 
 
 @dataclass(frozen=True)
-class _Solver:
-    """A built solver and the bounds of its constraint rows."""
+class _Layout:
+    """Where each quantity of a problem with S spans and K joints sits in the QP's variable vector.
 
-    function: ca.Function
-    lbg: np.ndarray
-    ubg: np.ndarray
+    Order: spans (S), inner-knot velocities ((S − 1)·K), accelerations ((S − 1)·K), free knot positions.
+    local (S, K, 6): the variable index of each span's end state (p0, v0, a0, p1, v1, a1), −1 when fixed.
+    """
+
+    n_spans: int
+    dof: int
+    free_knots: np.ndarray  # (F,) knot indices whose positions are variables
+    local: np.ndarray
+    n_vars: int
+
+    @classmethod
+    def create(cls, n_spans: int, dof: int, knots_per_interval: int) -> _Layout:
+        knots = np.arange(n_spans + 1)
+        inner = (knots > 0) & (knots < n_spans)
+        free = knots[knots % knots_per_interval != 0]
+        velocity = np.full((n_spans + 1, dof), -1)
+        velocity[inner] = n_spans + np.arange((n_spans - 1) * dof).reshape(-1, dof)
+        acceleration = np.where(velocity >= 0, velocity + (n_spans - 1) * dof, -1)
+        position = np.full((n_spans + 1, dof), -1)
+        position[free] = n_spans + 2 * (n_spans - 1) * dof + np.arange(free.size * dof).reshape(-1, dof)
+        per_knot = np.stack([position, velocity, acceleration], axis=-1)  # (S + 1, K, 3)
+        local = np.concatenate([per_knot[:-1], per_knot[1:]], axis=-1)
+        return cls(n_spans, dof, free, local, n_spans + (2 * (n_spans - 1) + free.size) * dof)
 
 
-class SolverCache:
-    """Builds and keeps one CasADi solver per problem shape. Not shared between processes (CasADi objects do
-    not pickle); thread-safe within one."""
+@dataclass(frozen=True)
+class _Iterate:
+    """A point on the interpolation manifold with its kernel terms, objective and violation."""
+
+    spans: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    terms: kernel.SpanTerms
+    hull: np.ndarray  # (S, K, R_hull) hull rows, limit-relative (position: from the range's centre)
+    objective: float
+    jerk_rms: np.ndarray  # (K,) sqrt(E_k / T + ε)
+    violation: float  # l1 sum of every hull row and knot state beyond its bound
+
+
+class _Scaling:
+    """Per-problem constants: the limit each row is divided by, and which rows exist."""
+
+    def __init__(self, problem: PlanProblem) -> None:
+        limits = problem.limits
+        bounded = limits.bounded
+        lower = np.where(bounded, limits.position_lower, -1.0)
+        upper = np.where(bounded, limits.position_upper, 1.0)
+        half = (upper - lower) / 2
+        self.centre = np.where(bounded, (upper + lower) / 2, 0.0)
+        inverse = np.stack([np.where(bounded, 1 / half, 0.0), 1 / limits.velocity, 1 / limits.acceleration,
+                            1 / limits.jerk])  # (4, K)
+        kinds = kernel.ROWS.limit[kernel.HULL_ROWS]
+        self.row_scale = inverse[kinds].T  # (K, R_hull)
+        self.row_exists = np.broadcast_to((kinds != 0)[None, :] | bounded[:, None], self.row_scale.shape)
+        self.velocity, self.acceleration, self.jerk = limits.velocity, limits.acceleration, limits.jerk
+        self.bounded = bounded
+        self.lower, self.upper = limits.position_lower, limits.position_upper
+        self.jerk_weight = problem.jerk_weight
+
+
+class SqpSolver:
+    """Refines a start by SQP. Holds no per-shape state, so one instance serves every path length and is cheap
+    to make; not thread-safe (use one per thread)."""
 
     def __init__(self, settings: SolverSettings | None = None) -> None:
         self.settings = settings or SolverSettings()
-        self._solvers: dict[tuple[int, tuple[bool, ...]], _Solver] = {}
-        self._lock = threading.Lock()
 
-    def get(self, n_waypoints: int, bounded: tuple[bool, ...]) -> tuple[_Solver, float]:
-        """The solver for this shape and the milliseconds spent building it now (0 when cached)."""
-        key = (n_waypoints, bounded)
-        with self._lock:
-            solver = self._solvers.get(key)
-            if solver is not None:
-                return solver, 0.0
-            start = time.perf_counter()
-            solver = _build_solver(n_waypoints, bounded, self.settings)
-            self._solvers[key] = solver
-            return solver, (time.perf_counter() - start) * 1e3
-
-    def prebuild(self, n_waypoints: int, bounded: tuple[bool, ...]) -> float:
-        """Build the solver for this shape ahead of use; returns the build milliseconds (0 when cached)."""
-        return self.get(n_waypoints, bounded)[1]
-
-    def solve(self, problem: PlanProblem, initial_intervals: np.ndarray, position_excess: float = 0.0) -> SqpOutcome:
-        """Refine `initial_intervals` (I − 1,) [s] for `problem`. position_excess: how far the start's position
-        hull exceeds the limits (its ratio − 1, ≤ 0 when inside), which sizes the slack's start."""
-        bounded = tuple(bool(b) for b in problem.limits.bounded)
-        solver, build_ms = self.get(problem.n_waypoints, bounded)
-        scale = np.maximum(np.asarray(initial_intervals, dtype=float), MIN_INTERVAL_S)
-        slack0 = max(position_excess, 0.0) + 1e-6
+    def solve(
+        self, problem: PlanProblem, spans: np.ndarray, knot_positions: np.ndarray, knots_per_interval: int,
+        deadline: float | None = None,
+    ) -> SqpOutcome:
+        """Refine the trajectory through `knot_positions` (S + 1, K) [rad] at `spans` (S,) [s]: knot i·m is
+        waypoint i, m = `knots_per_interval`. deadline: time.monotonic() [s] after which the best iterate so far
+        is returned (status "deadline")."""
         start = time.perf_counter()
-        result = solver.function(
-            x0=np.append(np.ones_like(scale), slack0),
-            p=np.concatenate([_parameters(problem), scale]),
-            lbx=np.append(MIN_INTERVAL_S / scale, 0.0),
-            ubx=np.append(np.full_like(scale, MAX_GROWTH), np.inf),
-            lbg=solver.lbg,
-            ubg=solver.ubg,
-        )
-        solve_ms = (time.perf_counter() - start) * 1e3
-        stats = solver.function.stats()
-        x = np.asarray(result["x"], dtype=float).ravel()
+        scaling = _Scaling(problem)
+        layout = _Layout.create(len(spans), problem.dof, knots_per_interval)
+        current = _project(scaling, np.maximum(np.asarray(spans, float), MIN_SPAN_S), np.asarray(knot_positions, float))
+        multipliers: np.ndarray | None = None
+        penalty = 1.0
+        status, converged, iteration = "max iterations", False, 0
+        for iteration in range(1, self.settings.max_iterations + 1):
+            if deadline is not None and time.monotonic() > deadline:
+                status, iteration = "deadline", iteration - 1
+                break
+            step = _screened_step(scaling, layout, current, multipliers, self.settings)
+            if step is None:
+                status = "qp failed"
+                break
+            multipliers = step.multipliers
+            penalty = max(penalty, 1.5 * step.largest_multiplier)
+            predicted = -step.model_change
+            if current.violation <= self.settings.tolerance and predicted <= self.settings.optimality_tolerance * (
+                1.0 + abs(current.objective)
+            ):
+                status, converged = "converged", True
+                break
+            accepted = _line_search(scaling, layout, current, step, penalty)
+            if _DEBUG:
+                print(f"it {iteration} f {current.objective:.8f} viol {current.violation:.2e} pred {predicted:.2e} rows {int(step.screened.sum())} pen {penalty:.1f} maxstep {np.abs(step.x[:layout.n_spans]).max():.3f} ok {accepted is not None}" + (f" fnew {accepted.objective:.8f}" if accepted else ""))
+            if accepted is None and _DEBUG:
+                for a in (1e-3, 1e-5, 1e-7):
+                    t = _trial(scaling, layout, current, step, a)
+                    t0 = _project(scaling, *_stepped(layout, current, step, a))
+                    print(a, (t.objective - current.objective) / a, (t.violation - current.violation) / a, (t0.violation - current.violation) / a, "slope", float(step.gradient @ step.x))
+            if accepted is None:
+                status = "line search failed"
+                converged = current.violation <= self.settings.tolerance and predicted <= 1e-4 * abs(current.objective)
+                break
+            current = accepted
         return SqpOutcome(
-            intervals=x[:-1] * scale,
-            converged=bool(stats.get("success", False)),
-            iterations=int(stats.get("iter_count", 0)),
-            return_status=str(stats.get("return_status", "")),
-            solve_ms=solve_ms,
-            build_ms=build_ms,
+            spans=current.spans,
+            knot_positions=current.positions,
+            converged=converged,
+            iterations=iteration,
+            return_status=status,
+            solve_ms=(time.perf_counter() - start) * 1e3,
         )
 
 
-def _parameters(problem: PlanProblem) -> np.ndarray:
-    limits = problem.limits
-    bounded = limits.bounded
-    return np.concatenate(
-        [
-            problem.waypoints.ravel(),
-            limits.velocity,
-            limits.acceleration,
-            limits.jerk,
-            limits.position_lower[bounded],
-            limits.position_upper[bounded],
-            [problem.jerk_weight],
-        ]
+def _screened_step(
+    scaling: _Scaling, layout: _Layout, current: _Iterate, multipliers: np.ndarray | None, settings: SolverSettings
+) -> _Step | None:
+    """The QP step with rows screened by activity; rows that the full step drives outside their limit (while left
+    out of the QP) are added and the QP solved again, at most three times."""
+    extra: np.ndarray | None = None
+    for _ in range(4):
+        step = _solve_qp(scaling, layout, current, multipliers, settings, extra)
+        if step is None:
+            return None
+        trial = _project(scaling, *_stepped(layout, current, step, 1.0))
+        missed = (np.abs(trial.hull) > 1.0) & ~step.screened
+        if not missed.any():
+            return step
+        extra = missed if extra is None else extra | missed
+    return step
+
+
+def _stepped(layout: _Layout, current: _Iterate, step: _Step, alpha: float) -> tuple[np.ndarray, np.ndarray]:
+    """Spans (S,) and knot positions (S + 1, K) a fraction `alpha` along `step`."""
+    n_spans = layout.n_spans
+    delta = step.x * step.scale
+    spans = np.maximum(current.spans + alpha * delta[:n_spans], MIN_SPAN_S)
+    positions = current.positions.copy()
+    if layout.free_knots.size:
+        positions[layout.free_knots] += alpha * delta[n_spans + 2 * (n_spans - 1) * layout.dof :].reshape(
+            -1, layout.dof
+        )
+    return spans, positions
+
+
+def _project(scaling: _Scaling, spans: np.ndarray, positions: np.ndarray) -> _Iterate:
+    """The iterate at `spans` whose knot states are those of the interpolating spline through `positions`."""
+    times = np.concatenate([[0.0], np.cumsum(spans)])
+    spline = interpolate(times, positions)
+    velocities, accelerations = spline(times, 1), spline(times, 2)
+    velocities[[0, -1]] = 0.0
+    accelerations[[0, -1]] = 0.0
+    states = np.stack(
+        [positions[:-1], velocities[:-1], accelerations[:-1], positions[1:], velocities[1:], accelerations[1:]],
+        axis=-1,
     )
+    terms = kernel.span_terms(spans, states)
+    hull = terms.rows[:, :, kernel.HULL_ROWS].copy()
+    position_rows = kernel.ROWS.limit[kernel.HULL_ROWS] == 0
+    hull[:, :, position_rows] -= scaling.centre[None, :, None]
+    hull *= scaling.row_scale[None]
+    hull[:, ~scaling.row_exists] = 0.0
+    excess = np.maximum(np.abs(hull) - _BOUND, 0.0).sum()
+    excess += np.maximum(np.abs(velocities) / scaling.velocity - _BOUND, 0.0).sum()
+    excess += np.maximum(np.abs(accelerations) / scaling.acceleration - _BOUND, 0.0).sum()
+    duration = float(times[-1])
+    energy = terms.energy.sum(axis=0)
+    jerk_rms = np.sqrt(energy / duration + _SQRT_EPS)
+    lam = scaling.jerk_weight
+    objective = float(lam * jerk_rms.sum() + (1 - lam) * duration)
+    return _Iterate(spans, positions, velocities, accelerations, terms, hull, objective, jerk_rms, float(excess))
 
 
-def _build_solver(n_waypoints: int, bounded: tuple[bool, ...], settings: SolverSettings) -> _Solver:
-    dof = len(bounded)
-    n_bounded = sum(bounded)
-    bounded_idx = [k for k in range(dof) if bounded[k]]
-    # The decision variables are the intervals relative to the start's, h = x ⊙ scale with x₀ = 1: BFGS begins
-    # from the identity, which suits x far better than h (intervals span 10 ms to seconds).
-    # The last decision variable is a slack σ ≥ 0 on the position constraints, priced at POSITION_PENALTY per
-    # unit (an exact l1 penalty): from a start whose path leaves a position range every QP stays feasible,
-    # and σ = 0 at any solution that keeps the limits.
-    x = ca.SX.sym("x", n_waypoints)
-    scale = ca.SX.sym("scale", n_waypoints - 1)
-    h = x[: n_waypoints - 1] * scale
-    slack = x[n_waypoints - 1]
-    way = ca.SX.sym("waypoints", n_waypoints * dof)
-    vmax, amax, jmax = (ca.SX.sym(name, dof) for name in ("vmax", "amax", "jmax"))
-    lower, upper = ca.SX.sym("lower", n_bounded), ca.SX.sym("upper", n_bounded)
-    lam = ca.SX.sym("lam")
-    params = ca.vertcat(way, vmax, amax, jmax, lower, upper, lam, scale)
+@dataclass(frozen=True)
+class _Step:
+    """A QP step in the scaled variables: x (n,) with the per-variable `scale`, and what the next QP reuses."""
 
-    rows = [ca.reshape(way[i * dof : (i + 1) * dof], 1, dof) for i in range(n_waypoints)]
-    times = [ca.SX(0.0)]
-    for i in range(n_waypoints - 1):
-        times.append(times[-1] + h[i])
-    velocities, accelerations = knot_states(times, rows)
-    states = ca.vertcat(*[ca.reshape(x, -1, 1) for x in velocities[1:-1] + accelerations[1:-1]])
-    # The constraints and objective are local in (h, knot states); only the knot states depend on h globally.
-    # Writing them over a free symbol for the knot states lets the Jacobian be assembled by the chain rule
-    # (sparse local Jacobians times the dense d(states)/dh), far cheaper than differentiating the whole graph.
-    state_sym = ca.SX.sym("states", states.numel())
-    n_inner = n_waypoints - 2
-    zero = ca.SX.zeros(1, dof)
-    vel = [zero] + [ca.reshape(state_sym[i * dof : (i + 1) * dof], 1, dof) for i in range(n_inner)] + [zero]
-    acc_offset = n_inner * dof
-    acc = (
-        [zero]
-        + [ca.reshape(state_sym[acc_offset + i * dof : acc_offset + (i + 1) * dof], 1, dof) for i in range(n_inner)]
-        + [zero]
-    )
-    inv_v, inv_a, inv_j = (ca.reshape(1 / limit, 1, dof) for limit in (vmax, amax, jmax))
-    centre = ca.reshape((upper + lower) / 2, 1, n_bounded)
-    inv_half = ca.reshape(2 / (upper - lower), 1, n_bounded)
-
-    constraints: list[ca.SX] = []
-    kinds: list[int] = []
-    energy = ca.SX.zeros(1, dof)
-    for s in range(n_waypoints - 1):
-        b, d, e, f = span_bezier(h[s], rows[s], vel[s], acc[s], rows[s + 1], vel[s + 1], acc[s + 1])
-        energy = energy + span_jerk_energy(h[s], f)
-        b, d, e, f = hull_ordinates(b, d, e, f)
-        first = s == 0
-        # Span ends are shared with the neighbouring span (C4 continuity): constrain each once. Position ends
-        # are waypoints, already checked against the limits.
-        if n_bounded:
-            for ordinate in b[1:-1]:
-                relative = (ca.horzcat(*[ordinate[0, k] for k in bounded_idx]) - centre) * inv_half
-                constraints.append(relative - slack)
-                kinds += [_UPPER] * n_bounded
-                constraints.append(relative + slack)
-                kinds += [_LOWER] * n_bounded
-        for ordinates, inv, keep_first in ((d, inv_v, False), (e, inv_a, False), (f, inv_j, first)):
-            start = 0 if keep_first else 1
-            end = len(ordinates) if ordinates is f or s == n_waypoints - 2 else len(ordinates) - 1
-            constraints += [ordinate * inv for ordinate in ordinates[start:end]]
-            kinds += [_BOTH] * (dof * (end - start))
-    duration = h[0]
-    for i in range(1, n_waypoints - 1):
-        duration = duration + h[i]
-    jerk = ca.sum2(ca.sqrt(energy / duration + _SQRT_EPS))
-    local_f = lam * jerk + (1 - lam) * duration + POSITION_PENALTY * slack
-    local_g = ca.vertcat(*[ca.reshape(c, -1, 1) for c in constraints])
-
-    local = ca.Function(
-        "local_terms",
-        [x, state_sym, params],
-        [local_f, local_g, ca.gradient(local_f, x), ca.gradient(local_f, state_sym),
-         ca.jacobian(local_g, x), ca.jacobian(local_g, state_sym)],
-    )
-    state_fun = ca.Function("knot_states", [x, params], [states, ca.jacobian(states, x)])
-    objective, g = (ca.substitute(expression, state_sym, states) for expression in (local_f, local_g))
-
-    hm, pm = ca.MX.sym("x", x.numel()), ca.MX.sym("p", params.numel())
-    state_m, state_jac = state_fun(hm, pm)
-    f_m, g_m, f_h, f_x, g_h, g_x = local(hm, state_m, pm)
-    jac_fg = ca.Function(
-        "nlp_jac_fg",
-        [hm, pm],
-        [f_m, f_h + ca.mtimes(state_jac.T, f_x), g_m, g_h + ca.mtimes(g_x, state_jac)],
-        ["x", "p"],
-        ["f", "grad_f_x", "g", "jac_g_x"],
-    )
-    nlp = {"x": x, "p": params, "f": objective, "g": g}
-    opts: dict[str, Any] = {
-        "hessian_approximation": settings.hessian,
-        "max_iter": settings.max_iterations,
-        "tol_pr": settings.tolerance,
-        "tol_du": settings.optimality_tolerance,
-        "qpsol": settings.qp_solver,
-        "print_header": False,
-        "print_iteration": False,
-        "print_status": False,
-        "print_time": False,
-        "error_on_fail": False,
-        "jac_fg": jac_fg,
-    }
-    if settings.qp_solver == "qpoases":
-        opts["qpsol_options"] = {"printLevel": "none", "error_on_fail": False}
-    else:
-        opts["qpsol_options"] = {"error_on_fail": False}
-    if settings.hessian == "exact":
-        opts["convexify_strategy"] = "regularize"
-    kind = np.array(kinds)
-    lbg = np.where(kind == _UPPER, -np.inf, -_BOUND)
-    ubg = np.where(kind == _LOWER, np.inf, _BOUND)
-    with _quiet_stdout():
-        function = ca.nlpsol(f"trajplan_sqp_{n_waypoints}", "sqpmethod", nlp, opts)
-    return _Solver(function, lbg, ubg)
+    x: np.ndarray
+    scale: np.ndarray
+    gradient: np.ndarray
+    model_change: float  # gᵀx + ½xᵀHx, the QP model's predicted change of the objective
+    multipliers: np.ndarray  # (S, K, R) signed multipliers of the kernel rows (hull and continuity)
+    largest_multiplier: float
+    screened: np.ndarray  # (S, K, R_hull) the hull rows this QP held
 
 
-@contextmanager
-def _quiet_stdout() -> Iterator[None]:
-    """qpOASES prints its licence banner on the C-level stdout when a solver is made; the CLI's stdout carries
-    JSON, so that fd points to /dev/null meanwhile."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)
+def _variable_scale(scaling: _Scaling, layout: _Layout, current: _Iterate) -> np.ndarray:
+    """The unit of each variable in the QP: the span itself, the joint's velocity / acceleration limit, 1 rad."""
+    k = layout.dof
+    inner = layout.n_spans - 1
+    return np.concatenate([
+        current.spans,
+        np.tile(scaling.velocity, inner),
+        np.tile(scaling.acceleration, inner),
+        np.ones(layout.free_knots.size * k),
+    ])
+
+
+def _objective_weights(scaling: _Scaling, current: _Iterate) -> tuple[np.ndarray, float]:
+    """∂f/∂E_k (K,) and ∂f/∂h through T alone, for f = λ Σ sqrt(E_k/T) + (1 − λ) T."""
+    lam = scaling.jerk_weight
+    duration = float(current.spans.sum())
+    energy_weight = lam / (2 * duration * current.jerk_rms)
+    ratio = current.terms.energy.sum(axis=0) / duration
+    through_duration = (1 - lam) - lam * float(np.sum(ratio / (2 * duration * current.jerk_rms)))
+    return energy_weight, through_duration
+
+
+def _gradient(scaling: _Scaling, layout: _Layout, current: _Iterate) -> np.ndarray:
+    """∇f (n,) in the unscaled variables."""
+    terms = current.terms
+    energy_weight, through_duration = _objective_weights(scaling, current)
+    gradient = np.zeros(layout.n_vars)
+    gradient[: layout.n_spans] = through_duration + terms.energy_d_h @ energy_weight
+    local = terms.energy_d_state * energy_weight[None, :, None]
+    mask = layout.local >= 0
+    np.add.at(gradient, layout.local[mask], local[mask])
+    return gradient
+
+
+def _row_weights(scaling: _Scaling, multipliers: np.ndarray | None, current: _Iterate) -> np.ndarray:
+    """Multipliers (S, K, R) mapped to the unscaled kernel rows (hull rows carry their limit scale)."""
+    if multipliers is None:
+        return np.zeros_like(current.terms.rows)
+    weights = multipliers.copy()
+    weights[:, :, kernel.HULL_ROWS] *= scaling.row_scale[None]
+    return weights
+
+
+def _hessian(scaling: _Scaling, layout: _Layout, current: _Iterate, weights: np.ndarray, scale: np.ndarray) -> sp.csc_matrix:
+    """The Lagrangian's Hessian in the scaled variables, convexified per span and joint; upper triangle (CSC)."""
+    terms = current.terms
+    energy_weight, _ = _objective_weights(scaling, current)
+    n_spans, k = layout.n_spans, layout.dof
+    blocks = np.zeros((n_spans, k, 7, 7))
+    hh = np.einsum("skr,skr->sk", weights, terms.dd_h) + terms.energy_dd_h * energy_weight[None]
+    hz = np.einsum("skr,srj->skj", weights, terms.dd_h_state) + terms.energy_dd_h_state * energy_weight[None, :, None]
+    blocks[:, :, 0, 0] = hh
+    blocks[:, :, 0, 1:] = hz
+    blocks[:, :, 1:, 0] = hz
+    blocks[:, :, 1:, 1:] = terms.energy_dd_state[:, None] * energy_weight[None, :, None, None]
+    index = np.concatenate([np.broadcast_to(np.arange(n_spans)[:, None, None], (n_spans, k, 1)), layout.local], axis=-1)
+    local_scale = np.where(index >= 0, scale[np.maximum(index, 0)], 0.0)
+    blocks *= local_scale[..., :, None] * local_scale[..., None, :]
+    values, vectors = np.linalg.eigh(blocks)
+    top = np.maximum(np.abs(values).max(axis=-1, keepdims=True), 1e-12)
+    values = np.maximum(np.abs(values), 1e-8 * top)
+    blocks = np.einsum("...ij,...j,...kj->...ik", vectors, values, vectors)
+    rows = np.broadcast_to(index[..., :, None], blocks.shape)
+    cols = np.broadcast_to(index[..., None, :], blocks.shape)
+    keep = (rows >= 0) & (cols >= 0) & (rows <= cols)
+    n = layout.n_vars + 1
+    hessian = sp.coo_matrix((blocks[keep], (rows[keep], cols[keep])), shape=(n, n)).tocsc()
+    regularisation = sp.diags(np.append(np.full(layout.n_vars, 1e-9), 0.0), format="csc")
+    return (hessian + regularisation).tocsc()
+
+
+def _jacobian_entries(
+    layout: _Layout, terms: kernel.SpanTerms, spans: np.ndarray, joints: np.ndarray, rows: np.ndarray,
+    factor: np.ndarray, scale: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Column indices and values (M, 7) of the scaled gradients of kernel rows (span, joint, row) × factor."""
+    columns = np.concatenate([spans[:, None], layout.local[spans, joints]], axis=1)
+    values = np.concatenate(
+        [terms.d_h[spans, joints, rows][:, None], terms.d_state[spans, rows]], axis=1
+    ) * factor[:, None]
+    values = values * np.where(columns >= 0, scale[np.maximum(columns, 0)], 0.0)
+    return columns, values
+
+
+def _continuity(layout: _Layout, current: _Iterate, scaling: _Scaling, scale: np.ndarray):
+    """The C⁴ equations at every inner knot: A (E, n + 1) scaled and their residuals (E,), with the factor that
+    maps each equation's multiplier onto its two spans' kernel rows."""
+    n_spans, k = layout.n_spans, layout.dof
+    terms = current.terms
+    knots = np.repeat(np.arange(1, n_spans), k)
+    joints = np.tile(np.arange(k), n_spans - 1)
+    mean_span = 0.5 * (current.spans[knots - 1] + current.spans[knots])
+    equations = []
+    for end_row, start_row, factor in (
+        (kernel.JERK_END, kernel.JERK_START, 1 / scaling.jerk[joints]),
+        (kernel.SNAP_END, kernel.SNAP_START, mean_span / scaling.jerk[joints]),
+    ):
+        left_cols, left_vals = _jacobian_entries(layout, terms, knots - 1, joints, np.full_like(knots, end_row), factor, scale)
+        right_cols, right_vals = _jacobian_entries(layout, terms, knots, joints, np.full_like(knots, start_row), -factor, scale)
+        residual = (terms.rows[knots - 1, joints, end_row] - terms.rows[knots, joints, start_row]) * factor
+        equations.append((np.concatenate([left_cols, right_cols], 1), np.concatenate([left_vals, right_vals], 1),
+                          residual, factor, end_row, start_row))
+    return knots, joints, equations
+
+
+def _solve_qp(
+    scaling: _Scaling, layout: _Layout, current: _Iterate, multipliers: np.ndarray | None, settings: SolverSettings,
+    extra_rows: np.ndarray | None = None,
+) -> _Step | None:
+    """One QP around `current`; None when PIQP fails."""
+    n = layout.n_vars
+    scale = _variable_scale(scaling, layout, current)
+    gradient = _gradient(scaling, layout, current) * scale
+    weights = _row_weights(scaling, multipliers, current)
+    hessian = _hessian(scaling, layout, current, weights, scale)
+
+    knots, joints, equations = _continuity(layout, current, scaling, scale)
+    eq_rows, eq_cols, eq_vals, eq_rhs = [], [], [], []
+    for block, (cols, vals, residual, _f, _e, _s) in enumerate(equations):
+        row_index = block * knots.size + np.arange(knots.size)
+        keep = cols >= 0
+        eq_rows.append(np.broadcast_to(row_index[:, None], cols.shape)[keep])
+        eq_cols.append(cols[keep])
+        eq_vals.append(vals[keep])
+        eq_rhs.append(-residual)
+    n_eq = 2 * knots.size
+    a_eq = sp.coo_matrix((np.concatenate(eq_vals), (np.concatenate(eq_rows), np.concatenate(eq_cols))),
+                         shape=(n_eq, n + 1)).tocsc() if n_eq else None
+    b_eq = np.concatenate(eq_rhs) if n_eq else None
+
+    active = np.abs(current.hull) >= settings.screen_threshold
+    if multipliers is not None:
+        active |= np.abs(multipliers[:, :, kernel.HULL_ROWS]) > 0
+    if extra_rows is not None:
+        active |= extra_rows
+    active &= scaling.row_exists[None]
+    s_idx, k_idx, r_idx = np.nonzero(active)
+    hull_rows = kernel.HULL_ROWS[r_idx]
+    sign = np.where(current.hull[s_idx, k_idx, r_idx] >= 0, 1.0, -1.0)
+    cols, vals = _jacobian_entries(layout, current.terms, s_idx, k_idx, hull_rows,
+                                   sign * scaling.row_scale[k_idx, r_idx], scale)
+    keep = cols >= 0
+    n_ineq = s_idx.size
+    g_rows = np.concatenate([np.broadcast_to(np.arange(n_ineq)[:, None], cols.shape)[keep], np.arange(n_ineq)])
+    g_cols = np.concatenate([cols[keep], np.full(n_ineq, n)])
+    g_vals = np.concatenate([vals[keep], -np.ones(n_ineq)])
+    g_matrix = sp.coo_matrix((g_vals, (g_rows, g_cols)), shape=(n_ineq, n + 1)).tocsc()
+    g_upper = _BOUND - sign * current.hull[s_idx, k_idx, r_idx]
+
+    lower, upper = _variable_bounds(scaling, layout, current, scale)
+    cost = np.append(gradient, ELASTIC_PRICE)
+    solver = piqp.SparseSolver()
+    solver.settings.verbose = False
+    solver.settings.max_iter = 200
+    solver.setup(hessian, cost, a_eq, b_eq, g_matrix, np.full(n_ineq, -np.inf), g_upper, lower, upper)
+    status = solver.solve()
+    if status != piqp.PIQP_SOLVED:
+        return None
+    result = solver.result
+    x = np.asarray(result.x)
+    step_multipliers = np.zeros_like(current.terms.rows)
+    hull_multiplier = np.asarray(result.z_u) * sign  # on the limit-relative row
+    step_multipliers[s_idx, k_idx, hull_rows] = hull_multiplier
+    if n_eq:
+        y = np.asarray(result.y)
+        for block, (_c, _v, _r, factor, end_row, start_row) in enumerate(equations):
+            part = y[block * knots.size : (block + 1) * knots.size] * factor
+            np.add.at(step_multipliers, (knots - 1, joints, np.full_like(knots, end_row)), part)
+            np.add.at(step_multipliers, (knots, joints, np.full_like(knots, start_row)), -part)
+    change = float(cost[:n] @ x[:n] + x @ (hessian @ x) - 0.5 * hessian.diagonal() @ x**2)
+    largest = float(np.max(np.abs(result.z_u), initial=0.0))
+    return _Step(x[:n], scale, gradient, change, step_multipliers, largest, active)
+
+
+def _variable_bounds(scaling: _Scaling, layout: _Layout, current: _Iterate, scale: np.ndarray):
+    """Box of the scaled step: a trust region on the spans, the limits on knot states, σ ≥ 0."""
+    n_spans, k = layout.n_spans, layout.dof
+    span_lower = np.maximum(-0.5, (MIN_SPAN_S - current.spans) / current.spans)
+    span_upper = np.full(n_spans, MAX_STEP_GROWTH)
+    velocity = current.velocities[1:-1].ravel() / np.tile(scaling.velocity, n_spans - 1)
+    acceleration = current.accelerations[1:-1].ravel() / np.tile(scaling.acceleration, n_spans - 1)
+    knots = layout.free_knots
+    positions = current.positions[knots]
+    joint_lower = np.where(scaling.bounded, scaling.lower, -np.inf)
+    joint_upper = np.where(scaling.bounded, scaling.upper, np.inf)
+    position_lower = np.maximum(joint_lower[None] - positions, -MAX_POSITION_STEP).ravel()
+    position_upper = np.minimum(joint_upper[None] - positions, MAX_POSITION_STEP).ravel()
+    lower = np.concatenate([span_lower, -_BOUND - velocity, -_BOUND - acceleration, position_lower, [0.0]])
+    upper = np.concatenate([span_upper, _BOUND - velocity, _BOUND - acceleration, position_upper, [np.inf]])
+    return np.minimum(lower, 0.0), np.maximum(upper, 0.0)
+
+
+def _line_search(
+    scaling: _Scaling, layout: _Layout, current: _Iterate, step: _Step, penalty: float
+) -> _Iterate | None:
+    """Backtrack on the l1 merit f + ρ·violation from the full step; None when no step of ≥ 2⁻¹² decreases it.
+
+    Each trial is first brought inside the velocity, acceleration and jerk limits by uniform time scaling (exact
+    for those three), so iterates stay feasible but for position, and a full step is not refused for the
+    second-order overshoot of a linearised limit (the Maratos effect)."""
+    merit = current.objective + penalty * current.violation
+    slope = float(step.gradient @ step.x) - penalty * current.violation
+    alpha = 1.0
+    while alpha >= 2.0**-12:
+        trial = _trial(scaling, layout, current, step, alpha)
+        if trial.objective + penalty * trial.violation <= merit + 1e-4 * alpha * min(slope, 0.0):
+            return trial
+        alpha *= 0.5
+    return None
+
+
+def _trial(scaling: _Scaling, layout: _Layout, current: _Iterate, step: _Step, alpha: float) -> _Iterate:
+    """The projected iterate a fraction `alpha` along `step`, time-scaled back inside v, a and j."""
+    spans, positions = _stepped(layout, current, step, alpha)
+    trial = _project(scaling, spans, positions)
+    factor = _feasible_time_scale(scaling, trial) if not os.environ.get('SQP_NOSCALE') else 1.0
+    return _project(scaling, spans * factor, positions) if factor > 1.0 else trial
+
+
+def _feasible_time_scale(scaling: _Scaling, iterate: _Iterate) -> float:
+    """The smallest uniform time scale ≥ 1 that brings every velocity, acceleration and jerk row inside."""
+    kinds = kernel.ROWS.limit[kernel.HULL_ROWS]
+    ratios = [np.max(np.abs(iterate.hull[:, :, kinds == kind]), initial=0.0) for kind in (1, 2, 3)]
+    ratios[0] = max(ratios[0], float(np.max(np.abs(iterate.velocities) / scaling.velocity)))
+    ratios[1] = max(ratios[1], float(np.max(np.abs(iterate.accelerations) / scaling.acceleration)))
+    needed = max(ratios[0], np.sqrt(ratios[1]), np.cbrt(ratios[2])) / _BOUND
+    return float(needed) * (1 + 1e-12) if needed > 1.0 else 1.0

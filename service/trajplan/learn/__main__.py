@@ -28,7 +28,6 @@ def _parser() -> argparse.ArgumentParser:
     gen.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     gen.add_argument("--perturbed-starts", type=int, default=2)
     gen.add_argument("--max-iterations", type=int, default=SolverSettings().max_iterations)
-    gen.add_argument("--hessian", default=SolverSettings().hessian, choices=("exact", "limited-memory"))
     gen.add_argument("--robot", default="kinova_gen3_6dof")
     gen.add_argument("--lengths", help="comma-separated path lengths to draw from uniformly instead of the mix")
     gen.add_argument("--no-progress", action="store_true")
@@ -70,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "generate":
         from trajplan.learn.dataset import GenerationSettings, generate
 
-        solver = asdict(SolverSettings(max_iterations=args.max_iterations, hessian=args.hessian))
+        solver = asdict(SolverSettings(max_iterations=args.max_iterations))
         settings = GenerationSettings(robot=args.robot, seed=args.seed, count=args.count,
                                       shard_size=args.shard_size, n_perturbed=args.perturbed_starts,
                                       solver=solver,

@@ -50,7 +50,7 @@ from trajplan.core.feasibility import dense_limit_ratios
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import RobotProfile, load_profile
-from trajplan.core.sqp import SolverCache, SolverSettings
+from trajplan.core.sqp import SolverSettings, SqpSolver
 from trajplan.core.warm_start import heuristic_start
 from trajplan.errors import TrajplanError
 
@@ -213,7 +213,7 @@ def verified_feasible(problem: PlanProblem, intervals: np.ndarray) -> bool:
 
 
 def ground_truth(
-    problem: PlanProblem, cache: SolverCache, rng: np.random.Generator, settings: GenerationSettings
+    problem: PlanProblem, cache: SqpSolver, rng: np.random.Generator, settings: GenerationSettings
 ) -> dict[str, Any] | None:
     """Best verified-feasible plan over the heuristic start and perturbed copies; None if none is feasible."""
     heuristic = heuristic_start(problem)
@@ -255,7 +255,7 @@ def ground_truth(
 
 
 def make_trajectory(
-    index: int, settings: GenerationSettings, profile: RobotProfile, cache: SolverCache
+    index: int, settings: GenerationSettings, profile: RobotProfile, cache: SqpSolver
 ) -> dict[str, Any]:
     """Trajectory `index` of the dataset (deterministic in settings.seed and index)."""
     rng = np.random.default_rng([settings.seed, index])
@@ -303,7 +303,7 @@ def _worker_init() -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
-_CACHE: SolverCache | None = None
+_CACHE: SqpSolver | None = None
 
 
 def build_shard(task: tuple[str, dict[str, Any], int]) -> tuple[int, int, float]:
@@ -312,7 +312,7 @@ def build_shard(task: tuple[str, dict[str, Any], int]) -> tuple[int, int, float]
     data_dir, settings_dict, shard = task
     settings = GenerationSettings.from_dict(settings_dict)
     if _CACHE is None:
-        _CACHE = SolverCache(SolverSettings(**settings.solver))
+        _CACHE = SqpSolver(SolverSettings(**settings.solver))
     profile = load_profile(settings.robot)
     start = time.perf_counter()
     first = shard * settings.shard_size

@@ -33,7 +33,7 @@ from trajplan.core.model import control_points
 from trajplan.core.planner import plan, usable_intervals
 from trajplan.core.robot import load_profile
 from trajplan.core.spline import DEGREE, knot_vector, times_from_intervals
-from trajplan.core.sqp import SolverCache, SolverSettings
+from trajplan.core.sqp import SolverSettings, SqpSolver
 from trajplan.core.warm_start import heuristic_start
 from trajplan.errors import TrajplanError
 from trajplan.learn.dataset import Trajectory, load_dataset
@@ -122,9 +122,7 @@ def run_evaluation(
                 inference_ms[i] = per_request
                 coefficients[i] = control_points(raw["coef"][position], test[i].waypoints, loaded.normalisation)
 
-    cache = SolverCache(solver or SolverSettings())
-    for n in sorted(by_length):
-        cache.prebuild(n, tuple(bool(b) for b in profile.limits.bounded))
+    cache = SqpSolver(solver or SolverSettings())
     rows = []
     for i in tqdm(range(len(test)), desc="evaluate", disable=not progress):
         t, problem = test[i], problems[i]

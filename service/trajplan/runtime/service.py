@@ -118,7 +118,6 @@ class PlanningService:
         self.pool = WorkerPool(
             settings.workers,
             robots=ROBOTS,
-            prebuild_waypoints=settings.prebuild_waypoints,
             queue_size=settings.queue_size,
             abandon_grace_s=settings.abandon_grace_ms / 1e3,
             start_timeout_s=settings.worker_start_timeout_s,

@@ -1,7 +1,7 @@
 """The SQP worker pool: planning runs in separate processes so it neither blocks the event loop nor shares a GIL.
 
-CasADi solvers do not pickle, so each worker (started with the spawn method) builds its own `SolverCache` and
-pre-builds the configured waypoint counts before it reports ready. Each worker plans one problem at a time; the
+Each worker (started with the spawn method) loads the robot profiles and reports ready; the SQP engine builds
+nothing per path length, so no request waits for a solver build. Each worker plans one problem at a time; the
 parent keeps a bounded queue of pending jobs and hands the next one to whichever worker is idle.
 
 Failures: a worker that dies (crash, kill -9) is seen at once through its pipe's end-of-file and replaced; the job
@@ -62,8 +62,8 @@ _RESTART_BACKOFF_S = 1.0  # delay before replacing a worker that died before it 
 # ---------------------------------------------------------------------------------------------- worker process
 
 
-def _worker_main(conn: Connection, robots: Sequence[str], prebuild_waypoints: Sequence[int]) -> None:
-    """Entry point of a worker process: build solvers, say ready, then plan jobs until told to stop."""
+def _worker_main(conn: Connection, robots: Sequence[str]) -> None:
+    """Entry point of a worker process: load the robot profiles, say ready, then plan jobs until told to stop."""
     for name in THREAD_VARIABLES:
         os.environ[name] = "1"
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops workers; Ctrl-C goes to the process group
@@ -71,15 +71,12 @@ def _worker_main(conn: Connection, robots: Sequence[str], prebuild_waypoints: Se
 
     from trajplan.core.planner import plan
     from trajplan.core.robot import load_profile
-    from trajplan.core.sqp import SolverCache
+    from trajplan.core.sqp import SqpSolver
 
-    cache = SolverCache()
-    build_ms = 0.0
+    solver = SqpSolver()  # holds no per-shape state: nothing is built for any path length
     for robot in robots:
-        bounded = tuple(bool(b) for b in load_profile(robot).limits.bounded)
-        for count in prebuild_waypoints:
-            build_ms += cache.prebuild(count, bounded)
-    conn.send(("ready", build_ms))
+        load_profile(robot)  # parse the profiles (URDF) before saying ready
+    conn.send(("ready", 0.0))
     while True:
         try:
             message = conn.recv()
@@ -89,7 +86,7 @@ def _worker_main(conn: Connection, robots: Sequence[str], prebuild_waypoints: Se
             return
         job_id, problem, options = message
         try:
-            reply: tuple[int, bool, dict[str, Any]] = (job_id, True, plan(problem, cache, **options).to_dict())
+            reply: tuple[int, bool, dict[str, Any]] = (job_id, True, plan(problem, solver, **options).to_dict())
         except TrajplanError as exc:
             reply = (job_id, False, exc.to_dict())
         except Exception as exc:  # a bug in the core: report it, keep the worker
@@ -179,7 +176,6 @@ class WorkerPool:
         size: int,
         *,
         robots: Sequence[str],
-        prebuild_waypoints: Sequence[int],
         queue_size: int,
         abandon_grace_s: float = 1.0,
         start_timeout_s: float = 120.0,
@@ -195,7 +191,6 @@ class WorkerPool:
             raise ValueError(f"queue_size must be ≥ 1, got {queue_size}")
         self.size = size
         self.robots = tuple(robots)
-        self.prebuild_waypoints = tuple(prebuild_waypoints)
         self.queue_size = queue_size
         self.abandon_grace_s = abandon_grace_s
         self.start_timeout_s = start_timeout_s
@@ -383,7 +378,7 @@ class WorkerPool:
         parent_conn, child_conn = self._context.Pipe(duplex=True)
         process = self._context.Process(
             target=_worker_main,
-            args=(child_conn, self.robots, self.prebuild_waypoints),
+            args=(child_conn, self.robots),
             name=f"trajplan-sqp-{index}",
             daemon=True,
         )
