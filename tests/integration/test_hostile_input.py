@@ -23,8 +23,10 @@ from service_harness import HeuristicPredictor, RunningServer, metric_value, set
 from trajplan.api.grpc import ERROR_FIELD_KEY, PLAN_METHOD, request_from_dict, response_to_dict
 from trajplan.api.proto import planner_pb2_grpc
 from trajplan.api.schemas import parse_request
-from trajplan.core.robot import ROBOTS_DIR
+from trajplan.core.robot import ROBOTS_DIR, load_profile
 from trajplan.errors import TrajplanError
+
+from tests.evaluator import check_response
 
 HEADER_TIMEOUT_S = 1.0
 BODY_TIMEOUT_S = 1.0
@@ -384,3 +386,28 @@ def test_every_accepted_plan_lasts_at_least_the_up_front_bound(rest: httpx.Clien
         assert response.status_code == 200, response.text
         bound = parse_request(body).to_problem().min_duration
         assert bound <= response.json()["duration"] * (1 + 1e-9), (bound, response.json()["duration"])
+
+
+def _corner(factor_v: float, factor_a: float, factor_j: float) -> dict[str, Any]:
+    own = load_profile("kinova_gen3_6dof").limits
+    limits = {"velocity": (factor_v * own.velocity).tolist(), "acceleration": (factor_a * own.acceleration).tolist(),
+              "jerk": (factor_j * own.jerk).tolist()}
+    return _moves(ZERO, [0.005, -0.004, 0.003, 0.005, -0.002, 0.004], [0.01] * 6, limits=limits)
+
+
+_EDGE = [1000.0, 0.0, 0.0, -1000.0, 0.0, 1000.0]  # the continuous joints at the ±1000 rad bound
+CORNERS: list[tuple[str, dict[str, Any]]] = [
+    (f"limits x{v:g} x{a:g} x{j:g}", _corner(v, a, j)) for v in (1e-3, 1e4) for a in (1e-3, 1e4) for j in (1e-3, 1e4)
+] + [
+    ("at ±1000 rad", _moves(_EDGE, [999.5, 0.3, -0.2, -999.6, 0.1, 999.8])),
+    ("100 rad back from the bound", _moves(_EDGE, [900.0, 0, 0, -900.0, 0, 900.0])),
+]
+
+
+@pytest.mark.parametrize(("case", "body"), CORNERS, ids=[c[0] for c in CORNERS])
+def test_the_corners_of_the_bounds_plan_within_the_contract(rest: httpx.Client, case: str, body: dict) -> None:
+    """Accepted means plannable: at every corner of the accepted range the plan passes the independent check."""
+    response = rest.post("/plan", json=body)
+    assert response.status_code == 200, response.text
+    check_response(response.json(), np.asarray(body["waypoints"]), load_profile("kinova_gen3_6dof"),
+                   body["jerk_weight"], body.get("limits"))
