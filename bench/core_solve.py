@@ -1,8 +1,9 @@
-"""SQP solve times from the heuristic start: `python bench/core_solve.py [--cases N] [--lengths 6,12,24,48]
-[--paths tool|walk]`.
+"""SQP solve times from the heuristic start: `python bench/core_solve.py [--cases N] [--lengths 12,48,200,1000]
+[--paths tool|walk] [--knots-per-interval M]`.
 
 Prints, per path length, median and p90 of the SQP solve [ms] and of the whole plan [ms] (warm start, SQP, check),
-iterations, how many cases converged, the objective gain over the start, and the one-time solver build [s].
+iterations, how many cases converged, and the objective gain over the start. The engine builds nothing per path
+length, so there is no build time to report.
 Wall time in this process; seeded cases with λ uniform in [0, 0.95]: `tool` paths are sampled as the dataset
 samples them (Cartesian tool paths in the Gen3's workspace, joints by IK); `walk` paths are Gaussian random
 walks in joint space (σ = 0.4 rad per step).
@@ -12,13 +13,12 @@ from __future__ import annotations
 
 import argparse
 import platform
-import time
 
 import numpy as np
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import RobotProfile, load_profile
-from trajplan.core.sqp import SolverCache
+from trajplan.core.sqp import SqpSolver
 from trajplan.core.warm_start import heuristic_start
 from trajplan.errors import InfeasibleProblem
 from trajplan.learn.cases import random_walk
@@ -38,21 +38,19 @@ def _path(profile: RobotProfile, n_waypoints: int, rng: np.random.Generator, kin
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--cases", type=int, default=20)
-    parser.add_argument("--lengths", default="6,12,24,48")
+    parser.add_argument("--lengths", default="12,48,200,1000")
+    parser.add_argument("--knots-per-interval", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--paths", choices=("tool", "walk"), default="tool")
     args = parser.parse_args()
     profile = load_profile("kinova_gen3_6dof")
-    cache = SolverCache()
-    bounded = tuple(bool(b) for b in profile.limits.bounded)
-    print(f"# {platform.machine()}, {args.paths} paths, {args.cases} cases per length, seed {args.seed}")
-    print("| I | build s | SQP median ms | SQP p90 ms | plan median ms | plan p90 ms | iterations median | converged"
+    solver = SqpSolver()
+    print(f"# {platform.machine()}, {args.paths} paths, {args.cases} cases per length, seed {args.seed}, "
+          f"{args.knots_per_interval} knot(s) per interval")
+    print("| I | SQP median ms | SQP p90 ms | plan median ms | plan p90 ms | iterations median | converged"
           " | objective gain over start (median) |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     for n_waypoints in (int(x) for x in args.lengths.split(",")):
-        start = time.perf_counter()
-        cache.prebuild(n_waypoints, bounded)
-        build_s = time.perf_counter() - start
         rng = np.random.default_rng(args.seed * 1000 + n_waypoints)
         sqp_ms, plan_ms, iterations, gains, converged, failed = [], [], [], [], 0, 0
         for _ in range(args.cases):
@@ -60,7 +58,7 @@ def main() -> None:
             problem = PlanProblem.create(profile, waypoints, float(rng.uniform(0, 0.95)))
             initial = heuristic_start(problem)
             try:
-                result = plan(problem, cache)
+                result = plan(problem, solver, knots_per_interval=args.knots_per_interval)
             except InfeasibleProblem:
                 failed += 1
                 continue
@@ -70,7 +68,7 @@ def main() -> None:
             converged += result.status == "optimal"
             gains.append(1 - result.objective / initial.objective)
         print(
-            f"| {n_waypoints} | {build_s:.2f} | {np.median(sqp_ms):.1f} | {np.percentile(sqp_ms, 90):.1f} | "
+            f"| {n_waypoints} | {np.median(sqp_ms):.1f} | {np.percentile(sqp_ms, 90):.1f} | "
             f"{np.median(plan_ms):.1f} | {np.percentile(plan_ms, 90):.1f} | {np.median(iterations):.0f} | "
             f"{converged}/{args.cases} ({failed} infeasible) | {100 * np.median(gains):.1f} % |",
             flush=True,

@@ -14,7 +14,7 @@ import numpy as np
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import load_profile
-from trajplan.core.sqp import SolverCache, SolverSettings
+from trajplan.core.sqp import SqpSolver
 from trajplan.errors import InfeasibleProblem
 from trajplan.learn.dataset import MOTION_MIX, MOTIONS, sample_path
 
@@ -25,18 +25,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--cases", type=int, default=10)
     parser.add_argument("--lengths", default="12,24,48")
-    parser.add_argument("--hessian", choices=("limited-memory", "exact"), default="limited-memory",
-                        help="of the SQP refining the perturbed starts (the heuristic runs use BFGS)")
     args = parser.parse_args()
     profile = load_profile("kinova_gen3_6dof")
-    cache = SolverCache()
-    refiner = SolverCache(SolverSettings(hessian=args.hessian)) if args.hessian != "limited-memory" else cache
+    cache = SqpSolver()
+    refiner = cache
     print("| I | start | total ms (median) | iterations (median) | speed-up over heuristic | objective gap |")
     print("|---|---|---|---|---|---|")
     for n_waypoints in (int(x) for x in args.lengths.split(",")):
         rng = np.random.default_rng(11 + n_waypoints)
-        cache.prebuild(n_waypoints, tuple(bool(b) for b in profile.limits.bounded))
-        refiner.prebuild(n_waypoints, tuple(bool(b) for b in profile.limits.bounded))
         heuristic: list[tuple[float, int, float]] = []
         perturbed: dict[float, list[tuple[float, int, float]]] = {s: [] for s in SIGMAS}
         while len(heuristic) < args.cases:

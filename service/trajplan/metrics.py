@@ -14,10 +14,10 @@ _BATCH_BUCKETS = (1, 2, 4, 8, 16, 32, 64, 128, 256)
 _ITERATION_BUCKETS = (0, 1, 2, 3, 5, 8, 13, 20, 30, 50, 100, 200)
 
 PROTOCOLS = ("rest", "grpc")
-STAGES = ("queue", "inference", "sqp", "solver_build", "total")
+STAGES = ("queue", "inference", "sqp", "total")
 QUEUES = ("inference", "sqp")
 REJECTION_REASONS = ("overloaded", "draining", "deadline_exceeded")
-RESTART_REASONS = ("crash", "deadline")
+RESTART_REASONS = ("crash", "deadline", "memory")
 # Why the HTTP server closed a connection itself (trajplan.api.http_protocol.CLOSE_REASONS).
 CONNECTION_CLOSE_REASONS = ("header_timeout", "body_timeout", "over_limit")
 

@@ -12,7 +12,7 @@ from trajplan.core.model import ModelConfig
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import load_profile
-from trajplan.core.sqp import SolverCache, SolverSettings
+from trajplan.core.sqp import SolverSettings, SqpSolver
 from trajplan.learn.dataset import GenerationSettings, generate, load_dataset, shard_path, verified_feasible
 from trajplan.learn.evaluate import run_evaluation
 from trajplan.learn.train import TrainSettings, run_training
@@ -67,7 +67,7 @@ def test_generate_train_store_plan(tmp_path: Path) -> None:
     assert predictions[-1] is None  # 9 > max_waypoints: the caller falls back to the heuristic
     assert all(p is not None and p.shape == (t.n_waypoints - 1,) and np.all(p > 0)
                for p, t in zip(predictions[:-1], trajectories, strict=True))
-    cache = SolverCache()
+    cache = SqpSolver()
     for problem, intervals in zip([*problems, too_long], predictions, strict=True):
         result = plan(problem, cache, initial_intervals=intervals, warm_start="model",
                       model_version=predictor.version)

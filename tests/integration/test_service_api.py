@@ -107,7 +107,8 @@ def test_rest_and_grpc_plans_agree(rest: httpx.Client, stub: planner_pb2_grpc.Pl
     assert by_rest["max_limit_ratio"].keys() == by_grpc["max_limit_ratio"].keys()
     # No model ships: the heuristic start is used and said so.
     assert by_rest["warm_start"] == "heuristic" and by_rest["model_version"] is None
-    assert {"inference", "queue", "sqp", "total", "solver_build"} <= by_rest["timings_ms"].keys()
+    assert {"inference", "queue", "sqp", "total"} <= by_rest["timings_ms"].keys()
+    assert "solver_build" not in by_rest["timings_ms"]  # the engine builds nothing per request
     assert by_rest["status"] in ("optimal", "feasible")
     assert by_rest["waypoint_times"][0] == 0 and math.isclose(by_rest["waypoint_times"][-1], by_rest["duration"])
     assert max(by_rest["max_limit_ratio"].values()) <= 1 + 1e-9

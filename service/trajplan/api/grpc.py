@@ -32,7 +32,9 @@ ERROR_FIELD_KEY = "trajplan-error-field"
 # The service's deadline is this much before the client's, so the client gets the server's DEADLINE_EXCEEDED
 # (and the server counts it) rather than racing its own timer.
 DEADLINE_MARGIN_S = 0.02
-_OPTIONAL_SCALARS = ("robot", "jerk_weight", "warm_start", "refine", "sample_rate_hz", "timeout_ms")
+_OPTIONAL_SCALARS = (
+    "robot", "jerk_weight", "warm_start", "refine", "sample_rate_hz", "timeout_ms", "knots_per_interval"
+)
 _SAMPLE_SERIES = ("position", "velocity", "acceleration", "jerk")
 
 # Outcome of the current RPC ("ok" or an error kind), set by the servicer and read by the interceptor.

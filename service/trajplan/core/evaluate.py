@@ -19,7 +19,8 @@ class Evaluation:
     """A time law's trajectory and its figures.
 
     intervals: (I − 1,) [s] between waypoints; times: (I,) [s] waypoint times; knot_times: (S + 1,) [s], every
-    knot of the spline (S = m·(I − 1) spans for m knots per interval; waypoint i at knot i·m); hull_ratio: per limit kind, the largest Bézier-hull |value| / limit over all joints
+    knot of the spline (S = m·(I − 1) spans for m knots per interval; waypoint i at knot i·m);
+    hull_ratio: per limit kind, the largest Bézier-hull |value| / limit over all joints
     and instants (an upper bound of the true ratio, exact at the knots; position measured from the middle of the
     range over half the range); duration T [s]; jerk J [rad/s³]; objective λ·J + (1 − λ)·T.
     """
@@ -56,7 +57,8 @@ def evaluate_knots(
     duration = float(knot_times[-1])
     jerk = jerk_metric(spline, knot_times)
     lam = problem.jerk_weight
-    return Evaluation(np.diff(times), times, knot_times, spline, ratio, duration, jerk, lam * jerk + (1 - lam) * duration)
+    objective = lam * jerk + (1 - lam) * duration
+    return Evaluation(np.diff(times), times, knot_times, spline, ratio, duration, jerk, objective)
 
 
 def refined_knots(

@@ -78,6 +78,7 @@ class PlanResult:
 
 DEFAULT_KNOTS_PER_INTERVAL = 1
 MAX_KNOTS_PER_INTERVAL = 16
+MAX_SPANS = 8000  # knots_per_interval × (I − 1): bounds one plan's time and memory
 WAYPOINT_TOLERANCE_RAD = 1e-6
 END_STATE_TOLERANCE = 1e-9
 
@@ -107,7 +108,15 @@ def plan(
     """
     start = time.perf_counter()
     if not 1 <= knots_per_interval <= MAX_KNOTS_PER_INTERVAL:
-        raise InvalidRequest("knots_per_interval", f"must be an integer in [1, {MAX_KNOTS_PER_INTERVAL}], got {knots_per_interval}")
+        raise InvalidRequest(
+            "knots_per_interval", f"must be an integer in [1, {MAX_KNOTS_PER_INTERVAL}], got {knots_per_interval}"
+        )
+    if knots_per_interval * (problem.n_waypoints - 1) > MAX_SPANS:
+        raise InvalidRequest(
+            "knots_per_interval",
+            f"{knots_per_interval} spans per interval over {problem.n_waypoints - 1} intervals exceed the maximum of "
+            f"{MAX_SPANS} spans",
+        )
     warm_start, model_version, initial = _start(problem, initial_intervals, warm_start, model_version)
     heuristic_ms = (time.perf_counter() - start) * 1e3
 
@@ -202,7 +211,9 @@ def final_check(problem: PlanProblem, evaluation: Evaluation) -> dict[str, float
     hull = hull_limit_ratios(problem, spline, _spline_knots(spline))
     if any(ratio > 1.0 + 1e-9 for ratio in hull.values()):
         worst = max(hull, key=lambda kind: hull[kind])
-        raise TrajplanError(f"the planned trajectory exceeds its {worst} limit ({hull[worst]:.6g}); no plan is returned")
+        raise TrajplanError(
+            f"the planned trajectory exceeds its {worst} limit ({hull[worst]:.6g}); no plan is returned"
+        )
     return dense_limit_ratios(problem, spline, _spline_knots(spline))
 
 

@@ -95,7 +95,7 @@ class SpanTerms:
 def span_terms(spans: np.ndarray, states: np.ndarray) -> SpanTerms:
     """Evaluate the kernel. spans (S,) [s] > 0; states (S, K, 6): (p0, v0, a0, p1, v1, a1) per span and joint."""
     h = spans[:, None, None]
-    power = h**EXPONENTS[None]  # (S, R, 6)
+    power = h ** EXPONENTS[None]  # (S, R, 6)
     value = COEFFICIENTS[None] * power
     first = value * EXPONENTS[None] / h
     second = first * (EXPONENTS[None] - 1) / h
@@ -103,7 +103,7 @@ def span_terms(spans: np.ndarray, states: np.ndarray) -> SpanTerms:
     d_h = np.einsum("srj,skj->skr", first, states)
     dd_h = np.einsum("srj,skj->skr", second, states)
 
-    e_power = h**ENERGY_EXPONENTS[None]  # (S, 6, 6)
+    e_power = h ** ENERGY_EXPONENTS[None]  # (S, 6, 6)
     e_value = ENERGY_MATRIX[None] * e_power
     e_first = e_value * ENERGY_EXPONENTS[None] / h
     e_second = e_first * (ENERGY_EXPONENTS[None] - 1) / h

@@ -34,13 +34,14 @@ from trajplan.core import span_kernel as kernel
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import interpolate
 
-_DEBUG = bool(os.environ.get('SQP_DEBUG'))
+_DEBUG = bool(os.environ.get("SQP_DEBUG"))
 MIN_SPAN_S = 1e-3
 MAX_STEP_GROWTH = 1.0  # a span may grow by this fraction of itself per iteration, and shrink by half
 MAX_POSITION_STEP = 0.5  # rad, per iteration, for a knot position that is no waypoint
 ELASTIC_PRICE = 1e4
 # Rows are imposed on [−(1 − δ), 1 − δ]: a solution accepted at the primal tolerance still keeps every limit.
 _BOUND = 1.0 - 2e-6
+_STALL_ITERATIONS = 3  # stop when the merit has gained less than the optimality tolerance over this many steps
 _SQRT_EPS = 1e-10  # J = Σ sqrt(E_k/T + ε) keeps the gradient finite for a joint that does not move
 
 
@@ -120,8 +121,9 @@ class _Scaling:
         upper = np.where(bounded, limits.position_upper, 1.0)
         half = (upper - lower) / 2
         self.centre = np.where(bounded, (upper + lower) / 2, 0.0)
-        inverse = np.stack([np.where(bounded, 1 / half, 0.0), 1 / limits.velocity, 1 / limits.acceleration,
-                            1 / limits.jerk])  # (4, K)
+        inverse = np.stack(
+            [np.where(bounded, 1 / half, 0.0), 1 / limits.velocity, 1 / limits.acceleration, 1 / limits.jerk]
+        )  # (4, K)
         kinds = kernel.ROWS.limit[kernel.HULL_ROWS]
         self.row_scale = inverse[kinds].T  # (K, R_hull)
         self.row_exists = np.broadcast_to((kinds != 0)[None, :] | bounded[:, None], self.row_scale.shape)
@@ -139,7 +141,11 @@ class SqpSolver:
         self.settings = settings or SolverSettings()
 
     def solve(
-        self, problem: PlanProblem, spans: np.ndarray, knot_positions: np.ndarray, knots_per_interval: int,
+        self,
+        problem: PlanProblem,
+        spans: np.ndarray,
+        knot_positions: np.ndarray,
+        knots_per_interval: int,
         deadline: float | None = None,
     ) -> SqpOutcome:
         """Refine the trajectory through `knot_positions` (S + 1, K) [rad] at `spans` (S,) [s]: knot i·m is
@@ -151,15 +157,17 @@ class SqpSolver:
         current = _project(scaling, np.maximum(np.asarray(spans, float), MIN_SPAN_S), np.asarray(knot_positions, float))
         multipliers: np.ndarray | None = None
         penalty = 1.0
+        history: list[float] = []
         status, converged, iteration = "max iterations", False, 0
         for iteration in range(1, self.settings.max_iterations + 1):
             if deadline is not None and time.monotonic() > deadline:
                 status, iteration = "deadline", iteration - 1
                 break
-            step = _screened_step(scaling, layout, current, multipliers, self.settings)
-            if step is None:
+            screened = _screened_step(scaling, layout, current, multipliers, self.settings)
+            if screened is None:
                 status = "qp failed"
                 break
+            step, full_step = screened
             multipliers = step.multipliers
             penalty = max(penalty, 1.5 * step.largest_multiplier)
             predicted = -step.model_change
@@ -168,19 +176,18 @@ class SqpSolver:
             ):
                 status, converged = "converged", True
                 break
-            accepted = _line_search(scaling, layout, current, step, penalty)
-            if _DEBUG:
-                print(f"it {iteration} f {current.objective:.8f} viol {current.violation:.2e} pred {predicted:.2e} rows {int(step.screened.sum())} pen {penalty:.1f} maxstep {np.abs(step.x[:layout.n_spans]).max():.3f} ok {accepted is not None}" + (f" fnew {accepted.objective:.8f}" if accepted else ""))
-            if accepted is None and _DEBUG:
-                for a in (1e-3, 1e-5, 1e-7):
-                    t = _trial(scaling, layout, current, step, a)
-                    t0 = _project(scaling, *_stepped(layout, current, step, a))
-                    print(a, (t.objective - current.objective) / a, (t.violation - current.violation) / a, (t0.violation - current.violation) / a, "slope", float(step.gradient @ step.x))
+            accepted = _line_search(scaling, layout, current, step, full_step, penalty)
             if accepted is None:
                 status = "line search failed"
                 converged = current.violation <= self.settings.tolerance and predicted <= 1e-4 * abs(current.objective)
                 break
+            history.append(accepted.objective + penalty * accepted.violation)
             current = accepted
+            if len(history) > _STALL_ITERATIONS and history[-_STALL_ITERATIONS - 1] - history[-1] <= (
+                self.settings.optimality_tolerance * (1.0 + abs(history[-1]))
+            ):
+                status = "stalled"  # steps no longer pay (e.g. a time-optimal vertex approached by scaling)
+                break
         return SqpOutcome(
             spans=current.spans,
             knot_positions=current.positions,
@@ -193,20 +200,20 @@ class SqpSolver:
 
 def _screened_step(
     scaling: _Scaling, layout: _Layout, current: _Iterate, multipliers: np.ndarray | None, settings: SolverSettings
-) -> _Step | None:
+) -> tuple[_Step, _Iterate] | None:
     """The QP step with rows screened by activity; rows that the full step drives outside their limit (while left
     out of the QP) are added and the QP solved again, at most three times."""
     extra: np.ndarray | None = None
-    for _ in range(4):
+    for attempt in range(4):
         step = _solve_qp(scaling, layout, current, multipliers, settings, extra)
         if step is None:
             return None
         trial = _project(scaling, *_stepped(layout, current, step, 1.0))
         missed = (np.abs(trial.hull) > 1.0) & ~step.screened
-        if not missed.any():
-            return step
+        if attempt == 3 or not missed.any():
+            return step, trial
         extra = missed if extra is None else extra | missed
-    return step
+    raise AssertionError("unreachable")
 
 
 def _stepped(layout: _Layout, current: _Iterate, step: _Step, alpha: float) -> tuple[np.ndarray, np.ndarray]:
@@ -267,12 +274,14 @@ def _variable_scale(scaling: _Scaling, layout: _Layout, current: _Iterate) -> np
     """The unit of each variable in the QP: the span itself, the joint's velocity / acceleration limit, 1 rad."""
     k = layout.dof
     inner = layout.n_spans - 1
-    return np.concatenate([
-        current.spans,
-        np.tile(scaling.velocity, inner),
-        np.tile(scaling.acceleration, inner),
-        np.ones(layout.free_knots.size * k),
-    ])
+    return np.concatenate(
+        [
+            current.spans,
+            np.tile(scaling.velocity, inner),
+            np.tile(scaling.acceleration, inner),
+            np.ones(layout.free_knots.size * k),
+        ]
+    )
 
 
 def _objective_weights(scaling: _Scaling, current: _Iterate) -> tuple[np.ndarray, float]:
@@ -306,7 +315,9 @@ def _row_weights(scaling: _Scaling, multipliers: np.ndarray | None, current: _It
     return weights
 
 
-def _hessian(scaling: _Scaling, layout: _Layout, current: _Iterate, weights: np.ndarray, scale: np.ndarray) -> sp.csc_matrix:
+def _hessian(
+    scaling: _Scaling, layout: _Layout, current: _Iterate, weights: np.ndarray, scale: np.ndarray
+) -> sp.csc_matrix:
     """The Lagrangian's Hessian in the scaled variables, convexified per span and joint; upper triangle (CSC)."""
     terms = current.terms
     energy_weight, _ = _objective_weights(scaling, current)
@@ -323,26 +334,33 @@ def _hessian(scaling: _Scaling, layout: _Layout, current: _Iterate, weights: np.
     blocks *= local_scale[..., :, None] * local_scale[..., None, :]
     values, vectors = np.linalg.eigh(blocks)
     top = np.maximum(np.abs(values).max(axis=-1, keepdims=True), 1e-12)
-    values = np.maximum(np.abs(values), 1e-8 * top)
+    values = np.maximum(values, 1e-8 * top)
     blocks = np.einsum("...ij,...j,...kj->...ik", vectors, values, vectors)
     rows = np.broadcast_to(index[..., :, None], blocks.shape)
     cols = np.broadcast_to(index[..., None, :], blocks.shape)
     keep = (rows >= 0) & (cols >= 0) & (rows <= cols)
     n = layout.n_vars + 1
-    hessian = sp.coo_matrix((blocks[keep], (rows[keep], cols[keep])), shape=(n, n)).tocsc()
-    regularisation = sp.diags(np.append(np.full(layout.n_vars, 1e-9), 0.0), format="csc")
-    return (hessian + regularisation).tocsc()
+    diagonal = np.arange(layout.n_vars)  # a small proximal term; the elastic variable has none
+    values = np.concatenate([blocks[keep], np.full(layout.n_vars, 1e-9)])
+    return sp.csc_matrix(
+        (values, (np.concatenate([rows[keep], diagonal]), np.concatenate([cols[keep], diagonal]))), shape=(n, n)
+    )
 
 
 def _jacobian_entries(
-    layout: _Layout, terms: kernel.SpanTerms, spans: np.ndarray, joints: np.ndarray, rows: np.ndarray,
-    factor: np.ndarray, scale: np.ndarray,
+    layout: _Layout,
+    terms: kernel.SpanTerms,
+    spans: np.ndarray,
+    joints: np.ndarray,
+    rows: np.ndarray,
+    factor: np.ndarray,
+    scale: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Column indices and values (M, 7) of the scaled gradients of kernel rows (span, joint, row) × factor."""
     columns = np.concatenate([spans[:, None], layout.local[spans, joints]], axis=1)
-    values = np.concatenate(
-        [terms.d_h[spans, joints, rows][:, None], terms.d_state[spans, rows]], axis=1
-    ) * factor[:, None]
+    values = (
+        np.concatenate([terms.d_h[spans, joints, rows][:, None], terms.d_state[spans, rows]], axis=1) * factor[:, None]
+    )
     values = values * np.where(columns >= 0, scale[np.maximum(columns, 0)], 0.0)
     return columns, values
 
@@ -360,16 +378,32 @@ def _continuity(layout: _Layout, current: _Iterate, scaling: _Scaling, scale: np
         (kernel.JERK_END, kernel.JERK_START, 1 / scaling.jerk[joints]),
         (kernel.SNAP_END, kernel.SNAP_START, mean_span / scaling.jerk[joints]),
     ):
-        left_cols, left_vals = _jacobian_entries(layout, terms, knots - 1, joints, np.full_like(knots, end_row), factor, scale)
-        right_cols, right_vals = _jacobian_entries(layout, terms, knots, joints, np.full_like(knots, start_row), -factor, scale)
+        left_cols, left_vals = _jacobian_entries(
+            layout, terms, knots - 1, joints, np.full_like(knots, end_row), factor, scale
+        )
+        right_cols, right_vals = _jacobian_entries(
+            layout, terms, knots, joints, np.full_like(knots, start_row), -factor, scale
+        )
         residual = (terms.rows[knots - 1, joints, end_row] - terms.rows[knots, joints, start_row]) * factor
-        equations.append((np.concatenate([left_cols, right_cols], 1), np.concatenate([left_vals, right_vals], 1),
-                          residual, factor, end_row, start_row))
+        equations.append(
+            (
+                np.concatenate([left_cols, right_cols], 1),
+                np.concatenate([left_vals, right_vals], 1),
+                residual,
+                factor,
+                end_row,
+                start_row,
+            )
+        )
     return knots, joints, equations
 
 
 def _solve_qp(
-    scaling: _Scaling, layout: _Layout, current: _Iterate, multipliers: np.ndarray | None, settings: SolverSettings,
+    scaling: _Scaling,
+    layout: _Layout,
+    current: _Iterate,
+    multipliers: np.ndarray | None,
+    settings: SolverSettings,
     extra_rows: np.ndarray | None = None,
 ) -> _Step | None:
     """One QP around `current`; None when PIQP fails."""
@@ -389,8 +423,13 @@ def _solve_qp(
         eq_vals.append(vals[keep])
         eq_rhs.append(-residual)
     n_eq = 2 * knots.size
-    a_eq = sp.coo_matrix((np.concatenate(eq_vals), (np.concatenate(eq_rows), np.concatenate(eq_cols))),
-                         shape=(n_eq, n + 1)).tocsc() if n_eq else None
+    a_eq = (
+        sp.coo_matrix(
+            (np.concatenate(eq_vals), (np.concatenate(eq_rows), np.concatenate(eq_cols))), shape=(n_eq, n + 1)
+        ).tocsc()
+        if n_eq
+        else None
+    )
     b_eq = np.concatenate(eq_rhs) if n_eq else None
 
     active = np.abs(current.hull) >= settings.screen_threshold
@@ -402,8 +441,9 @@ def _solve_qp(
     s_idx, k_idx, r_idx = np.nonzero(active)
     hull_rows = kernel.HULL_ROWS[r_idx]
     sign = np.where(current.hull[s_idx, k_idx, r_idx] >= 0, 1.0, -1.0)
-    cols, vals = _jacobian_entries(layout, current.terms, s_idx, k_idx, hull_rows,
-                                   sign * scaling.row_scale[k_idx, r_idx], scale)
+    cols, vals = _jacobian_entries(
+        layout, current.terms, s_idx, k_idx, hull_rows, sign * scaling.row_scale[k_idx, r_idx], scale
+    )
     keep = cols >= 0
     n_ineq = s_idx.size
     g_rows = np.concatenate([np.broadcast_to(np.arange(n_ineq)[:, None], cols.shape)[keep], np.arange(n_ineq)])
@@ -439,7 +479,7 @@ def _solve_qp(
 
 def _variable_bounds(scaling: _Scaling, layout: _Layout, current: _Iterate, scale: np.ndarray):
     """Box of the scaled step: a trust region on the spans, the limits on knot states, σ ≥ 0."""
-    n_spans, k = layout.n_spans, layout.dof
+    n_spans = layout.n_spans
     span_lower = np.maximum(-0.5, (MIN_SPAN_S - current.spans) / current.spans)
     span_upper = np.full(n_spans, MAX_STEP_GROWTH)
     velocity = current.velocities[1:-1].ravel() / np.tile(scaling.velocity, n_spans - 1)
@@ -456,37 +496,46 @@ def _variable_bounds(scaling: _Scaling, layout: _Layout, current: _Iterate, scal
 
 
 def _line_search(
-    scaling: _Scaling, layout: _Layout, current: _Iterate, step: _Step, penalty: float
+    scaling: _Scaling, layout: _Layout, current: _Iterate, step: _Step, full_step: _Iterate, penalty: float
 ) -> _Iterate | None:
     """Backtrack on the l1 merit f + ρ·violation from the full step; None when no step of ≥ 2⁻¹² decreases it.
 
-    Each trial is first brought inside the velocity, acceleration and jerk limits by uniform time scaling (exact
-    for those three), so iterates stay feasible but for position, and a full step is not refused for the
-    second-order overshoot of a linearised limit (the Maratos effect)."""
+    Each trial is first scaled uniformly in time to the best scale that keeps the velocity, acceleration and jerk
+    limits (exact for those three): iterates stay feasible but for position, a full step is not refused for the
+    second-order overshoot of a linearised limit (the Maratos effect), and the global direction that the
+    per-span Hessian models too convex (all spans together, through J's sqrt(E/T)) is minimised exactly."""
     merit = current.objective + penalty * current.violation
     slope = float(step.gradient @ step.x) - penalty * current.violation
     alpha = 1.0
     while alpha >= 2.0**-12:
-        trial = _trial(scaling, layout, current, step, alpha)
+        trial = _trial(scaling, layout, current, step, alpha, full_step if alpha == 1.0 else None)
         if trial.objective + penalty * trial.violation <= merit + 1e-4 * alpha * min(slope, 0.0):
             return trial
         alpha *= 0.5
     return None
 
 
-def _trial(scaling: _Scaling, layout: _Layout, current: _Iterate, step: _Step, alpha: float) -> _Iterate:
-    """The projected iterate a fraction `alpha` along `step`, time-scaled back inside v, a and j."""
+def _trial(
+    scaling: _Scaling, layout: _Layout, current: _Iterate, step: _Step, alpha: float, projected: _Iterate | None
+) -> _Iterate:
+    """The projected iterate a fraction `alpha` along `step` (`projected` when already made), then scaled in time
+    by `_best_time_scale`."""
     spans, positions = _stepped(layout, current, step, alpha)
-    trial = _project(scaling, spans, positions)
-    factor = _feasible_time_scale(scaling, trial) if not os.environ.get('SQP_NOSCALE') else 1.0
-    return _project(scaling, spans * factor, positions) if factor > 1.0 else trial
+    trial = projected if projected is not None else _project(scaling, spans, positions)
+    factor = _best_time_scale(scaling, trial)
+    return _project(scaling, spans * factor, positions) if abs(factor - 1.0) > 1e-12 else trial
 
 
-def _feasible_time_scale(scaling: _Scaling, iterate: _Iterate) -> float:
-    """The smallest uniform time scale ≥ 1 that brings every velocity, acceleration and jerk row inside."""
+def _best_time_scale(scaling: _Scaling, iterate: _Iterate) -> float:
+    """The uniform time scale s that minimises the objective along the one direction the per-span Hessian
+    models worst (every span × s): λ·J/s³ + (1 − λ)·T·s is least at s = (3λJ / ((1 − λ)T))^¼, and s may not go
+    below the smallest scale that keeps every velocity, acceleration and jerk row inside."""
     kinds = kernel.ROWS.limit[kernel.HULL_ROWS]
     ratios = [np.max(np.abs(iterate.hull[:, :, kinds == kind]), initial=0.0) for kind in (1, 2, 3)]
     ratios[0] = max(ratios[0], float(np.max(np.abs(iterate.velocities) / scaling.velocity)))
     ratios[1] = max(ratios[1], float(np.max(np.abs(iterate.accelerations) / scaling.acceleration)))
-    needed = max(ratios[0], np.sqrt(ratios[1]), np.cbrt(ratios[2])) / _BOUND
-    return float(needed) * (1 + 1e-12) if needed > 1.0 else 1.0
+    feasible = max(ratios[0] / _BOUND, np.sqrt(ratios[1] / _BOUND), np.cbrt(ratios[2] / _BOUND)) * (1 + 1e-12)
+    lam = scaling.jerk_weight
+    jerk = float(iterate.jerk_rms.sum())
+    best = (3 * lam * jerk / ((1 - lam) * float(iterate.spans.sum()))) ** 0.25 if lam > 0 else 0.0
+    return float(max(feasible, best))

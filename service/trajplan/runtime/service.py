@@ -78,6 +78,13 @@ def load_predictor(location: Path, *, torch_threads: int = 1, max_batch: int = 3
     )
 
 
+def _sqp_deadline(deadline: float) -> float:
+    """When the SQP stops and hands back its best feasible iterate [time.monotonic() s]: a tenth of the time
+    left (at least 20 ms) before the request's deadline stays for the check, the reply and the samples."""
+    left = deadline - time.monotonic()
+    return deadline - max(0.1 * left, 0.02)
+
+
 def capped_samples(
     knots: list[float], coefficients: list[list[float]], rate_hz: float, max_samples: int
 ) -> dict[str, Any]:
@@ -291,6 +298,8 @@ class PlanningService:
             "refine": request.refine,
             "sample_rate_hz": None,  # sampled here, once the duration is known to keep them under max_samples
             "inference_ms": inference_ms,
+            "knots_per_interval": request.knots_per_interval,
+            "deadline": _sqp_deadline(deadline),
         }
         result = await self.pool.submit(problem, options, deadline)
         timings: dict[str, float] = result["timings_ms"]
@@ -301,12 +310,9 @@ class PlanningService:
                 self.settings.max_samples,
             )
             timings["samples"] = (time.monotonic() - begin) * 1e3
-        build_ms = float(timings.get("solver_build", 0.0))
-        timings["total"] = (time.monotonic() - start) * 1e3 - build_ms
+        timings["total"] = (time.monotonic() - start) * 1e3
         for stage in ("queue", "inference", "sqp", "total"):
             self.metrics.observe_stage(stage, float(timings.get(stage, 0.0)))
-        if build_ms > 0:
-            self.metrics.observe_stage("solver_build", build_ms)
         self.metrics.sqp_iterations.observe(result.get("iterations", 0))
         return result
 
