@@ -236,6 +236,22 @@ def _project(scaling: _Scaling, spans: np.ndarray, positions: np.ndarray) -> _It
     velocities, accelerations = spline(times, 1), spline(times, 2)
     velocities[[0, -1]] = 0.0
     accelerations[[0, -1]] = 0.0
+    return _iterate(scaling, spans, positions, velocities, accelerations)
+
+
+def _time_scaled(scaling: _Scaling, iterate: _Iterate, factor: float) -> _Iterate:
+    """`iterate` with every span × factor: the same path, knot velocities / factor, accelerations / factor²."""
+    return _iterate(
+        scaling, iterate.spans * factor, iterate.positions, iterate.velocities / factor,
+        iterate.accelerations / factor**2,
+    )
+
+
+def _iterate(
+    scaling: _Scaling, spans: np.ndarray, positions: np.ndarray, velocities: np.ndarray, accelerations: np.ndarray
+) -> _Iterate:
+    """Kernel terms, hull rows, objective and violation of the knot states (S + 1, K) on `spans` (S,)."""
+    duration = float(spans.sum())
     states = np.stack(
         [positions[:-1], velocities[:-1], accelerations[:-1], positions[1:], velocities[1:], accelerations[1:]],
         axis=-1,
@@ -249,7 +265,6 @@ def _project(scaling: _Scaling, spans: np.ndarray, positions: np.ndarray) -> _It
     excess = np.maximum(np.abs(hull) - _BOUND, 0.0).sum()
     excess += np.maximum(np.abs(velocities) / scaling.velocity - _BOUND, 0.0).sum()
     excess += np.maximum(np.abs(accelerations) / scaling.acceleration - _BOUND, 0.0).sum()
-    duration = float(times[-1])
     energy = terms.energy.sum(axis=0)
     jerk_rms = np.sqrt(energy / duration + _SQRT_EPS)
     lam = scaling.jerk_weight
@@ -523,7 +538,7 @@ def _trial(
     spans, positions = _stepped(layout, current, step, alpha)
     trial = projected if projected is not None else _project(scaling, spans, positions)
     factor = _best_time_scale(scaling, trial)
-    return _project(scaling, spans * factor, positions) if abs(factor - 1.0) > 1e-12 else trial
+    return _time_scaled(scaling, trial, factor) if abs(factor - 1.0) > 1e-12 else trial
 
 
 def _best_time_scale(scaling: _Scaling, iterate: _Iterate) -> float:
