@@ -147,7 +147,7 @@ def wait_until(condition: Any, timeout_s: float = 30.0, what: str = "condition")
 
 
 def long_request(n_waypoints: int = 24) -> dict[str, Any]:
-    """A request whose solver the test workers have not pre-built: it holds a worker for the build (~0.5 s+)."""
+    """A smooth path of `n_waypoints` through all six joints (longer paths hold a worker longer)."""
     t = np.linspace(0.0, 1.0, n_waypoints)
     rows = np.stack([0.8 * np.sin(2 * np.pi * (t + 0.1 * k)) for k in range(6)], axis=1)
     return {"waypoints": rows.round(6).tolist(), "jerk_weight": 0.5}

@@ -80,12 +80,27 @@ def test_request_held_by_a_killed_worker_is_retried_once(server: RunningServer) 
     assert plan(server).status_code == 200
 
 
+def test_a_long_plan_stops_at_its_deadline_with_a_feasible_answer(server: RunningServer) -> None:
+    """timeout_ms is honoured by the SQP itself: its best feasible iterate comes back in time, no worker dies."""
+    before = restarts(server, "deadline")
+    request = long_request(200) | {"timeout_ms": 400}
+    response = plan(server, request)
+    assert response.status_code == 200, response.text
+    body = response.json()
+    assert body["status"] in ("feasible", "optimal")
+    assert restarts(server, "deadline") == before
+
+
 def test_plan_past_its_deadline_is_abandoned_and_its_worker_replaced(server: RunningServer) -> None:
     pool = server.service.pool
     before = restarts(server, "deadline")
     (pid,) = pool.pids()
-    # The replacement workers pre-build only 3 waypoints: building the 24-waypoint solver outlasts 50 ms.
-    response = plan(server, long_request() | {"timeout_ms": 50})
+    # The SQP stops at its own deadline; a worker that cannot answer (here: stopped) is what gets abandoned.
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        response = plan(server, long_request() | {"timeout_ms": 200})
+    finally:
+        os.kill(pid, signal.SIGCONT)
     assert response.status_code == 504, response.text
     assert response.json()["error"]["type"] == "deadline_exceeded"
     wait_until(lambda: restarts(server, "deadline") == before + 1, what="the busy worker to be killed")

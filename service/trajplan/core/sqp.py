@@ -26,9 +26,11 @@ import os
 import time
 from dataclasses import dataclass
 
+import daqp
 import numpy as np
 import piqp
 import scipy.sparse as sp
+from scipy.sparse.linalg import splu
 
 from trajplan.core import span_kernel as kernel
 from trajplan.core.problem import PlanProblem
@@ -41,6 +43,8 @@ MAX_POSITION_STEP = 0.5  # rad, per iteration, for a knot position that is no wa
 ELASTIC_PRICE = 1e4
 # Rows are imposed on [−(1 − δ), 1 − δ]: a solution accepted at the primal tolerance still keeps every limit.
 _BOUND = 1.0 - 2e-6
+_FIRST_JERK_ROW = int(np.flatnonzero(kernel.ROWS.limit[kernel.HULL_ROWS] == 3)[0])
+_CONDENSE_AT_MOST = 600  # the dense fallback when the sparse QP fails, up to this many independent variables
 _STALL_ITERATIONS = 3  # stop when the merit has gained less than the optimality tolerance over this many steps
 _SQRT_EPS = 1e-10  # J = Σ sqrt(E_k/T + ε) keeps the gradient finite for a joint that does not move
 
@@ -53,6 +57,7 @@ class SolverSettings:
     tolerance: float = 1e-6  # primal: constraint violation, in units of the limits
     optimality_tolerance: float = 1e-6  # the QP's predicted decrease, relative to the objective
     screen_threshold: float = 0.5  # rows at or above this fraction of their limit enter the QP
+    condense_below: int = 64  # QPs with at most this many independent variables are condensed (dense)
 
 
 @dataclass(frozen=True)
@@ -159,9 +164,11 @@ class SqpSolver:
         penalty = 1.0
         history: list[float] = []
         status, converged, iteration = "max iterations", False, 0
+        last_duration = 0.0
         for iteration in range(1, self.settings.max_iterations + 1):
-            if deadline is not None and time.monotonic() > deadline:
-                status, iteration = "deadline", iteration - 1
+            began = time.monotonic()
+            if deadline is not None and began + last_duration > deadline:
+                status, iteration = "deadline", iteration - 1  # the next iteration would end past it
                 break
             screened = _screened_step(scaling, layout, current, multipliers, self.settings)
             if screened is None:
@@ -183,6 +190,7 @@ class SqpSolver:
                 break
             history.append(accepted.objective + penalty * accepted.violation)
             current = accepted
+            last_duration = time.monotonic() - began
             if len(history) > _STALL_ITERATIONS and history[-_STALL_ITERATIONS - 1] - history[-1] <= (
                 self.settings.optimality_tolerance * (1.0 + abs(history[-1]))
             ):
@@ -262,6 +270,7 @@ def _iterate(
     hull[:, :, position_rows] -= scaling.centre[None, :, None]
     hull *= scaling.row_scale[None]
     hull[:, ~scaling.row_exists] = 0.0
+    hull[1:, :, _FIRST_JERK_ROW] = 0.0  # the jerk at an inner knot is its left span's last jerk row already
     excess = np.maximum(np.abs(hull) - _BOUND, 0.0).sum()
     excess += np.maximum(np.abs(velocities) / scaling.velocity - _BOUND, 0.0).sum()
     excess += np.maximum(np.abs(accelerations) / scaling.acceleration - _BOUND, 0.0).sum()
@@ -330,10 +339,12 @@ def _row_weights(scaling: _Scaling, multipliers: np.ndarray | None, current: _It
     return weights
 
 
-def _hessian(
+def _hessian_blocks(
     scaling: _Scaling, layout: _Layout, current: _Iterate, weights: np.ndarray, scale: np.ndarray
-) -> sp.csc_matrix:
-    """The Lagrangian's Hessian in the scaled variables, convexified per span and joint; upper triangle (CSC)."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """The exact Hessian of the Lagrangian's span terms in the scaled variables, per span and joint: blocks
+    (S, K, 7, 7) over (h_s, p0, v0, a0, p1, v1, a1) and their variable indices (S, K, 7), −1 where fixed. The
+    jerk term enters through its span energies, weighted by ∂f/∂E_k (its global part is `_global_curvature`)."""
     terms = current.terms
     energy_weight, _ = _objective_weights(scaling, current)
     n_spans, k = layout.n_spans, layout.dof
@@ -347,19 +358,57 @@ def _hessian(
     index = np.concatenate([np.broadcast_to(np.arange(n_spans)[:, None, None], (n_spans, k, 1)), layout.local], axis=-1)
     local_scale = np.where(index >= 0, scale[np.maximum(index, 0)], 0.0)
     blocks *= local_scale[..., :, None] * local_scale[..., None, :]
+    return blocks, index
+
+
+def _clipped(blocks: np.ndarray) -> np.ndarray:
+    """Each block with its negative eigenvalues set to (almost) zero: the sum of the blocks is then convex."""
     values, vectors = np.linalg.eigh(blocks)
     top = np.maximum(np.abs(values).max(axis=-1, keepdims=True), 1e-12)
     values = np.maximum(values, 1e-8 * top)
-    blocks = np.einsum("...ij,...j,...kj->...ik", vectors, values, vectors)
+    return np.einsum("...ij,...j,...kj->...ik", vectors, values, vectors)
+
+
+def _assembled(blocks: np.ndarray, index: np.ndarray, n: int, upper_only: bool) -> sp.csc_matrix:
+    """The (n, n) sparse sum of the blocks at their indices (upper triangle only, or whole), plus a proximal
+    1e-9 on the diagonal."""
     rows = np.broadcast_to(index[..., :, None], blocks.shape)
     cols = np.broadcast_to(index[..., None, :], blocks.shape)
-    keep = (rows >= 0) & (cols >= 0) & (rows <= cols)
-    n = layout.n_vars + 1
-    diagonal = np.arange(layout.n_vars)  # a small proximal term; the elastic variable has none
-    values = np.concatenate([blocks[keep], np.full(layout.n_vars, 1e-9)])
+    keep = (rows >= 0) & (cols >= 0)
+    if upper_only:
+        keep &= rows <= cols
+    diagonal = np.arange(n)
+    values = np.concatenate([blocks[keep], np.full(n, 1e-9)])
     return sp.csc_matrix(
         (values, (np.concatenate([rows[keep], diagonal]), np.concatenate([cols[keep], diagonal]))), shape=(n, n)
     )
+
+
+def _global_curvature(
+    scaling: _Scaling, layout: _Layout, current: _Iterate, scale: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The part of the objective's Hessian that couples every span: f = φ(T, E_1..E_K) with
+    φ = λ Σ sqrt(E_k/T + ε) + (1 − λ) T. Returns D (n, K + 1), the scaled gradients of T and each E_k, and
+    Φ (K + 1, K + 1), φ's exact Hessian, so that this part is D Φ Dᵀ."""
+    terms = current.terms
+    n_spans, k = layout.n_spans, layout.dof
+    gradients = np.zeros((layout.n_vars, k + 1))
+    gradients[:n_spans, 0] = 1.0
+    gradients[:n_spans, 1:] = terms.energy_d_h
+    mask = layout.local >= 0
+    joint = np.broadcast_to(np.arange(k)[None, :, None], layout.local.shape)
+    np.add.at(gradients, (layout.local[mask], 1 + joint[mask]), terms.energy_d_state[mask])
+    gradients *= scale[:, None]
+    lam = scaling.jerk_weight
+    duration = float(current.spans.sum())
+    energy = terms.energy.sum(axis=0)
+    rms = current.jerk_rms
+    hessian = np.zeros((k + 1, k + 1))
+    hessian[0, 0] = lam * float(np.sum(energy / (duration**3 * rms) - energy**2 / (4 * duration**4 * rms**3)))
+    cross = lam * (-1 / (2 * duration**2 * rms) + energy / (4 * duration**3 * rms**3))
+    hessian[0, 1:] = hessian[1:, 0] = cross
+    hessian[1:, 1:] = np.diag(-lam / (4 * duration**2 * rms**3))
+    return gradients, hessian
 
 
 def _jacobian_entries(
@@ -413,20 +462,48 @@ def _continuity(layout: _Layout, current: _Iterate, scaling: _Scaling, scale: np
     return knots, joints, equations
 
 
-def _solve_qp(
+@dataclass(frozen=True)
+class _QpData:
+    """One QP around an iterate in the scaled variables x (n,), before a solver is chosen.
+
+    blocks / index: the exact span Hessian (`_hessian_blocks`); gradient (n,); a_eq (E, n), b_eq (E,): the
+    linearised continuity; g_matrix (M, n), g_upper (M,): the screened hull rows, each one-sided (its `sign`
+    says which side) at (s_idx, k_idx, hull_rows); lower / upper (n,): the variable box.
+    """
+
+    scale: np.ndarray
+    gradient: np.ndarray
+    blocks: np.ndarray
+    index: np.ndarray
+    a_eq: sp.csc_matrix
+    b_eq: np.ndarray
+    g_matrix: sp.csc_matrix
+    g_upper: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    sign: np.ndarray
+    s_idx: np.ndarray
+    k_idx: np.ndarray
+    hull_rows: np.ndarray
+    active: np.ndarray
+    knots: np.ndarray
+    joints: np.ndarray
+    equation_rows: list[tuple[np.ndarray, int, int]]  # per block of equations: (factor, end row, start row)
+
+
+def _qp_data(
     scaling: _Scaling,
     layout: _Layout,
     current: _Iterate,
     multipliers: np.ndarray | None,
     settings: SolverSettings,
-    extra_rows: np.ndarray | None = None,
-) -> _Step | None:
-    """One QP around `current`; None when PIQP fails."""
+    extra_rows: np.ndarray | None,
+) -> _QpData:
     n = layout.n_vars
     scale = _variable_scale(scaling, layout, current)
     gradient = _gradient(scaling, layout, current) * scale
     weights = _row_weights(scaling, multipliers, current)
-    hessian = _hessian(scaling, layout, current, weights, scale)
+    blocks, index = _hessian_blocks(scaling, layout, current, weights, scale)
 
     knots, joints, equations = _continuity(layout, current, scaling, scale)
     eq_rows, eq_cols, eq_vals, eq_rhs = [], [], [], []
@@ -437,15 +514,9 @@ def _solve_qp(
         eq_cols.append(cols[keep])
         eq_vals.append(vals[keep])
         eq_rhs.append(-residual)
-    n_eq = 2 * knots.size
-    a_eq = (
-        sp.coo_matrix(
-            (np.concatenate(eq_vals), (np.concatenate(eq_rows), np.concatenate(eq_cols))), shape=(n_eq, n + 1)
-        ).tocsc()
-        if n_eq
-        else None
+    a_eq = sp.csc_matrix(
+        (np.concatenate(eq_vals), (np.concatenate(eq_rows), np.concatenate(eq_cols))), shape=(2 * knots.size, n)
     )
-    b_eq = np.concatenate(eq_rhs) if n_eq else None
 
     active = np.abs(current.hull) >= settings.screen_threshold
     if multipliers is not None:
@@ -460,40 +531,138 @@ def _solve_qp(
         layout, current.terms, s_idx, k_idx, hull_rows, sign * scaling.row_scale[k_idx, r_idx], scale
     )
     keep = cols >= 0
-    n_ineq = s_idx.size
-    g_rows = np.concatenate([np.broadcast_to(np.arange(n_ineq)[:, None], cols.shape)[keep], np.arange(n_ineq)])
-    g_cols = np.concatenate([cols[keep], np.full(n_ineq, n)])
-    g_vals = np.concatenate([vals[keep], -np.ones(n_ineq)])
-    g_matrix = sp.coo_matrix((g_vals, (g_rows, g_cols)), shape=(n_ineq, n + 1)).tocsc()
-    g_upper = _BOUND - sign * current.hull[s_idx, k_idx, r_idx]
-
+    g_rows = np.broadcast_to(np.arange(s_idx.size)[:, None], cols.shape)[keep]
+    g_matrix = sp.csc_matrix((vals[keep], (g_rows, cols[keep])), shape=(s_idx.size, n))
     lower, upper = _variable_bounds(scaling, layout, current, scale)
-    cost = np.append(gradient, ELASTIC_PRICE)
+    return _QpData(
+        scale, gradient, blocks, index, a_eq, np.concatenate(eq_rhs), g_matrix,
+        _BOUND - sign * current.hull[s_idx, k_idx, r_idx], lower, upper, sign, s_idx, k_idx, hull_rows, active,
+        knots, joints, [(factor, end_row, start_row) for (_c, _v, _r, factor, end_row, start_row) in equations],
+    )
+
+
+def _solve_qp(
+    scaling: _Scaling,
+    layout: _Layout,
+    current: _Iterate,
+    multipliers: np.ndarray | None,
+    settings: SolverSettings,
+    extra_rows: np.ndarray | None = None,
+) -> _Step | None:
+    """One QP around `current`, condensed onto the spans (dense, DAQP) for short paths and sparse (PIQP) for
+    long ones; None when the QP solver fails."""
+    data = _qp_data(scaling, layout, current, multipliers, settings, extra_rows)
+    independent = layout.n_spans + layout.free_knots.size * layout.dof
+    solved = None
+    if independent <= settings.condense_below:
+        solved = _condensed_solution(scaling, layout, current, data)
+    if solved is None:
+        solved = _sparse_solution(layout, data, elastic=current.violation > 0.0)
+    if solved is None and settings.condense_below < independent <= _CONDENSE_AT_MOST:
+        solved = _condensed_solution(scaling, layout, current, data)  # PIQP stalls on some degenerate QPs
+    if solved is None:
+        return None
+    x, hull_multiplier, equality_multiplier, change = solved
+    step_multipliers = np.zeros_like(current.terms.rows)
+    step_multipliers[data.s_idx, data.k_idx, data.hull_rows] = hull_multiplier * data.sign
+    count = data.knots.size
+    for block, (factor, end_row, start_row) in enumerate(data.equation_rows):
+        part = equality_multiplier[block * count : (block + 1) * count] * factor
+        np.add.at(step_multipliers, (data.knots - 1, data.joints, np.full_like(data.knots, end_row)), part)
+        np.add.at(step_multipliers, (data.knots, data.joints, np.full_like(data.knots, start_row)), -part)
+    largest = float(np.max(np.abs(hull_multiplier), initial=0.0))
+    return _Step(x, data.scale, data.gradient, change, step_multipliers, largest, data.active)
+
+
+def _sparse_solution(
+    layout: _Layout, data: _QpData, elastic: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
+    """The full-space QP by PIQP, its Hessian convexified per span block: x (n,), hull and continuity
+    multipliers, and the model's change of the objective. With `elastic`, one variable σ ≥ 0 (priced
+    ELASTIC_PRICE) relaxes every hull row; without, the iterate is inside every row, so x = 0 is feasible."""
+    n = layout.n_vars
+    extra = 1 if elastic else 0
+    hessian = _assembled(_clipped(data.blocks), data.index, n + extra, upper_only=True)
+    m = data.g_upper.size
+    g_matrix, a_eq = data.g_matrix, data.a_eq
+    cost, lower, upper = data.gradient, data.lower, data.upper
+    if elastic:
+        g_matrix = sp.hstack([g_matrix, sp.csc_matrix(-np.ones((m, 1)))], format="csc")
+        a_eq = sp.hstack([a_eq, sp.csc_matrix((a_eq.shape[0], 1))], format="csc")
+        cost, lower, upper = np.append(cost, ELASTIC_PRICE), np.append(lower, 0.0), np.append(upper, np.inf)
     solver = piqp.SparseSolver()
     solver.settings.verbose = False
     solver.settings.max_iter = 200
-    solver.setup(hessian, cost, a_eq, b_eq, g_matrix, np.full(n_ineq, -np.inf), g_upper, lower, upper)
-    status = solver.solve()
-    if status != piqp.PIQP_SOLVED:
+    solver.settings.eps_abs = solver.settings.eps_rel = 1e-6  # the SQP stops at 1e-6 of the objective
+    solver.settings.reg_lower_limit = 1e-8  # below it the KKT factorisation lost the dual on long paths
+    solver.setup(hessian, cost, a_eq, data.b_eq, g_matrix, np.full(m, -np.inf), data.g_upper, lower, upper)
+    if solver.solve() != piqp.PIQP_SOLVED:
         return None
     result = solver.result
     x = np.asarray(result.x)
-    step_multipliers = np.zeros_like(current.terms.rows)
-    hull_multiplier = np.asarray(result.z_u) * sign  # on the limit-relative row
-    step_multipliers[s_idx, k_idx, hull_rows] = hull_multiplier
-    if n_eq:
-        y = np.asarray(result.y)
-        for block, (_c, _v, _r, factor, end_row, start_row) in enumerate(equations):
-            part = y[block * knots.size : (block + 1) * knots.size] * factor
-            np.add.at(step_multipliers, (knots - 1, joints, np.full_like(knots, end_row)), part)
-            np.add.at(step_multipliers, (knots, joints, np.full_like(knots, start_row)), -part)
     change = float(cost[:n] @ x[:n] + x @ (hessian @ x) - 0.5 * hessian.diagonal() @ x**2)
-    largest = float(np.max(np.abs(result.z_u), initial=0.0))
-    return _Step(x[:n], scale, gradient, change, step_multipliers, largest, active)
+    return x[:n], np.asarray(result.z_u), np.asarray(result.y), change
+
+
+def _condensed_solution(
+    scaling: _Scaling, layout: _Layout, current: _Iterate, data: _QpData
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
+    """The QP condensed onto the independent variables u (spans, free knot positions): the knot velocities and
+    accelerations z follow from the continuity equations, z = X u + z0. The reduced Hessian WᵀHW (exact,
+    with the jerk term's global part) is eigen-clipped as a whole, so the step is Newton's where the problem is
+    convex; DAQP (dual active set) solves the dense QP. Returns what `_sparse_solution` does."""
+    n, n_spans, k = layout.n_vars, layout.n_spans, layout.dof
+    z_cols = np.arange(n_spans, n_spans + 2 * (n_spans - 1) * k)
+    u_cols = np.setdiff1d(np.arange(n), z_cols)
+    basis = np.zeros((n, u_cols.size))
+    basis[u_cols, np.arange(u_cols.size)] = 1.0
+    offset = np.zeros(n)
+    if z_cols.size:
+        factor = splu(data.a_eq[:, z_cols].tocsc())
+        basis[z_cols] = -factor.solve(data.a_eq[:, u_cols].toarray())
+        offset[z_cols] = factor.solve(data.b_eq)
+    hessian = _assembled(data.blocks, data.index, n, upper_only=False)
+    gradients, outer = _global_curvature(scaling, layout, current, data.scale)
+    reduced_gradients = basis.T @ gradients
+    reduced = basis.T @ (hessian @ basis) + reduced_gradients @ outer @ reduced_gradients.T
+    values, vectors = np.linalg.eigh(reduced)
+    values = np.maximum(values, 1e-8 * max(float(np.abs(values).max()), 1e-12))
+    reduced = (vectors * values) @ vectors.T
+    cost = basis.T @ (data.gradient + hessian @ offset)
+
+    m = data.g_upper.size
+    z_lower, z_upper = data.lower[z_cols] - offset[z_cols], data.upper[z_cols] - offset[z_cols]
+    rows = np.vstack([
+        np.hstack([data.g_matrix @ basis, -np.ones((m, 1))]),
+        np.hstack([basis[z_cols], np.zeros((z_cols.size, 1))]),
+    ])
+    upper = np.concatenate([data.upper[u_cols], [np.inf], data.g_upper - data.g_matrix @ offset, z_upper])
+    lower = np.concatenate([data.lower[u_cols], [0.0], np.full(m, -np.inf), z_lower])
+    qp_hessian = np.zeros((u_cols.size + 1, u_cols.size + 1))
+    qp_hessian[:-1, :-1] = reduced
+    qp_hessian[-1, -1] = 1e-8
+    arguments = (qp_hessian, np.append(cost, ELASTIC_PRICE), rows, upper, lower, np.zeros(upper.size, dtype=np.int32))
+    x_u, _, exitflag, info = daqp.solve(*arguments)
+    if exitflag < 0:  # a degenerate active set cycles: proximal iterations resolve it (measured on 48 waypoints)
+        x_u, _, exitflag, info = daqp.solve(*arguments, eps_prox=1e-6)
+    if exitflag < 0:  # still infeasible or out of iterations: the caller falls back to the sparse QP
+        return None
+    x_u = np.asarray(x_u)
+    x = basis @ x_u[:-1] + offset
+    dual = np.asarray(info["lam"])
+    bounds = u_cols.size + 1
+    hull_multiplier = np.maximum(dual[bounds : bounds + m], 0.0)
+    z_multiplier = dual[bounds + m :]
+    # The continuity multipliers from the z block of the full KKT conditions: g + Hx + Gᵀμ + (bounds) + Aᵀy = 0.
+    residual = data.gradient + hessian @ x + data.g_matrix.T @ hull_multiplier
+    residual[z_cols] += z_multiplier
+    equality = -splu(data.a_eq[:, z_cols].T.tocsc()).solve(residual[z_cols]) if z_cols.size else np.zeros(0)
+    change = float(cost @ x_u[:-1] + 0.5 * x_u[:-1] @ reduced @ x_u[:-1])
+    return x, hull_multiplier, equality, change
 
 
 def _variable_bounds(scaling: _Scaling, layout: _Layout, current: _Iterate, scale: np.ndarray):
-    """Box of the scaled step: a trust region on the spans, the limits on knot states, σ ≥ 0."""
+    """Box of the scaled step (n,): a trust region on the spans, the limits on knot states."""
     n_spans = layout.n_spans
     span_lower = np.maximum(-0.5, (MIN_SPAN_S - current.spans) / current.spans)
     span_upper = np.full(n_spans, MAX_STEP_GROWTH)
@@ -505,8 +674,8 @@ def _variable_bounds(scaling: _Scaling, layout: _Layout, current: _Iterate, scal
     joint_upper = np.where(scaling.bounded, scaling.upper, np.inf)
     position_lower = np.maximum(joint_lower[None] - positions, -MAX_POSITION_STEP).ravel()
     position_upper = np.minimum(joint_upper[None] - positions, MAX_POSITION_STEP).ravel()
-    lower = np.concatenate([span_lower, -_BOUND - velocity, -_BOUND - acceleration, position_lower, [0.0]])
-    upper = np.concatenate([span_upper, _BOUND - velocity, _BOUND - acceleration, position_upper, [np.inf]])
+    lower = np.concatenate([span_lower, -_BOUND - velocity, -_BOUND - acceleration, position_lower])
+    upper = np.concatenate([span_upper, _BOUND - velocity, _BOUND - acceleration, position_upper])
     return np.minimum(lower, 0.0), np.maximum(upper, 0.0)
 
 
@@ -553,4 +722,5 @@ def _best_time_scale(scaling: _Scaling, iterate: _Iterate) -> float:
     lam = scaling.jerk_weight
     jerk = float(iterate.jerk_rms.sum())
     best = (3 * lam * jerk / ((1 - lam) * float(iterate.spans.sum()))) ** 0.25 if lam > 0 else 0.0
-    return float(max(feasible, best))
+    shortest = MIN_SPAN_S / float(iterate.spans.min())  # no span below the minimum (a path that does not move)
+    return float(max(feasible, best, shortest))
