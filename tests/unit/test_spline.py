@@ -10,7 +10,6 @@ from trajplan.core.spline import (
     JERK_GRAM,
     interpolate,
     jerk_metric,
-    knot_states,
     knot_vector,
     span_bezier,
     span_ordinates,
@@ -23,19 +22,6 @@ intervals_st = st.lists(st.floats(0.05, 5.0), min_size=1, max_size=14).map(np.ar
 
 def waypoints_for(n: int, seed: int) -> np.ndarray:
     return np.random.default_rng(seed).uniform(-3, 3, (n, 3))
-
-
-@settings(max_examples=60, deadline=None)
-@given(intervals_st, st.integers(0, 10_000))
-def test_symbolic_knot_states_match_scipy(intervals: np.ndarray, seed: int) -> None:
-    """The generic banded elimination (used on casadi symbols) agrees with scipy's interpolation."""
-    times = times_from_intervals(intervals)
-    waypoints = waypoints_for(len(times), seed)
-    spline = interpolate(times, waypoints)
-    velocities, accelerations = knot_states(list(times), list(waypoints))
-    scale = max(1.0, float(np.abs(spline(times, 2)).max()))
-    assert np.allclose(np.array(velocities), spline(times, 1), atol=1e-8 * scale)
-    assert np.allclose(np.array(accelerations), spline(times, 2), atol=1e-8 * scale)
 
 
 @settings(max_examples=60, deadline=None)

@@ -1,17 +1,15 @@
-"""Quintic B-spline maths shared by the optimiser (CasADi SX) and the numeric path (numpy/scipy).
+"""Quintic B-spline maths shared by the engine's span kernel and the numeric checks (numpy/scipy).
 
 The trajectory of K joints through I waypoints is one clamped quintic B-spline per joint on the knot vector
 
     [0]*6 + [t_1 .. t_{I-2}] + [T]*6          (n + 6 = I + 10 knots, n = I + 4 control points)
 
-whose interior knots are the waypoint times. Interpolating the I waypoints plus zero velocity and
-acceleration at both ends fixes the n control points: the first three equal the first waypoint, the last three
-the last one, and the I − 2 in between solve a banded system (bandwidth 2 each side). B-spline collocation
-matrices are totally positive, so Gaussian elimination without pivoting is stable (de Boor), which lets the
-same code run on casadi SX symbols.
+whose interior knots are the waypoint times (or, with several knots per waypoint interval, every knot time).
+Interpolating the knot positions plus zero velocity and acceleration at both ends fixes the n control points
+(a banded system, solved by scipy's `make_interp_spline`).
 
-Functions written "generically" only use + − * / on their arguments, so they accept floats, numpy arrays or
-casadi SX expressions alike. Per-joint quantities are then "vectors": numpy arrays of shape (K,) or SX (1, K).
+Functions written "generically" only use + − * / on their arguments, so they accept floats or numpy arrays alike
+(per-joint quantities are arrays of shape (K,), or with leading span axes).
 """
 
 from __future__ import annotations
@@ -53,117 +51,6 @@ def interpolate(times: np.ndarray, waypoints: np.ndarray) -> BSpline:
     offset = waypoints[0]
     relative = make_interp_spline(times, waypoints - offset, k=DEGREE, bc_type=(ends, ends))
     return BSpline(relative.t, relative.c + offset, DEGREE)
-
-
-def basis_derivatives(span: int, u: Any, knots: Sequence[Any], n_ders: int) -> list[list[Any]]:
-    """Non-zero basis functions N_{span-5..span} and their derivatives at `u` (The NURBS Book, A2.3).
-
-    Generic in the knot type. Returns ders[k][j] = d^k/du^k N_{span-5+j}(u), k = 0..n_ders, j = 0..5.
-    Requires knots[span] <= u < knots[span + 1] with knots[span + 1] > knots[span].
-    """
-    p = DEGREE
-    left: list[Any] = [0.0] * (p + 1)
-    right: list[Any] = [0.0] * (p + 1)
-    ndu: list[list[Any]] = [[0.0] * (p + 1) for _ in range(p + 1)]
-    ndu[0][0] = 1.0
-    for j in range(1, p + 1):
-        left[j] = u - knots[span + 1 - j]
-        right[j] = knots[span + j] - u
-        saved: Any = 0.0
-        for r in range(j):
-            ndu[j][r] = right[r + 1] + left[j - r]
-            temp = ndu[r][j - 1] / ndu[j][r]
-            ndu[r][j] = saved + right[r + 1] * temp
-            saved = left[j - r] * temp
-        ndu[j][j] = saved
-    ders: list[list[Any]] = [[ndu[j][p] for j in range(p + 1)]]
-    for _ in range(n_ders):
-        ders.append([0.0] * (p + 1))
-    for r in range(p + 1):
-        a: list[list[Any]] = [[0.0] * (p + 1) for _ in range(2)]
-        s1, s2 = 0, 1
-        a[0][0] = 1.0
-        for k in range(1, n_ders + 1):
-            d: Any = 0.0
-            rk, pk = r - k, p - k
-            if r >= k:
-                a[s2][0] = a[s1][0] / ndu[pk + 1][rk]
-                d = a[s2][0] * ndu[rk][pk]
-            j1 = 1 if rk >= -1 else -rk
-            j2 = k - 1 if r - 1 <= pk else p - r
-            for j in range(j1, j2 + 1):
-                a[s2][j] = (a[s1][j] - a[s1][j - 1]) / ndu[pk + 1][rk + j]
-                d = d + a[s2][j] * ndu[rk + j][pk]
-            if r <= pk:
-                a[s2][k] = -a[s1][k - 1] / ndu[pk + 1][r]
-                d = d + a[s2][k] * ndu[r][pk]
-            ders[k][r] = d
-            s1, s2 = s2, s1
-    factor = float(p)
-    for k in range(1, n_ders + 1):
-        for j in range(p + 1):
-            ders[k][j] = ders[k][j] * factor
-        factor *= p - k
-    return ders
-
-
-def knot_states(times: Sequence[Any], waypoints: Sequence[Any]) -> tuple[list[Any], list[Any]]:
-    """Velocity and acceleration at every waypoint of the rest-to-rest interpolating quintic. Generic.
-
-    times: I scalars [s]; waypoints: I joint vectors [rad]. Returns (velocities, accelerations): I joint vectors
-    each [rad/s], [rad/s²]; both are zero at the first and last waypoint.
-    """
-    n_way = len(times)
-    zero = waypoints[0] * 0.0
-    if n_way == 2:
-        return [zero, zero], [zero, zero]
-    knots = [times[0]] * (DEGREE + 1) + list(times[1:-1]) + [times[-1]] * (DEGREE + 1)
-    # Row r (interior waypoint r = 1..I-2) sees control points c_r .. c_{r+4}; knot t_r is knots[5 + r].
-    ders = [basis_derivatives(DEGREE + r, times[r], knots, 2) for r in range(1, n_way - 1)]
-    control: list[Any] = [waypoints[0]] * 3 + [None] * (n_way - 2) + [waypoints[-1]] * 3
-    m = n_way - 2  # unknowns c_3 .. c_{I}
-    rows: list[list[Any]] = []
-    rhs: list[Any] = []
-    for r in range(1, n_way - 1):
-        coeffs = ders[r - 1][0]
-        row: list[Any] = [0.0] * 5
-        b = waypoints[r]
-        for j in range(5):
-            col = r + j
-            if 3 <= col <= n_way:
-                row[j] = coeffs[j]
-            else:
-                b = b - coeffs[j] * control[col]
-        rows.append(row)
-        rhs.append(b)
-    # Banded elimination without pivoting. Row ρ holds columns ρ-2 .. ρ+2 at positions 0..4.
-    for piv in range(m):
-        for below in (1, 2):
-            rho = piv + below
-            if rho >= m:
-                break
-            pos = 2 - below  # position of column `piv` in row `rho`
-            factor = rows[rho][pos] / rows[piv][2]
-            for shift in range(1, 3):
-                rows[rho][pos + shift] = rows[rho][pos + shift] - factor * rows[piv][2 + shift]
-            rhs[rho] = rhs[rho] - factor * rhs[piv]
-    unknown: list[Any] = [None] * m
-    for rho in range(m - 1, -1, -1):
-        acc = rhs[rho]
-        for shift in (1, 2):
-            if rho + shift < m:
-                acc = acc - rows[rho][2 + shift] * unknown[rho + shift]
-        unknown[rho] = acc / rows[rho][2]
-    control[3 : 3 + m] = unknown
-    velocities = [zero]
-    accelerations = [zero]
-    for r in range(1, n_way - 1):
-        d = ders[r - 1]
-        velocities.append(sum((d[1][j] * control[r + j] for j in range(5)), zero))
-        accelerations.append(sum((d[2][j] * control[r + j] for j in range(5)), zero))
-    velocities.append(zero)
-    accelerations.append(zero)
-    return velocities, accelerations
 
 
 def span_bezier(h: Any, p0: Any, v0: Any, a0: Any, p1: Any, v1: Any, a1: Any) -> tuple[list[Any], ...]:
