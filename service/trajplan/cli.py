@@ -113,7 +113,9 @@ def _plan_one(cache: Any, data: Any) -> dict[str, Any]:
         rate = request.sample_rate_hz
         if rate is not None:
             problem.check_sample_budget(rate, DEFAULT_MAX_SAMPLES)
-        result = plan(problem, cache, refine=request.refine, knots_per_interval=request.knots_per_interval).to_dict()
+        result = plan(
+            problem, cache, refine=request.refine, knots_per_interval=request.knots_per_interval
+        ).to_dict()
         if rate is not None:
             result["samples"] = capped_samples(result["knots"], result["coefficients"], rate, DEFAULT_MAX_SAMPLES)
     except TrajplanError as exc:

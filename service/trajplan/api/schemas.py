@@ -10,7 +10,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from trajplan.core.planner import DEFAULT_KNOTS_PER_INTERVAL, MAX_KNOTS_PER_INTERVAL
+from trajplan.core.planner import AUTO_KNOTS_PER_INTERVAL, DEFAULT_KNOTS_PER_INTERVAL, MAX_KNOTS_PER_INTERVAL
 from trajplan.core.problem import DEFAULT_MAX_WAYPOINTS, PlanProblem
 from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry, shipped_robots
 from trajplan.errors import InvalidRequest
@@ -53,10 +53,11 @@ class PlanRequestModel(BaseModel):
     timeout_ms: float | None = Field(
         default=None, gt=0, description="deadline for the whole plan [ms], at most the server's max_timeout_ms"
     )
-    knots_per_interval: int = Field(
-        default=DEFAULT_KNOTS_PER_INTERVAL, ge=1, le=MAX_KNOTS_PER_INTERVAL, strict=True,
-        description="B-spline spans per waypoint interval: more gives the spline the freedom to approach the "
-        "jerk-limited time optimum, at a cost linear in the spans",
+    knots_per_interval: int | None = Field(
+        default=None, ge=1, le=MAX_KNOTS_PER_INTERVAL, strict=True,
+        description=f"B-spline spans per waypoint interval: more gives the spline the freedom to approach the "
+        f"jerk-limited time optimum, at a cost linear in the spans. Omitted: {DEFAULT_KNOTS_PER_INTERVAL}, or "
+        f"{AUTO_KNOTS_PER_INTERVAL[-1]} where {DEFAULT_KNOTS_PER_INTERVAL} cannot keep the position limits",
     )
 
     def limit_overrides(self) -> dict[str, list[float] | None]:

@@ -77,6 +77,9 @@ class PlanResult:
 
 
 DEFAULT_KNOTS_PER_INTERVAL = 1
+# Omitted, knots_per_interval is 1 (the fastest), then 2 where one knot per interval cannot keep the position
+# limits (measured: tool paths whose spline must stop near a limit between waypoints).
+AUTO_KNOTS_PER_INTERVAL = (DEFAULT_KNOTS_PER_INTERVAL, 2)
 MAX_KNOTS_PER_INTERVAL = 16
 MAX_SPANS = 8000  # knots_per_interval × (I − 1): bounds one plan's time and memory
 WAYPOINT_TOLERANCE_RAD = 1e-6
@@ -93,7 +96,7 @@ def plan(
     refine: bool = True,
     sample_rate_hz: float | None = None,
     inference_ms: float = 0.0,
-    knots_per_interval: int = DEFAULT_KNOTS_PER_INTERVAL,
+    knots_per_interval: int | None = None,
     deadline: float | None = None,
 ) -> PlanResult:
     """Plan `problem`.
@@ -101,36 +104,34 @@ def plan(
     initial_intervals: (I − 1,) [s] from a learned warm start (labelled `warm_start`, e.g. "model"); None, or
     intervals that are not finite and positive, use the heuristic (and say so in the result's `warm_start`).
     With `refine` False the (time-scaled, hence feasible) start itself is returned. knots_per_interval: spans of
-    the spline per waypoint interval (1 to MAX_KNOTS_PER_INTERVAL). deadline: time.monotonic() [s] after which
-    the SQP stops and its best feasible iterate is returned.
+    the spline per waypoint interval (1 to MAX_KNOTS_PER_INTERVAL); None chooses: DEFAULT_KNOTS_PER_INTERVAL,
+    then AUTO_KNOTS_PER_INTERVAL when that cannot keep the position limits. deadline: time.monotonic() [s] after
+    which the SQP stops and its best feasible iterate is returned.
     Raises InfeasibleProblem when no trajectory inside the position limits was found, TrajplanError when a
     trajectory fails the final check (never returned).
     """
     start = time.perf_counter()
-    if not 1 <= knots_per_interval <= MAX_KNOTS_PER_INTERVAL:
-        raise InvalidRequest(
-            "knots_per_interval", f"must be an integer in [1, {MAX_KNOTS_PER_INTERVAL}], got {knots_per_interval}"
-        )
-    if knots_per_interval * (problem.n_waypoints - 1) > MAX_SPANS:
-        raise InvalidRequest(
-            "knots_per_interval",
-            f"{knots_per_interval} spans per interval over {problem.n_waypoints - 1} intervals exceed the maximum of "
-            f"{MAX_SPANS} spans",
-        )
+    choices = [knots_per_interval] if knots_per_interval is not None else list(AUTO_KNOTS_PER_INTERVAL)
+    for count in choices:
+        _check_knots(problem, count)
     warm_start, model_version, initial = _start(problem, initial_intervals, warm_start, model_version)
     heuristic_ms = (time.perf_counter() - start) * 1e3
 
     iterations, sqp_ms = 0, 0.0
     status, solver_status = "feasible", "not refined"
     final = initial
-    if refine:
-        knot_times, positions = refined_knots(initial, problem.waypoints, knots_per_interval)
-        outcome = solver.solve(problem, np.diff(knot_times), positions, knots_per_interval, deadline)
-        iterations, sqp_ms, solver_status = outcome.iterations, outcome.solve_ms, outcome.return_status
-        reached = evaluate_knots(problem, _times(outcome.spans), outcome.knot_positions, knots_per_interval)
+    for attempt, count in enumerate(choices if refine else []):
+        if attempt and _inside_positions(final):
+            break
+        knot_times, positions = refined_knots(initial, problem.waypoints, count)
+        outcome = solver.solve(problem, np.diff(knot_times), positions, count, deadline)
+        iterations, sqp_ms = iterations + outcome.iterations, sqp_ms + outcome.solve_ms
+        solver_status = outcome.return_status
+        reached = evaluate_knots(problem, _times(outcome.spans), outcome.knot_positions, count)
         candidate = _repaired(problem, reached)
-        if candidate is not None and (outcome.converged or candidate.objective <= final.objective
-                                      or not _inside_positions(final)):
+        if candidate is not None and (
+            outcome.converged or candidate.objective <= final.objective or not _inside_positions(final)
+        ):
             final = candidate
             status = "optimal" if outcome.converged else "feasible"
     if not _inside_positions(final):
@@ -165,6 +166,19 @@ def plan(
         samples=samples,
         solver_status=solver_status,
     )
+
+
+def _check_knots(problem: PlanProblem, knots_per_interval: int) -> None:
+    if not 1 <= knots_per_interval <= MAX_KNOTS_PER_INTERVAL:
+        raise InvalidRequest(
+            "knots_per_interval", f"must be an integer in [1, {MAX_KNOTS_PER_INTERVAL}], got {knots_per_interval}"
+        )
+    if knots_per_interval * (problem.n_waypoints - 1) > MAX_SPANS:
+        raise InvalidRequest(
+            "knots_per_interval",
+            f"{knots_per_interval} spans per interval over {problem.n_waypoints - 1} intervals exceed the maximum of "
+            f"{MAX_SPANS} spans",
+        )
 
 
 def _start(
