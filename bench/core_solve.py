@@ -67,6 +67,9 @@ def main() -> None:
             iterations.append(result.iterations)
             converged += result.status == "optimal"
             gains.append(1 - result.objective / initial.objective)
+        if not sqp_ms:
+            print(f"| {n_waypoints} | – | – | – | – | – | 0/{args.cases} ({failed} infeasible) | – |", flush=True)
+            continue
         print(
             f"| {n_waypoints} | {np.median(sqp_ms):.1f} | {np.percentile(sqp_ms, 90):.1f} | "
             f"{np.median(plan_ms):.1f} | {np.percentile(plan_ms, 90):.1f} | {np.median(iterations):.0f} | "

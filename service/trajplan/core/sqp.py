@@ -38,8 +38,7 @@ from trajplan.core.spline import interpolate
 
 _DEBUG = bool(os.environ.get("SQP_DEBUG"))
 MIN_SPAN_S = 1e-3
-MAX_STEP_GROWTH = 1.0  # a span may grow by at most this fraction of itself per iteration, and shrink by half
-MIN_RADIUS = 1e-3  # the smallest trust radius (relative change of a span) before the SQP gives up
+MAX_STEP_GROWTH = 1.0  # a span may grow by this fraction of itself per iteration, and shrink by half
 MAX_POSITION_STEP = 0.5  # rad, per iteration, for a knot position that is no waypoint
 ELASTIC_PRICE = 1e4
 # Rows are imposed on [−(1 − δ), 1 − δ]: a solution accepted at the primal tolerance still keeps every limit.
@@ -114,7 +113,7 @@ class _Iterate:
     hull: np.ndarray  # (S, K, R_hull) hull rows, limit-relative (position: from the range's centre)
     objective: float
     jerk_rms: np.ndarray  # (K,) sqrt(E_k / T + ε)
-    violation: float  # the largest excess of a hull row or knot state over its bound (limit units)
+    violation: float  # l1 sum of every hull row and knot state beyond its bound
 
 
 class _Scaling:
@@ -166,13 +165,12 @@ class SqpSolver:
         history: list[float] = []
         status, converged, iteration = "max iterations", False, 0
         last_duration = 0.0
-        radius = MAX_STEP_GROWTH
         for iteration in range(1, self.settings.max_iterations + 1):
             began = time.monotonic()
             if deadline is not None and began + last_duration > deadline:
                 status, iteration = "deadline", iteration - 1  # the next iteration would end past it
                 break
-            screened = _screened_step(scaling, layout, current, multipliers, self.settings, radius)
+            screened = _screened_step(scaling, layout, current, multipliers, self.settings)
             if screened is None:
                 status = "qp failed"
                 break
@@ -185,16 +183,12 @@ class SqpSolver:
             ):
                 status, converged = "converged", True
                 break
-            accepted, alpha = _line_search(scaling, layout, current, step, full_step, penalty)
-            # a trust radius on the spans' relative change: shrunk to what the line search took, grown on full steps
-            step_size = float(np.max(np.abs(step.x[: layout.n_spans]), initial=0.0))
-            radius = min(2 * radius, MAX_STEP_GROWTH) if alpha == 1.0 else max(alpha * step_size, MIN_RADIUS)
+            accepted = _line_search(scaling, layout, current, step, full_step, penalty)
             if accepted is None:
                 status = "line search failed"
                 converged = current.violation <= self.settings.tolerance and predicted <= 1e-4 * abs(current.objective)
                 break
-            # the objective of feasible iterates only: while outside, the merit's penalty still moves
-            history = history + [accepted.objective] if accepted.violation <= self.settings.tolerance else []
+            history.append(accepted.objective + penalty * accepted.violation)
             current = accepted
             last_duration = time.monotonic() - began
             if len(history) > _STALL_ITERATIONS and history[-_STALL_ITERATIONS - 1] - history[-1] <= (
@@ -213,18 +207,13 @@ class SqpSolver:
 
 
 def _screened_step(
-    scaling: _Scaling,
-    layout: _Layout,
-    current: _Iterate,
-    multipliers: np.ndarray | None,
-    settings: SolverSettings,
-    radius: float,
+    scaling: _Scaling, layout: _Layout, current: _Iterate, multipliers: np.ndarray | None, settings: SolverSettings
 ) -> tuple[_Step, _Iterate] | None:
     """The QP step with rows screened by activity; rows that the full step drives outside their limit (while left
     out of the QP) are added and the QP solved again, at most three times."""
     extra: np.ndarray | None = None
     for attempt in range(4):
-        step = _solve_qp(scaling, layout, current, multipliers, settings, radius, extra)
+        step = _solve_qp(scaling, layout, current, multipliers, settings, extra)
         if step is None:
             return None
         trial = _project(scaling, *_stepped(layout, current, step, 1.0))
@@ -282,13 +271,9 @@ def _iterate(
     hull *= scaling.row_scale[None]
     hull[:, ~scaling.row_exists] = 0.0
     hull[1:, :, _FIRST_JERK_ROW] = 0.0  # the jerk at an inner knot is its left span's last jerk row already
-    # The largest excess over any bound: the measure the QP's one elastic variable minimises (an l∞ merit).
-    excess = max(
-        float(np.max(np.abs(hull), initial=0.0)),
-        float(np.max(np.abs(velocities) / scaling.velocity)),
-        float(np.max(np.abs(accelerations) / scaling.acceleration)),
-    )
-    excess = max(excess - _BOUND, 0.0)
+    excess = np.maximum(np.abs(hull) - _BOUND, 0.0).sum()
+    excess += np.maximum(np.abs(velocities) / scaling.velocity - _BOUND, 0.0).sum()
+    excess += np.maximum(np.abs(accelerations) / scaling.acceleration - _BOUND, 0.0).sum()
     energy = terms.energy.sum(axis=0)
     jerk_rms = np.sqrt(energy / duration + _SQRT_EPS)
     lam = scaling.jerk_weight
@@ -305,7 +290,7 @@ class _Step:
     gradient: np.ndarray
     model_change: float  # gᵀx + ½xᵀHx, the QP model's predicted change of the objective
     multipliers: np.ndarray  # (S, K, R) signed multipliers of the kernel rows (hull and continuity)
-    largest_multiplier: float  # Σ|μ| of the hull rows
+    largest_multiplier: float
     screened: np.ndarray  # (S, K, R_hull) the hull rows this QP held
 
 
@@ -512,14 +497,11 @@ def _qp_data(
     current: _Iterate,
     multipliers: np.ndarray | None,
     settings: SolverSettings,
-    radius: float,
     extra_rows: np.ndarray | None,
 ) -> _QpData:
     n = layout.n_vars
     scale = _variable_scale(scaling, layout, current)
     gradient = _gradient(scaling, layout, current) * scale
-    if current.violation > settings.tolerance:
-        gradient = gradient * 0.0  # restoration: outside a position range, the step seeks feasibility alone
     weights = _row_weights(scaling, multipliers, current)
     blocks, index = _hessian_blocks(scaling, layout, current, weights, scale)
 
@@ -551,7 +533,7 @@ def _qp_data(
     keep = cols >= 0
     g_rows = np.broadcast_to(np.arange(s_idx.size)[:, None], cols.shape)[keep]
     g_matrix = sp.csc_matrix((vals[keep], (g_rows, cols[keep])), shape=(s_idx.size, n))
-    lower, upper = _variable_bounds(scaling, layout, current, radius)
+    lower, upper = _variable_bounds(scaling, layout, current, scale)
     return _QpData(
         scale, gradient, blocks, index, a_eq, np.concatenate(eq_rhs), g_matrix,
         _BOUND - sign * current.hull[s_idx, k_idx, r_idx], lower, upper, sign, s_idx, k_idx, hull_rows, active,
@@ -565,12 +547,11 @@ def _solve_qp(
     current: _Iterate,
     multipliers: np.ndarray | None,
     settings: SolverSettings,
-    radius: float,
     extra_rows: np.ndarray | None = None,
 ) -> _Step | None:
     """One QP around `current`, condensed onto the spans (dense, DAQP) for short paths and sparse (PIQP) for
     long ones; None when the QP solver fails."""
-    data = _qp_data(scaling, layout, current, multipliers, settings, radius, extra_rows)
+    data = _qp_data(scaling, layout, current, multipliers, settings, extra_rows)
     independent = layout.n_spans + layout.free_knots.size * layout.dof
     solved = None
     if independent <= settings.condense_below:
@@ -589,7 +570,7 @@ def _solve_qp(
         part = equality_multiplier[block * count : (block + 1) * count] * factor
         np.add.at(step_multipliers, (data.knots - 1, data.joints, np.full_like(data.knots, end_row)), part)
         np.add.at(step_multipliers, (data.knots, data.joints, np.full_like(data.knots, start_row)), -part)
-    largest = float(np.sum(np.abs(hull_multiplier)))  # the l∞ merit's penalty must exceed the l1 norm of these
+    largest = float(np.max(np.abs(hull_multiplier), initial=0.0))
     return _Step(x, data.scale, data.gradient, change, step_multipliers, largest, data.active)
 
 
@@ -680,13 +661,11 @@ def _condensed_solution(
     return x, hull_multiplier, equality, change
 
 
-def _variable_bounds(
-    scaling: _Scaling, layout: _Layout, current: _Iterate, radius: float
-) -> tuple[np.ndarray, np.ndarray]:
+def _variable_bounds(scaling: _Scaling, layout: _Layout, current: _Iterate, scale: np.ndarray):
     """Box of the scaled step (n,): a trust region on the spans, the limits on knot states."""
     n_spans = layout.n_spans
-    span_lower = np.maximum(-min(0.5, radius), (MIN_SPAN_S - current.spans) / current.spans)
-    span_upper = np.full(n_spans, radius)
+    span_lower = np.maximum(-0.5, (MIN_SPAN_S - current.spans) / current.spans)
+    span_upper = np.full(n_spans, MAX_STEP_GROWTH)
     velocity = current.velocities[1:-1].ravel() / np.tile(scaling.velocity, n_spans - 1)
     acceleration = current.accelerations[1:-1].ravel() / np.tile(scaling.acceleration, n_spans - 1)
     knots = layout.free_knots
@@ -702,25 +681,22 @@ def _variable_bounds(
 
 def _line_search(
     scaling: _Scaling, layout: _Layout, current: _Iterate, step: _Step, full_step: _Iterate, penalty: float
-) -> tuple[_Iterate | None, float]:
-    """Backtrack on the l∞ merit f + ρ·violation from the full step: the accepted iterate and its step fraction,
-    or (None, 0) when no step of ≥ 2⁻¹² decreases it.
+) -> _Iterate | None:
+    """Backtrack on the l1 merit f + ρ·violation from the full step; None when no step of ≥ 2⁻¹² decreases it.
 
     Each trial is first scaled uniformly in time to the best scale that keeps the velocity, acceleration and jerk
     limits (exact for those three): iterates stay feasible but for position, a full step is not refused for the
     second-order overshoot of a linearised limit (the Maratos effect), and the global direction that the
     per-span Hessian models too convex (all spans together, through J's sqrt(E/T)) is minimised exactly."""
-    restoring = current.violation > 0.0
-    weight = 0.0 if restoring else 1.0  # while restoring feasibility, the violation alone is the merit
-    merit = weight * current.objective + penalty * current.violation
-    slope = weight * float(step.gradient @ step.x) - penalty * current.violation
+    merit = current.objective + penalty * current.violation
+    slope = float(step.gradient @ step.x) - penalty * current.violation
     alpha = 1.0
     while alpha >= 2.0**-12:
         trial = _trial(scaling, layout, current, step, alpha, full_step if alpha == 1.0 else None)
-        if weight * trial.objective + penalty * trial.violation <= merit + 1e-4 * alpha * min(slope, 0.0):
-            return trial, alpha
+        if trial.objective + penalty * trial.violation <= merit + 1e-4 * alpha * min(slope, 0.0):
+            return trial
         alpha *= 0.5
-    return None, 0.0
+    return None
 
 
 def _trial(
