@@ -39,14 +39,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--cases", type=int, default=20)
     parser.add_argument("--lengths", default="12,48,200,1000")
-    parser.add_argument("--knots-per-interval", type=int, default=1)
+    parser.add_argument("--knots-per-interval", type=int, default=None, help="default: the planner's choice")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--paths", choices=("tool", "walk"), default="tool")
     args = parser.parse_args()
     profile = load_profile("kinova_gen3_6dof")
     solver = SqpSolver()
     print(f"# {platform.machine()}, {args.paths} paths, {args.cases} cases per length, seed {args.seed}, "
-          f"{args.knots_per_interval} knot(s) per interval")
+          f"knots per interval: {args.knots_per_interval or 'auto (1, else 2)'}")
     print("| I | SQP median ms | SQP p90 ms | plan median ms | plan p90 ms | iterations median | converged"
           " | objective gain over start (median) |")
     print("|---|---|---|---|---|---|---|---|")

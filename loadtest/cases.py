@@ -80,14 +80,21 @@ def make_requests(
     seed: int = 0,
     waypoints: int | None = None,
     robot: str = "kinova_gen3_6dof",
+    length_range: tuple[int, int] | None = None,
 ) -> list[dict[str, Any]]:
-    """`count` plan request bodies (contract field names) for `robot`, seeded, lengths per `draw_lengths`."""
+    """`count` plan request bodies (contract field names) for `robot`, seeded, lengths per `draw_lengths` (or
+    uniform in `length_range` (low, high) inclusive)."""
     from trajplan.core.robot import load_profile
 
     limits = load_profile(robot).limits
     rng = np.random.default_rng(seed)
     requests = []
-    for length in draw_lengths(rng, count, waypoints):
+    lengths = (
+        rng.integers(length_range[0], length_range[1] + 1, size=count)
+        if length_range is not None and waypoints is None
+        else draw_lengths(rng, count, waypoints)
+    )
+    for length in lengths:
         path = random_walk(rng, limits.position_lower, limits.position_upper, int(length))
         requests.append({"robot": robot, "waypoints": np.round(path, 6).tolist()})
     return requests

@@ -42,6 +42,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="fixed path length; default: 6..24 waypoints, 12 most common",
     )
+    parser.add_argument(
+        "--waypoint-range",
+        type=_length_range,
+        default=None,
+        help="LOW,HIGH: path lengths uniform in LOW..HIGH (e.g. 2,64) instead of the default mix",
+    )
     parser.add_argument("--robot", default="kinova_gen3_6dof")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--timeout-s", type=float, default=10.0, help="per-request cut-off [s]")
@@ -128,6 +134,21 @@ def _client_delta(before: dict[str, int], after: dict[str, int]) -> dict[str, in
     return {k: v - before.get(k, 0) if k in counted else v for k, v in after.items()}
 
 
+def _lengths_label(args: argparse.Namespace) -> int | str:
+    if args.waypoints is not None:
+        return int(args.waypoints)
+    if args.waypoint_range is not None:
+        return f"{args.waypoint_range[0]}..{args.waypoint_range[1]} (uniform)"
+    return "6..24 (mode 12)"
+
+
+def _length_range(text: str) -> tuple[int, int]:
+    low, high = (int(part) for part in text.split(","))
+    if not 2 <= low <= high:
+        raise argparse.ArgumentTypeError(f"need 2 <= LOW <= HIGH, got {text}")
+    return low, high
+
+
 async def _run(args: argparse.Namespace) -> dict[str, Any]:
     rates = [args.rate]
     count = request_count(args.rate, args.duration)
@@ -136,10 +157,11 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
         seed=args.seed,
         waypoints=args.waypoints,
         robot=args.robot,
+        length_range=args.waypoint_range,
     )
     args.out.mkdir(parents=True, exist_ok=True)
     async with make_sender(args, requests) as send:
-        for i in range(args.warmup):  # the first plans may build solvers; keep that out of the measurement
+        for i in range(args.warmup):  # keep a cold start out of the measurement (--warmup 0 measures it)
             try:
                 ok, status, _ = await asyncio.wait_for(send(len(requests) - 1 - i), timeout=max(args.timeout_s, 30.0))
             except Exception as exc:
@@ -197,7 +219,7 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
         "target": args.target,
         "protocol": args.protocol,
         "duration_s": args.duration,
-        "waypoints": args.waypoints if args.waypoints is not None else "6..24 (mode 12)",
+        "waypoints": _lengths_label(args),
         "seed": args.seed,
         **{k: v for k, v in summary.items() if k != "passed"},
     }

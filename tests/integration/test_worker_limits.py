@@ -91,3 +91,25 @@ def test_short_plans_complete_while_a_long_plan_holds_a_worker(two_workers: Runn
     # The default ceiling (2 GiB) recycled nothing here: every worker is the one that started.
     assert restarts(two_workers, "memory") == 0 and held in pool.pids()
     assert all(rss is not None and 0 < rss < 2 * 2**30 for rss in pool.worker_rss_bytes().values())
+
+
+# ---------------------------------------------------------------------------------------------- many shapes
+
+
+@pytest.fixture(scope="module")
+def one_worker() -> Iterator[RunningServer]:
+    running = RunningServer(settings(workers=1)).start()
+    yield running
+    running.stop()
+
+
+def test_many_distinct_path_lengths_keep_worker_memory_flat(one_worker: RunningServer) -> None:
+    """The engine keeps nothing per path length: 40 distinct lengths (the first engine cached a solver for each,
+    +8 GB over 25..100 waypoints) leave the worker's resident memory within 100 MiB of where it was."""
+    assert plan(one_worker, long_request(8)).status_code == 200
+    (before,) = one_worker.service.pool.worker_rss_bytes().values()
+    for length in range(10, 90, 2):
+        assert plan(one_worker, long_request(length) | {"timeout_ms": 60_000}).status_code == 200
+    (after,) = one_worker.service.pool.worker_rss_bytes().values()
+    assert before is not None and after is not None
+    assert after - before < 100 * 2**20, f"worker RSS grew from {before / 2**20:.0f} to {after / 2**20:.0f} MiB"
