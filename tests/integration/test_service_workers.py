@@ -4,6 +4,7 @@ health reports NOT_SERVING while the only worker is being replaced, as /readyz d
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 from collections.abc import Iterator
@@ -100,7 +101,8 @@ def test_plan_past_its_deadline_is_abandoned_and_its_worker_replaced(server: Run
     try:
         response = plan(server, long_request() | {"timeout_ms": 200})
     finally:
-        os.kill(pid, signal.SIGCONT)
+        with contextlib.suppress(ProcessLookupError):  # already killed for holding its plan past the deadline
+            os.kill(pid, signal.SIGCONT)
     assert response.status_code == 504, response.text
     assert response.json()["error"]["type"] == "deadline_exceeded"
     wait_until(lambda: restarts(server, "deadline") == before + 1, what="the busy worker to be killed")
