@@ -24,7 +24,7 @@ from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import DEGREE
 from trajplan.core.sqp import SqpSolver
 from trajplan.core.warm_start import heuristic_start
-from trajplan.errors import InfeasibleProblem, InvalidRequest, TrajplanError
+from trajplan.errors import DeadlineExceeded, InfeasibleProblem, InvalidRequest, TrajplanError
 
 # A solve whose hull exceeds a limit by at most this much is brought back inside by uniform time scaling
 # (exact for velocity, acceleration and jerk); beyond it the SQP is taken as failed.
@@ -134,6 +134,8 @@ def plan(
         ):
             final = candidate
             status = "optimal" if outcome.converged else "feasible"
+    if not _inside_positions(final) and solver_status == "deadline":
+        raise DeadlineExceeded("the deadline passed before a trajectory inside the position limits was found")
     if not _inside_positions(final):
         raise InfeasibleProblem(
             "no trajectory through these waypoints inside the position limits was found "
