@@ -22,17 +22,13 @@ from trajplan.core.sqp import SqpSolver
 from trajplan.core.warm_start import heuristic_start
 from trajplan.errors import InfeasibleProblem
 from trajplan.learn.cases import random_walk
-from trajplan.learn.dataset import MOTION_MIX, MOTIONS, sample_path
+from trajplan.learn.dataset import tool_path
 
 
 def _path(profile: RobotProfile, n_waypoints: int, rng: np.random.Generator, kind: str) -> np.ndarray:
     if kind == "walk":
         return random_walk(profile, n_waypoints, rng)
-    while True:
-        motion = str(rng.choice(MOTIONS, p=[MOTION_MIX[m][0] for m in MOTIONS]))
-        path = sample_path(profile, rng, n_waypoints, motion)
-        if path is not None:
-            return path
+    return tool_path(profile, rng, n_waypoints)[0]
 
 
 def main() -> None:

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import load_profile
-from trajplan.learn.dataset import MOTION_MIX, MOTIONS, sample_path
+from trajplan.learn.dataset import tool_path
 from trajplan.runtime.model_store import ModelWarmStart, load_model, resolve
 
 STORE = Path(__file__).resolve().parents[1] / "model_store"
@@ -56,10 +56,8 @@ def main() -> None:
     for n_waypoints in (int(x) for x in args.lengths.split(",")):
         problems: list[PlanProblem] = []
         while len(problems) < args.batch:
-            motion = str(rng.choice(MOTIONS, p=[MOTION_MIX[m][0] for m in MOTIONS]))
-            path = sample_path(profile, rng, n_waypoints, motion)
-            if path is not None:
-                problems.append(PlanProblem.create(profile, path, float(rng.uniform(0.0, 0.95))))
+            path, _ = tool_path(profile, rng, n_waypoints)
+            problems.append(PlanProblem.create(profile, path, float(rng.uniform(0.0, 0.95))))
         forward = _median_ms(lambda: predictor.forward(problems), args.repeats)  # noqa: B023
         predict = _median_ms(lambda: predictor.predict(problems), args.repeats)  # noqa: B023
         print(f"| {n_waypoints} | {forward:.1f} | {forward / args.batch:.2f} | {predict:.1f} | "

@@ -17,7 +17,7 @@ from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import RobotProfile, load_profile
 from trajplan.core.sqp import SqpSolver
 from trajplan.errors import InfeasibleProblem
-from trajplan.learn.dataset import MOTION_MIX, MOTIONS, sample_path
+from trajplan.learn.dataset import tool_path
 
 
 def ruckig_duration(profile: RobotProfile, joint: int, distance: float) -> float:
@@ -50,10 +50,7 @@ def tool_paths(profile: RobotProfile, solver: SqpSolver, counts: list[int], case
     objectives: dict[int, list[float]] = {m: [] for m in counts}
     times: dict[int, list[float]] = {m: [] for m in counts}
     while len(objectives[counts[0]]) < cases:
-        motion = str(rng.choice(MOTIONS, p=[MOTION_MIX[m][0] for m in MOTIONS]))
-        waypoints = sample_path(profile, rng, length, motion)
-        if waypoints is None:
-            continue
+        waypoints, _ = tool_path(profile, rng, length)
         problem = PlanProblem.create(profile, waypoints, float(rng.uniform(0, 0.95)))
         try:
             results = {m: plan(problem, solver, knots_per_interval=m) for m in counts}

@@ -16,7 +16,7 @@ from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import load_profile
 from trajplan.core.sqp import SqpSolver
 from trajplan.errors import InfeasibleProblem
-from trajplan.learn.dataset import MOTION_MIX, MOTIONS, sample_path
+from trajplan.learn.dataset import tool_path
 
 SIGMAS = (0.0, 0.05, 0.1, 0.2)
 
@@ -36,10 +36,7 @@ def main() -> None:
         heuristic: list[tuple[float, int, float]] = []
         perturbed: dict[float, list[tuple[float, int, float]]] = {s: [] for s in SIGMAS}
         while len(heuristic) < args.cases:
-            motion = str(rng.choice(MOTIONS, p=[MOTION_MIX[m][0] for m in MOTIONS]))
-            waypoints = sample_path(profile, rng, n_waypoints, motion)
-            if waypoints is None:
-                continue
+            waypoints, _ = tool_path(profile, rng, n_waypoints)
             problem = PlanProblem.create(profile, waypoints, float(rng.uniform(0, 0.95)))
             try:
                 base = plan(problem, cache)

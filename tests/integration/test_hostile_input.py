@@ -112,18 +112,6 @@ def server(profile_copy: Path, gate: threading.Event) -> Iterator[RunningServer]
     running.stop()
 
 
-@pytest.fixture(scope="module")
-def rest(server: RunningServer) -> Iterator[httpx.Client]:
-    with httpx.Client(base_url=server.rest_url, timeout=30) as client:
-        yield client
-
-
-@pytest.fixture(scope="module")
-def stub(server: RunningServer) -> Iterator[planner_pb2_grpc.PlannerStub]:
-    with grpc.insecure_channel(server.grpc_target) as channel:
-        yield planner_pb2_grpc.PlannerStub(channel)
-
-
 def requests_counted(rest: httpx.Client, status: str, protocol: str = "rest") -> float:
     text = rest.get("/metrics").text
     return metric_value(text, "trajplan_request_duration_seconds_count", {"protocol": protocol, "status": status})

@@ -29,18 +29,6 @@ def server() -> Iterator[RunningServer]:
     running.stop()
 
 
-@pytest.fixture(scope="module")
-def rest(server: RunningServer) -> Iterator[httpx.Client]:
-    with httpx.Client(base_url=server.rest_url, timeout=30) as client:
-        yield client
-
-
-@pytest.fixture(scope="module")
-def stub(server: RunningServer) -> Iterator[planner_pb2_grpc.PlannerStub]:
-    with grpc.insecure_channel(server.grpc_target) as channel:
-        yield planner_pb2_grpc.PlannerStub(channel)
-
-
 def post_json(rest: httpx.Client, data: Any) -> httpx.Response:
     """POST with Python's JSON (NaN and Infinity tokens allowed, as a sloppy client would send them)."""
     return rest.post("/plan", content=json.dumps(data), headers={"content-type": "application/json"})

@@ -27,7 +27,7 @@ from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import RobotProfile, load_profile
 from trajplan.core.sqp import SqpSolver
 from trajplan.core.warm_start import IntervalPredictor
-from trajplan.learn.dataset import MOTION_MIX, MOTIONS, sample_path
+from trajplan.learn.dataset import tool_path
 
 METHODS = ("sqp", "transformer+sqp", "transformer", "lstm+sqp", "nsga2", "iptp", "totg", "toppra", "ruckig")
 LEARNED = {"transformer+sqp", "transformer", "lstm+sqp"}
@@ -71,10 +71,8 @@ def make_cases(profile: RobotProfile, length: int, count: int, seed: int = CASE_
     rng = np.random.default_rng([seed, length])
     cases: list[Case] = []
     while len(cases) < count:
-        motion = str(rng.choice(MOTIONS, p=[MOTION_MIX[m][0] for m in MOTIONS]))
-        path = sample_path(profile, rng, length, motion)
-        if path is not None:
-            cases.append(Case(path, float(rng.uniform(0.0, 0.95)), motion))
+        path, motion = tool_path(profile, rng, length)
+        cases.append(Case(path, float(rng.uniform(0.0, 0.95)), motion))
     return cases
 
 

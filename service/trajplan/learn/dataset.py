@@ -140,6 +140,16 @@ def _unit(rng: np.random.Generator) -> np.ndarray:
     return vector / np.linalg.norm(vector)
 
 
+def tool_path(profile: RobotProfile, rng: np.random.Generator, length: int) -> tuple[np.ndarray, str]:
+    """A sampled tool path (length, K) [rad] and its motion, drawn from the dataset's mix of motion sizes; a
+    motion whose sampling got stuck is drawn again."""
+    while True:
+        motion = str(rng.choice(MOTIONS, p=[MOTION_MIX[m][0] for m in MOTIONS]))
+        path = sample_path(profile, rng, length, motion)
+        if path is not None:
+            return path, motion
+
+
 def sample_path(
     profile: RobotProfile, rng: np.random.Generator, length: int, motion: str
 ) -> np.ndarray | None:
