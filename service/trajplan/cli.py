@@ -116,6 +116,9 @@ def _plan_one(cache: Any, data: Any) -> dict[str, Any]:
         result = plan(
             problem, cache, refine=request.refine, knots_per_interval=request.knots_per_interval
         ).to_dict()
+        result["warm_start_note"] = (
+            "trajplan plan loads no model: planned from the heuristic start" if request.warm_start == "model" else None
+        )
         if rate is not None:
             result["samples"] = capped_samples(result["knots"], result["coefficients"], rate, DEFAULT_MAX_SAMPLES)
     except TrajplanError as exc:

@@ -32,7 +32,8 @@ HEADER_TIMEOUT_S = 1.0
 BODY_TIMEOUT_S = 1.0
 MAX_CONNECTIONS = 48
 ZERO = [0.0] * 6
-NORMAL = {"waypoints": [ZERO, [0.5, 0.4, -0.3, 0.2, 0.1, 0.6]], "jerk_weight": 0.5}
+# asks for the model start, so a test can hold it in the model's forward pass
+NORMAL = {"waypoints": [ZERO, [0.5, 0.4, -0.3, 0.2, 0.1, 0.6]], "jerk_weight": 0.5, "warm_start": "model"}
 INSTALL_PATH = str(Path(ROBOTS_DIR).parent)
 
 

@@ -12,8 +12,16 @@ import grpc
 import httpx
 import pytest
 from grpc_health.v1 import health_pb2, health_pb2_grpc
-from service_harness import REQUEST, HeuristicPredictor, RunningServer, metric_value, settings, wait_until
-from trajplan.api.grpc import request_from_dict
+from service_harness import (
+    REQUEST,
+    HeuristicPredictor,
+    RunningServer,
+    long_request,
+    metric_value,
+    settings,
+    wait_until,
+)
+from trajplan.api.grpc import request_from_dict, response_to_dict
 from trajplan.api.proto import planner_pb2_grpc
 
 
@@ -45,9 +53,12 @@ def test_concurrent_requests_share_forward_passes() -> None:
         assert metric_value(text, "trajplan_inference_batch_size_sum") == 32
         assert 1 <= passes < 32, f"{passes:g} forward passes for 32 requests"
         assert len(predictor.calls) == passes
-        # heuristic warm start on request still bypasses the model
-        body = plan_rest(server.rest_url, REQUEST | {"warm_start": "heuristic"}).json()
-        assert body["warm_start"] == "heuristic" and body["model_version"] is None
+        # a heuristic start on request, or the default ("auto", measured faster), bypasses the model
+        omitted = {key: value for key, value in REQUEST.items() if key != "warm_start"}
+        for request in (REQUEST | {"warm_start": "heuristic"}, omitted, REQUEST | {"warm_start": "auto"}):
+            body = plan_rest(server.rest_url, request).json()
+            assert body["warm_start"] == "heuristic" and body["model_version"] is None
+            assert body["warm_start_note"] is None
     finally:
         server.stop()
 
@@ -137,3 +148,24 @@ def test_drain_refuses_new_requests_and_finishes_in_flight_ones(gated, pool: Thr
     response = held.result(60)
     assert response.status_code == 200 and response.json()["warm_start"] == "model"
     server.stop()  # already shutting down: returns once the thread ends
+
+
+def test_a_model_start_it_cannot_give_is_the_heuristic_with_the_reason() -> None:
+    """Asked for the model on a path longer than it covers, the service plans from the heuristic and says why,
+    over REST and gRPC alike; without a model loaded it says that instead."""
+    with_model = RunningServer(settings(), HeuristicPredictor()).start()
+    without = RunningServer(settings()).start()
+    long_path = long_request(HeuristicPredictor.max_waypoints + 2) | {"warm_start": "model"}
+    try:
+        body = plan_rest(with_model.rest_url, long_path).json()
+        assert body["warm_start"] == "heuristic" and body["model_version"] is None
+        assert f"at most {HeuristicPredictor.max_waypoints} waypoints" in body["warm_start_note"]
+        with grpc.insecure_channel(with_model.grpc_target) as channel:
+            stub = planner_pb2_grpc.PlannerStub(channel)
+            reply = response_to_dict(stub.Plan(request_from_dict(long_path), timeout=60))
+        assert reply["warm_start_note"] == body["warm_start_note"]
+        assert plan_rest(with_model.rest_url).json()["warm_start_note"] is None  # the model gave this one
+        assert "no model is loaded" in plan_rest(without.rest_url).json()["warm_start_note"]
+    finally:
+        with_model.stop()
+        without.stop()

@@ -89,6 +89,8 @@ def response_from_dict(data: dict[str, Any]) -> planner_pb2.PlanResponse:
     )
     if data.get("model_version") is not None:
         message.model_version = data["model_version"]
+    if data.get("warm_start_note") is not None:
+        message.warm_start_note = data["warm_start_note"]
     samples = data.get("samples")
     if samples is not None:
         message.samples.t.extend(samples["t"])
@@ -110,6 +112,7 @@ def response_to_dict(message: planner_pb2.PlanResponse) -> dict[str, Any]:
         "objective": message.objective,
         "iterations": message.iterations,
         "warm_start": message.warm_start,
+        "warm_start_note": message.warm_start_note if message.HasField("warm_start_note") else None,
         "model_version": message.model_version if message.HasField("model_version") else None,
         "max_limit_ratio": dict(message.max_limit_ratio),
         "timings_ms": dict(message.timings_ms),

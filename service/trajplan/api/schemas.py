@@ -43,8 +43,11 @@ class PlanRequestModel(BaseModel):
     waypoints: list[list[float]] = Field(description="I × K joint values [rad], I ≥ 2")
     jerk_weight: float = Field(default=0.5, description="λ in λ·J + (1 − λ)·T, in [0, 1)")
     limits: LimitOverrides | None = None
-    warm_start: Literal["model", "heuristic"] | None = Field(
-        default=None, description='"model" (default when a model is loaded) or "heuristic"'
+    warm_start: Literal["auto", "model", "heuristic"] = Field(
+        default="auto",
+        description='"model": the learned start; "heuristic": the best non-learned start; "auto" (default): the '
+        "start measured faster, today the heuristic (on engine v2 the shipped model's start was 0.77-0.92x its "
+        "speed, inference included)",
     )
     refine: bool = Field(default=True, description="false: return the warm start itself, no SQP")
     sample_rate_hz: float | None = Field(
@@ -87,6 +90,7 @@ class PlanResponseModel(BaseModel):
     objective: float
     iterations: int
     warm_start: str
+    warm_start_note: str | None = None
     model_version: str | None
     max_limit_ratio: dict[str, float]
     timings_ms: dict[str, float]

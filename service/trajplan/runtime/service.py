@@ -290,7 +290,7 @@ class PlanningService:
     async def _plan(
         self, request: PlanRequestModel, problem: PlanProblem, start: float, deadline: float
     ) -> dict[str, Any]:
-        intervals, inference_ms, warm_start = await self._warm_start(request, problem, deadline)
+        intervals, inference_ms, warm_start, note = await self._warm_start(request, problem, deadline)
         options: dict[str, Any] = {
             "initial_intervals": intervals,
             "warm_start": warm_start,
@@ -302,6 +302,9 @@ class PlanningService:
             "deadline": _sqp_deadline(deadline),
         }
         result = await self.pool.submit(problem, options, deadline)
+        if intervals is not None and result["warm_start"] != "model":
+            note = "the model's prediction was unusable or left a position range: planned from the heuristic start"
+        result["warm_start_note"] = note
         timings: dict[str, float] = result["timings_ms"]
         if request.sample_rate_hz is not None:
             begin = time.monotonic()
@@ -318,11 +321,19 @@ class PlanningService:
 
     async def _warm_start(
         self, request: PlanRequestModel, problem: PlanProblem, deadline: float
-    ) -> tuple[np.ndarray | None, float, str]:
-        """Initial intervals (None: heuristic), inference milliseconds, and the label of the start used."""
+    ) -> tuple[np.ndarray | None, float, str, str | None]:
+        """Initial intervals (None: heuristic), inference milliseconds, the label of the start used, and why it
+        is not the one asked for (None when it is). "auto" is the heuristic: measured faster than the shipped
+        model's start on engine v2 (0.77-0.92x, inference included; README)."""
         predictor = self.predictor
-        if predictor is None or request.warm_start == "heuristic" or problem.n_waypoints > predictor.max_waypoints:
-            return None, 0.0, "heuristic"
+        if request.warm_start != "model":
+            return None, 0.0, "heuristic", None
+        if predictor is None:
+            return None, 0.0, "heuristic", "no model is loaded: planned from the heuristic start"
+        if problem.n_waypoints > predictor.max_waypoints:
+            return None, 0.0, "heuristic", (
+                f"the model covers at most {predictor.max_waypoints} waypoints: planned from the heuristic start"
+            )
         begin = time.monotonic()
         try:
             intervals = await self.batcher.submit(problem, deadline)
@@ -330,9 +341,10 @@ class PlanningService:
             raise
         except TrajplanError as exc:  # the model failed for this batch: plan from the heuristic instead
             log.warning("warm-start model failed, falling back to the heuristic: %s", exc.message)
-            intervals = None
+            inference_ms = (time.monotonic() - begin) * 1e3
+            return None, inference_ms, "heuristic", "the model failed: planned from the heuristic start"
         inference_ms = (time.monotonic() - begin) * 1e3
-        return intervals, inference_ms, "model" if intervals is not None else "heuristic"
+        return intervals, inference_ms, "model", None
 
     async def _predict(self, problems: list[PlanProblem]) -> list[np.ndarray | None]:
         """One forward pass for a batch, in the model's own thread so the event loop keeps serving."""
