@@ -124,6 +124,8 @@ def plan(
         if attempt and _inside_positions(final):
             break
         knot_times, positions = refined_knots(initial, problem.waypoints, count)
+        if attempt:
+            positions = _inside_ranges(problem, positions, count)
         outcome = solver.solve(problem, np.diff(knot_times), positions, count, deadline)
         iterations, sqp_ms = iterations + outcome.iterations, sqp_ms + outcome.solve_ms
         solver_status = outcome.return_status
@@ -168,6 +170,21 @@ def plan(
         samples=samples,
         solver_status=solver_status,
     )
+
+
+def _inside_ranges(problem: PlanProblem, positions: np.ndarray, knots_per_interval: int) -> np.ndarray:
+    """Knot positions (S + 1, K) [rad] with those between waypoints pulled 1 % of the range inside every position
+    range: the start of a retry with more knots, after the curve through the waypoints alone left a range."""
+    limits = problem.limits
+    bounded = limits.bounded
+    margin = 0.01 * np.where(bounded, limits.position_upper - limits.position_lower, 0.0)
+    lower = np.where(bounded, limits.position_lower + margin, -np.inf)
+    upper = np.where(bounded, limits.position_upper - margin, np.inf)
+    inner = np.ones(len(positions), dtype=bool)
+    inner[::knots_per_interval] = False
+    out = positions.copy()
+    out[inner] = np.clip(positions[inner], lower, upper)
+    return out
 
 
 def _check_knots(problem: PlanProblem, knots_per_interval: int) -> None:
