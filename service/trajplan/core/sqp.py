@@ -1,11 +1,11 @@
-"""The engine: a sparse SQP over the knot spans, with every constraint local to one span.
+"""The engine: an SQP over the knot spans, with every constraint local to one span.
 
 Variables: the span lengths h (S,) [s] and, at the S − 1 inner knots, each joint's velocity and acceleration;
 with `knots_per_interval` m > 1 also the position at every knot that is not a waypoint. Each span's quintic
 follows from its end states, so every hull row (`span_kernel`) touches one span and its two knots, and C⁴
 continuity (jerk and snap equal on both sides of an inner knot) is an equality on two neighbouring spans: the
 QP is banded, and its cost is linear in the path length. No solver is built per path length: the kernel is
-closed-form numpy and the QP goes to PIQP (a proximal interior-point method on the sparse KKT system).
+closed-form numpy.
 
 Each iteration:
 1. the iterate is projected onto the interpolation conditions: the knot velocities and accelerations are those
@@ -14,15 +14,17 @@ Each iteration:
 2. the QP takes the rows near activity (|row| ≥ `screen_threshold` of its limit, or active in the last QP); a
    step that leaves a row outside is re-solved with that row added, so nothing is dropped unseen;
 3. its Hessian is the exact Hessian of the Lagrangian (the kernel's second derivatives weighted by the last
-   QP's multipliers, plus the jerk term's span curvature), eigen-clipped per span and joint so the QP is convex;
-4. a backtracking line search on the l1 merit f + ρ·(violation) accepts the step.
-One elastic variable (priced `ELASTIC_PRICE` per unit of limit) keeps every QP feasible from a start outside a
+   QP's multipliers, plus the jerk term's curvature). Short paths (≤ `condense_below` independent variables)
+   are condensed onto the spans and free positions, the reduced Hessian eigen-clipped as a whole and the dense
+   QP solved by DAQP; long ones stay in the sparse full space, the Hessian eigen-clipped per span and joint, and
+   go to PIQP (a proximal interior-point method on the sparse KKT system);
+4. the step is scaled uniformly in time to its best feasible scale (closed form), and a backtracking line
+   search on the l1 merit f + ρ·(violation) accepts it.
+One elastic variable (priced `ELASTIC_PRICE` per unit of limit) keeps a QP feasible from an iterate outside a
 position range.
 """
-
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import dataclass
 
@@ -36,7 +38,6 @@ from trajplan.core import span_kernel as kernel
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import interpolate
 
-_DEBUG = bool(os.environ.get("SQP_DEBUG"))
 MIN_SPAN_S = 1e-3
 MAX_STEP_GROWTH = 1.0  # a span may grow by this fraction of itself per iteration, and shrink by half
 MAX_POSITION_STEP = 0.5  # rad, per iteration, for a knot position that is no waypoint
