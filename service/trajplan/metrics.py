@@ -8,7 +8,7 @@ from prometheus_client.exposition import CONTENT_TYPE_LATEST
 
 CONTENT_TYPE = CONTENT_TYPE_LATEST
 
-# Latency buckets [s]: a 6–12 waypoint plan takes a few ms; a solver build or a deadline takes up to seconds.
+# Latency buckets [s]: a 6–12 waypoint plan takes tens of ms; a long path or a deadline takes up to seconds.
 _LATENCY_BUCKETS = (0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 30.0)
 _BATCH_BUCKETS = (1, 2, 4, 8, 16, 32, 64, 128, 256)
 _ITERATION_BUCKETS = (0, 1, 2, 3, 5, 8, 13, 20, 30, 50, 100, 200)

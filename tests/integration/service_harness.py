@@ -17,7 +17,7 @@ from trajplan.main import Application, bind_socket
 
 T = TypeVar("T")
 
-# The request the tests plan: 3 waypoints (the only solver the test workers pre-build).
+# The request the tests plan: 3 waypoints, a few milliseconds.
 REQUEST: dict[str, Any] = {  # asks for the model start, so tests can hold requests in the model's forward pass
     "waypoints": [[0, 0, 0, 0, 0, 0], [0.6, 0.3, -0.4, 0.5, 0.2, 1.0], [1.2, -0.2, 0.3, 1.0, -0.4, 2.0]],
     "jerk_weight": 0.5,

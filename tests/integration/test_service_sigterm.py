@@ -58,8 +58,8 @@ def test_sigterm_drains_in_flight_requests_and_exits_zero(served) -> None:
     assert httpx.post(f"{url}/plan", json=REQUEST, timeout=60).status_code == 200
 
     with ThreadPoolExecutor(max_workers=1) as executor:
-        # 40 waypoints: not pre-built, so its solver build keeps it in flight well past the signal.
-        held = executor.submit(httpx.post, f"{url}/plan", json=long_request(40), timeout=60)
+        # 400 waypoints: seconds of SQP (stopped at its 10 s deadline at the latest) keep it in flight past the signal.
+        held = executor.submit(httpx.post, f"{url}/plan", json=long_request(400), timeout=60)
 
         def in_flight() -> bool:
             return metric_value(httpx.get(f"{url}/metrics").text, "trajplan_inflight_requests") == 1
@@ -74,7 +74,7 @@ def test_sigterm_drains_in_flight_requests_and_exits_zero(served) -> None:
         response = held.result(60)
 
     assert response.status_code == 200, response.text
-    assert len(response.json()["waypoint_times"]) == 40
+    assert len(response.json()["waypoint_times"]) == 400
     assert process.wait(60) == 0, "".join(lines)
     log = "".join(lines)
     assert "Traceback" not in log, log

@@ -71,7 +71,7 @@ def write_report(
         "same evaluator: samples at ≥ 1 kHz, J = Σ sqrt(∫ q⃛² dt / T) (jerk differentiated numerically where a "
         "method does not define it), objective λ·J + (1 − λ)·T, feasible = every position, velocity, acceleration "
         "and jerk limit held at every sample (ratio ≤ 1 + 1e-6). Planning time: wall time per case in one process, "
-        "one-time set-up (solver builds, model loading) excluded.",
+        "one-time set-up (model loading) excluded.",
         "",
         f"`speed-up` = median over cases of (method's time / {reference}'s time); `gain` = median over cases of "
         f"(method's objective − {reference}'s) / method's objective: what {reference} saves against that method.",

@@ -3,7 +3,7 @@
 Cases are tool paths sampled as the dataset samples them (`learn.dataset.sample_path`, Cartesian waypoints in
 the Gen3's workspace, joint values by IK) from a seed the training data never used, with λ uniform in
 [0, 0.95) and the profile's limits. Planning time is the wall time of one method on one case in this process,
-after each method's one-time set-up (solver builds, model loading) which is not counted.
+after each method's one-time set-up (model loading), which is not counted.
 """
 
 from __future__ import annotations

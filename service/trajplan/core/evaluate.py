@@ -89,10 +89,17 @@ def scale_factor(evaluation: Evaluation, jerk_weight: float, optimal: bool = Tru
     """
     r = evaluation.hull_ratio
     feasible = max(r["velocity"], np.sqrt(r["acceleration"]), np.cbrt(r["jerk"]))
-    if not optimal or jerk_weight == 0.0 or evaluation.jerk == 0.0:
+    if not optimal:
         return float(feasible)
-    best = (3 * jerk_weight * evaluation.jerk / ((1 - jerk_weight) * evaluation.duration)) ** 0.25
-    return float(max(feasible, best))
+    return float(max(feasible, best_time_scale(evaluation.jerk, evaluation.duration, jerk_weight)))
+
+
+def best_time_scale(jerk: float, duration: float, jerk_weight: float) -> float:
+    """The uniform time scale s minimising λ·J/s³ + (1 − λ)·T·s, ignoring the limits: (3λJ / ((1 − λ)T))^¼
+    (0 when λ or J is 0). jerk J [rad/s³], duration T [s] of the unscaled trajectory."""
+    if jerk_weight == 0.0 or jerk == 0.0:
+        return 0.0
+    return float((3 * jerk_weight * jerk / ((1 - jerk_weight) * duration)) ** 0.25)
 
 
 def scaled(problem: PlanProblem, intervals: np.ndarray, optimal: bool = True) -> Evaluation:

@@ -21,7 +21,7 @@ from trajplan.core.evaluate import (
 )
 from trajplan.core.feasibility import dense_limit_ratios, sample
 from trajplan.core.problem import PlanProblem
-from trajplan.core.spline import DEGREE
+from trajplan.core.spline import DEGREE, times_from_intervals
 from trajplan.core.sqp import SqpSolver
 from trajplan.core.warm_start import heuristic_start
 from trajplan.errors import DeadlineExceeded, InfeasibleProblem, InvalidRequest, TrajplanError
@@ -129,7 +129,7 @@ def plan(
         outcome = solver.solve(problem, np.diff(knot_times), positions, count, deadline)
         iterations, sqp_ms = iterations + outcome.iterations, sqp_ms + outcome.solve_ms
         solver_status = outcome.return_status
-        reached = evaluate_knots(problem, _times(outcome.spans), outcome.knot_positions, count)
+        reached = evaluate_knots(problem, times_from_intervals(outcome.spans), outcome.knot_positions, count)
         candidate = _repaired(problem, reached)
         if candidate is not None and (
             outcome.converged or candidate.objective <= final.objective or not _inside_positions(final)
@@ -215,10 +215,6 @@ def _start(
     return warm_start, model_version, initial
 
 
-def _times(spans: np.ndarray) -> np.ndarray:
-    return np.concatenate([[0.0], np.cumsum(spans)])
-
-
 def _inside_positions(evaluation: Evaluation) -> bool:
     return evaluation.hull_ratio["position"] <= 1.0 + _POSITION_TOLERANCE
 
@@ -241,13 +237,14 @@ def final_check(problem: PlanProblem, evaluation: Evaluation) -> dict[str, float
         np.abs(acceleration) > END_STATE_TOLERANCE * limits.acceleration
     ):
         raise TrajplanError("the planned trajectory does not start and end at rest; no plan is returned")
-    hull = hull_limit_ratios(problem, spline, _spline_knots(spline))
+    spans = _spline_knots(spline)
+    hull = hull_limit_ratios(problem, spline, spans)
     if any(ratio > 1.0 + 1e-9 for ratio in hull.values()):
         worst = max(hull, key=lambda kind: hull[kind])
         raise TrajplanError(
             f"the planned trajectory exceeds its {worst} limit ({hull[worst]:.6g}); no plan is returned"
         )
-    return dense_limit_ratios(problem, spline, _spline_knots(spline))
+    return dense_limit_ratios(problem, spline, spans)
 
 
 def _end_derivatives(spline: BSpline) -> tuple[np.ndarray, np.ndarray]:

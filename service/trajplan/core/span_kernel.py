@@ -30,17 +30,11 @@ _VELOCITY_ROWS = slice(1, 8)
 _ACCELERATION_ROWS = slice(1, 3)
 
 
-@dataclass(frozen=True)
-class RowKind:
-    """Row blocks of the kernel output: position, velocity, acceleration, jerk hull rows, then the end jerk and
-    snap (start, end) used by the continuity equations."""
+def _coefficients() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """C (R, 6), exponents E (R, 6), each row's limit (R,) and the energy matrix M (6, 6), all at h = 1.
 
-    order: np.ndarray  # (R,) derivative order of each row
-    limit: np.ndarray  # (R,) 0 position, 1 velocity, 2 acceleration, 3 jerk, -1 continuity
-
-
-def _coefficients() -> tuple[np.ndarray, np.ndarray, RowKind, np.ndarray]:
-    """C (R, 6), exponents E (R, 6), the row kinds, and the energy matrix M (6, 6), all at h = 1."""
+    Rows: position, velocity, acceleration, jerk hull ordinates, then jerk and snap at the span's start and end
+    (for the continuity equations). Limits: 0 position, 1 velocity, 2 acceleration, 3 jerk, −1 continuity."""
     columns: list[np.ndarray] = []
     for j in range(6):
         z = np.zeros(6)
@@ -59,13 +53,13 @@ def _coefficients() -> tuple[np.ndarray, np.ndarray, RowKind, np.ndarray]:
     exponents = STATE_ORDERS[None, :] - order[:, None]
     jerk_rows = np.stack([np.array(span_bezier(1.0, *np.eye(6)[j])[3], dtype=float) for j in range(6)], axis=1)
     energy = jerk_rows.T @ JERK_GRAM @ jerk_rows
-    return coefficients, exponents.astype(float), RowKind(order, limit), energy
+    return coefficients, exponents.astype(float), limit, energy
 
 
-COEFFICIENTS, EXPONENTS, ROWS, ENERGY_MATRIX = _coefficients()
+COEFFICIENTS, EXPONENTS, ROW_LIMIT, ENERGY_MATRIX = _coefficients()
 ENERGY_EXPONENTS = (STATE_ORDERS[:, None] + STATE_ORDERS[None, :] - 5).astype(float)
 N_ROWS = COEFFICIENTS.shape[0]
-HULL_ROWS = np.flatnonzero(ROWS.limit >= 0)  # rows bounded by a limit
+HULL_ROWS = np.flatnonzero(ROW_LIMIT >= 0)  # rows bounded by a limit
 JERK_START, JERK_END, SNAP_START, SNAP_END = N_ROWS - 4, N_ROWS - 3, N_ROWS - 2, N_ROWS - 1
 
 

@@ -35,8 +35,9 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from trajplan.core import span_kernel as kernel
+from trajplan.core.evaluate import best_time_scale
 from trajplan.core.problem import PlanProblem
-from trajplan.core.spline import interpolate
+from trajplan.core.spline import interpolate, times_from_intervals
 
 MIN_SPAN_S = 1e-3
 MAX_STEP_GROWTH = 1.0  # a span may grow by this fraction of itself per iteration, and shrink by half
@@ -44,7 +45,7 @@ MAX_POSITION_STEP = 0.5  # rad, per iteration, for a knot position that is no wa
 ELASTIC_PRICE = 1e4
 # Rows are imposed on [−(1 − δ), 1 − δ]: a solution accepted at the primal tolerance still keeps every limit.
 _BOUND = 1.0 - 2e-6
-_FIRST_JERK_ROW = int(np.flatnonzero(kernel.ROWS.limit[kernel.HULL_ROWS] == 3)[0])
+_FIRST_JERK_ROW = int(np.flatnonzero(kernel.ROW_LIMIT[kernel.HULL_ROWS] == 3)[0])
 _CONDENSE_AT_MOST = 600  # the dense fallback when the sparse QP fails, up to this many independent variables
 _STALL_ITERATIONS = 3  # stop when the merit has gained less than the optimality tolerance over this many steps
 _SQRT_EPS = 1e-10  # J = Σ sqrt(E_k/T + ε) keeps the gradient finite for a joint that does not move
@@ -130,7 +131,7 @@ class _Scaling:
         inverse = np.stack(
             [np.where(bounded, 1 / half, 0.0), 1 / limits.velocity, 1 / limits.acceleration, 1 / limits.jerk]
         )  # (4, K)
-        kinds = kernel.ROWS.limit[kernel.HULL_ROWS]
+        kinds = kernel.ROW_LIMIT[kernel.HULL_ROWS]
         self.row_scale = inverse[kinds].T  # (K, R_hull)
         self.row_exists = np.broadcast_to((kinds != 0)[None, :] | bounded[:, None], self.row_scale.shape)
         self.velocity, self.acceleration, self.jerk = limits.velocity, limits.acceleration, limits.jerk
@@ -240,7 +241,7 @@ def _stepped(layout: _Layout, current: _Iterate, step: _Step, alpha: float) -> t
 
 def _project(scaling: _Scaling, spans: np.ndarray, positions: np.ndarray) -> _Iterate:
     """The iterate at `spans` whose knot states are those of the interpolating spline through `positions`."""
-    times = np.concatenate([[0.0], np.cumsum(spans)])
+    times = times_from_intervals(spans)
     spline = interpolate(times, positions)
     velocities, accelerations = spline(times, 1), spline(times, 2)
     velocities[[0, -1]] = 0.0
@@ -267,7 +268,7 @@ def _iterate(
     )
     terms = kernel.span_terms(spans, states)
     hull = terms.rows[:, :, kernel.HULL_ROWS].copy()
-    position_rows = kernel.ROWS.limit[kernel.HULL_ROWS] == 0
+    position_rows = kernel.ROW_LIMIT[kernel.HULL_ROWS] == 0
     hull[:, :, position_rows] -= scaling.centre[None, :, None]
     hull *= scaling.row_scale[None]
     hull[:, ~scaling.row_exists] = 0.0
@@ -534,7 +535,7 @@ def _qp_data(
     keep = cols >= 0
     g_rows = np.broadcast_to(np.arange(s_idx.size)[:, None], cols.shape)[keep]
     g_matrix = sp.csc_matrix((vals[keep], (g_rows, cols[keep])), shape=(s_idx.size, n))
-    lower, upper = _variable_bounds(scaling, layout, current, scale)
+    lower, upper = _variable_bounds(scaling, layout, current)
     return _QpData(
         scale, gradient, blocks, index, a_eq, np.concatenate(eq_rhs), g_matrix,
         _BOUND - sign * current.hull[s_idx, k_idx, r_idx], lower, upper, sign, s_idx, k_idx, hull_rows, active,
@@ -662,7 +663,7 @@ def _condensed_solution(
     return x, hull_multiplier, equality, change
 
 
-def _variable_bounds(scaling: _Scaling, layout: _Layout, current: _Iterate, scale: np.ndarray):
+def _variable_bounds(scaling: _Scaling, layout: _Layout, current: _Iterate) -> tuple[np.ndarray, np.ndarray]:
     """Box of the scaled step (n,): a trust region on the spans, the limits on knot states."""
     n_spans = layout.n_spans
     span_lower = np.maximum(-0.5, (MIN_SPAN_S - current.spans) / current.spans)
@@ -704,24 +705,21 @@ def _trial(
     scaling: _Scaling, layout: _Layout, current: _Iterate, step: _Step, alpha: float, projected: _Iterate | None
 ) -> _Iterate:
     """The projected iterate a fraction `alpha` along `step` (`projected` when already made), then scaled in time
-    by `_best_time_scale`."""
-    spans, positions = _stepped(layout, current, step, alpha)
-    trial = projected if projected is not None else _project(scaling, spans, positions)
-    factor = _best_time_scale(scaling, trial)
+    by `_time_scale`."""
+    trial = projected if projected is not None else _project(scaling, *_stepped(layout, current, step, alpha))
+    factor = _time_scale(scaling, trial)
     return _time_scaled(scaling, trial, factor) if abs(factor - 1.0) > 1e-12 else trial
 
 
-def _best_time_scale(scaling: _Scaling, iterate: _Iterate) -> float:
+def _time_scale(scaling: _Scaling, iterate: _Iterate) -> float:
     """The uniform time scale s that minimises the objective along the one direction the per-span Hessian
     models worst (every span × s): λ·J/s³ + (1 − λ)·T·s is least at s = (3λJ / ((1 − λ)T))^¼, and s may not go
     below the smallest scale that keeps every velocity, acceleration and jerk row inside."""
-    kinds = kernel.ROWS.limit[kernel.HULL_ROWS]
+    kinds = kernel.ROW_LIMIT[kernel.HULL_ROWS]
     ratios = [np.max(np.abs(iterate.hull[:, :, kinds == kind]), initial=0.0) for kind in (1, 2, 3)]
     ratios[0] = max(ratios[0], float(np.max(np.abs(iterate.velocities) / scaling.velocity)))
     ratios[1] = max(ratios[1], float(np.max(np.abs(iterate.accelerations) / scaling.acceleration)))
     feasible = max(ratios[0] / _BOUND, np.sqrt(ratios[1] / _BOUND), np.cbrt(ratios[2] / _BOUND)) * (1 + 1e-12)
-    lam = scaling.jerk_weight
-    jerk = float(iterate.jerk_rms.sum())
-    best = (3 * lam * jerk / ((1 - lam) * float(iterate.spans.sum()))) ** 0.25 if lam > 0 else 0.0
+    best = best_time_scale(float(iterate.jerk_rms.sum()), float(iterate.spans.sum()), scaling.jerk_weight)
     shortest = MIN_SPAN_S / float(iterate.spans.min())  # no span below the minimum (a path that does not move)
     return float(max(feasible, best, shortest))

@@ -6,10 +6,10 @@
   of the ground truth, in %. Reported as median, p90 and worst (the paper: 5.26 % best, 23.47 % worst). It and
   the interval shape error (`interval_shape_error`) cover every prediction, usable by the planner or not; the
   heuristic start's shape error (`heuristic_shape_error`) is the yardstick a useful model must beat.
-- per path length: planning time (total, inference included; solver builds excluded, each length's solver is
-  built before timing) and SQP iterations from the model start versus the heuristic start, the speed-up, and
-  the objective gap of each to the best known optimum (the lowest of ground truth, heuristic + SQP, model + SQP);
-  also the transformer alone (`refine=False`, time-scaled to the limits). The model start's time is what the
+- per path length: planning time (total, inference included) and SQP iterations from the model start versus
+  the heuristic start, the speed-up, and the objective gap of each to the best known optimum (the lowest of ground
+  truth, heuristic + SQP, model + SQP); also the transformer alone (`refine=False`, time-scaled to the limits).
+  The model start's time is what the
   service would spend: a prediction the planner cannot use (it leaves a position range; the planner falls back
   to the heuristic start) counts with its inference plus the heuristic plan.
 Figures (PNG): joint error histogram with the best and worst case, planning-time boxplots per length group

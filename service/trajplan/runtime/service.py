@@ -30,7 +30,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-ROBOTS = (DEFAULT_ROBOT,)  # the profiles whose solvers every worker pre-builds
+ROBOTS = (DEFAULT_ROBOT,)  # the profiles every worker loads before it is ready
 # The model store shipped with a checkout: <repo>/model_store/<robot>/DEFAULT names the default version.
 SHIPPED_STORE = Path(__file__).resolve().parents[3] / "model_store"
 

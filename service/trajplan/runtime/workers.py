@@ -6,8 +6,9 @@ parent keeps a bounded queue of pending jobs and hands the next one to whichever
 
 Failures: a worker that dies (crash, kill -9) is seen at once through its pipe's end-of-file and replaced; the job
 it held is retried once on another worker, or fails with `Unavailable`. A job past its deadline fails with
-`DeadlineExceeded` at the deadline; if its worker is still busy with it `abandon_grace_s` later (CasADi cannot be
-interrupted), the worker is killed and replaced so it is not occupied forever.
+`DeadlineExceeded` at the deadline. The SQP stops itself before its deadline; a worker still busy with a job
+`abandon_grace_s` past it (stopped, or stuck outside the SQP) is killed and replaced so it is not occupied
+forever.
 
 Memory: each worker reports its resident set size with every reply (`worker_rss_bytes`, read after the job). A
 worker over `max_rss_bytes` is recycled between jobs, never mid-job: its reply is delivered first, then it is
