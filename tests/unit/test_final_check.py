@@ -41,7 +41,7 @@ def test_motion_at_an_end_is_refused(problem: PlanProblem) -> None:
     start = heuristic_start(problem)
     zero, moving = np.zeros(6), np.full(6, 1e-3)  # 1 mrad/s at the start, every waypoint still passed exactly
     spline = make_interp_spline(start.times, WAYPOINTS, k=5, bc_type=([(1, moving), (2, zero)], [(1, zero), (2, zero)]))
-    with pytest.raises(TrajplanError, match="at rest"):
+    with pytest.raises(TrajplanError, match="requested states"):
         final_check(problem, dataclasses.replace(start, spline=BSpline(spline.t, spline.c, 5)))
 
 

@@ -10,8 +10,7 @@ from scipy.interpolate import BSpline
 from trajplan.core.feasibility import limit_ratios
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import interpolate, jerk_metric, span_ordinates, times_from_intervals
-
-LIMIT_KINDS = ("position", "velocity", "acceleration", "jerk")
+from trajplan.core.time_scaling import MovingEndsScaling
 
 
 @dataclass(frozen=True)
@@ -48,10 +47,10 @@ def evaluate(problem: PlanProblem, intervals: np.ndarray) -> Evaluation:
 def evaluate_knots(
     problem: PlanProblem, knot_times: np.ndarray, knot_positions: np.ndarray, knots_per_interval: int
 ) -> Evaluation:
-    """Build and measure the quintic through `knot_positions` (S + 1, K) [rad] at `knot_times` (S + 1,) [s], at
-    rest at both ends; knot i·m must be waypoint i (m = `knots_per_interval`)."""
+    """Build and measure the quintic through `knot_positions` (S + 1, K) [rad] at `knot_times` (S + 1,) [s], in
+    the problem's end states; knot i·m must be waypoint i (m = `knots_per_interval`)."""
     knot_times = np.asarray(knot_times, dtype=float)
-    spline = interpolate(knot_times, np.asarray(knot_positions, dtype=float))
+    spline = interpolate(knot_times, np.asarray(knot_positions, dtype=float), problem.end_states)
     times = knot_times[::knots_per_interval]
     ratio = hull_limit_ratios(problem, spline, knot_times)
     duration = float(knot_times[-1])
@@ -102,21 +101,47 @@ def best_time_scale(jerk: float, duration: float, jerk_weight: float) -> float:
     return float((3 * jerk_weight * jerk / ((1 - jerk_weight) * duration)) ** 0.25)
 
 
-def scaled(problem: PlanProblem, intervals: np.ndarray, optimal: bool = True) -> Evaluation:
-    """Evaluate `intervals` after the uniform time scaling of `scale_factor`.
+def scaled(problem: PlanProblem, intervals: np.ndarray) -> Evaluation:
+    """Evaluate `intervals` (I − 1,) [s], then time-scale them to the best scale that keeps v, a and j (`rescaled`)."""
+    return rescaled(problem, evaluate(problem, intervals))
 
-    The scaled trajectory q(t / s) has the same control points on knots × s, so its figures follow from the
-    unscaled ones without solving again.
-    """
-    first = evaluate(problem, intervals)
-    factor = scale_factor(first, problem.jerk_weight, optimal)
-    if factor == 0.0:
-        return first
-    return time_scaled(first, factor, problem.jerk_weight)
+
+def rescaled(problem: PlanProblem, evaluation: Evaluation) -> Evaluation:
+    """`evaluation` scaled uniformly in time to the best scale that keeps the velocity, acceleration and jerk
+    limits. At rest the scaled trajectory has the same control points on knots × s, so its figures follow in
+    closed form (`scale_factor`, `time_scaled`); with moving ends the scale is searched (`time_scaling`) and the
+    trajectory interpolated again on the scaled knots."""
+    if problem.at_rest:
+        factor = scale_factor(evaluation, problem.jerk_weight)
+        return evaluation if factor == 0.0 else time_scaled(evaluation, factor, problem.jerk_weight)
+    scaling, positions, knots_per_interval = _moving_ends(problem, evaluation)
+    factor = scaling.best_scale()
+    return evaluate_knots(problem, evaluation.knot_times * factor, positions, knots_per_interval)
+
+
+def repaired(problem: PlanProblem, evaluation: Evaluation) -> Evaluation | None:
+    """`evaluation` scaled uniformly in time to the nearest scale that keeps the velocity, acceleration and jerk
+    limits (for an overshoot of a fraction of a per cent); None when no scale within 1 % keeps them."""
+    if problem.at_rest:
+        factor = scale_factor(evaluation, problem.jerk_weight, optimal=False) * (1 + 1e-12)
+        return time_scaled(evaluation, factor, problem.jerk_weight)
+    scaling, positions, knots_per_interval = _moving_ends(problem, evaluation)
+    factor = scaling.nearest_feasible_scale()
+    if factor is None:
+        return None
+    return evaluate_knots(problem, evaluation.knot_times * factor, positions, knots_per_interval)
+
+
+def _moving_ends(problem: PlanProblem, evaluation: Evaluation) -> tuple[MovingEndsScaling, np.ndarray, int]:
+    """The scaling search of `evaluation`'s trajectory, its knot positions (S + 1, K) and knots per interval."""
+    knots_per_interval = (len(evaluation.knot_times) - 1) // (len(evaluation.times) - 1)
+    positions = evaluation.spline(evaluation.knot_times)
+    positions[::knots_per_interval] = problem.waypoints
+    return MovingEndsScaling(problem, evaluation.knot_times, positions), positions, knots_per_interval
 
 
 def time_scaled(evaluation: Evaluation, factor: float, jerk_weight: float) -> Evaluation:
-    """`evaluation` with every interval multiplied by `factor` (> 0)."""
+    """`evaluation` of a trajectory at rest at both ends with every interval multiplied by `factor` (> 0)."""
     spline = BSpline(evaluation.spline.t * factor, evaluation.spline.c, evaluation.spline.k)
     r = evaluation.hull_ratio
     ratio = {

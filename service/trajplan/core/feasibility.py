@@ -11,6 +11,7 @@ from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import JointLimits
 
 SAMPLES_PER_SPAN = 64
+LIMIT_KINDS = ("position", "velocity", "acceleration", "jerk")
 
 
 def dense_grid(times: np.ndarray) -> np.ndarray:

@@ -10,16 +10,14 @@ import numpy as np
 from scipy.interpolate import BSpline
 
 from trajplan.core.evaluate import (
-    LIMIT_KINDS,
     Evaluation,
     evaluate_knots,
     hull_limit_ratios,
     refined_knots,
-    scale_factor,
+    repaired,
     scaled,
-    time_scaled,
 )
-from trajplan.core.feasibility import dense_limit_ratios, sample
+from trajplan.core.feasibility import LIMIT_KINDS, dense_limit_ratios, sample
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import DEGREE, times_from_intervals
 from trajplan.core.sqp import SqpSolver
@@ -221,8 +219,8 @@ def _inside_positions(evaluation: Evaluation) -> bool:
 
 def final_check(problem: PlanProblem, evaluation: Evaluation) -> dict[str, float]:
     """The last step before any trajectory leaves the core: recompute, from the spline alone, that it passes
-    every waypoint (≤ 1e-6 rad) at its waypoint time, rests at both ends (≤ 1e-9) and keeps every limit on the
-    Bézier hull of every span (hence at every instant). Returns the dense-grid limit ratios for the response.
+    every waypoint (≤ 1e-6 rad) at its waypoint time, starts and ends in the requested states (≤ 1e-9 of the
+    limits) and keeps every limit on the Bézier hull of every span (hence at every instant). Returns the dense-grid limit ratios for the response.
     Raises TrajplanError (an internal error, never a wrong plan) when any of these fails."""
     spline, times = evaluation.spline, evaluation.times
     knots = np.asarray(spline.t, dtype=float)
@@ -232,11 +230,13 @@ def final_check(problem: PlanProblem, evaluation: Evaluation) -> dict[str, float
     if passing > WAYPOINT_TOLERANCE_RAD:
         raise TrajplanError(f"the planned trajectory misses a waypoint by {passing:.3g} rad; no plan is returned")
     velocity, acceleration = _end_derivatives(spline)
-    limits = problem.limits
-    if np.any(np.abs(velocity) > END_STATE_TOLERANCE * limits.velocity) or np.any(
-        np.abs(acceleration) > END_STATE_TOLERANCE * limits.acceleration
+    limits, states = problem.limits, problem.states
+    wanted_velocity = np.stack([states.start_velocity, states.end_velocity])
+    wanted_acceleration = np.stack([states.start_acceleration, states.end_acceleration])
+    if np.any(np.abs(velocity - wanted_velocity) > END_STATE_TOLERANCE * limits.velocity) or np.any(
+        np.abs(acceleration - wanted_acceleration) > END_STATE_TOLERANCE * limits.acceleration
     ):
-        raise TrajplanError("the planned trajectory does not start and end at rest; no plan is returned")
+        raise TrajplanError("the planned trajectory does not start and end in the requested states; no plan is returned")
     spans = _spline_knots(spline)
     hull = hull_limit_ratios(problem, spline, spans)
     if any(ratio > 1.0 + 1e-9 for ratio in hull.values()):
@@ -281,5 +281,4 @@ def _repaired(problem: PlanProblem, candidate: Evaluation) -> Evaluation | None:
         return candidate
     if worst > 1.0 + _REPAIR_TOLERANCE:
         return None
-    factor = scale_factor(candidate, problem.jerk_weight, optimal=False) * (1 + 1e-12)
-    return time_scaled(candidate, factor, problem.jerk_weight)
+    return repaired(problem, candidate)

@@ -7,7 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from trajplan.core.end_states import EndStates, parse_end_states
 from trajplan.core.robot import JointLimits, RobotProfile
+from trajplan.core.validation import finite_number
 from trajplan.errors import InvalidRequest
 
 LIMIT_FIELDS = ("velocity", "acceleration", "jerk")
@@ -26,13 +28,25 @@ class PlanProblem:
     """A validated planning problem. Picklable (numpy only), so it can travel to a worker process.
 
     waypoints: (I, K) joint angles [rad], I ≥ 2; limits: per-joint limits in force for this request;
-    jerk_weight: λ ∈ [0, 1) in the objective λ·J + (1 − λ)·T.
+    jerk_weight: λ ∈ [0, 1) in the objective λ·J + (1 − λ)·T; end_states: the states at the first and last
+    waypoint, None for at rest at both.
     """
 
     robot: str
     waypoints: np.ndarray
     limits: JointLimits
     jerk_weight: float
+    end_states: EndStates | None = None
+
+    @property
+    def at_rest(self) -> bool:
+        """Whether the trajectory starts and ends at rest (then every time law can be scaled uniformly)."""
+        return self.end_states is None or self.end_states.at_rest
+
+    @property
+    def states(self) -> EndStates:
+        """The end states, zeros when at rest."""
+        return self.end_states if self.end_states is not None else EndStates.rest(self.dof)
 
     @property
     def n_waypoints(self) -> int:
@@ -62,15 +76,21 @@ class PlanProblem:
         jerk_weight: float = 0.5,
         limit_overrides: Mapping[str, Sequence[float] | None] | None = None,
         *,
+        start_state: Mapping[str, Sequence[float] | None] | None = None,
+        end_state: Mapping[str, Sequence[float] | None] | None = None,
         max_waypoints: int = DEFAULT_MAX_WAYPOINTS,
     ) -> PlanProblem:
         """Validate raw request values against `profile` and the bounds above (at most `max_waypoints`
-        waypoints). Raises InvalidRequest naming the field and the bound."""
+        waypoints). start_state / end_state: {"velocity": K values, "acceleration": K values}, each part
+        optional (absent: 0). Raises InvalidRequest naming the field and the bound."""
         array = _waypoint_array(waypoints, profile.dof, max_waypoints)
         weight = _jerk_weight(jerk_weight)
         limits = _limits(profile.limits, limit_overrides or {}, profile.dof)
         _check_positions(array, limits, profile.joint_names)
-        return cls(robot=profile.name, waypoints=array, limits=limits, jerk_weight=weight)
+        states = None
+        if start_state is not None or end_state is not None:
+            states = parse_end_states(array, limits, start_state or {}, end_state or {}, profile.joint_names)
+        return cls(robot=profile.name, waypoints=array, limits=limits, jerk_weight=weight, end_states=states)
 
 
 def sample_count(duration_s: float, rate_hz: float, dof: int) -> int:
@@ -136,12 +156,12 @@ def _waypoint_array(
         if len(row) != dof:
             raise InvalidRequest(f"waypoints[{i}]", f"has {len(row)} joint values, the robot has {dof} joints")
         for k, value in enumerate(row):
-            array[i, k] = _finite_number(value, f"waypoints[{i}][{k}]")
+            array[i, k] = finite_number(value, f"waypoints[{i}][{k}]")
     return array
 
 
 def _jerk_weight(value: object) -> float:
-    weight = _finite_number(value, "jerk_weight")
+    weight = finite_number(value, "jerk_weight")
     if not 0.0 <= weight < 1.0:
         reason = "must be in [0, 1)"
         if weight == 1.0:
@@ -161,7 +181,7 @@ def _limits(defaults: JointLimits, overrides: Mapping[str, Sequence[float] | Non
             continue
         if not isinstance(given, (list, tuple, np.ndarray)) or len(given) != dof:
             raise InvalidRequest(f"limits.{name}", f"must be a list of {dof} positive numbers")
-        parsed = np.array([_finite_number(v, f"limits.{name}[{k}]") for k, v in enumerate(given)])
+        parsed = np.array([finite_number(v, f"limits.{name}[{k}]") for k, v in enumerate(given)])
         bad = np.flatnonzero(parsed <= 0)
         if bad.size:
             raise InvalidRequest(f"limits.{name}[{bad[0]}]", f"must be positive, got {parsed[bad[0]]:g}")
@@ -186,12 +206,3 @@ def _check_limit_ratio(name: str, given: np.ndarray, profile: np.ndarray) -> Non
             f"{given[k]:g} {unit} is outside [{low * profile[k]:.6g}, {high * profile[k]:.6g}] {unit}: an override "
             f"must lie within {low:g} to {high:g} times the robot's own {name} limit ({profile[k]:g} {unit})",
         )
-
-
-def _finite_number(value: object, field: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise InvalidRequest(field, f"must be a number, got {type(value).__name__}")
-    number = float(value)
-    if not np.isfinite(number):
-        raise InvalidRequest(field, f"must be finite, got {number}")
-    return number

@@ -5,8 +5,8 @@ The trajectory of K joints through I waypoints is one clamped quintic B-spline p
     [0]*6 + [t_1 .. t_{I-2}] + [T]*6          (n + 6 = I + 10 knots, n = I + 4 control points)
 
 whose interior knots are the waypoint times (or, with several knots per waypoint interval, every knot time).
-Interpolating the knot positions plus zero velocity and acceleration at both ends fixes the n control points
-(a banded system, solved by scipy's `make_interp_spline`).
+Interpolating the knot positions plus the velocity and acceleration at both ends (zero at rest) fixes the n control points
+(a banded system, solved by scipy's `make_interp_spline`); other end states change those four conditions.
 
 Functions written "generically" only use + − * / on their arguments, so they accept floats or numpy arrays alike
 (per-joint quantities are arrays of shape (K,), or with leading span axes).
@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 from scipy.interpolate import BSpline, make_interp_spline
+
+from trajplan.core.end_states import EndStates
 
 DEGREE = 5
 
@@ -39,18 +41,38 @@ def times_from_intervals(intervals: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.asarray(intervals, dtype=float))])
 
 
-def interpolate(times: np.ndarray, waypoints: np.ndarray) -> BSpline:
-    """The rest-to-rest quintic B-spline through `waypoints` (I, K) [rad] at `times` (I,) [s].
+def interpolate(times: np.ndarray, waypoints: np.ndarray, end_states: EndStates | None = None) -> BSpline:
+    """The quintic B-spline through `waypoints` (I, K) [rad] at `times` (I,) [s], with the velocity and
+    acceleration of `end_states` at both ends (None: at rest).
 
     scipy places exactly the knots of `knot_vector` for odd degree with two derivative conditions per end.
     """
-    zeros = np.zeros(waypoints.shape[1])
-    ends = [(1, zeros), (2, zeros)]
+    states = end_states if end_states is not None else EndStates.rest(waypoints.shape[1])
+    start = [(1, states.start_velocity), (2, states.start_acceleration)]
+    end = [(1, states.end_velocity), (2, states.end_acceleration)]
     # Interpolate the offsets from the first waypoint: a joint that does not move then has exactly constant
     # control points (zero jerk, not rounding noise amplified by 60/h³), and large angles lose no digits.
     offset = waypoints[0]
-    relative = make_interp_spline(times, waypoints - offset, k=DEGREE, bc_type=(ends, ends))
+    relative = make_interp_spline(times, waypoints - offset, k=DEGREE, bc_type=(start, end))
     return BSpline(relative.t, relative.c + offset, DEGREE)
+
+
+def interpolate_parts(times: np.ndarray, waypoints: np.ndarray, end_states: EndStates) -> tuple[BSpline, ...]:
+    """The three parts (rest, velocity, acceleration) of `interpolate(times, waypoints, end_states)`, whose sum
+    it is: the rest-to-rest spline through the waypoints, and the splines through zeros with only the end
+    velocities, resp. only the end accelerations, of `end_states`. Scaling every time by s scales the three
+    parts' positions by 1, s and s² (see `time_scaling`). One banded solve for all 3K columns."""
+    dof = waypoints.shape[1]
+    zeros = np.zeros(dof)
+    columns = np.zeros((len(times), 3 * dof))
+    columns[:, :dof] = waypoints - waypoints[0]
+    start = [(1, np.concatenate([zeros, end_states.start_velocity, zeros])),
+             (2, np.concatenate([zeros, zeros, end_states.start_acceleration]))]
+    end = [(1, np.concatenate([zeros, end_states.end_velocity, zeros])),
+           (2, np.concatenate([zeros, zeros, end_states.end_acceleration]))]
+    joint = make_interp_spline(times, columns, k=DEGREE, bc_type=(start, end))
+    rest = BSpline(joint.t, joint.c[:, :dof] + waypoints[0], DEGREE)
+    return rest, BSpline(joint.t, joint.c[:, dof : 2 * dof], DEGREE), BSpline(joint.t, joint.c[:, 2 * dof :], DEGREE)
 
 
 def span_bezier(h: Any, p0: Any, v0: Any, a0: Any, p1: Any, v1: Any, a1: Any) -> tuple[list[Any], ...]:
@@ -80,37 +102,43 @@ def span_jerk_energy(h: Any, f: Sequence[Any]) -> Any:
     Written as h·‖Rf‖² with JERK_GRAM = RᵀR (Cholesky), a sum of squares: never negative, even when the
     ordinates are huge (tiny intervals) and the expanded quadratic form would cancel to a negative number.
     """
-    r = _JERK_GRAM_FACTOR
     total: Any = 0.0
-    for row in range(3):
-        combination = r[row, 0] * f[0] + r[row, 1] * f[1] + r[row, 2] * f[2]
+    for combination in jerk_gram_rows(f):
         total = total + combination * combination
     return h * total
 
 
+def spline_spans(spline: BSpline, times: np.ndarray) -> tuple[list[Any], ...]:
+    """Bézier ordinates (`span_bezier`) of every span of `spline` between `times` (S + 1,) [s], its knots:
+    lists of 6, 5, 4 and 3 arrays (S, K) for position, velocity, acceleration and jerk."""
+    p = spline(times)
+    v = spline(times, 1)
+    a = spline(times, 2)
+    h = np.diff(times)[:, None]
+    return span_bezier(h, p[:-1], v[:-1], a[:-1], p[1:], v[1:], a[1:])
+
+
 def span_ordinates(spline: BSpline, times: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Bézier ordinates of every span of `spline` with knots at `times` (I,) [s].
+    """Hull ordinates of every span of `spline` with knots at `times` (I,) [s].
 
     Returns (B, D, E, F) of shapes (6, S, K), (9, S, K), (4, S, K), (5, S, K) for position, velocity,
     acceleration and jerk (`hull_ordinates`), S = I − 1 spans: each at every instant lies in its span's hull.
     """
-    p = spline(times)
-    v = spline(times, 1)
-    a = spline(times, 2)
-    h = np.diff(times)[:, None]
-    ordinates = hull_ordinates(*span_bezier(h, p[:-1], v[:-1], a[:-1], p[1:], v[1:], a[1:]))
-    return tuple(np.stack(x) for x in ordinates)
+    return tuple(np.stack(x) for x in hull_ordinates(*spline_spans(spline, times)))
 
 
 def jerk_metric(spline: BSpline, times: np.ndarray) -> float:
     """J = Σ_k sqrt(∫₀ᵀ q⃛_k² dt / T), exact from the jerk Bézier ordinates of every span [rad/s³]."""
-    p = spline(times)
-    v = spline(times, 1)
-    a = spline(times, 2)
     h = np.diff(times)[:, None]
-    f = span_bezier(h, p[:-1], v[:-1], a[:-1], p[1:], v[1:], a[1:])[3]
-    energy = np.sum(span_jerk_energy(h, f), axis=0)
+    energy = np.sum(span_jerk_energy(h, spline_spans(spline, times)[3]), axis=0)
     return float(np.sum(np.sqrt(np.maximum(energy, 0.0) / times[-1])))
+
+
+def jerk_gram_rows(f: Sequence[Any]) -> list[Any]:
+    """R·f for the 3 jerk ordinates f of a span (JERK_GRAM = RᵀR), so that ∫ q⃛ᵢ q⃛ⱼ dt = h Σ_rows (R fᵢ)(R fⱼ)
+    over the span. Generic."""
+    r = _JERK_GRAM_FACTOR
+    return [r[row, 0] * f[0] + r[row, 1] * f[1] + r[row, 2] * f[2] for row in range(3)]
 
 
 def subdivide(ordinates: Sequence[Any]) -> list[Any]:

@@ -38,6 +38,7 @@ from trajplan.core import span_kernel as kernel
 from trajplan.core.evaluate import best_time_scale
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import interpolate, times_from_intervals
+from trajplan.core.time_scaling import MovingEndsScaling
 
 MIN_SPAN_S = 1e-3
 MAX_STEP_GROWTH = 1.0  # a span may grow by this fraction of itself per iteration, and shrink by half
@@ -138,6 +139,10 @@ class _Scaling:
         self.bounded = bounded
         self.lower, self.upper = limits.position_lower, limits.position_upper
         self.jerk_weight = problem.jerk_weight
+        self.problem = problem
+        states = problem.states
+        self.end_velocities = np.stack([states.start_velocity, states.end_velocity])  # (2, K) [rad/s]
+        self.end_accelerations = np.stack([states.start_acceleration, states.end_acceleration])  # (2, K)
 
 
 class SqpSolver:
@@ -242,15 +247,15 @@ def _stepped(layout: _Layout, current: _Iterate, step: _Step, alpha: float) -> t
 def _project(scaling: _Scaling, spans: np.ndarray, positions: np.ndarray) -> _Iterate:
     """The iterate at `spans` whose knot states are those of the interpolating spline through `positions`."""
     times = times_from_intervals(spans)
-    spline = interpolate(times, positions)
+    spline = interpolate(times, positions, scaling.problem.end_states)
     velocities, accelerations = spline(times, 1), spline(times, 2)
-    velocities[[0, -1]] = 0.0
-    accelerations[[0, -1]] = 0.0
+    velocities[[0, -1]] = scaling.end_velocities  # exactly, not the spline's rounding of them
+    accelerations[[0, -1]] = scaling.end_accelerations
     return _iterate(scaling, spans, positions, velocities, accelerations)
 
 
 def _time_scaled(scaling: _Scaling, iterate: _Iterate, factor: float) -> _Iterate:
-    """`iterate` with every span × factor: the same path, knot velocities / factor, accelerations / factor²."""
+    """`iterate` (at rest at both ends) with every span × factor: the same path, knot velocities / factor, accelerations / factor²."""
     return _iterate(
         scaling, iterate.spans * factor, iterate.positions, iterate.velocities / factor,
         iterate.accelerations / factor**2,
@@ -707,6 +712,11 @@ def _trial(
     """The projected iterate a fraction `alpha` along `step` (`projected` when already made), then scaled in time
     by `_time_scale`."""
     trial = projected if projected is not None else _project(scaling, *_stepped(layout, current, step, alpha))
+    if not scaling.problem.at_rest:
+        # Moving ends: the scale is searched on the trajectory's three parts and the knots interpolated again.
+        factor = MovingEndsScaling(scaling.problem, times_from_intervals(trial.spans), trial.positions).best_scale()
+        factor = max(factor, MIN_SPAN_S / float(trial.spans.min()))
+        return _project(scaling, trial.spans * factor, trial.positions) if abs(factor - 1.0) > 1e-12 else trial
     factor = _time_scale(scaling, trial)
     return _time_scaled(scaling, trial, factor) if abs(factor - 1.0) > 1e-12 else trial
 
