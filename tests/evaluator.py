@@ -11,6 +11,7 @@ from trajplan.core.robot import RobotProfile
 
 WAYPOINT_TOL = 1e-6
 LIMIT_TOL = 1e-6
+END_STATE_TOL = 1e-9  # rad/s, rad/s²
 
 
 def check_response(
@@ -19,8 +20,11 @@ def check_response(
     profile: RobotProfile,
     jerk_weight: float,
     limits: dict[str, list[float]] | None = None,
+    start_state: dict[str, list[float]] | None = None,
+    end_state: dict[str, list[float]] | None = None,
 ) -> dict[str, float]:
-    """Assert every contract invariant of a plan response; return the measured limit ratios."""
+    """Assert every contract invariant of a plan response; return the measured limit ratios. start_state /
+    end_state: the request's (velocity, acceleration at the first / last waypoint; None or a part left out: 0)."""
     limits = limits or {}
     knots = np.asarray(response["knots"])
     coefficients = np.asarray(response["coefficients"])
@@ -34,10 +38,14 @@ def check_response(
     assert np.isclose(response["duration"], duration, rtol=1e-12)
     spline = BSpline(knots, coefficients, 5)
     assert np.all(np.isfinite(coefficients))
-    # every waypoint hit at its time; rest at both ends
+    # every waypoint hit at its time; the requested state (rest unless given) at both ends
     assert np.max(np.abs(spline(times) - waypoints)) <= WAYPOINT_TOL
-    for derivative in (1, 2):
-        assert np.max(np.abs(spline([0.0, duration], derivative))) <= 1e-6
+    for derivative, part in ((1, "velocity"), (2, "acceleration")):
+        for when, state in ((0.0, start_state), (duration, end_state)):
+            wanted = np.asarray((state or {}).get(part) or np.zeros(waypoints.shape[1]))
+            # the derivative spline's end value is its end coefficient: no rounding amplified by 1/h² as in spline(t, 2)
+            reached = spline.derivative(derivative)(when)
+            assert np.max(np.abs(reached - wanted)) <= END_STATE_TOL, (part, when, reached - wanted)
     grid = np.unique(np.concatenate([np.linspace(0, duration, max(2, int(duration * 1000) + 1)), knots]))
     velocity = np.asarray(limits.get("velocity") or profile.limits.velocity)
     acceleration = np.asarray(limits.get("acceleration") or profile.limits.acceleration)

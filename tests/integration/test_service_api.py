@@ -18,6 +18,9 @@ from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
 from service_harness import REQUEST, RunningServer, metric_value, settings
 from trajplan.api.grpc import ERROR_FIELD_KEY, request_from_dict, response_to_dict
 from trajplan.api.proto import planner_pb2_grpc
+from trajplan.core.robot import load_profile
+
+from tests.evaluator import check_response
 
 MAX_BODY = 64 * 1024
 
@@ -66,6 +69,14 @@ BAD_INPUTS: list[tuple[str, dict[str, Any], str]] = [
     ("unknown robot", changed(robot="ur5_of_my_dreams"), "robot"),
     ("unknown warm start", changed(warm_start="oracle"), "warm_start"),
     ("non-positive sample rate", changed(sample_rate_hz=0.0), "sample_rate_hz"),
+    ("start velocity over its limit", changed(start_state={"velocity": [0, 0, 3.0, 0, 0, 0]}),
+     "start_state.velocity[2]"),
+    ("nan end acceleration", changed(end_state={"acceleration": [0, 0, 0, math.nan, 0, 0]}),
+     "end_state.acceleration[3]"),
+    ("start state of wrong length", changed(start_state={"velocity": SIX[:4]}), "start_state.velocity"),
+    ("too fast to stop before a limit", changed(end_state={"velocity": [0, 0, 0, 0, 1.2, 0]},
+                                                waypoints=[[0.0] * 6, [0.1, 0, 0, 0, -2.0, 0]]),
+     "end_state.velocity[4]"),
 ]
 # Non-numbers cannot be written into a gRPC double: the schema refuses them, so they are REST-only cases.
 REST_ONLY: list[tuple[str, Any, str]] = [
@@ -100,6 +111,21 @@ def test_rest_and_grpc_plans_agree(rest: httpx.Client, stub: planner_pb2_grpc.Pl
     assert by_rest["status"] in ("optimal", "feasible")
     assert by_rest["waypoint_times"][0] == 0 and math.isclose(by_rest["waypoint_times"][-1], by_rest["duration"])
     assert max(by_rest["max_limit_ratio"].values()) <= 1 + 1e-9
+
+
+def test_moving_ends_over_both_protocols(rest: httpx.Client, stub: planner_pb2_grpc.PlannerStub) -> None:
+    start = {"velocity": [0.3, -0.2, 0.1, 0.0, 0.2, -0.1], "acceleration": [1.0, 0.0, -0.5, 0.0, 0.0, 0.3]}
+    end = {"velocity": [0.0, 0.1, 0.0, -0.2, 0.0, 0.0]}
+    request = changed(start_state=start, end_state=end)
+    over_rest = rest.post("/plan", json=request)
+    assert over_rest.status_code == 200, over_rest.text
+    by_rest = over_rest.json()
+    by_grpc = response_to_dict(stub.Plan(request_from_dict(request), timeout=30))
+    np.testing.assert_allclose(by_rest["coefficients"], by_grpc["coefficients"], rtol=1e-12, atol=1e-12)
+    check_response(by_rest, np.asarray(REQUEST["waypoints"]), load_profile("kinova_gen3_6dof"),
+                   REQUEST["jerk_weight"], start_state=start, end_state=end)
+    asked_model = rest.post("/plan", json=request | {"warm_start": "model"}).json()
+    assert asked_model["warm_start"] == "heuristic" and asked_model["warm_start_note"]
 
 
 def test_refine_false_returns_the_warm_start(rest: httpx.Client) -> None:

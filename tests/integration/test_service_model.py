@@ -48,6 +48,11 @@ def test_model_from_the_store_serves_batched_warm_starts(store: Path) -> None:
         assert max(body["max_limit_ratio"].values()) <= 1 + 1e-9
         text = httpx.get(f"{server.rest_url}/metrics").text
         assert metric_value(text, "trajplan_inference_batch_size_count") == 1
+        moving = REQUEST | {"start_state": {"velocity": [0.1] * 6}}
+        body = httpx.post(f"{server.rest_url}/plan", json=moving, timeout=60).json()
+        assert body["warm_start"] == "heuristic" and "start and end at rest" in body["warm_start_note"]
+        text = httpx.get(f"{server.rest_url}/metrics").text
+        assert metric_value(text, "trajplan_inference_batch_size_count") == 1  # no forward pass for it
     finally:
         server.stop()
 

@@ -19,6 +19,7 @@ from grpc_reflection.v1alpha import reflection
 from trajplan.api.errors import codes_for
 from trajplan.api.proto import planner_pb2, planner_pb2_grpc
 from trajplan.api.schemas import parse_request
+from trajplan.core.end_states import STATE_FIELDS, STATE_PARTS
 from trajplan.core.problem import DEFAULT_MAX_SAMPLES, LIMIT_FIELDS
 from trajplan.errors import InvalidRequest, TrajplanError
 from trajplan.metrics import Metrics
@@ -51,12 +52,20 @@ def request_to_dict(message: planner_pb2.PlanRequest) -> dict[str, Any]:
         if message.HasField(name):
             data[name] = getattr(message, name)
     if message.HasField("limits"):
-        data["limits"] = {
-            name: list(getattr(message.limits, name).values)
-            for name in LIMIT_FIELDS
-            if message.limits.HasField(name)
-        }
+        data["limits"] = _joint_values_to_dict(message.limits, LIMIT_FIELDS)
+    for name in STATE_FIELDS:
+        if message.HasField(name):
+            data[name] = _joint_values_to_dict(getattr(message, name), STATE_PARTS)
     return data
+
+
+def _joint_values_to_dict(message: Any, names: tuple[str, ...]) -> dict[str, list[float]]:
+    """The JointValues fields of `message` that are set → {name: values}."""
+    return {name: list(getattr(message, name).values) for name in names if message.HasField(name)}
+
+
+def _joint_values_from_dict(data: dict[str, Any]) -> dict[str, planner_pb2.JointValues]:
+    return {name: planner_pb2.JointValues(values=values) for name, values in data.items() if values is not None}
 
 
 def request_from_dict(data: dict[str, Any]) -> planner_pb2.PlanRequest:
@@ -64,9 +73,10 @@ def request_from_dict(data: dict[str, Any]) -> planner_pb2.PlanRequest:
     fields: dict[str, Any] = {k: data[k] for k in _OPTIONAL_SCALARS if data.get(k) is not None}
     fields["waypoints"] = [planner_pb2.Waypoint(positions=row) for row in data.get("waypoints", [])]
     if data.get("limits") is not None:
-        fields["limits"] = planner_pb2.Limits(
-            **{k: planner_pb2.JointValues(values=v) for k, v in data["limits"].items() if v is not None}
-        )
+        fields["limits"] = planner_pb2.Limits(**_joint_values_from_dict(data["limits"]))
+    for name in STATE_FIELDS:
+        if data.get(name) is not None:
+            fields[name] = planner_pb2.JointState(**_joint_values_from_dict(data[name]))
     return planner_pb2.PlanRequest(**fields)
 
 

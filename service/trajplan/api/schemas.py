@@ -34,6 +34,17 @@ class LimitOverrides(BaseModel):
     jerk: list[float] | None = Field(default=None, description="rad/s³ per joint")
 
 
+class JointStateModel(BaseModel):
+    """A joint state at the first or last waypoint other than rest; an absent part is zero."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+    velocity: list[float] | None = Field(default=None, description="rad/s per joint, within the velocity limits")
+    acceleration: list[float] | None = Field(
+        default=None, description="rad/s² per joint, within the acceleration limits"
+    )
+
+
 class PlanRequestModel(BaseModel):
     """A plan request. Units: radians, seconds."""
 
@@ -63,6 +74,16 @@ class PlanRequestModel(BaseModel):
         f"{AUTO_KNOTS_PER_INTERVAL[-1]} where {DEFAULT_KNOTS_PER_INTERVAL} cannot keep the position limits",
     )
 
+    start_state: JointStateModel | None = Field(
+        default=None,
+        description="velocity and acceleration at the first waypoint (replanning from motion); omitted: at rest. "
+        "Refused when outside the limits or when the limits cannot be kept from it (a velocity too high to stop "
+        "before a position limit)",
+    )
+    end_state: JointStateModel | None = Field(
+        default=None, description="velocity and acceleration at the last waypoint; omitted: at rest"
+    )
+
     def limit_overrides(self) -> dict[str, list[float] | None]:
         return self.limits.model_dump() if self.limits is not None else {}
 
@@ -73,7 +94,13 @@ class PlanRequestModel(BaseModel):
         Raises InvalidRequest (or UnknownRobot) naming the field."""
         profile = (robots or shipped_robots()).load(self.robot)
         return PlanProblem.create(
-            profile, self.waypoints, self.jerk_weight, self.limit_overrides(), max_waypoints=max_waypoints
+            profile,
+            self.waypoints,
+            self.jerk_weight,
+            self.limit_overrides(),
+            start_state=self.start_state.model_dump() if self.start_state is not None else None,
+            end_state=self.end_state.model_dump() if self.end_state is not None else None,
+            max_waypoints=max_waypoints,
         )
 
 

@@ -19,6 +19,7 @@ from trajplan.core.robot import JointLimits
 from trajplan.core.validation import finite_number
 from trajplan.errors import InvalidRequest
 
+STATE_FIELDS = ("start_state", "end_state")  # the request fields
 STATE_PARTS = ("velocity", "acceleration")
 
 

@@ -126,10 +126,10 @@ def repaired(problem: PlanProblem, evaluation: Evaluation) -> Evaluation | None:
         factor = scale_factor(evaluation, problem.jerk_weight, optimal=False) * (1 + 1e-12)
         return time_scaled(evaluation, factor, problem.jerk_weight)
     scaling, positions, knots_per_interval = _moving_ends(problem, evaluation)
-    factor = scaling.nearest_feasible_scale()
-    if factor is None:
+    nearest = scaling.nearest_feasible_scale()
+    if nearest is None:
         return None
-    return evaluate_knots(problem, evaluation.knot_times * factor, positions, knots_per_interval)
+    return evaluate_knots(problem, evaluation.knot_times * nearest, positions, knots_per_interval)
 
 
 def _moving_ends(problem: PlanProblem, evaluation: Evaluation) -> tuple[MovingEndsScaling, np.ndarray, int]:

@@ -220,7 +220,8 @@ def _inside_positions(evaluation: Evaluation) -> bool:
 def final_check(problem: PlanProblem, evaluation: Evaluation) -> dict[str, float]:
     """The last step before any trajectory leaves the core: recompute, from the spline alone, that it passes
     every waypoint (≤ 1e-6 rad) at its waypoint time, starts and ends in the requested states (≤ 1e-9 of the
-    limits) and keeps every limit on the Bézier hull of every span (hence at every instant). Returns the dense-grid limit ratios for the response.
+    limits) and keeps every limit on the Bézier hull of every span (hence at every instant). Returns the
+    dense-grid limit ratios for the response.
     Raises TrajplanError (an internal error, never a wrong plan) when any of these fails."""
     spline, times = evaluation.spline, evaluation.times
     knots = np.asarray(spline.t, dtype=float)
@@ -236,7 +237,9 @@ def final_check(problem: PlanProblem, evaluation: Evaluation) -> dict[str, float
     if np.any(np.abs(velocity - wanted_velocity) > END_STATE_TOLERANCE * limits.velocity) or np.any(
         np.abs(acceleration - wanted_acceleration) > END_STATE_TOLERANCE * limits.acceleration
     ):
-        raise TrajplanError("the planned trajectory does not start and end in the requested states; no plan is returned")
+        raise TrajplanError(
+            "the planned trajectory does not start and end in the requested states; no plan is returned"
+        )
     spans = _spline_knots(spline)
     hull = hull_limit_ratios(problem, spline, spans)
     if any(ratio > 1.0 + 1e-9 for ratio in hull.values()):

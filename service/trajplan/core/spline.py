@@ -5,8 +5,8 @@ The trajectory of K joints through I waypoints is one clamped quintic B-spline p
     [0]*6 + [t_1 .. t_{I-2}] + [T]*6          (n + 6 = I + 10 knots, n = I + 4 control points)
 
 whose interior knots are the waypoint times (or, with several knots per waypoint interval, every knot time).
-Interpolating the knot positions plus the velocity and acceleration at both ends (zero at rest) fixes the n control points
-(a banded system, solved by scipy's `make_interp_spline`); other end states change those four conditions.
+Interpolating the knot positions plus the velocity and acceleration at both ends (zero at rest) fixes the n
+control points (a banded system, solved by scipy's `make_interp_spline`).
 
 Functions written "generically" only use + − * / on their arguments, so they accept floats or numpy arrays alike
 (per-joint quantities are arrays of shape (K,), or with leading span axes).

@@ -255,7 +255,8 @@ def _project(scaling: _Scaling, spans: np.ndarray, positions: np.ndarray) -> _It
 
 
 def _time_scaled(scaling: _Scaling, iterate: _Iterate, factor: float) -> _Iterate:
-    """`iterate` (at rest at both ends) with every span × factor: the same path, knot velocities / factor, accelerations / factor²."""
+    """`iterate` (at rest at both ends) with every span × factor: the same path, knot velocities / factor,
+    accelerations / factor²."""
     return _iterate(
         scaling, iterate.spans * factor, iterate.positions, iterate.velocities / factor,
         iterate.accelerations / factor**2,

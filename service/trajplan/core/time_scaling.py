@@ -19,8 +19,9 @@ from trajplan.core.feasibility import LIMIT_KINDS
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import hull_ordinates, interpolate_parts, jerk_gram_rows, spline_spans
 
-_GRID = 2.0 ** np.linspace(-8.0, 8.0, 65)  # scales tried around the rest part's own best scale
-_REFINE_STEPS = 40
+_GRID = 2.0 ** np.linspace(-8.0, 8.0, 33)  # scales tried around the rest part's own feasible scale
+_REFINE_STEPS = 30  # each narrows the bracket by ≥ 0.618: far below the grid's step of √2
+_CHUNK = 8  # grid scales evaluated together (bounds the memory of long paths)
 
 
 class MovingEndsScaling:
@@ -51,13 +52,19 @@ class MovingEndsScaling:
     def ratios(self, scale: float) -> dict[str, float]:
         """Largest hull |value| / limit per limit kind at time scale `scale` (position: from the range's centre
         over half the range, bounded joints only)."""
-        out = {}
-        for kind, name in enumerate(LIMIT_KINDS):
-            values = sum(scale ** (i - kind) * self._hull[kind][i] for i in range(3))
-            if kind == 0:
-                values = values - self._centre
-            out[name] = float(np.max(np.abs(values) * self._inverse[kind], initial=0.0))
-        return out
+        return dict(zip(LIMIT_KINDS, self._ratio_table(np.array([scale]))[:, 0].tolist(), strict=True))
+
+    def _ratio_table(self, scales: np.ndarray) -> np.ndarray:
+        """`ratios` for many scales (G,) at once: (4, G), rows in LIMIT_KINDS order."""
+        table = np.empty((4, scales.size))
+        for kind in range(4):
+            powers = scales[:, None, None, None] ** (np.arange(3) - kind)[None, :, None, None]  # (G, 3, 1, 1)
+            for g in range(0, scales.size, _CHUNK):
+                values = sum(powers[g : g + _CHUNK, i, None] * self._hull[kind][i] for i in range(3))
+                if kind == 0:
+                    values = values - self._centre
+                table[kind, g : g + _CHUNK] = (np.abs(values) * self._inverse[kind]).reshape(values.shape[0], -1).max(1)
+        return table
 
     def objective(self, scale: float) -> float:
         """λ·J + (1 − λ)·T at time scale `scale`."""
@@ -69,9 +76,14 @@ class MovingEndsScaling:
 
     def _key(self, scale: float) -> tuple[float, float, float]:
         """Order of preference: inside the position limits, then the others, then the objective."""
-        r = self.ratios(scale)
-        others = max(r[k] for k in LIMIT_KINDS[1:])
-        return max(r["position"] - 1.0, 0.0), max(others - 1.0, 0.0), self.objective(scale)
+        return self._keys(np.array([scale]))[0]
+
+    def _keys(self, scales: np.ndarray) -> list[tuple[float, float, float]]:
+        table = self._ratio_table(scales)
+        position = np.maximum(table[0] - 1.0, 0.0)
+        others = np.maximum(table[1:].max(axis=0) - 1.0, 0.0)
+        rows = zip(position, others, scales, strict=True)
+        return [(float(p), float(o), self.objective(float(s))) for p, o, s in rows]
 
     def best_scale(self) -> float:
         """The scale with the least objective among those keeping every limit, found on a geometric grid and
@@ -79,7 +91,7 @@ class MovingEndsScaling:
         when no scale keeps every limit, the one that violates them least (position first)."""
         reference = self._reference_scale()
         grid = reference * _GRID
-        keys = [self._key(s) for s in grid]
+        keys = self._keys(grid)
         best = min(range(len(grid)), key=keys.__getitem__)
         candidates = [float(grid[best])]
         feasible = keys[best][:2] == (0.0, 0.0)

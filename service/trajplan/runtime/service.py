@@ -334,6 +334,10 @@ class PlanningService:
             return None, 0.0, "heuristic", (
                 f"the model covers at most {predictor.max_waypoints} waypoints: planned from the heuristic start"
             )
+        if not problem.at_rest:
+            return None, 0.0, "heuristic", (
+                "the model was trained on paths that start and end at rest: planned from the heuristic start"
+            )
         begin = time.monotonic()
         try:
             intervals = await self.batcher.submit(problem, deadline)

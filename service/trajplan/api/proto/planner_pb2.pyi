@@ -34,8 +34,16 @@ class Limits(_message.Message):
     jerk: JointValues
     def __init__(self, velocity: _Optional[_Union[JointValues, _Mapping]] = ..., acceleration: _Optional[_Union[JointValues, _Mapping]] = ..., jerk: _Optional[_Union[JointValues, _Mapping]] = ...) -> None: ...
 
+class JointState(_message.Message):
+    __slots__ = ("velocity", "acceleration")
+    VELOCITY_FIELD_NUMBER: _ClassVar[int]
+    ACCELERATION_FIELD_NUMBER: _ClassVar[int]
+    velocity: JointValues
+    acceleration: JointValues
+    def __init__(self, velocity: _Optional[_Union[JointValues, _Mapping]] = ..., acceleration: _Optional[_Union[JointValues, _Mapping]] = ...) -> None: ...
+
 class PlanRequest(_message.Message):
-    __slots__ = ("robot", "waypoints", "jerk_weight", "limits", "warm_start", "refine", "sample_rate_hz", "timeout_ms", "knots_per_interval")
+    __slots__ = ("robot", "waypoints", "jerk_weight", "limits", "warm_start", "refine", "sample_rate_hz", "timeout_ms", "knots_per_interval", "start_state", "end_state")
     ROBOT_FIELD_NUMBER: _ClassVar[int]
     WAYPOINTS_FIELD_NUMBER: _ClassVar[int]
     JERK_WEIGHT_FIELD_NUMBER: _ClassVar[int]
@@ -45,6 +53,8 @@ class PlanRequest(_message.Message):
     SAMPLE_RATE_HZ_FIELD_NUMBER: _ClassVar[int]
     TIMEOUT_MS_FIELD_NUMBER: _ClassVar[int]
     KNOTS_PER_INTERVAL_FIELD_NUMBER: _ClassVar[int]
+    START_STATE_FIELD_NUMBER: _ClassVar[int]
+    END_STATE_FIELD_NUMBER: _ClassVar[int]
     robot: str
     waypoints: _containers.RepeatedCompositeFieldContainer[Waypoint]
     jerk_weight: float
@@ -54,7 +64,9 @@ class PlanRequest(_message.Message):
     sample_rate_hz: float
     timeout_ms: float
     knots_per_interval: int
-    def __init__(self, robot: _Optional[str] = ..., waypoints: _Optional[_Iterable[_Union[Waypoint, _Mapping]]] = ..., jerk_weight: _Optional[float] = ..., limits: _Optional[_Union[Limits, _Mapping]] = ..., warm_start: _Optional[str] = ..., refine: _Optional[bool] = ..., sample_rate_hz: _Optional[float] = ..., timeout_ms: _Optional[float] = ..., knots_per_interval: _Optional[int] = ...) -> None: ...
+    start_state: JointState
+    end_state: JointState
+    def __init__(self, robot: _Optional[str] = ..., waypoints: _Optional[_Iterable[_Union[Waypoint, _Mapping]]] = ..., jerk_weight: _Optional[float] = ..., limits: _Optional[_Union[Limits, _Mapping]] = ..., warm_start: _Optional[str] = ..., refine: _Optional[bool] = ..., sample_rate_hz: _Optional[float] = ..., timeout_ms: _Optional[float] = ..., knots_per_interval: _Optional[int] = ..., start_state: _Optional[_Union[JointState, _Mapping]] = ..., end_state: _Optional[_Union[JointState, _Mapping]] = ...) -> None: ...
 
 class Samples(_message.Message):
     __slots__ = ("t", "position", "velocity", "acceleration", "jerk")
