@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from tests.integration.service_harness import RunningServer, settings
 
 README = Path(__file__).resolve().parents[2] / "README.md"
@@ -17,12 +19,19 @@ def code_blocks(language: str) -> list[str]:
     return re.findall(rf"```{language}\n(.*?)```", README.read_text(), flags=re.S)
 
 
-def test_readme_cli_example_plans() -> None:
-    block = next(b for b in code_blocks("bash") if "trajplan plan -" in b)
+CLI_BLOCKS = [b for b in code_blocks("bash") if "| trajplan plan -" in b]
+
+
+@pytest.mark.parametrize("block", CLI_BLOCKS, ids=[f"cli-{i}" for i in range(len(CLI_BLOCKS))])
+def test_readme_cli_example_plans(block: str) -> None:
     completed = subprocess.run(["bash", "-c", block], capture_output=True, text=True, timeout=120, check=False)
     assert completed.returncode == 0, completed.stderr
     response = json.loads(completed.stdout)
     assert response["status"] == "optimal" and response["degree"] == 5
+
+
+def test_readme_has_cli_examples() -> None:
+    assert len(CLI_BLOCKS) >= 2  # the plain plan and the replanning example
 
 
 def test_readme_grpc_client_example_runs() -> None:
