@@ -715,7 +715,8 @@ def _trial(
     trial = projected if projected is not None else _project(scaling, *_stepped(layout, current, step, alpha))
     if not scaling.problem.at_rest:
         # Moving ends: the scale is searched on the trajectory's three parts and the knots interpolated again.
-        factor = MovingEndsScaling(scaling.problem, times_from_intervals(trial.spans), trial.positions).best_scale()
+        knot_times = times_from_intervals(trial.spans)
+        factor = MovingEndsScaling(scaling.problem, knot_times, trial.positions, _BOUND).best_scale()
         factor = max(factor, MIN_SPAN_S / float(trial.spans.min()))
         return _project(scaling, trial.spans * factor, trial.positions) if abs(factor - 1.0) > 1e-12 else trial
     factor = _time_scale(scaling, trial)

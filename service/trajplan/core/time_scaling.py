@@ -26,9 +26,13 @@ _CHUNK = 8  # grid scales evaluated together (bounds the memory of long paths)
 
 class MovingEndsScaling:
     """The limit ratios and objective of the trajectory through `knot_positions` (S + 1, K) [rad] at
-    `knot_times` (S + 1,) [s] × s, with `problem`'s end states, as functions of the scale s."""
+    `knot_times` (S + 1,) [s] × s, with `problem`'s end states, as functions of the scale s. A scale keeps the
+    limits when every ratio is at most `bound`."""
 
-    def __init__(self, problem: PlanProblem, knot_times: np.ndarray, knot_positions: np.ndarray) -> None:
+    def __init__(
+        self, problem: PlanProblem, knot_times: np.ndarray, knot_positions: np.ndarray, bound: float = 1.0
+    ) -> None:
+        self._bound = bound
         parts = interpolate_parts(knot_times, knot_positions, problem.states)
         spans = [spline_spans(part, knot_times) for part in parts]
         # hull[kind][i]: part i's hull ordinates of derivative `kind`, (n, S, K)
@@ -80,8 +84,8 @@ class MovingEndsScaling:
 
     def _keys(self, scales: np.ndarray) -> list[tuple[float, float, float]]:
         table = self._ratio_table(scales)
-        position = np.maximum(table[0] - 1.0, 0.0)
-        others = np.maximum(table[1:].max(axis=0) - 1.0, 0.0)
+        position = np.maximum(table[0] - self._bound, 0.0)
+        others = np.maximum(table[1:].max(axis=0) - self._bound, 0.0)
         rows = zip(position, others, scales, strict=True)
         return [(float(p), float(o), self.objective(float(s))) for p, o, s in rows]
 
