@@ -16,7 +16,7 @@ import grpc
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
-from trajplan.api.errors import codes_for
+from trajplan.api.errors import codes_for, retry_after_s
 from trajplan.api.proto import planner_pb2, planner_pb2_grpc
 from trajplan.api.schemas import parse_request
 from trajplan.core.problem import DEFAULT_MAX_SAMPLES, LIMIT_FIELDS
@@ -29,6 +29,7 @@ SERVICE_NAME = planner_pb2.DESCRIPTOR.services_by_name["Planner"].full_name  # "
 PLAN_METHOD = f"/{SERVICE_NAME}/Plan"
 ERROR_TYPE_KEY = "trajplan-error-type"
 ERROR_FIELD_KEY = "trajplan-error-field"
+ERROR_RETRY_AFTER_KEY = "trajplan-retry-after-s"  # seconds, as REST's Retry-After (not rounded up)
 # The service's deadline is this much before the client's, so the client gets the server's DEADLINE_EXCEEDED
 # (and the server counts it) rather than racing its own timer.
 DEADLINE_MARGIN_S = 0.02
@@ -153,11 +154,15 @@ class PlannerServicer(planner_pb2_grpc.PlannerServicer):
 
 
 async def abort(context: grpc.aio.ServicerContext, error: TrajplanError) -> NoReturn:
-    """End the RPC with the table's code for `error`; its type (and field) go in the trailing metadata."""
+    """End the RPC with the table's code for `error`; its type (and field, or the seconds to wait before a retry)
+    go in the trailing metadata."""
     _outcome.set(error.kind)
     metadata = [(ERROR_TYPE_KEY, error.kind)]
     if isinstance(error, InvalidRequest):
         metadata.append((ERROR_FIELD_KEY, error.field))
+    retry = retry_after_s(error)
+    if retry is not None:
+        metadata.append((ERROR_RETRY_AFTER_KEY, f"{retry:g}"))
     context.set_trailing_metadata(tuple(metadata))
     await context.abort(codes_for(error).grpc_code, error.message)
     raise AssertionError("grpc's abort returned")  # it raises; this tells the type checker

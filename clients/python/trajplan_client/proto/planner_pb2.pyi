@@ -1,0 +1,121 @@
+from google.protobuf.internal import containers as _containers
+from google.protobuf import descriptor as _descriptor
+from google.protobuf import message as _message
+from collections.abc import Iterable as _Iterable, Mapping as _Mapping
+from typing import ClassVar as _ClassVar, Optional as _Optional, Union as _Union
+
+DESCRIPTOR: _descriptor.FileDescriptor
+
+class Waypoint(_message.Message):
+    __slots__ = ("positions",)
+    POSITIONS_FIELD_NUMBER: _ClassVar[int]
+    positions: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, positions: _Optional[_Iterable[float]] = ...) -> None: ...
+
+class ControlPoint(_message.Message):
+    __slots__ = ("values",)
+    VALUES_FIELD_NUMBER: _ClassVar[int]
+    values: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, values: _Optional[_Iterable[float]] = ...) -> None: ...
+
+class JointValues(_message.Message):
+    __slots__ = ("values",)
+    VALUES_FIELD_NUMBER: _ClassVar[int]
+    values: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, values: _Optional[_Iterable[float]] = ...) -> None: ...
+
+class Limits(_message.Message):
+    __slots__ = ("velocity", "acceleration", "jerk")
+    VELOCITY_FIELD_NUMBER: _ClassVar[int]
+    ACCELERATION_FIELD_NUMBER: _ClassVar[int]
+    JERK_FIELD_NUMBER: _ClassVar[int]
+    velocity: JointValues
+    acceleration: JointValues
+    jerk: JointValues
+    def __init__(self, velocity: _Optional[_Union[JointValues, _Mapping]] = ..., acceleration: _Optional[_Union[JointValues, _Mapping]] = ..., jerk: _Optional[_Union[JointValues, _Mapping]] = ...) -> None: ...
+
+class PlanRequest(_message.Message):
+    __slots__ = ("robot", "waypoints", "jerk_weight", "limits", "warm_start", "refine", "sample_rate_hz", "timeout_ms", "knots_per_interval")
+    ROBOT_FIELD_NUMBER: _ClassVar[int]
+    WAYPOINTS_FIELD_NUMBER: _ClassVar[int]
+    JERK_WEIGHT_FIELD_NUMBER: _ClassVar[int]
+    LIMITS_FIELD_NUMBER: _ClassVar[int]
+    WARM_START_FIELD_NUMBER: _ClassVar[int]
+    REFINE_FIELD_NUMBER: _ClassVar[int]
+    SAMPLE_RATE_HZ_FIELD_NUMBER: _ClassVar[int]
+    TIMEOUT_MS_FIELD_NUMBER: _ClassVar[int]
+    KNOTS_PER_INTERVAL_FIELD_NUMBER: _ClassVar[int]
+    robot: str
+    waypoints: _containers.RepeatedCompositeFieldContainer[Waypoint]
+    jerk_weight: float
+    limits: Limits
+    warm_start: str
+    refine: bool
+    sample_rate_hz: float
+    timeout_ms: float
+    knots_per_interval: int
+    def __init__(self, robot: _Optional[str] = ..., waypoints: _Optional[_Iterable[_Union[Waypoint, _Mapping]]] = ..., jerk_weight: _Optional[float] = ..., limits: _Optional[_Union[Limits, _Mapping]] = ..., warm_start: _Optional[str] = ..., refine: _Optional[bool] = ..., sample_rate_hz: _Optional[float] = ..., timeout_ms: _Optional[float] = ..., knots_per_interval: _Optional[int] = ...) -> None: ...
+
+class Samples(_message.Message):
+    __slots__ = ("t", "position", "velocity", "acceleration", "jerk")
+    T_FIELD_NUMBER: _ClassVar[int]
+    POSITION_FIELD_NUMBER: _ClassVar[int]
+    VELOCITY_FIELD_NUMBER: _ClassVar[int]
+    ACCELERATION_FIELD_NUMBER: _ClassVar[int]
+    JERK_FIELD_NUMBER: _ClassVar[int]
+    t: _containers.RepeatedScalarFieldContainer[float]
+    position: _containers.RepeatedCompositeFieldContainer[JointValues]
+    velocity: _containers.RepeatedCompositeFieldContainer[JointValues]
+    acceleration: _containers.RepeatedCompositeFieldContainer[JointValues]
+    jerk: _containers.RepeatedCompositeFieldContainer[JointValues]
+    def __init__(self, t: _Optional[_Iterable[float]] = ..., position: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ..., velocity: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ..., acceleration: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ..., jerk: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ...) -> None: ...
+
+class PlanResponse(_message.Message):
+    __slots__ = ("status", "degree", "knots", "coefficients", "waypoint_times", "duration", "jerk", "objective", "iterations", "warm_start", "model_version", "max_limit_ratio", "timings_ms", "solver_status", "samples", "warm_start_note")
+    class MaxLimitRatioEntry(_message.Message):
+        __slots__ = ("key", "value")
+        KEY_FIELD_NUMBER: _ClassVar[int]
+        VALUE_FIELD_NUMBER: _ClassVar[int]
+        key: str
+        value: float
+        def __init__(self, key: _Optional[str] = ..., value: _Optional[float] = ...) -> None: ...
+    class TimingsMsEntry(_message.Message):
+        __slots__ = ("key", "value")
+        KEY_FIELD_NUMBER: _ClassVar[int]
+        VALUE_FIELD_NUMBER: _ClassVar[int]
+        key: str
+        value: float
+        def __init__(self, key: _Optional[str] = ..., value: _Optional[float] = ...) -> None: ...
+    STATUS_FIELD_NUMBER: _ClassVar[int]
+    DEGREE_FIELD_NUMBER: _ClassVar[int]
+    KNOTS_FIELD_NUMBER: _ClassVar[int]
+    COEFFICIENTS_FIELD_NUMBER: _ClassVar[int]
+    WAYPOINT_TIMES_FIELD_NUMBER: _ClassVar[int]
+    DURATION_FIELD_NUMBER: _ClassVar[int]
+    JERK_FIELD_NUMBER: _ClassVar[int]
+    OBJECTIVE_FIELD_NUMBER: _ClassVar[int]
+    ITERATIONS_FIELD_NUMBER: _ClassVar[int]
+    WARM_START_FIELD_NUMBER: _ClassVar[int]
+    MODEL_VERSION_FIELD_NUMBER: _ClassVar[int]
+    MAX_LIMIT_RATIO_FIELD_NUMBER: _ClassVar[int]
+    TIMINGS_MS_FIELD_NUMBER: _ClassVar[int]
+    SOLVER_STATUS_FIELD_NUMBER: _ClassVar[int]
+    SAMPLES_FIELD_NUMBER: _ClassVar[int]
+    WARM_START_NOTE_FIELD_NUMBER: _ClassVar[int]
+    status: str
+    degree: int
+    knots: _containers.RepeatedScalarFieldContainer[float]
+    coefficients: _containers.RepeatedCompositeFieldContainer[ControlPoint]
+    waypoint_times: _containers.RepeatedScalarFieldContainer[float]
+    duration: float
+    jerk: float
+    objective: float
+    iterations: int
+    warm_start: str
+    model_version: str
+    max_limit_ratio: _containers.ScalarMap[str, float]
+    timings_ms: _containers.ScalarMap[str, float]
+    solver_status: str
+    samples: Samples
+    warm_start_note: str
+    def __init__(self, status: _Optional[str] = ..., degree: _Optional[int] = ..., knots: _Optional[_Iterable[float]] = ..., coefficients: _Optional[_Iterable[_Union[ControlPoint, _Mapping]]] = ..., waypoint_times: _Optional[_Iterable[float]] = ..., duration: _Optional[float] = ..., jerk: _Optional[float] = ..., objective: _Optional[float] = ..., iterations: _Optional[int] = ..., warm_start: _Optional[str] = ..., model_version: _Optional[str] = ..., max_limit_ratio: _Optional[_Mapping[str, float]] = ..., timings_ms: _Optional[_Mapping[str, float]] = ..., solver_status: _Optional[str] = ..., samples: _Optional[_Union[Samples, _Mapping]] = ..., warm_start_note: _Optional[str] = ...) -> None: ...
