@@ -1,12 +1,18 @@
 """Real trajplan servers for the service tests: an `Application` on port 0 (REST and gRPC) in a background thread
-with its own event loop, plus real warm-start predictors built from the heuristic (no trained model ships yet)."""
+with its own event loop, `trajplan serve` as a child process on free ports, plus real warm-start predictors built
+from the heuristic (no trained model ships yet)."""
 
 from __future__ import annotations
 
 import asyncio
+import os
 import re
+import subprocess
+import sys
 import threading
-from collections.abc import Coroutine, Sequence
+from collections.abc import Coroutine, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
 import numpy as np
@@ -118,6 +124,52 @@ class RunningServer:
         await serving
         ready.cancel()
         sock.close()
+
+
+SERVING = re.compile(r"serving REST on (http://[\d.]+:\d+) and gRPC on ([\d.]+:\d+)")
+
+
+@dataclass
+class ServedProcess:
+    """A running `trajplan serve` child process: its URLs once it said it serves, and its stderr lines so far."""
+
+    process: subprocess.Popen[str]
+    rest_url: str = ""
+    grpc_target: str = ""
+    lines: list[str] = field(default_factory=list)
+
+
+@contextmanager
+def serve_process(env: Mapping[str, str], start_timeout_s: float = 90.0) -> Iterator[ServedProcess]:
+    """`trajplan serve --host 127.0.0.1` on free ports (0) with `env` added to the environment; yields once it
+    logged the ports it serves on, kills it (if still running) on exit."""
+    command = [sys.executable, "-m", "trajplan.cli", "serve", "--host", "127.0.0.1", "--http-port", "0",
+               "--grpc-port", "0"]
+    process = subprocess.Popen(command, env=os.environ | dict(env), stderr=subprocess.PIPE,
+                               stdout=subprocess.DEVNULL, text=True)
+    served = ServedProcess(process)
+    started = threading.Event()
+
+    def read() -> None:
+        assert process.stderr is not None
+        for line in process.stderr:
+            served.lines.append(line)
+            match = SERVING.search(line)
+            if match:
+                served.rest_url, served.grpc_target = match.group(1), match.group(2)
+                started.set()
+        started.set()
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        assert started.wait(start_timeout_s) and served.rest_url, "".join(served.lines)
+        yield served
+    finally:
+        if process.poll() is None:
+            process.kill()
+        process.wait(30)
+        reader.join(10)
 
 
 def metric_value(text: str, name: str, labels: dict[str, str] | None = None) -> float:

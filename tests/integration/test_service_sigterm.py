@@ -3,57 +3,24 @@ requests, finishes the one in flight, and exits 0."""
 
 from __future__ import annotations
 
-import os
-import re
 import signal
-import subprocess
-import sys
-import threading
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 
 import httpx
 import pytest
-from service_harness import REQUEST, long_request, metric_value, wait_until
-
-SERVING = re.compile(r"serving REST on http://([\d.]+):(\d+) and gRPC on [\d.]+:(\d+)")
+from service_harness import REQUEST, ServedProcess, long_request, metric_value, serve_process, wait_until
 
 
 @pytest.fixture
-def served() -> Iterator[tuple[subprocess.Popen[str], str, list[str]]]:
-    env = os.environ | {"TRAJPLAN_WORKERS": "1", "TRAJPLAN_GRACE_PERIOD_S": "30",
-                        "TRAJPLAN_WARM_START_MODEL": "false"}
-    command = [sys.executable, "-m", "trajplan.cli", "serve", "--host", "127.0.0.1", "--http-port", "0",
-               "--grpc-port", "0"]
-    process = subprocess.Popen(command, env=env, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-    lines: list[str] = []
-    found: dict[str, str] = {}
-    started = threading.Event()
-
-    def read() -> None:
-        assert process.stderr is not None
-        for line in process.stderr:
-            lines.append(line)
-            match = SERVING.search(line)
-            if match:
-                found["url"] = f"http://{match.group(1)}:{match.group(2)}"
-                started.set()
-        started.set()
-
-    reader = threading.Thread(target=read, daemon=True)
-    reader.start()
-    try:
-        assert started.wait(90) and "url" in found, "".join(lines)
-        yield process, found["url"], lines
-    finally:
-        if process.poll() is None:
-            process.kill()
-        process.wait(30)
-        reader.join(10)
+def served() -> Iterator[ServedProcess]:
+    env = {"TRAJPLAN_WORKERS": "1", "TRAJPLAN_GRACE_PERIOD_S": "30", "TRAJPLAN_WARM_START_MODEL": "false"}
+    with serve_process(env) as served:
+        yield served
 
 
-def test_sigterm_drains_in_flight_requests_and_exits_zero(served) -> None:
-    process, url, lines = served
+def test_sigterm_drains_in_flight_requests_and_exits_zero(served: ServedProcess) -> None:
+    process, url, lines = served.process, served.rest_url, served.lines
     assert httpx.get(f"{url}/readyz").status_code == 200
     assert httpx.post(f"{url}/plan", json=REQUEST, timeout=60).status_code == 200
 

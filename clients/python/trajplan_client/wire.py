@@ -27,7 +27,7 @@ def _wrapped_field(descriptor: Descriptor) -> str | None:
 
 
 def _is_repeated(field: FieldDescriptor) -> bool:
-    return bool(field.label == FieldDescriptor.LABEL_REPEATED)
+    return bool(field.is_repeated)
 
 
 def _is_map(field: FieldDescriptor) -> bool:
