@@ -106,10 +106,10 @@ def error_from_http(status: int, body: Any, retry_after: str | None) -> Trajplan
 
 def error_from_rpc(error: grpc.RpcError) -> TrajplanClientError:
     """The exception for a failed gRPC call (sync or grpc.aio)."""
-    code: grpc.StatusCode = error.code()  # type: ignore[attr-defined]
-    metadata = _metadata(error.trailing_metadata())  # type: ignore[attr-defined]
+    code: grpc.StatusCode = error.code()
+    metadata = _metadata(error.trailing_metadata())
     kind = metadata.get(ERROR_TYPE_KEY) or _KIND_BY_GRPC_CODE.get(code, "error")
-    message = str(error.details() or code.name)  # type: ignore[attr-defined]
+    message = str(error.details() or code.name)
     return _build(kind, message, status=code.name, field=metadata.get(ERROR_FIELD_KEY),
                   retry_after=metadata.get(ERROR_RETRY_AFTER_KEY))
 

@@ -16,7 +16,14 @@ from google.protobuf.message_factory import GetMessageClass
 
 from trajplan_client import wire
 from trajplan_client.errors import TrajplanClientError, error_from_rpc
-from trajplan_client.models import PlanFrontRequest, PlanFrontResponse, PlanRequest, PlanResponse, Robot, robots_from_json
+from trajplan_client.models import (
+    PlanFrontRequest,
+    PlanFrontResponse,
+    PlanRequest,
+    PlanResponse,
+    Robot,
+    robots_from_json,
+)
 from trajplan_client.proto import planner_pb2
 from trajplan_client.retry import RetryPolicy, call_with_retries, call_with_retries_async
 

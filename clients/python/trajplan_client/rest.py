@@ -9,7 +9,14 @@ from typing import Any
 import httpx
 
 from trajplan_client.errors import DeadlineExceeded, TrajplanClientError, Unavailable, error_from_http
-from trajplan_client.models import PlanFrontRequest, PlanFrontResponse, PlanRequest, PlanResponse, Robot, robots_from_json
+from trajplan_client.models import (
+    PlanFrontRequest,
+    PlanFrontResponse,
+    PlanRequest,
+    PlanResponse,
+    Robot,
+    robots_from_json,
+)
 from trajplan_client.retry import RetryPolicy, call_with_retries, call_with_retries_async
 
 PLAN_PATH = "/plan"

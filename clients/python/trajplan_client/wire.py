@@ -34,8 +34,9 @@ def _is_map(field: FieldDescriptor) -> bool:
     return field.message_type is not None and field.message_type.GetOptions().map_entry
 
 
-def _convert(data: dict[str, Any], descriptor: Descriptor, wrap: bool) -> dict[str, Any]:
-    """Wrap (JSON → proto JSON) or unwrap (proto JSON → JSON) the wrapped lists in `data`, a `descriptor`."""
+def _convert(data: dict[str, Any], descriptor: Any, wrap: bool) -> dict[str, Any]:
+    """Wrap (JSON → proto JSON) or unwrap (proto JSON → JSON) the wrapped lists in `data`, a message of
+    `descriptor` (a protobuf Descriptor)."""
     out: dict[str, Any] = {}
     for key, value in data.items():
         field = descriptor.fields_by_name.get(key)
