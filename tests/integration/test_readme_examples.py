@@ -1,4 +1,4 @@
-"""The README's examples run as written (the CLI pipe, the gRPC client against a real server)."""
+"""The README's examples run as written (the CLI pipe, the Python client against a real server)."""
 
 from __future__ import annotations
 
@@ -25,15 +25,17 @@ def test_readme_cli_example_plans() -> None:
     assert response["status"] == "optimal" and response["degree"] == 5
 
 
-def test_readme_grpc_client_example_runs() -> None:
-    block = next(b for b in code_blocks("python") if "PlannerStub" in b)
+def test_readme_python_client_example_runs() -> None:
+    block = next(b for b in code_blocks("python") if "trajplan_client" in b)
     running = RunningServer(settings()).start()
     try:
         code = block.replace('"localhost:50051"', repr(running.grpc_target))
+        code = code.replace('"http://localhost:8000"', repr(running.rest_url))
         completed = subprocess.run(
             [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False
         )
     finally:
         running.stop()
     assert completed.returncode == 0, completed.stderr
-    assert float(completed.stdout) > 0
+    by_rest, by_grpc = (float(value) for value in completed.stdout.splitlines()[0].split())
+    assert by_rest == by_grpc > 0
