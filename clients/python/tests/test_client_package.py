@@ -68,3 +68,23 @@ def test_the_client_plans_with_the_server_package_unimportable(server) -> None:
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "[]"
+
+
+def test_the_error_metadata_keys_are_the_servers() -> None:
+    from trajplan.api import grpc as server_grpc
+    from trajplan_client import errors
+
+    assert (errors.ERROR_TYPE_KEY, errors.ERROR_FIELD_KEY, errors.ERROR_RETRY_AFTER_KEY) == (
+        server_grpc.ERROR_TYPE_KEY, server_grpc.ERROR_FIELD_KEY, server_grpc.ERROR_RETRY_AFTER_KEY
+    )
+
+
+def test_the_models_have_every_field_of_the_servers_schemas() -> None:
+    """A field the server's request or response gains is a field of the client's model too."""
+    import dataclasses
+
+    from trajplan.api.schemas import PlanRequestModel, PlanResponseModel
+    from trajplan_client import PlanRequest, PlanResponse
+
+    assert set(PlanRequestModel.model_fields) <= {f.name for f in dataclasses.fields(PlanRequest)}
+    assert set(PlanResponseModel.model_fields) <= {f.name for f in dataclasses.fields(PlanResponse)}
