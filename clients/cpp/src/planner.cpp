@@ -1,0 +1,81 @@
+#include "trajplan/planner.hpp"
+
+#include <array>
+#include <cmath>
+#include <utility>
+
+namespace trajplan {
+
+namespace {
+
+constexpr char kErrorFieldKey[] = "trajplan-error-field";  // set by the server's gRPC adapter
+
+std::string metadata_value(const std::multimap<grpc::string_ref, grpc::string_ref>& metadata, const char* key) {
+  const auto found = metadata.find(key);
+  return found == metadata.end() ? std::string() : std::string(found->second.data(), found->second.size());
+}
+
+}  // namespace
+
+std::string status_code_name(grpc::StatusCode code) {
+  static const std::array<const char*, 17> names = {
+      "OK",        "CANCELLED",         "UNKNOWN",          "INVALID_ARGUMENT", "DEADLINE_EXCEEDED", "NOT_FOUND",
+      "ALREADY_EXISTS", "PERMISSION_DENIED", "RESOURCE_EXHAUSTED", "FAILED_PRECONDITION", "ABORTED",
+      "OUT_OF_RANGE", "UNIMPLEMENTED", "INTERNAL", "UNAVAILABLE", "DATA_LOSS", "UNAUTHENTICATED"};
+  const auto index = static_cast<std::size_t>(code);
+  return index < names.size() ? names[index] : "CODE_" + std::to_string(index);
+}
+
+PlanError::PlanError(grpc::StatusCode code, std::string message, std::string field)
+    : std::runtime_error(status_code_name(code) + ": " + message),
+      code_(code),
+      message_(std::move(message)),
+      field_(std::move(field)) {}
+
+Planner::Planner(const std::string& target, std::chrono::milliseconds deadline)
+    : Planner(grpc::CreateChannel(target, grpc::InsecureChannelCredentials()), deadline) {}
+
+Planner::Planner(std::shared_ptr<grpc::Channel> channel, std::chrono::milliseconds deadline)
+    : stub_(v1::Planner::NewStub(std::move(channel))), deadline_(deadline) {}
+
+v1::PlanResponse Planner::plan(const v1::PlanRequest& request) const { return plan(request, deadline_); }
+
+v1::PlanResponse Planner::plan(const v1::PlanRequest& request, std::chrono::milliseconds deadline) const {
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + deadline);
+  v1::PlanResponse response;
+  const grpc::Status status = stub_->Plan(&context, request, &response);
+  if (!status.ok()) {
+    throw PlanError(status.error_code(), status.error_message(),
+                    metadata_value(context.GetServerTrailingMetadata(), kErrorFieldKey));
+  }
+  return response;
+}
+
+BSpline trajectory(const v1::PlanResponse& response) {
+  if (response.coefficients_size() == 0) throw std::invalid_argument("the response has no coefficients");
+  const std::size_t dimension = static_cast<std::size_t>(response.coefficients(0).values_size());
+  std::vector<double> coefficients;
+  coefficients.reserve(static_cast<std::size_t>(response.coefficients_size()) * dimension);
+  for (const v1::ControlPoint& point : response.coefficients()) {
+    if (static_cast<std::size_t>(point.values_size()) != dimension) {
+      throw std::invalid_argument("the response's control points differ in length");
+    }
+    coefficients.insert(coefficients.end(), point.values().begin(), point.values().end());
+  }
+  std::vector<double> knots(response.knots().begin(), response.knots().end());
+  return BSpline(std::move(knots), std::move(coefficients), dimension, response.degree());
+}
+
+std::vector<double> sample_times(double duration_s, double rate_hz) {
+  if (!(duration_s >= 0.0) || !(rate_hz > 0.0)) {
+    throw std::invalid_argument("sample_times needs duration_s >= 0 and rate_hz > 0");
+  }
+  const auto count = static_cast<std::size_t>(std::floor(duration_s * rate_hz + 1e-9)) + 1;
+  std::vector<double> times(count);
+  for (std::size_t i = 0; i < count; ++i) times[i] = static_cast<double>(i) / rate_hz;
+  if (times.back() < duration_s) times.push_back(duration_s);
+  return times;
+}
+
+}  // namespace trajplan
