@@ -167,3 +167,15 @@ def test_bspline_header_refuses_unclamped_knots(build_dir: Path) -> None:
     unclamped = {"degree": 2, "knots": [0, 0, 1, 2, 3, 3], "coefficients": [[0], [1], [2]], "t": [1], "derivatives": 0}
     completed = bspline_eval(build_dir, unclamped)
     assert completed.returncode == 2 and "clamped" in completed.stderr, completed.stderr
+
+
+def test_cpp_client_takes_a_reply_over_grpcs_default_4_mb(
+    build_dir: Path, server: RunningServer, tmp_path: Path
+) -> None:
+    """5 kHz over this ~6 s trajectory: ~31,000 samples, a reply of ~6 MB; the server bounds its replies
+    (`max_samples`), so the client takes any size."""
+    completed = run_client(build_dir, server.grpc_target, REQUEST | {"sample_rate_hz": 5000}, tmp_path)
+    assert completed.returncode == 0, completed.stderr
+    output = json.loads(completed.stdout)
+    assert len(output["samples"]["t"]) > 25_000 and output["samples"]["t"] == output["response"]["samples"]["t"]
+    assert max_difference(output["samples"]["jerk"], output["response"]["samples"]["jerk"]) <= TOLERANCE

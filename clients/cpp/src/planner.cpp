@@ -8,32 +8,30 @@ namespace trajplan {
 
 namespace {
 
-constexpr char kErrorFieldKey[] = "trajplan-error-field";  // set by the server's gRPC adapter
-
-std::string metadata_value(const std::multimap<grpc::string_ref, grpc::string_ref>& metadata, const char* key) {
-  const auto found = metadata.find(key);
-  return found == metadata.end() ? std::string() : std::string(found->second.data(), found->second.size());
+// A plaintext channel without gRPC's 4 MB receive limit: the server bounds its replies itself (`max_samples`),
+// and samples at a high rate over a long trajectory pass 4 MB.
+std::shared_ptr<grpc::Channel> unbounded_channel(const std::string& target) {
+  grpc::ChannelArguments arguments;
+  arguments.SetMaxReceiveMessageSize(-1);
+  return grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), arguments);
 }
 
 }  // namespace
 
 std::string status_code_name(grpc::StatusCode code) {
-  static const std::array<const char*, 17> names = {
-      "OK",        "CANCELLED",         "UNKNOWN",          "INVALID_ARGUMENT", "DEADLINE_EXCEEDED", "NOT_FOUND",
-      "ALREADY_EXISTS", "PERMISSION_DENIED", "RESOURCE_EXHAUSTED", "FAILED_PRECONDITION", "ABORTED",
-      "OUT_OF_RANGE", "UNIMPLEMENTED", "INTERNAL", "UNAVAILABLE", "DATA_LOSS", "UNAUTHENTICATED"};
+  static const std::array<const char*, 17> names = {  // grpc::StatusCode's values 0 … 16, in order
+      "OK", "CANCELLED", "UNKNOWN", "INVALID_ARGUMENT", "DEADLINE_EXCEEDED", "NOT_FOUND", "ALREADY_EXISTS",
+      "PERMISSION_DENIED", "RESOURCE_EXHAUSTED", "FAILED_PRECONDITION", "ABORTED", "OUT_OF_RANGE", "UNIMPLEMENTED",
+      "INTERNAL", "UNAVAILABLE", "DATA_LOSS", "UNAUTHENTICATED"};
   const auto index = static_cast<std::size_t>(code);
   return index < names.size() ? names[index] : "CODE_" + std::to_string(index);
 }
 
-PlanError::PlanError(grpc::StatusCode code, std::string message, std::string field)
-    : std::runtime_error(status_code_name(code) + ": " + message),
-      code_(code),
-      message_(std::move(message)),
-      field_(std::move(field)) {}
+PlanError::PlanError(grpc::StatusCode code, std::string message)
+    : std::runtime_error(status_code_name(code) + ": " + message), code_(code), message_(std::move(message)) {}
 
 Planner::Planner(const std::string& target, std::chrono::milliseconds deadline)
-    : Planner(grpc::CreateChannel(target, grpc::InsecureChannelCredentials()), deadline) {}
+    : Planner(unbounded_channel(target), deadline) {}
 
 Planner::Planner(std::shared_ptr<grpc::Channel> channel, std::chrono::milliseconds deadline)
     : stub_(v1::Planner::NewStub(std::move(channel))), deadline_(deadline) {}
@@ -46,8 +44,7 @@ v1::PlanResponse Planner::plan(const v1::PlanRequest& request, std::chrono::mill
   v1::PlanResponse response;
   const grpc::Status status = stub_->Plan(&context, request, &response);
   if (!status.ok()) {
-    throw PlanError(status.error_code(), status.error_message(),
-                    metadata_value(context.GetServerTrailingMetadata(), kErrorFieldKey));
+    throw PlanError(status.error_code(), status.error_message());
   }
   return response;
 }

@@ -18,25 +18,25 @@ namespace trajplan {
 // The name of a gRPC status code as the gRPC documentation spells it, e.g. "INVALID_ARGUMENT".
 std::string status_code_name(grpc::StatusCode code);
 
-// A Plan call that did not return a plan: the gRPC code, the server's message and, when the server names one
-// (trailing metadata "trajplan-error-field"), the request field at fault. what() is "CODE: message".
+// A Plan call that did not return a plan: the gRPC code and the server's message (for INVALID_ARGUMENT it begins
+// with the field at fault, e.g. "waypoints[1]: …"). what() is "CODE: message".
 class PlanError : public std::runtime_error {
  public:
-  PlanError(grpc::StatusCode code, std::string message, std::string field);
+  PlanError(grpc::StatusCode code, std::string message);
   grpc::StatusCode code() const { return code_; }
   const std::string& message() const { return message_; }
-  const std::string& field() const { return field_; }  // empty when the server named none
 
  private:
   grpc::StatusCode code_;
   std::string message_;
-  std::string field_;
 };
 
 class Planner {
  public:
-  // `target`: "host:port" of a trajplan server (plaintext); `deadline`: the default for each call.
+  // `target`: "host:port" of a trajplan server (plaintext, no limit on the reply's size); `deadline`: the
+  // default for each call.
   explicit Planner(const std::string& target, std::chrono::milliseconds deadline = std::chrono::seconds(30));
+  // Over a channel of the caller's (TLS, other channel arguments).
   Planner(std::shared_ptr<grpc::Channel> channel, std::chrono::milliseconds deadline);
 
   // Plans `request` within the default deadline. Throws PlanError for any status other than OK (e.g.
