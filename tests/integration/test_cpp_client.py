@@ -1,12 +1,13 @@
 """The C++ client (`clients/cpp`), built with CMake and run against a real server on port 0: its own de Boor
 samples match the server's and scipy's BSpline (≤ 1e-9) at 1 kHz, its request reaches the server as sent, and
-every failure is an exit status with the gRPC code and the server's message. A missing toolchain fails (CI
-installs it; `.ci/run`), it never skips."""
+every failure is an exit status with the gRPC code and the server's message; the README's example runs as
+written. A missing toolchain fails (CI installs it; `.ci/run`), it never skips."""
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import socket
 import subprocess
@@ -179,3 +180,17 @@ def test_cpp_client_takes_a_reply_over_grpcs_default_4_mb(
     output = json.loads(completed.stdout)
     assert len(output["samples"]["t"]) > 25_000 and output["samples"]["t"] == output["response"]["samples"]["t"]
     assert max_difference(output["samples"]["jerk"], output["response"]["samples"]["jerk"]) <= TOLERANCE
+
+
+def test_readme_cpp_example_runs(build_dir: Path, server: RunningServer) -> None:
+    """The README's build-and-run block as written, against the test server."""
+    readme = (ROOT / "README.md").read_text()
+    block = next(b for b in re.findall(r"```bash\n(.*?)```", readme, flags=re.S) if "trajplan_plan" in b)
+    script = block.replace("localhost:50051", server.grpc_target)
+    completed = subprocess.run(
+        ["bash", "-euo", "pipefail", "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=600, check=False
+    )
+    assert completed.returncode == 0, completed.stderr
+    output = json.loads(completed.stdout.splitlines()[-1])
+    assert output["response"]["status"] == "optimal"
+    assert max_difference(output["samples"]["position"], output["response"]["samples"]["position"]) <= TOLERANCE
