@@ -115,9 +115,22 @@ def test_cpp_client_reports_invalid_argument(
     assert completed.stderr.startswith(f"trajplan_plan: INVALID_ARGUMENT: {field}: "), completed.stderr
 
 
-def test_cpp_client_refuses_a_field_the_proto_lacks(build_dir: Path, server: RunningServer, tmp_path: Path) -> None:
-    completed = run_client(build_dir, server.grpc_target, REQUEST | {"jerk_wieght": 0.2}, tmp_path)
-    assert completed.returncode == 2 and "jerk_wieght" in completed.stderr, completed.stderr
+@pytest.mark.parametrize(
+    ("change", "named"),
+    [({"jerk_wieght": 0.2}, "jerk_wieght"), ({"waypoints": [[0.0, "a"]]}, "waypoints[0].positions[1]")],
+)
+def test_cpp_client_refuses_a_request_file_the_proto_cannot_hold(
+    build_dir: Path, server: RunningServer, tmp_path: Path, change: dict[str, Any], named: str
+) -> None:
+    completed = run_client(build_dir, server.grpc_target, REQUEST | change, tmp_path)
+    assert completed.returncode == 2 and named in completed.stderr, completed.stderr
+
+
+@pytest.mark.parametrize("arguments", [[], ["--deadline-ms", "0", "request.json"], ["a.json", "b.json"]])
+def test_cpp_client_refuses_a_bad_command_line(build_dir: Path, arguments: list[str]) -> None:
+    command = [str(build_dir / "trajplan_plan"), *arguments]
+    completed = subprocess.run(command, capture_output=True, text=True, timeout=60, check=False)
+    assert completed.returncode == 2 and "usage: trajplan_plan" in completed.stderr, completed.stderr
 
 
 def test_cpp_client_reports_deadline_and_unavailable(

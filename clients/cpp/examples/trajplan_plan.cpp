@@ -31,9 +31,25 @@ struct Options {
   std::string request_path;
 };
 
-class UsageError : public std::invalid_argument {
+class UsageError : public std::invalid_argument {  // the command line
   using std::invalid_argument::invalid_argument;
 };
+
+class RequestError : public std::invalid_argument {  // the request file
+  using std::invalid_argument::invalid_argument;
+};
+
+long long positive_integer(const std::string& text, const std::string& option) {
+  std::size_t used = 0;
+  long long value = 0;
+  try {
+    value = std::stoll(text, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != text.size() || value <= 0) throw UsageError(option + " needs a positive integer, not " + text);
+  return value;
+}
 
 Options parse_options(int argc, char** argv) {
   Options options;
@@ -43,7 +59,7 @@ Options parse_options(int argc, char** argv) {
     if (argument == "--target" && has_value) {
       options.target = argv[++i];
     } else if (argument == "--deadline-ms" && has_value) {
-      options.deadline = std::chrono::milliseconds(std::stoll(argv[++i]));
+      options.deadline = std::chrono::milliseconds(positive_integer(argv[++i], argument));
     } else if (options.request_path.empty() && (argument == "-" || argument.rfind("--", 0) != 0)) {
       options.request_path = argument;
     } else {
@@ -61,17 +77,17 @@ trajplan::v1::PlanRequest read_request(const std::string& path) {
       document = nlohmann::json::parse(std::cin);
     } else {
       std::ifstream file(path);
-      if (!file) throw UsageError("cannot read " + path);
+      if (!file) throw RequestError("cannot read " + path);
       document = nlohmann::json::parse(file);
     }
   } catch (const nlohmann::json::parse_error& error) {
-    throw UsageError(path + " is not JSON: " + error.what());
+    throw RequestError(path + " is not JSON: " + error.what());
   }
   trajplan::v1::PlanRequest request;
   try {
     trajplan::rest_json::parse(document, request);
   } catch (const std::invalid_argument& error) {
-    throw UsageError(path + ": " + error.what());
+    throw RequestError(path + ": " + error.what());
   }
   if (!request.has_sample_rate_hz()) request.set_sample_rate_hz(kDefaultRateHz);
   return request;
@@ -113,6 +129,9 @@ int main(int argc, char** argv) {
   } catch (const UsageError& error) {
     std::cerr << "trajplan_plan: " << error.what() << "\nusage: trajplan_plan [--target HOST:PORT] "
               << "[--deadline-ms MS] REQUEST.json|-\n";
+    return 2;
+  } catch (const RequestError& error) {
+    std::cerr << "trajplan_plan: " << error.what() << '\n';
     return 2;
   } catch (const std::exception& error) {
     std::cerr << "trajplan_plan: " << error.what() << '\n';
