@@ -105,6 +105,7 @@ def _plan_one(cache: Any, data: Any) -> dict[str, Any]:
     from trajplan.api.schemas import parse_request
     from trajplan.core.planner import plan
     from trajplan.core.problem import DEFAULT_MAX_SAMPLES
+    from trajplan.core.robot import load_profile
     from trajplan.runtime.service import capped_samples
 
     try:
@@ -120,7 +121,10 @@ def _plan_one(cache: Any, data: Any) -> dict[str, Any]:
             "trajplan plan loads no model: planned from the heuristic start" if request.warm_start == "model" else None
         )
         if rate is not None:
-            result["samples"] = capped_samples(result["knots"], result["coefficients"], rate, DEFAULT_MAX_SAMPLES)
+            result["samples"] = capped_samples(
+                result["knots"], result["coefficients"], rate, DEFAULT_MAX_SAMPLES,
+                sample_format=request.sample_format, joint_names=load_profile(request.robot).joint_names,
+            )
     except TrajplanError as exc:
         return {"error": exc.to_dict()}
     return result

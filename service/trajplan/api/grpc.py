@@ -19,6 +19,7 @@ from grpc_reflection.v1alpha import reflection
 from trajplan.api.errors import codes_for
 from trajplan.api.proto import planner_pb2, planner_pb2_grpc
 from trajplan.api.schemas import parse_request
+from trajplan.core.feasibility import SAMPLE_SERIES
 from trajplan.core.problem import DEFAULT_MAX_SAMPLES, LIMIT_FIELDS
 from trajplan.errors import InvalidRequest, TrajplanError
 from trajplan.metrics import Metrics
@@ -33,9 +34,9 @@ ERROR_FIELD_KEY = "trajplan-error-field"
 # (and the server counts it) rather than racing its own timer.
 DEADLINE_MARGIN_S = 0.02
 _OPTIONAL_SCALARS = (
-    "robot", "jerk_weight", "warm_start", "refine", "sample_rate_hz", "timeout_ms", "knots_per_interval"
+    "robot", "jerk_weight", "warm_start", "refine", "sample_rate_hz", "timeout_ms", "knots_per_interval",
+    "sample_format",
 )
-_SAMPLE_SERIES = ("position", "velocity", "acceleration", "jerk")
 
 # Outcome of the current RPC ("ok" or an error kind), set by the servicer and read by the interceptor.
 _outcome: contextvars.ContextVar[str] = contextvars.ContextVar("trajplan_grpc_outcome", default="internal")
@@ -93,10 +94,34 @@ def response_from_dict(data: dict[str, Any]) -> planner_pb2.PlanResponse:
         message.warm_start_note = data["warm_start_note"]
     samples = data.get("samples")
     if samples is not None:
-        message.samples.t.extend(samples["t"])
-        for name in _SAMPLE_SERIES:
-            getattr(message.samples, name).extend(planner_pb2.JointValues(values=row) for row in samples[name])
+        fill_samples(message.samples, samples)
     return message
+
+
+def fill_samples(target: planner_pb2.Samples, samples: dict[str, Any]) -> None:
+    """Write either samples shape of the response dict (arrays, or a joint trajectory) into `target`, in place
+    (a reply's samples can be millions of values: no copy)."""
+    if "points" in samples:
+        target.joint_trajectory.joint_names.extend(samples["joint_names"])
+        target.joint_trajectory.points.extend(planner_pb2.JointTrajectoryPoint(**p) for p in samples["points"])
+        return
+    target.t.extend(samples["t"])
+    for name in SAMPLE_SERIES:
+        getattr(target, name).extend(planner_pb2.JointValues(values=row) for row in samples[name])
+
+
+def samples_to_dict(message: planner_pb2.Samples) -> dict[str, Any]:
+    """A Samples message → the response dict's samples, in whichever shape the message holds."""
+    if message.HasField("joint_trajectory"):
+        trajectory = message.joint_trajectory
+        points = [
+            {"time_from_start": p.time_from_start, "positions": list(p.positions), "velocities": list(p.velocities),
+             "accelerations": list(p.accelerations)}
+            for p in trajectory.points
+        ]
+        return {"joint_names": list(trajectory.joint_names), "points": points}
+    series = {name: [list(row.values) for row in getattr(message, name)] for name in SAMPLE_SERIES}
+    return {"t": list(message.t)} | series
 
 
 def response_to_dict(message: planner_pb2.PlanResponse) -> dict[str, Any]:
@@ -119,9 +144,7 @@ def response_to_dict(message: planner_pb2.PlanResponse) -> dict[str, Any]:
         "solver_status": message.solver_status,
     }
     if message.HasField("samples"):
-        data["samples"] = {"t": list(message.samples.t)} | {
-            name: [list(row.values) for row in getattr(message.samples, name)] for name in _SAMPLE_SERIES
-        }
+        data["samples"] = samples_to_dict(message.samples)
     return data
 
 

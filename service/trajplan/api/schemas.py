@@ -40,7 +40,7 @@ class PlanRequestModel(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra={"examples": [EXAMPLE_REQUEST]})
 
     robot: str = Field(default=DEFAULT_ROBOT, description="robot profile name")
-    waypoints: list[list[float]] = Field(description="I × K joint values [rad], I ≥ 2")
+    waypoints: list[list[float]] = Field(min_length=2, description="I × K joint values [rad], I ≥ 2")
     jerk_weight: float = Field(default=0.5, description="λ in λ·J + (1 − λ)·T, in [0, 1)")
     limits: LimitOverrides | None = None
     warm_start: Literal["auto", "model", "heuristic"] = Field(
@@ -52,6 +52,11 @@ class PlanRequestModel(BaseModel):
     refine: bool = Field(default=True, description="false: return the warm start itself, no SQP")
     sample_rate_hz: float | None = Field(
         default=None, gt=0, le=MAX_SAMPLE_RATE_HZ, description="also return samples at this rate [Hz], in (0, 10000]"
+    )
+    sample_format: Literal["arrays", "joint_trajectory"] = Field(
+        default="arrays",
+        description='shape of `samples`: "arrays" (t and one series per derivative) or "joint_trajectory" (a ROS '
+        "trajectory_msgs/JointTrajectory-shaped object); only with sample_rate_hz",
     )
     timeout_ms: float | None = Field(
         default=None, gt=0, description="deadline for the whole plan [ms], at most the server's max_timeout_ms"
@@ -72,30 +77,62 @@ class PlanRequestModel(BaseModel):
         """Validate against the robot profile, looked up by name in `robots` (default: the shipped profiles).
         Raises InvalidRequest (or UnknownRobot) naming the field."""
         profile = (robots or shipped_robots()).load(self.robot)
+        if "sample_format" in self.model_fields_set and self.sample_rate_hz is None:
+            raise InvalidRequest("sample_format", "needs sample_rate_hz: without a rate no samples are returned")
         return PlanProblem.create(
             profile, self.waypoints, self.jerk_weight, self.limit_overrides(), max_waypoints=max_waypoints
         )
 
 
+class SampleArrays(BaseModel):
+    """`samples` with sample_format "arrays": N sample times and, per derivative, N rows of K joint values."""
+
+    t: list[float] = Field(description="N sample times [s]: k / sample_rate_hz while more than 1 ns before T, then T")
+    position: list[list[float]] = Field(description="N × K [rad]")
+    velocity: list[list[float]] = Field(description="N × K [rad/s]")
+    acceleration: list[list[float]] = Field(description="N × K [rad/s²]")
+    jerk: list[list[float]] = Field(description="N × K [rad/s³]")
+
+
+class JointTrajectoryPoint(BaseModel):
+    """One point of a ROS trajectory_msgs/JointTrajectory; time_from_start in seconds (ROS: a Duration)."""
+
+    time_from_start: float = Field(description="[s], the same times as the arrays format's t")
+    positions: list[float] = Field(description="K [rad], in joint_names order")
+    velocities: list[float] = Field(description="K [rad/s]")
+    accelerations: list[float] = Field(description="K [rad/s²]")
+
+
+class JointTrajectory(BaseModel):
+    """`samples` with sample_format "joint_trajectory": a ROS trajectory_msgs/JointTrajectory shape (no header)."""
+
+    joint_names: list[str] = Field(description="K joint names of the robot's URDF, in waypoint column order")
+    points: list[JointTrajectoryPoint] = Field(description="N points, one per sample time")
+
+
 class PlanResponseModel(BaseModel):
     """The plan response (contract). `samples` only when `sample_rate_hz` was given."""
 
-    status: str
-    degree: int
-    knots: list[float]
-    coefficients: list[list[float]]
-    waypoint_times: list[float]
-    duration: float
-    jerk: float
-    objective: float
-    iterations: int
-    warm_start: str
-    warm_start_note: str | None = None
-    model_version: str | None
-    max_limit_ratio: dict[str, float]
-    timings_ms: dict[str, float]
-    solver_status: str = ""
-    samples: dict[str, Any] | None = None
+    status: str = Field(description='"optimal", or "feasible" (limits hold, optimality not proven)')
+    degree: int = Field(description="B-spline degree, 5")
+    knots: list[float] = Field(description="n + 6 clamped knots on [0, T] [s]")
+    coefficients: list[list[float]] = Field(description="n × K control points [rad]")
+    waypoint_times: list[float] = Field(description="I times [s], strictly increasing, first 0, last T")
+    duration: float = Field(description="T [s]")
+    jerk: float = Field(description="J = Σ_k sqrt(∫ q⃛_k² dt / T)")
+    objective: float = Field(description="λ·J + (1 − λ)·T")
+    iterations: int = Field(description="SQP iterations, 0 when refine is false")
+    warm_start: Literal["model", "heuristic"] = Field(description="the warm start actually used")
+    warm_start_note: str | None = Field(default=None, description="why the start differs from the one asked for")
+    model_version: str | None = Field(description="the model that gave the warm start, else null")
+    max_limit_ratio: dict[str, float] = Field(
+        description="largest |value| / limit over the trajectory: position, velocity, acceleration, jerk"
+    )
+    timings_ms: dict[str, float] = Field(description="[ms] per stage: at least inference, sqp, total")
+    solver_status: str = Field(default="", description="the SQP's own stopping reason")
+    samples: SampleArrays | JointTrajectory | None = Field(
+        default=None, description="only with sample_rate_hz, shaped by sample_format"
+    )
 
 
 def error_field(location: tuple[Any, ...]) -> str:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -52,17 +53,34 @@ def dense_limit_ratios(problem: PlanProblem, spline: BSpline, times: np.ndarray)
     return limit_ratios(problem.limits, *(spline(grid, order) for order in range(4)))
 
 
+# No two sample times are closer than this [s]: a grid point this close before T is left out, T stands for it.
+MIN_SAMPLE_GAP_S = 1e-9
+SAMPLE_SERIES = ("position", "velocity", "acceleration", "jerk")
+
+
+def sample_times(duration: float, rate_hz: float) -> np.ndarray:
+    """The sample instants [s] of a `duration` [s] trajectory at `rate_hz` [Hz], shape (N,): the grid points
+    t_k = k / rate_hz (each one division, no accumulated step) for every k ≥ 0 with t_k < T − MIN_SAMPLE_GAP_S,
+    then T itself. So every step is 1 / rate_hz except the last, which lies in (1 ns, 1 / rate_hz + 1 ns]."""
+    count = int(np.floor(duration * rate_hz)) + 1
+    grid = np.arange(count + 1) / rate_hz  # one grid point past the floor, in case of rounding
+    keep = grid < duration - MIN_SAMPLE_GAP_S
+    keep[0] = True  # t = 0 always (a trajectory lasts far longer than 1 ns)
+    return np.append(grid[keep], duration)
+
+
 def sample(spline: BSpline, rate_hz: float) -> dict[str, Any]:
-    """Samples at `rate_hz` from 0 to T inclusive: t (N,) [s] and position … jerk, each (N, K)."""
-    duration = float(spline.t[-1])
-    count = int(np.floor(duration * rate_hz + 1e-9)) + 1
-    t = np.arange(count) / rate_hz
-    if t[-1] < duration:
-        t = np.append(t, duration)
-    return {
-        "t": t.tolist(),
-        "position": spline(t).tolist(),
-        "velocity": spline(t, 1).tolist(),
-        "acceleration": spline(t, 2).tolist(),
-        "jerk": spline(t, 3).tolist(),
-    }
+    """Samples on `sample_times(T, rate_hz)`: t (N,) [s] and position, velocity, acceleration, jerk, each (N, K)
+    [rad, rad/s, rad/s², rad/s³]."""
+    t = sample_times(float(spline.t[-1]), rate_hz)
+    return {"t": t.tolist()} | {name: spline(t, order).tolist() for order, name in enumerate(SAMPLE_SERIES)}
+
+
+def joint_trajectory(samples: dict[str, Any], joint_names: Sequence[str]) -> dict[str, Any]:
+    """`sample`'s arrays as a ROS trajectory_msgs/JointTrajectory-shaped object: `joint_names` (K,) and `points`,
+    one per sample time, each {time_from_start [s], positions, velocities, accelerations (K,)}. ROS has no jerk."""
+    series = zip(samples["t"], samples["position"], samples["velocity"], samples["acceleration"], strict=True)
+    points = [
+        {"time_from_start": t, "positions": q, "velocities": v, "accelerations": a} for t, q, v, a in series
+    ]
+    return {"joint_names": list(joint_names), "points": points}

@@ -7,7 +7,7 @@ import asyncio
 import contextlib
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -86,18 +86,27 @@ def _sqp_deadline(deadline: float) -> float:
 
 
 def capped_samples(
-    knots: list[float], coefficients: list[list[float]], rate_hz: float, max_samples: int
+    knots: list[float],
+    coefficients: list[list[float]],
+    rate_hz: float,
+    max_samples: int,
+    *,
+    sample_format: str = "arrays",
+    joint_names: Sequence[str] = (),
 ) -> dict[str, Any]:
-    """Samples of the trajectory `BSpline(knots, coefficients, 5)` at `rate_hz` [Hz], refused (InvalidRequest on
-    `sample_rate_hz`) when they would be more than `max_samples` values (duration × rate × joints)."""
+    """Samples of the trajectory `BSpline(knots, coefficients, 5)` at `rate_hz` [Hz] (core.feasibility.sample_times),
+    as arrays or, for `sample_format` "joint_trajectory", as a JointTrajectory shape naming `joint_names` (K,).
+    Refused (InvalidRequest on `sample_rate_hz`) when they would be more than `max_samples` values
+    (duration × rate × joints)."""
     import numpy as np
     from scipy.interpolate import BSpline
 
-    from trajplan.core.feasibility import sample
+    from trajplan.core.feasibility import joint_trajectory, sample
     from trajplan.core.spline import DEGREE
 
     check_sample_count(float(knots[-1]), rate_hz, len(coefficients[0]), max_samples)
-    return sample(BSpline(np.asarray(knots), np.asarray(coefficients), DEGREE), rate_hz)
+    arrays = sample(BSpline(np.asarray(knots), np.asarray(coefficients), DEGREE), rate_hz)
+    return joint_trajectory(arrays, joint_names) if sample_format == "joint_trajectory" else arrays
 
 
 @dataclass(frozen=True)
@@ -310,7 +319,8 @@ class PlanningService:
             begin = time.monotonic()
             result["samples"] = await asyncio.to_thread(
                 capped_samples, result["knots"], result["coefficients"], request.sample_rate_hz,
-                self.settings.max_samples,
+                self.settings.max_samples, sample_format=request.sample_format,
+                joint_names=self.robots.load(request.robot).joint_names,
             )
             timings["samples"] = (time.monotonic() - begin) * 1e3
         timings["total"] = (time.monotonic() - start) * 1e3

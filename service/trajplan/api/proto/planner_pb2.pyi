@@ -35,7 +35,7 @@ class Limits(_message.Message):
     def __init__(self, velocity: _Optional[_Union[JointValues, _Mapping]] = ..., acceleration: _Optional[_Union[JointValues, _Mapping]] = ..., jerk: _Optional[_Union[JointValues, _Mapping]] = ...) -> None: ...
 
 class PlanRequest(_message.Message):
-    __slots__ = ("robot", "waypoints", "jerk_weight", "limits", "warm_start", "refine", "sample_rate_hz", "timeout_ms", "knots_per_interval")
+    __slots__ = ("robot", "waypoints", "jerk_weight", "limits", "warm_start", "refine", "sample_rate_hz", "timeout_ms", "knots_per_interval", "sample_format")
     ROBOT_FIELD_NUMBER: _ClassVar[int]
     WAYPOINTS_FIELD_NUMBER: _ClassVar[int]
     JERK_WEIGHT_FIELD_NUMBER: _ClassVar[int]
@@ -45,6 +45,7 @@ class PlanRequest(_message.Message):
     SAMPLE_RATE_HZ_FIELD_NUMBER: _ClassVar[int]
     TIMEOUT_MS_FIELD_NUMBER: _ClassVar[int]
     KNOTS_PER_INTERVAL_FIELD_NUMBER: _ClassVar[int]
+    SAMPLE_FORMAT_FIELD_NUMBER: _ClassVar[int]
     robot: str
     waypoints: _containers.RepeatedCompositeFieldContainer[Waypoint]
     jerk_weight: float
@@ -54,21 +55,44 @@ class PlanRequest(_message.Message):
     sample_rate_hz: float
     timeout_ms: float
     knots_per_interval: int
-    def __init__(self, robot: _Optional[str] = ..., waypoints: _Optional[_Iterable[_Union[Waypoint, _Mapping]]] = ..., jerk_weight: _Optional[float] = ..., limits: _Optional[_Union[Limits, _Mapping]] = ..., warm_start: _Optional[str] = ..., refine: _Optional[bool] = ..., sample_rate_hz: _Optional[float] = ..., timeout_ms: _Optional[float] = ..., knots_per_interval: _Optional[int] = ...) -> None: ...
+    sample_format: str
+    def __init__(self, robot: _Optional[str] = ..., waypoints: _Optional[_Iterable[_Union[Waypoint, _Mapping]]] = ..., jerk_weight: _Optional[float] = ..., limits: _Optional[_Union[Limits, _Mapping]] = ..., warm_start: _Optional[str] = ..., refine: _Optional[bool] = ..., sample_rate_hz: _Optional[float] = ..., timeout_ms: _Optional[float] = ..., knots_per_interval: _Optional[int] = ..., sample_format: _Optional[str] = ...) -> None: ...
+
+class JointTrajectoryPoint(_message.Message):
+    __slots__ = ("time_from_start", "positions", "velocities", "accelerations")
+    TIME_FROM_START_FIELD_NUMBER: _ClassVar[int]
+    POSITIONS_FIELD_NUMBER: _ClassVar[int]
+    VELOCITIES_FIELD_NUMBER: _ClassVar[int]
+    ACCELERATIONS_FIELD_NUMBER: _ClassVar[int]
+    time_from_start: float
+    positions: _containers.RepeatedScalarFieldContainer[float]
+    velocities: _containers.RepeatedScalarFieldContainer[float]
+    accelerations: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, time_from_start: _Optional[float] = ..., positions: _Optional[_Iterable[float]] = ..., velocities: _Optional[_Iterable[float]] = ..., accelerations: _Optional[_Iterable[float]] = ...) -> None: ...
+
+class JointTrajectory(_message.Message):
+    __slots__ = ("joint_names", "points")
+    JOINT_NAMES_FIELD_NUMBER: _ClassVar[int]
+    POINTS_FIELD_NUMBER: _ClassVar[int]
+    joint_names: _containers.RepeatedScalarFieldContainer[str]
+    points: _containers.RepeatedCompositeFieldContainer[JointTrajectoryPoint]
+    def __init__(self, joint_names: _Optional[_Iterable[str]] = ..., points: _Optional[_Iterable[_Union[JointTrajectoryPoint, _Mapping]]] = ...) -> None: ...
 
 class Samples(_message.Message):
-    __slots__ = ("t", "position", "velocity", "acceleration", "jerk")
+    __slots__ = ("t", "position", "velocity", "acceleration", "jerk", "joint_trajectory")
     T_FIELD_NUMBER: _ClassVar[int]
     POSITION_FIELD_NUMBER: _ClassVar[int]
     VELOCITY_FIELD_NUMBER: _ClassVar[int]
     ACCELERATION_FIELD_NUMBER: _ClassVar[int]
     JERK_FIELD_NUMBER: _ClassVar[int]
+    JOINT_TRAJECTORY_FIELD_NUMBER: _ClassVar[int]
     t: _containers.RepeatedScalarFieldContainer[float]
     position: _containers.RepeatedCompositeFieldContainer[JointValues]
     velocity: _containers.RepeatedCompositeFieldContainer[JointValues]
     acceleration: _containers.RepeatedCompositeFieldContainer[JointValues]
     jerk: _containers.RepeatedCompositeFieldContainer[JointValues]
-    def __init__(self, t: _Optional[_Iterable[float]] = ..., position: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ..., velocity: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ..., acceleration: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ..., jerk: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ...) -> None: ...
+    joint_trajectory: JointTrajectory
+    def __init__(self, t: _Optional[_Iterable[float]] = ..., position: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ..., velocity: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ..., acceleration: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ..., jerk: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ..., joint_trajectory: _Optional[_Union[JointTrajectory, _Mapping]] = ...) -> None: ...
 
 class PlanResponse(_message.Message):
     __slots__ = ("status", "degree", "knots", "coefficients", "waypoint_times", "duration", "jerk", "objective", "iterations", "warm_start", "model_version", "max_limit_ratio", "timings_ms", "solver_status", "samples", "warm_start_note")
