@@ -14,26 +14,61 @@ from typing import Annotated, Any
 from fastapi import Body, Depends, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
+from fastapi_offline import FastAPIOffline
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from trajplan import __version__
 from trajplan.api.errors import codes_for, codes_for_kind, kind_for_http_status, retry_after_s
-from trajplan.api.schemas import EXAMPLE_REQUEST, PlanRequestModel, PlanResponseModel, error_field
+from trajplan.api.schemas import (
+    EXAMPLE_REQUEST,
+    ErrorResponse,
+    PlanRequestModel,
+    PlanResponseModel,
+    Readiness,
+    error_field,
+)
 from trajplan.errors import TrajplanError
 from trajplan.metrics import CONTENT_TYPE, Metrics
 from trajplan.runtime.service import PlanningService
 
 PLAN_PATH = "/plan"
 INTERNAL_MESSAGE = "internal error; the server logged the details"
-_ERROR_SCHEMA = {
-    "description": "error",
-    "content": {
-        "application/json": {
-            "example": {"error": {"type": "invalid_argument", "field": "waypoints[1]", "message": "…"}}
-        }
-    },
-}
+# One example body per error kind POST /plan can end in, filed under the kind's status in the error table (413:
+# the body limit, an invalid_argument answered before the body is parsed). Not here: method_not_allowed (another
+# method than POST) and client_disconnect (no reply is sent).
+PLAN_ERROR_EXAMPLES: list[tuple[int | None, dict[str, str]]] = [
+    (None, {"type": "invalid_argument", "field": "waypoints[1][0]",
+            "message": "1e+300 rad on joint joint_1 is beyond the bound of ±1000 rad on every joint value"}),
+    (None, {"type": "invalid_argument", "field": "sample_format",
+            "message": "Input should be 'arrays' or 'joint_trajectory'"}),
+    (413, {"type": "invalid_argument", "field": "body", "message": "request body over 4194304 bytes"}),
+    (None, {"type": "infeasible", "message": "no trajectory through these waypoints inside the position limits "
+            "was found (best start exceeds a position limit by 3.2 % of its range)"}),
+    (None, {"type": "overloaded", "message": "256 requests in flight, the limit is 256"}),
+    (None, {"type": "unavailable", "message": "the service is shutting down"}),
+    (None, {"type": "deadline_exceeded", "message": "the plan did not finish within its timeout_ms of 300 ms"}),
+    (None, {"type": "internal", "message": INTERNAL_MESSAGE}),
+]
+_RETRY_AFTER = {"Retry-After": {"description": "seconds to wait before retrying", "schema": {"type": "integer"}}}
+
+
+def plan_error_responses() -> dict[int | str, dict[str, Any]]:
+    """The OpenAPI `responses` of POST /plan's errors: per status, the ErrorResponse schema and one named example
+    per entry of PLAN_ERROR_EXAMPLES (status from the error table unless given); every 503 has Retry-After."""
+    responses: dict[int | str, dict[str, Any]] = {}
+    for status, body in PLAN_ERROR_EXAMPLES:
+        kind, codes = body["type"], codes_for_kind(body["type"])
+        entry = responses.setdefault(
+            status or codes.http_status,
+            {"model": ErrorResponse, "description": "", "content": {"application/json": {"examples": {}}}},
+        )
+        name = f"{kind} ({body['field']})" if "field" in body else kind
+        example = {"summary": f"{kind}: gRPC {codes.grpc_code.name}", "value": {"error": body}}
+        entry["content"]["application/json"]["examples"][name] = example
+        entry["description"] = " or ".join(sorted({*entry["description"].split(" or "), kind} - {""}))
+    responses[503]["headers"] = _RETRY_AFTER
+    return responses
 
 
 def error_response(error: TrajplanError) -> JSONResponse:
@@ -73,7 +108,7 @@ def create_app(
     lifespan: Callable[[FastAPI], AbstractAsyncContextManager[None]] | None = None,
 ) -> FastAPI:
     """The REST app over `service`. `lifespan` starts and stops the shared resources (see trajplan.main)."""
-    app = FastAPI(
+    app = FastAPIOffline(  # /docs and /redoc from the package's own Swagger UI and ReDoc files, no CDN
         title="trajplan",
         version=__version__,
         description="Time-jerk optimal quintic B-spline trajectories through joint-space waypoints. "
@@ -122,10 +157,7 @@ def create_app(
         response_model=None,
         responses={
             200: {"model": PlanResponseModel, "description": "the planned trajectory"},
-            413: _ERROR_SCHEMA,
-            422: _ERROR_SCHEMA,
-            503: _ERROR_SCHEMA,
-            504: _ERROR_SCHEMA,
+            **plan_error_responses(),
         },
     )
     async def plan(
@@ -148,7 +180,15 @@ def create_app(
     async def livez() -> dict[str, str]:
         return {"status": "alive"}
 
-    @app.get("/readyz", summary="Readiness: workers up, model loaded, not draining")
+    @app.get(
+        "/readyz",
+        summary="Readiness: workers up, model loaded, not draining",
+        response_model=None,
+        responses={
+            200: {"model": Readiness, "description": "ready: take traffic"},
+            503: {"model": Readiness, "description": "not ready: starting, draining, or no SQP worker up"},
+        },
+    )
     async def readyz(service: Annotated[PlanningService, Depends(get_service)]) -> JSONResponse:
         body: dict[str, Any] = {
             "status": "ready" if service.ready else "not ready",
@@ -158,7 +198,12 @@ def create_app(
         }
         return JSONResponse(body, status_code=200 if service.ready else 503)
 
-    @app.get("/metrics", summary="Prometheus metrics")
+    @app.get(
+        "/metrics",
+        summary="Prometheus metrics",
+        response_class=Response,
+        responses={200: {"description": "Prometheus text exposition", "content": {CONTENT_TYPE: {}}}},
+    )
     async def metrics_endpoint() -> Response:
         return Response(metrics.render(), media_type=CONTENT_TYPE)
 

@@ -135,6 +135,29 @@ class PlanResponseModel(BaseModel):
     )
 
 
+class ErrorDetail(BaseModel):
+    """The body of every error: its kind (a row of trajplan.api.errors.ERROR_TABLE), the field when one is at fault."""
+
+    type: str = Field(description="error kind: invalid_argument, infeasible, overloaded, deadline_exceeded, …")
+    field: str | None = Field(default=None, description="the request field at fault, e.g. waypoints[3][1]; or body")
+    message: str = Field(description="what is wrong, with the bound that applies")
+
+
+class ErrorResponse(BaseModel):
+    """`{"error": {"type", "field"?, "message"}}`."""
+
+    error: ErrorDetail
+
+
+class Readiness(BaseModel):
+    """GET /readyz: 200 when ready, 503 otherwise (starting, draining, or no SQP worker up)."""
+
+    status: Literal["ready", "not ready"]
+    draining: bool = Field(description="true once shutdown has begun")
+    workers_ready: int = Field(description="SQP worker processes ready to plan")
+    model_version: str | None = Field(description="the loaded warm-start model, null when none")
+
+
 def error_field(location: tuple[Any, ...]) -> str:
     """A pydantic error location → the contract's field path, e.g. ('waypoints', 3, 1) → 'waypoints[3][1]'."""
     text = ""
