@@ -5,9 +5,11 @@ the last point at T, the same over every protocol; each response is valid agains
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import httpx
@@ -90,3 +92,12 @@ def test_arrays_stay_the_default_on_the_same_grid(rest: httpx.Client, stub: plan
         assert np.array_equal(response["samples"]["t"], sample_times(response["duration"], RATE_HZ))
         assert response["samples"]["t"][-1] == response["duration"]
         assert set(response["samples"]) == {"t", "position", "velocity", "acceleration", "jerk"}
+
+
+def test_the_api_documents_grpc_example_runs(server: RunningServer) -> None:
+    text = (Path(__file__).resolve().parents[2] / "docs" / "api.md").read_text()
+    (block,) = [b for b in re.findall(r"```python\n(.*?)```", text, flags=re.S) if "PlannerStub" in b]
+    code = block.replace('"localhost:50051"', repr(server.grpc_target))
+    completed = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
+    assert completed.returncode == 0, completed.stderr
+    assert completed.stdout.strip() == "True"

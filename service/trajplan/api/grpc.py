@@ -261,7 +261,8 @@ class GrpcServer:
 
 def max_reply_bytes(max_samples: int) -> int:
     """The largest PlanResponse [bytes] a plan within `max_samples` sample values can give: ≤ 12 bytes per value
-    in each of the 4 sample series plus the times, with 64 MiB for the rest."""
+    in each of the 4 sample series plus the times, with 64 MiB for the rest (a joint trajectory, 3 series and the
+    times per point, is smaller)."""
     return 64 * 1024 * 1024 + 5 * 12 * max_samples
 
 

@@ -164,7 +164,13 @@ def create_app(
         request: Request,
         body: Annotated[
             PlanRequestModel,
-            Body(openapi_examples={"three waypoints": {"summary": "a 3-waypoint plan", "value": EXAMPLE_REQUEST}}),
+            Body(openapi_examples={
+                "three waypoints": {"summary": "a 3-waypoint plan", "value": EXAMPLE_REQUEST},
+                "joint trajectory": {
+                    "summary": "samples at 100 Hz as a ROS JointTrajectory",
+                    "value": EXAMPLE_REQUEST | {"sample_rate_hz": 100, "sample_format": "joint_trajectory"},
+                },
+            }),
         ],
         service: Annotated[PlanningService, Depends(get_service)],
     ) -> Response:
