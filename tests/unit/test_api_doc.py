@@ -21,6 +21,7 @@ DOC = Path(__file__).resolve().parents[2] / "docs" / "api.md"
 MODEL_SECTIONS: list[tuple[type[BaseModel], str]] = [
     (schemas.PlanRequestModel, "Plan request"),
     (schemas.LimitOverrides, "Plan request"),
+    (schemas.JointStateModel, "Plan request"),
     (schemas.PlanResponseModel, "Plan response"),
     (schemas.SampleArrays, "Samples"),
     (schemas.JointTrajectory, "Samples"),
