@@ -196,3 +196,43 @@ def test_a_cancelled_caller_is_skipped() -> None:
         await batcher.stop()
 
     run(body)
+
+
+def test_a_group_shares_one_batch_call_and_is_never_split() -> None:
+    # The gate holds a first pass open while one single item and a group of three queue up behind it: with room
+    # for four per batch, [single, group] is one call. Then two singles and a group of three: the group does not
+    # fit beside both singles, so it goes whole into the next call rather than being split.
+    async def body() -> None:
+        gate = asyncio.Event()
+        model = Model(gate)
+        batcher = MicroBatcher(model, max_batch_size=4, max_wait_ms=0.0, queue_size=64)
+        batcher.start()
+        first = asyncio.ensure_future(batcher.submit(0))
+        await model.entered.wait()
+        single = asyncio.ensure_future(batcher.submit(1))
+        group = asyncio.ensure_future(batcher.submit_many([2, 3, 4]))
+        singles = [asyncio.ensure_future(batcher.submit(i)) for i in (5, 6)]
+        second_group = asyncio.ensure_future(batcher.submit_many([7, 8, 9]))
+        await asyncio.sleep(0)
+        gate.set()
+        assert await first == 0 and await single == 2
+        assert await group == [4, 6, 8] and await second_group == [14, 16, 18]
+        assert await asyncio.gather(*singles) == [10, 12]
+        assert model.batches == [[0], [1, 2, 3, 4], [5, 6], [7, 8, 9]]
+        await batcher.stop()
+
+    run(body)
+
+
+def test_a_group_larger_than_a_batch_is_refused() -> None:
+    async def body() -> None:
+        batcher = MicroBatcher(Model(), max_batch_size=2, max_wait_ms=0.0, queue_size=8)
+        batcher.start()
+        with pytest.raises(ValueError, match="max_batch_size=2"):
+            await batcher.submit_many([1, 2, 3])
+        with pytest.raises(ValueError, match="got 0"):
+            await batcher.submit_many([])
+        assert await batcher.submit_many([1, 2]) == [2, 4]
+        await batcher.stop()
+
+    run(body)

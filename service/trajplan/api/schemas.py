@@ -6,16 +6,22 @@ finiteness) live in `trajplan.core.problem.PlanProblem.create`, so every adapter
 
 from __future__ import annotations
 
-from typing import Any, Literal
+import dataclasses
+from typing import Any, Literal, TypeVar
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic.json_schema import SkipJsonSchema
+from pydantic_core import PydanticCustomError
 
+from trajplan.core.front import FIELD as FRONT_FIELD
+from trajplan.core.front import MAX_WEIGHTS, MIN_WEIGHTS, check_jerk_weights
 from trajplan.core.planner import AUTO_KNOTS_PER_INTERVAL, DEFAULT_KNOTS_PER_INTERVAL, MAX_KNOTS_PER_INTERVAL
 from trajplan.core.problem import DEFAULT_MAX_WAYPOINTS, PlanProblem
 from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry, shipped_robots
 from trajplan.errors import InvalidRequest
 
 MAX_SAMPLE_RATE_HZ = 10_000.0
+ModelT = TypeVar("ModelT", bound=BaseModel)
 
 EXAMPLE_REQUEST: dict[str, Any] = {
     "robot": DEFAULT_ROBOT,
@@ -77,6 +83,45 @@ class PlanRequestModel(BaseModel):
         )
 
 
+EXAMPLE_FRONT_REQUEST: dict[str, Any] = {
+    k: v for k, v in EXAMPLE_REQUEST.items() if k != "jerk_weight"
+} | {"jerk_weights": [0.1, 0.3, 0.5, 0.7, 0.9]}
+
+
+class FrontRequestModel(PlanRequestModel):
+    """A Pareto front request: the plan request with `jerk_weights` in place of `jerk_weight` (refused here).
+    Every other field (and any field the plan request gains) means what it means there, for every weight."""
+
+    model_config = ConfigDict(json_schema_extra={"examples": [EXAMPLE_FRONT_REQUEST]})
+
+    jerk_weight: SkipJsonSchema[float | None] = Field(default=None, exclude=True)  # type: ignore[assignment]
+    jerk_weights: list[float] = Field(
+        description=f"{MIN_WEIGHTS} to {MAX_WEIGHTS} distinct λ values in [0, 1), one plan each, in this order"
+    )
+
+    @field_validator("jerk_weight", mode="before")
+    @classmethod
+    def _single_weight_refused(cls, value: Any) -> None:
+        raise PydanticCustomError(
+            "front_jerk_weight", f"a front takes {FRONT_FIELD} (a list of {MIN_WEIGHTS} to {MAX_WEIGHTS}), not jerk_weight"
+        )
+
+    def plan_request(self, jerk_weight: float) -> PlanRequestModel:
+        """The plan request for one of the weights: every field of this request, `jerk_weight` set."""
+        fields = {name: getattr(self, name) for name in PlanRequestModel.model_fields if name != "jerk_weight"}
+        return PlanRequestModel.model_construct(**fields, jerk_weight=jerk_weight)
+
+    def to_problems(
+        self, robots: RobotRegistry | None = None, *, max_waypoints: int = DEFAULT_MAX_WAYPOINTS,
+        max_weights: int = MAX_WEIGHTS,
+    ) -> list[PlanProblem]:
+        """One problem per weight, in order: the path is validated (and e.g. solved for its joints) once. Raises
+        InvalidRequest naming the field (`jerk_weights[i]` for a bad weight, at most `max_weights` of them)."""
+        weights = check_jerk_weights(self.jerk_weights, max_weights)
+        first = self.plan_request(weights[0]).to_problem(robots, max_waypoints=max_waypoints)
+        return [first] + [dataclasses.replace(first, jerk_weight=w) for w in weights[1:]]
+
+
 class PlanResponseModel(BaseModel):
     """The plan response (contract). `samples` only when `sample_rate_hz` was given."""
 
@@ -111,10 +156,19 @@ def error_field(location: tuple[Any, ...]) -> str:
 
 def parse_request(data: Any) -> PlanRequestModel:
     """Validate a decoded JSON value as a plan request. Raises InvalidRequest naming the first bad field."""
+    return _parse(PlanRequestModel, data, "a plan request")
+
+
+def parse_front_request(data: Any) -> FrontRequestModel:
+    """Validate a decoded JSON value as a front request. Raises InvalidRequest naming the first bad field."""
+    return _parse(FrontRequestModel, data, "a front request")
+
+
+def _parse(model: type[ModelT], data: Any, what: str) -> ModelT:
     if not isinstance(data, dict):
-        raise InvalidRequest("body", "a plan request must be a JSON object")
+        raise InvalidRequest("body", f"{what} must be a JSON object")
     try:
-        return PlanRequestModel.model_validate(data)
+        return model.model_validate(data)
     except ValidationError as exc:
         first = exc.errors()[0]
         raise InvalidRequest(error_field(tuple(first["loc"])), first["msg"]) from None

@@ -67,7 +67,7 @@ class PlanProblem:
         """Validate raw request values against `profile` and the bounds above (at most `max_waypoints`
         waypoints). Raises InvalidRequest naming the field and the bound."""
         array = _waypoint_array(waypoints, profile.dof, max_waypoints)
-        weight = _jerk_weight(jerk_weight)
+        weight = check_jerk_weight(jerk_weight)
         limits = _limits(profile.limits, limit_overrides or {}, profile.dof)
         _check_positions(array, limits, profile.joint_names)
         return cls(robot=profile.name, waypoints=array, limits=limits, jerk_weight=weight)
@@ -140,13 +140,14 @@ def _waypoint_array(
     return array
 
 
-def _jerk_weight(value: object) -> float:
-    weight = _finite_number(value, "jerk_weight")
+def check_jerk_weight(value: object, field: str = "jerk_weight") -> float:
+    """λ ∈ [0, 1) as a float. Raises InvalidRequest naming `field` (also a front's `jerk_weights[i]`)."""
+    weight = _finite_number(value, field)
     if not 0.0 <= weight < 1.0:
         reason = "must be in [0, 1)"
         if weight == 1.0:
             reason += "; 1 has no minimiser (jerk → 0 as duration → ∞)"
-        raise InvalidRequest("jerk_weight", f"{reason}, got {weight:g}")
+        raise InvalidRequest(field, f"{reason}, got {weight:g}")
     return weight
 
 

@@ -1,10 +1,11 @@
 """A generic asyncio micro-batcher: callers submit single items, an injected async function gets them in batches.
 
 It knows nothing of models or protocols. A batch is cut when `max_batch_size` items wait or `max_wait_ms` after
-the first of them arrived; batches run one at a time (items arriving meanwhile form the next batch). The queue is
-bounded (full → `Overloaded`); items whose deadline passed while queued are dropped before the call
-(`DeadlineExceeded`); a batch function that raises, or returns a wrong number of outputs, fails every item of its
-batch and the batcher keeps serving.
+the first of them arrived; batches run one at a time (items arriving meanwhile form the next batch). `submit_many`
+queues a group of items that always share one batch call (a group is never split; one that does not fit the batch
+being cut waits for the next). The queue is bounded (full → `Overloaded`; a group counts once); items whose
+deadline passed while queued are dropped before the call (`DeadlineExceeded`); a batch function that raises, or
+returns a wrong number of outputs, fails every item of its batch and the batcher keeps serving.
 """
 
 from __future__ import annotations
@@ -34,9 +35,9 @@ class BatchFailed(TrajplanError):
 
 @dataclass
 class _Item(Generic[T, R]):
-    value: T
+    values: list[T]  # one submit's value, or a submit_many group: always in the same batch call
     deadline: float | None  # time.monotonic() [s]
-    future: asyncio.Future[R]
+    future: asyncio.Future[list[R]]
 
 
 class MicroBatcher(Generic[T, R]):
@@ -77,7 +78,7 @@ class MicroBatcher(Generic[T, R]):
 
     @property
     def depth(self) -> int:
-        """Items waiting for a batch (not counting the batch being computed)."""
+        """Submissions (single items or groups) waiting for a batch (not counting the batch being computed)."""
         return len(self._queue)
 
     def start(self) -> None:
@@ -102,12 +103,22 @@ class MicroBatcher(Generic[T, R]):
 
     async def submit(self, value: T, deadline: float | None = None) -> R:
         """Queue `value` and wait for its output. deadline: time.monotonic() [s] after which it is dropped."""
+        return (await self._enqueue([value], deadline))[0]
+
+    async def submit_many(self, values: Sequence[T], deadline: float | None = None) -> list[R]:
+        """Queue 1 to `max_batch_size` values that go into one batch call together; wait for their outputs (same
+        order). deadline: as for `submit`. Raises ValueError for an empty or too large group."""
+        if not 1 <= len(values) <= self.max_batch_size:
+            raise ValueError(f"a group holds 1 to max_batch_size={self.max_batch_size} values, got {len(values)}")
+        return await self._enqueue(list(values), deadline)
+
+    async def _enqueue(self, values: list[T], deadline: float | None) -> list[R]:
         if self._closed or self._task is None or self._arrived is None:
             raise Unavailable("the batcher is not running")
         if len(self._queue) >= self.queue_size:
             raise Overloaded(f"inference queue full ({self.queue_size} waiting)")
-        future: asyncio.Future[R] = asyncio.get_running_loop().create_future()
-        self._queue.append(_Item(value, deadline, future))
+        future: asyncio.Future[list[R]] = asyncio.get_running_loop().create_future()
+        self._queue.append(_Item(values, deadline, future))
         self._depth_changed()
         self._arrived.set()
         return await future
@@ -125,7 +136,7 @@ class MicroBatcher(Generic[T, R]):
                 await self._arrived.wait()
             # Wait for the batch to fill, at most max_wait after the oldest item started waiting here.
             cut_at = loop.time() + self.max_wait_s
-            while len(self._queue) < self.max_batch_size:
+            while self._queued_values() < self.max_batch_size:
                 remaining = cut_at - loop.time()
                 if remaining <= 0:
                     break
@@ -138,10 +149,16 @@ class MicroBatcher(Generic[T, R]):
             if batch:
                 await self._call(batch)
 
+    def _queued_values(self) -> int:
+        return sum(len(item.values) for item in self._queue)
+
     def _take_batch(self) -> list[_Item[T, R]]:
+        """The next batch: queued items in order while their values fit in max_batch_size (a group that does
+        not fit stays first in the queue for the next batch)."""
         now = time.monotonic()
         batch: list[_Item[T, R]] = []
-        while self._queue and len(batch) < self.max_batch_size:
+        size = 0
+        while self._queue and size + len(self._queue[0].values) <= self.max_batch_size:
             item = self._queue.popleft()
             if item.future.done():  # the caller gave up (cancelled)
                 continue
@@ -149,16 +166,18 @@ class MicroBatcher(Generic[T, R]):
                 item.future.set_exception(DeadlineExceeded("deadline passed while waiting for inference"))
                 continue
             batch.append(item)
+            size += len(item.values)
         self._depth_changed()
         return batch
 
     async def _call(self, batch: list[_Item[T, R]]) -> None:
+        values = [value for item in batch for value in item.values]
         if self._on_batch is not None:
-            self._on_batch(len(batch))
+            self._on_batch(len(values))
         try:
-            outputs = await self._batch_fn([item.value for item in batch])
-            if len(outputs) != len(batch):
-                raise BatchFailed(f"batch function returned {len(outputs)} outputs for {len(batch)} inputs")
+            outputs = await self._batch_fn(values)
+            if len(outputs) != len(values):
+                raise BatchFailed(f"batch function returned {len(outputs)} outputs for {len(values)} inputs")
         except asyncio.CancelledError:
             for item in batch:
                 if not item.future.done():
@@ -171,6 +190,8 @@ class MicroBatcher(Generic[T, R]):
                 if not item.future.done():
                     item.future.set_exception(error)
             return
-        for item, output in zip(batch, outputs, strict=True):
+        start = 0
+        for item in batch:
             if not item.future.done():
-                item.future.set_result(output)
+                item.future.set_result(list(outputs[start : start + len(item.values)]))
+            start += len(item.values)
