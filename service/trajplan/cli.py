@@ -1,13 +1,18 @@
-"""The `trajplan` command: `plan` requests from a file or stdin, `serve` the REST and gRPC service."""
+"""The `trajplan` command: `plan` requests or a Pareto `front` from a file or stdin, `serve` the REST and gRPC
+service, `bench` against the peers."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from trajplan.errors import TrajplanError
+
+if TYPE_CHECKING:
+    from trajplan.api.schemas import PlanRequestModel
+    from trajplan.core.problem import PlanProblem
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -16,6 +21,9 @@ def main(argv: list[str] | None = None) -> int:
 
     plan_cmd = commands.add_parser("plan", help="plan one request object or a JSON array of them")
     plan_cmd.add_argument("file", help="JSON file, or - for stdin")
+
+    front_cmd = commands.add_parser("front", help="plan one path for several jerk weights (the POST /front body)")
+    front_cmd.add_argument("file", help="JSON file, or - for stdin")
 
     serve_cmd = commands.add_parser("serve", help="serve REST and gRPC in one process")
     serve_cmd.add_argument("--host", default=None)
@@ -32,6 +40,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == "plan":
         return _plan(args.file)
+    if args.command == "front":
+        return _front(args.file)
     if args.command == "serve":
         from trajplan.main import serve
 
@@ -66,7 +76,8 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _plan(path: str) -> int:
+def _read_json(path: str) -> tuple[Any, int]:
+    """The JSON value in `path` (`-`: stdin) and 0, or None and exit status 2 after a one-line error."""
     try:
         if path == "-":
             text = sys.stdin.read()
@@ -75,12 +86,24 @@ def _plan(path: str) -> int:
                 text = handle.read()
     except OSError as exc:
         print(f"trajplan: cannot read {path}: {exc.strerror}", file=sys.stderr)
-        return 2
+        return None, 2
     try:
-        data = json.loads(text)
+        return json.loads(text), 0
     except json.JSONDecodeError as exc:
         print(f"trajplan: {path} is not JSON: {exc.msg} at line {exc.lineno} column {exc.colno}", file=sys.stderr)
-        return 2
+        return None, 2
+
+
+def _invalid(error: dict[str, Any]) -> int:
+    where = f"{error['field']}: " if "field" in error else ""
+    print(f"trajplan: invalid request: {where}{error['message']}", file=sys.stderr)
+    return 1
+
+
+def _plan(path: str) -> int:
+    data, status = _read_json(path)
+    if status:
+        return status
 
     from trajplan.core.sqp import SqpSolver
 
@@ -91,11 +114,32 @@ def _plan(path: str) -> int:
         return 0
     outcome = _plan_one(cache, data)
     if "error" in outcome:
-        error = outcome["error"]
-        where = f"{error['field']}: " if "field" in error else ""
-        print(f"trajplan: invalid request: {where}{error['message']}", file=sys.stderr)
-        return 1
+        return _invalid(outcome["error"])
     json.dump(outcome, sys.stdout)
+    sys.stdout.write("\n")
+    return 0
+
+
+def _front(path: str) -> int:
+    """`trajplan front FILE`: the front response of one front request object, planned here one weight after
+    the other (no model, as `trajplan plan`); the weights share the default sample cap."""
+    data, status = _read_json(path)
+    if status:
+        return status
+
+    from trajplan.api.schemas import parse_front_request
+    from trajplan.core.front import front_response
+    from trajplan.core.problem import DEFAULT_MAX_SAMPLES
+    from trajplan.core.sqp import SqpSolver
+
+    cache = SqpSolver()
+    try:
+        request = parse_front_request(data)
+        problems = request.to_problems()
+        plans = [_planned(cache, request, p, DEFAULT_MAX_SAMPLES // len(problems)) for p in problems]
+    except TrajplanError as exc:
+        return _invalid(exc.to_dict())
+    json.dump(front_response([p.jerk_weight for p in problems], plans), sys.stdout)
     sys.stdout.write("\n")
     return 0
 
@@ -103,26 +147,30 @@ def _plan(path: str) -> int:
 def _plan_one(cache: Any, data: Any) -> dict[str, Any]:
     """One request's response dict, or {"error": ...}; samples stay under the service's default cap."""
     from trajplan.api.schemas import parse_request
-    from trajplan.core.planner import plan
     from trajplan.core.problem import DEFAULT_MAX_SAMPLES
-    from trajplan.runtime.service import capped_samples
 
     try:
         request = parse_request(data)
-        problem = request.to_problem()
-        rate = request.sample_rate_hz
-        if rate is not None:
-            problem.check_sample_budget(rate, DEFAULT_MAX_SAMPLES)
-        result = plan(
-            problem, cache, refine=request.refine, knots_per_interval=request.knots_per_interval
-        ).to_dict()
-        result["warm_start_note"] = (
-            "trajplan plan loads no model: planned from the heuristic start" if request.warm_start == "model" else None
-        )
-        if rate is not None:
-            result["samples"] = capped_samples(result["knots"], result["coefficients"], rate, DEFAULT_MAX_SAMPLES)
+        return _planned(cache, request, request.to_problem(), DEFAULT_MAX_SAMPLES)
     except TrajplanError as exc:
         return {"error": exc.to_dict()}
+
+
+def _planned(cache: Any, request: PlanRequestModel, problem: PlanProblem, max_samples: int) -> dict[str, Any]:
+    """The response dict of `problem` planned with `request`'s options, samples within `max_samples` values.
+    Raises TrajplanError."""
+    from trajplan.core.planner import plan
+    from trajplan.runtime.service import capped_samples
+
+    rate = request.sample_rate_hz
+    if rate is not None:
+        problem.check_sample_budget(rate, max_samples)
+    result = plan(problem, cache, refine=request.refine, knots_per_interval=request.knots_per_interval).to_dict()
+    result["warm_start_note"] = (
+        "the trajplan CLI loads no model: planned from the heuristic start" if request.warm_start == "model" else None
+    )
+    if rate is not None:
+        result["samples"] = capped_samples(result["knots"], result["coefficients"], rate, max_samples)
     return result
 
 

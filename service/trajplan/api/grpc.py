@@ -10,15 +10,17 @@ import logging
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
-from typing import Any, NoReturn
+from typing import Any, NoReturn, TypeVar
 
 import grpc
+from google.protobuf.message import Message
+from google.protobuf.unknown_fields import UnknownFieldSet
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
 from trajplan.api.errors import codes_for
 from trajplan.api.proto import planner_pb2, planner_pb2_grpc
-from trajplan.api.schemas import parse_request
+from trajplan.api.schemas import parse_front_request, parse_request
 from trajplan.core.problem import DEFAULT_MAX_SAMPLES, LIMIT_FIELDS
 from trajplan.errors import InvalidRequest, TrajplanError
 from trajplan.metrics import Metrics
@@ -27,6 +29,11 @@ from trajplan.runtime.service import PlanningService
 log = logging.getLogger(__name__)
 SERVICE_NAME = planner_pb2.DESCRIPTOR.services_by_name["Planner"].full_name  # "trajplan.v1.Planner"
 PLAN_METHOD = f"/{SERVICE_NAME}/Plan"
+FRONT_METHOD = f"/{SERVICE_NAME}/PlanFront"
+# The request message of each RPC the interceptor times (and decodes itself).
+REQUEST_TYPES: dict[str, type[Message]] = {
+    PLAN_METHOD: planner_pb2.PlanRequest, FRONT_METHOD: planner_pb2.PlanFrontRequest
+}
 ERROR_TYPE_KEY = "trajplan-error-type"
 ERROR_FIELD_KEY = "trajplan-error-field"
 # The service's deadline is this much before the client's, so the client gets the server's DEADLINE_EXCEEDED
@@ -44,10 +51,16 @@ _outcome: contextvars.ContextVar[str] = contextvars.ContextVar("trajplan_grpc_ou
 # ---------------------------------------------------------------------------------------------- translation
 
 
-def request_to_dict(message: planner_pb2.PlanRequest) -> dict[str, Any]:
-    """A PlanRequest message → the REST JSON request object (absent optional fields are left out)."""
+def _scalars(message_type: type[Message]) -> tuple[str, ...]:
+    """The optional scalars of PlanRequest that `message_type` (PlanRequest or its mirror PlanFrontRequest) has."""
+    return tuple(name for name in _OPTIONAL_SCALARS if name in message_type.DESCRIPTOR.fields_by_name)
+
+
+def request_to_dict(message: planner_pb2.PlanRequest | planner_pb2.PlanFrontRequest) -> dict[str, Any]:
+    """A PlanRequest (or the PlanRequest fields of a PlanFrontRequest) → the REST JSON request object (absent
+    optional fields are left out)."""
     data: dict[str, Any] = {"waypoints": [list(w.positions) for w in message.waypoints]}
-    for name in _OPTIONAL_SCALARS:
+    for name in _scalars(type(message)):
         if message.HasField(name):
             data[name] = getattr(message, name)
     if message.HasField("limits"):
@@ -59,15 +72,37 @@ def request_to_dict(message: planner_pb2.PlanRequest) -> dict[str, Any]:
     return data
 
 
+def front_request_to_dict(message: planner_pb2.PlanFrontRequest) -> dict[str, Any]:
+    """A PlanFrontRequest → the REST JSON front request. PlanRequest's `jerk_weight` (field 3, reserved here)
+    sent anyway is kept, so that it is refused by name as over REST."""
+    data = request_to_dict(message) | {"jerk_weights": list(message.jerk_weights)}
+    jerk_weight = planner_pb2.PlanRequest.DESCRIPTOR.fields_by_name["jerk_weight"].number
+    unknown = UnknownFieldSet(message)
+    if any(unknown[i].field_number == jerk_weight for i in range(len(unknown))):
+        data["jerk_weight"] = None
+    return data
+
+
 def request_from_dict(data: dict[str, Any]) -> planner_pb2.PlanRequest:
     """A REST JSON request object → a PlanRequest message (for clients and tests)."""
-    fields: dict[str, Any] = {k: data[k] for k in _OPTIONAL_SCALARS if data.get(k) is not None}
+    return planner_pb2.PlanRequest(**_request_fields(planner_pb2.PlanRequest, data))
+
+
+def front_request_from_dict(data: dict[str, Any]) -> planner_pb2.PlanFrontRequest:
+    """A REST JSON front request → a PlanFrontRequest message (for clients and tests; `jerk_weight` has no
+    field there and is left out)."""
+    fields = _request_fields(planner_pb2.PlanFrontRequest, data)
+    return planner_pb2.PlanFrontRequest(**fields, jerk_weights=data.get("jerk_weights", []))
+
+
+def _request_fields(message_type: type[Message], data: dict[str, Any]) -> dict[str, Any]:
+    fields: dict[str, Any] = {k: data[k] for k in _scalars(message_type) if data.get(k) is not None}
     fields["waypoints"] = [planner_pb2.Waypoint(positions=row) for row in data.get("waypoints", [])]
     if data.get("limits") is not None:
         fields["limits"] = planner_pb2.Limits(
             **{k: planner_pb2.JointValues(values=v) for k, v in data["limits"].items() if v is not None}
         )
-    return planner_pb2.PlanRequest(**fields)
+    return fields
 
 
 def response_from_dict(data: dict[str, Any]) -> planner_pb2.PlanResponse:
@@ -125,6 +160,22 @@ def response_to_dict(message: planner_pb2.PlanResponse) -> dict[str, Any]:
     return data
 
 
+def front_response_from_dict(data: dict[str, Any]) -> planner_pb2.PlanFrontResponse:
+    """The response dict of `PlanningService.plan_front` → a PlanFrontResponse message."""
+    return planner_pb2.PlanFrontResponse(
+        plans=[response_from_dict(plan) for plan in data["plans"]],
+        front=[planner_pb2.FrontPoint(**point) for point in data["front"]],
+    )
+
+
+def front_response_to_dict(message: planner_pb2.PlanFrontResponse) -> dict[str, Any]:
+    """A PlanFrontResponse → the REST JSON front response (for clients and tests)."""
+    return {
+        "plans": [response_to_dict(plan) for plan in message.plans],
+        "front": [{"jerk_weight": p.jerk_weight, "duration": p.duration, "jerk": p.jerk} for p in message.front],
+    }
+
+
 # ---------------------------------------------------------------------------------------------- servicer
 
 
@@ -137,19 +188,42 @@ class PlannerServicer(planner_pb2_grpc.PlannerServicer):
     async def Plan(  # noqa: N802 - the RPC's name
         self, request: planner_pb2.PlanRequest, context: grpc.aio.ServicerContext
     ) -> planner_pb2.PlanResponse:
-        remaining = context.time_remaining()
-        deadline = time.monotonic() + remaining if remaining is not None else None
-        try:
+        async def answer(deadline: float | None) -> planner_pb2.PlanResponse:
             parsed = parse_request(request_to_dict(request))
-            result = await self.service.plan(parsed, deadline=deadline, margin_s=DEADLINE_MARGIN_S)
-            reply = response_from_dict(result)
-        except TrajplanError as exc:
-            await abort(context, exc)
-        except Exception:  # a bug, not the input: logged, and the client learns nothing of the internals
-            log.exception("Plan failed")
-            await abort(context, TrajplanError("internal error; the server logged the details"))
-        _outcome.set("ok")
-        return reply
+            return response_from_dict(await self.service.plan(parsed, deadline=deadline, margin_s=DEADLINE_MARGIN_S))
+
+        return await _served("Plan", context, answer)
+
+    async def PlanFront(  # noqa: N802 - the RPC's name
+        self, request: planner_pb2.PlanFrontRequest, context: grpc.aio.ServicerContext
+    ) -> planner_pb2.PlanFrontResponse:
+        async def answer(deadline: float | None) -> planner_pb2.PlanFrontResponse:
+            parsed = parse_front_request(front_request_to_dict(request))
+            result = await self.service.plan_front(parsed, deadline=deadline, margin_s=DEADLINE_MARGIN_S)
+            return front_response_from_dict(result)
+
+        return await _served("PlanFront", context, answer)
+
+
+ReplyT = TypeVar("ReplyT")
+
+
+async def _served(
+    name: str, context: grpc.aio.ServicerContext, answer: Callable[[float | None], Awaitable[ReplyT]]
+) -> ReplyT:
+    """`answer(deadline)` with the call's deadline (time.monotonic() [s], None without one); its TrajplanError
+    ends the call with the table's code, anything else as an internal error whose details are only logged."""
+    remaining = context.time_remaining()
+    deadline = time.monotonic() + remaining if remaining is not None else None
+    try:
+        reply = await answer(deadline)
+    except TrajplanError as exc:
+        await abort(context, exc)
+    except Exception:  # a bug, not the input: logged, and the client learns nothing of the internals
+        log.exception("%s failed", name)
+        await abort(context, TrajplanError("internal error; the server logged the details"))
+    _outcome.set("ok")
+    return reply
 
 
 async def abort(context: grpc.aio.ServicerContext, error: TrajplanError) -> NoReturn:
@@ -164,9 +238,9 @@ async def abort(context: grpc.aio.ServicerContext, error: TrajplanError) -> NoRe
 
 
 class MetricsInterceptor(grpc.aio.ServerInterceptor):
-    """Records `trajplan_request_duration_seconds{protocol="grpc", status}` for every Plan call, and decodes its
-    request itself so that bytes that are no PlanRequest end as INVALID_ARGUMENT (grpc's own decoding would
-    answer UNKNOWN). A call the client cancels is counted as `client_disconnect`."""
+    """Records `trajplan_request_duration_seconds{protocol="grpc", status}` for every Plan and PlanFront call, and
+    decodes its request itself so that bytes that are no such request end as INVALID_ARGUMENT (grpc's own
+    decoding would answer UNKNOWN). A call the client cancels is counted as `client_disconnect`."""
 
     def __init__(self, metrics: Metrics) -> None:
         self.metrics = metrics
@@ -177,10 +251,12 @@ class MetricsInterceptor(grpc.aio.ServerInterceptor):
         handler_call_details: grpc.HandlerCallDetails,
     ) -> grpc.RpcMethodHandler:
         handler = await continuation(handler_call_details)
-        if handler is None or handler_call_details.method != PLAN_METHOD or handler.unary_unary is None:
+        request_type = REQUEST_TYPES.get(handler_call_details.method)
+        if handler is None or request_type is None or handler.unary_unary is None:
             return handler
         inner = handler.unary_unary
-        decode = handler.request_deserializer or planner_pb2.PlanRequest.FromString
+        decode = handler.request_deserializer or request_type.FromString
+        expected = request_type.DESCRIPTOR.full_name
         metrics = self.metrics
 
         async def timed(raw: bytes, context: grpc.aio.ServicerContext) -> Any:
@@ -189,7 +265,7 @@ class MetricsInterceptor(grpc.aio.ServerInterceptor):
             try:
                 request = _decoded(decode, raw)
                 if request is None:
-                    await abort(context, InvalidRequest("body", "the bytes are not a trajplan.v1.PlanRequest"))
+                    await abort(context, InvalidRequest("body", f"the bytes are not a {expected}"))
                 return await inner(request, context)
             except asyncio.CancelledError:
                 _outcome.set("client_disconnect")

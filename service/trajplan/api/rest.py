@@ -19,12 +19,22 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from trajplan import __version__
 from trajplan.api.errors import codes_for, codes_for_kind, kind_for_http_status, retry_after_s
-from trajplan.api.schemas import EXAMPLE_REQUEST, PlanRequestModel, PlanResponseModel, error_field
+from trajplan.api.schemas import (
+    EXAMPLE_FRONT_REQUEST,
+    EXAMPLE_REQUEST,
+    FrontRequestModel,
+    FrontResponseModel,
+    PlanRequestModel,
+    PlanResponseModel,
+    error_field,
+)
 from trajplan.errors import TrajplanError
 from trajplan.metrics import CONTENT_TYPE, Metrics
 from trajplan.runtime.service import PlanningService
 
 PLAN_PATH = "/plan"
+FRONT_PATH = "/front"
+PLANNING_PATHS = (PLAN_PATH, FRONT_PATH)  # counted in trajplan_request_duration_seconds, bodies limited
 INTERNAL_MESSAGE = "internal error; the server logged the details"
 _ERROR_SCHEMA = {
     "description": "error",
@@ -144,6 +154,35 @@ def create_app(
         # so that the event loop keeps serving (probes, other requests) meanwhile.
         return Response(await asyncio.to_thread(encode_in_slices, result), media_type="application/json")
 
+    @app.post(
+        FRONT_PATH,
+        summary="Plan one path for several jerk weights: the time-jerk Pareto front",
+        description="One plan per weight (same order) and the non-dominated (duration, jerk) points among them, "
+        "shortest duration first. The model's starts come from one forward pass, the plans run across the worker "
+        "pool; a plan that fails for any weight fails the whole call with its error.",
+        response_model=None,
+        responses={
+            200: {"model": FrontResponseModel, "description": "the plans and their front"},
+            413: _ERROR_SCHEMA,
+            422: _ERROR_SCHEMA,
+            503: _ERROR_SCHEMA,
+            504: _ERROR_SCHEMA,
+        },
+    )
+    async def front(
+        request: Request,
+        body: Annotated[
+            FrontRequestModel,
+            Body(openapi_examples={"five weights": {"summary": "a 5-weight front", "value": EXAMPLE_FRONT_REQUEST}}),
+        ],
+        service: Annotated[PlanningService, Depends(get_service)],
+    ) -> Response:
+        result = await service.plan_front(body)
+        _set_outcome(request, "ok")
+        if body.sample_rate_hz is None:
+            return Response(json.dumps(result), media_type="application/json")
+        return Response(await asyncio.to_thread(lambda: json.dumps(result).encode()), media_type="application/json")
+
     @app.get("/livez", summary="Liveness: the process serves HTTP")
     async def livez() -> dict[str, str]:
         return {"status": "alive"}
@@ -171,9 +210,9 @@ def _set_outcome(request: Request, outcome: str) -> None:
 
 
 class PlanMiddleware:
-    """For `POST /plan`: refuses a body over `max_body_bytes` with 413 before it is parsed (by Content-Length,
-    or while it streams in), and records the request's duration by protocol and outcome (a client that went away
-    before its response started is `client_disconnect`, never `internal`)."""
+    """For `POST /plan` and `POST /front`: refuses a body over `max_body_bytes` with 413 before it is parsed (by
+    Content-Length, or while it streams in), and records the request's duration by protocol and outcome (a client
+    that went away before its response started is `client_disconnect`, never `internal`)."""
 
     def __init__(self, app: ASGIApp, *, metrics: Metrics, max_body_bytes: int) -> None:
         self.app = app
@@ -181,7 +220,7 @@ class PlanMiddleware:
         self.max_body_bytes = max_body_bytes
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http" or scope["path"] != PLAN_PATH:
+        if scope["type"] != "http" or scope["path"] not in PLANNING_PATHS:
             await self.app(scope, receive, send)
             return
         start = time.perf_counter()

@@ -103,7 +103,8 @@ class FrontRequestModel(PlanRequestModel):
     @classmethod
     def _single_weight_refused(cls, value: Any) -> None:
         raise PydanticCustomError(
-            "front_jerk_weight", f"a front takes {FRONT_FIELD} (a list of {MIN_WEIGHTS} to {MAX_WEIGHTS}), not jerk_weight"
+            "front_jerk_weight",
+            f"a front takes {FRONT_FIELD} (a list of {MIN_WEIGHTS} to {MAX_WEIGHTS}), not jerk_weight",
         )
 
     def plan_request(self, jerk_weight: float) -> PlanRequestModel:
@@ -141,6 +142,21 @@ class PlanResponseModel(BaseModel):
     timings_ms: dict[str, float]
     solver_status: str = ""
     samples: dict[str, Any] | None = None
+
+
+class FrontPointModel(BaseModel):
+    """One non-dominated point of a front: the weight whose plan it is, that plan's duration [s] and jerk J."""
+
+    jerk_weight: float
+    duration: float
+    jerk: float
+
+
+class FrontResponseModel(BaseModel):
+    """The front response (contract): a plan per weight, same order, and the front, shortest duration first."""
+
+    plans: list[PlanResponseModel]
+    front: list[FrontPointModel]
 
 
 def error_field(location: tuple[Any, ...]) -> str:

@@ -26,7 +26,8 @@ def check_jerk_weights(values: Sequence[float], max_count: int = MAX_WEIGHTS) ->
     first_at: dict[float, int] = {}
     for i, weight in enumerate(weights):
         if weight in first_at:
-            raise InvalidRequest(f"{FIELD}[{i}]", f"{weight:g} repeats {FIELD}[{first_at[weight]}]; give each weight once")
+            repeated = f"{FIELD}[{first_at[weight]}]"
+            raise InvalidRequest(f"{FIELD}[{i}]", f"{weight:g} repeats {repeated}; give each weight once")
         first_at[weight] = i
     return weights
 

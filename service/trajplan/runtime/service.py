@@ -1,5 +1,6 @@
 """The planning service the adapters call: request → problem → batched model warm start (or the heuristic) →
-SQP worker pool → response dict. Owns admission (bounded in-flight count), deadlines, draining and metrics."""
+SQP worker pool → response dict; a Pareto front is one such request planned for many jerk weights at once. Owns
+admission (bounded in-flight count of plans), deadlines, draining and metrics."""
 
 from __future__ import annotations
 
@@ -7,13 +8,14 @@ import asyncio
 import contextlib
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from trajplan.config import Settings
+from trajplan.core.front import MAX_WEIGHTS, front_response
 from trajplan.core.problem import check_sample_count
 from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry
 from trajplan.errors import DeadlineExceeded, InvalidRequest, ModelError, Overloaded, TrajplanError, Unavailable
@@ -24,7 +26,7 @@ from trajplan.runtime.workers import WorkerPool
 if TYPE_CHECKING:
     import numpy as np
 
-    from trajplan.api.schemas import PlanRequestModel
+    from trajplan.api.schemas import FrontRequestModel, PlanRequestModel
     from trajplan.core.problem import PlanProblem
     from trajplan.core.warm_start import IntervalPredictor
 
@@ -98,6 +100,20 @@ def capped_samples(
 
     check_sample_count(float(knots[-1]), rate_hz, len(coefficients[0]), max_samples)
     return sample(BSpline(np.asarray(knots), np.asarray(coefficients), DEGREE), rate_hz)
+
+
+@dataclass(frozen=True)
+class WarmStart:
+    """Where one plan's SQP starts: `intervals` (I − 1,) [s] from the model (None: the heuristic's), the forward
+    pass's time [ms], the label of the start (`"model"` or `"heuristic"`) and why it is not the one asked for."""
+
+    intervals: np.ndarray | None
+    inference_ms: float
+    label: str
+    note: str | None = None
+
+
+HEURISTIC = WarmStart(None, 0.0, "heuristic")
 
 
 @dataclass(frozen=True)
@@ -210,6 +226,7 @@ class PlanningService:
 
     @property
     def inflight(self) -> int:
+        """Plans admitted and not finished (a front counts one per jerk weight)."""
         return self._inflight
 
     @property
@@ -229,22 +246,76 @@ class PlanningService:
         Overloaded, DeadlineExceeded, Unavailable; an internal failure's details are logged, not returned).
         """
         start = time.monotonic()
+        self._check_open()
+        problem = self._problem(request)
+        budget = self._deadline(request, start, deadline, margin_s)
+
+        async def planned() -> dict[str, Any]:
+            (warm,) = await self._warm_starts(request, [problem], budget.at)
+            return await self._plan(request, problem, warm, start, budget.at, self.settings.max_samples)
+
+        return await self._admitted(1, budget, planned)
+
+    async def plan_front(
+        self, request: FrontRequestModel, *, deadline: float | None = None, margin_s: float = 0.0
+    ) -> dict[str, Any]:
+        """Plan one path for each of the request's `jerk_weights`: the model's starts for all of them in one
+        forward pass (with `warm_start` "model"), then the SQP runs spread over the worker pool concurrently.
+        At most min(MAX_WEIGHTS, max_batch_size) weights; their samples share the `max_samples` cap equally.
+        deadline and margin_s as for `plan`; the deadline holds for the whole front. A front admits one plan per
+        weight against `queue_size`.
+
+        Returns `{"plans": [plan response per weight, same order], "front": [non-dominated {"jerk_weight",
+        "duration", "jerk"}, shortest duration first]}`. A plan that fails for any weight fails the whole call
+        with that plan's error (the first to fail; the others are cancelled): no partial front is returned.
+        """
+        start = time.monotonic()
+        self._check_open()
+        problems = request.to_problems(
+            self.robots, max_waypoints=self.settings.max_waypoints,
+            max_weights=min(MAX_WEIGHTS, self.settings.max_batch_size),
+        )
+        max_samples = self.settings.max_samples // len(problems)
+        self._check_bounds(request, problems[0], max_samples)
+        budget = self._deadline(request, start, deadline, margin_s)
+
+        async def planned() -> dict[str, Any]:
+            starts = await self._warm_starts(request, problems, budget.at)
+            tasks = [
+                asyncio.ensure_future(self._plan(request, problem, warm, start, budget.at, max_samples))
+                for problem, warm in zip(problems, starts, strict=True)
+            ]
+            try:
+                plans = await asyncio.gather(*tasks)
+            finally:  # after the first failure the other plans are not waited for
+                for task in tasks:
+                    task.cancel()
+            return front_response([p.jerk_weight for p in problems], plans)
+
+        return await self._admitted(len(problems), budget, planned)
+
+    def _check_open(self) -> None:
         if self.draining or not self._started:
             self.metrics.rejections.labels(reason="draining").inc()
             raise Unavailable("the service is shutting down" if self.draining else "the service is starting")
-        problem = self._problem(request)
-        budget = self._deadline(request, start, deadline, margin_s)
-        if self._inflight >= self.settings.queue_size:
+
+    async def _admitted(
+        self, plans: int, budget: Deadline, planned: Callable[[], Awaitable[dict[str, Any]]]
+    ) -> dict[str, Any]:
+        """Run `planned()` as `plans` admitted plans within `budget`, mapping its errors for the caller:
+        Overloaded when admitting them would pass `queue_size`, DeadlineExceeded naming the deadline that
+        applied, an internal error's details logged and not returned."""
+        if self._inflight + plans > self.settings.queue_size:
             self.metrics.rejections.labels(reason="overloaded").inc()
             raise Overloaded(
-                f"{self._inflight} requests in flight, the limit is {self.settings.queue_size}",
+                f"{self._inflight} plans in flight, {plans} more would pass the limit of {self.settings.queue_size}",
                 retry_after_s=self.settings.retry_after_s,
             )
-        self._admit()
+        self._admit(plans)
         try:
             loop = asyncio.get_running_loop()
             async with asyncio.timeout_at(loop.time() + (budget.at - time.monotonic())):
-                return await self._plan(request, problem, start, budget.at)
+                return await planned()
         except (TimeoutError, DeadlineExceeded):
             self.metrics.rejections.labels(reason="deadline_exceeded").inc()
             raise DeadlineExceeded(f"the plan did not finish within {budget.quoted}") from None
@@ -258,11 +329,16 @@ class PlanningService:
             log.error("planning failed: %s", exc.message)  # the details stay in the log, not the response
             raise TrajplanError("internal error while planning; the server logged the details") from None
         finally:
-            self._release()
+            self._release(plans)
 
     def _problem(self, request: PlanRequestModel) -> PlanProblem:
         """The request's problem within the configured bounds. Raises InvalidRequest naming the field."""
         problem = request.to_problem(self.robots, max_waypoints=self.settings.max_waypoints)
+        self._check_bounds(request, problem, self.settings.max_samples)
+        return problem
+
+    def _check_bounds(self, request: PlanRequestModel, problem: PlanProblem, max_samples: int) -> None:
+        """timeout_ms within the server's maximum, samples (if asked for) within `max_samples` values."""
         if request.timeout_ms is not None and request.timeout_ms > self.settings.max_timeout_ms:
             raise InvalidRequest(
                 "timeout_ms",
@@ -270,8 +346,7 @@ class PlanningService:
                 f"got {request.timeout_ms:g}",
             )
         if request.sample_rate_hz is not None:
-            problem.check_sample_budget(request.sample_rate_hz, self.settings.max_samples)
-        return problem
+            problem.check_sample_budget(request.sample_rate_hz, max_samples)
 
     def _deadline(
         self, request: PlanRequestModel, start: float, caller: float | None, margin_s: float
@@ -288,29 +363,30 @@ class PlanningService:
         return Deadline(caller - margin_s, f"the client's deadline ({left_ms:.3g} ms were left when it arrived)")
 
     async def _plan(
-        self, request: PlanRequestModel, problem: PlanProblem, start: float, deadline: float
+        self, request: PlanRequestModel, problem: PlanProblem, warm: WarmStart, start: float, deadline: float,
+        max_samples: int,
     ) -> dict[str, Any]:
-        intervals, inference_ms, warm_start, note = await self._warm_start(request, problem, deadline)
+        """One problem through the worker pool from `warm`, its samples (at most `max_samples` values) added."""
         options: dict[str, Any] = {
-            "initial_intervals": intervals,
-            "warm_start": warm_start,
-            "model_version": self.model_version if intervals is not None else None,
+            "initial_intervals": warm.intervals,
+            "warm_start": warm.label,
+            "model_version": self.model_version if warm.intervals is not None else None,
             "refine": request.refine,
             "sample_rate_hz": None,  # sampled here, once the duration is known to keep them under max_samples
-            "inference_ms": inference_ms,
+            "inference_ms": warm.inference_ms,
             "knots_per_interval": request.knots_per_interval,
             "deadline": _sqp_deadline(deadline),
         }
         result = await self.pool.submit(problem, options, deadline)
-        if intervals is not None and result["warm_start"] != "model":
+        note = warm.note
+        if warm.intervals is not None and result["warm_start"] != "model":
             note = "the model's prediction was unusable or left a position range: planned from the heuristic start"
         result["warm_start_note"] = note
         timings: dict[str, float] = result["timings_ms"]
         if request.sample_rate_hz is not None:
             begin = time.monotonic()
             result["samples"] = await asyncio.to_thread(
-                capped_samples, result["knots"], result["coefficients"], request.sample_rate_hz,
-                self.settings.max_samples,
+                capped_samples, result["knots"], result["coefficients"], request.sample_rate_hz, max_samples,
             )
             timings["samples"] = (time.monotonic() - begin) * 1e3
         timings["total"] = (time.monotonic() - start) * 1e3
@@ -319,32 +395,34 @@ class PlanningService:
         self.metrics.sqp_iterations.observe(result.get("iterations", 0))
         return result
 
-    async def _warm_start(
-        self, request: PlanRequestModel, problem: PlanProblem, deadline: float
-    ) -> tuple[np.ndarray | None, float, str, str | None]:
-        """Initial intervals (None: heuristic), inference milliseconds, the label of the start used, and why it
-        is not the one asked for (None when it is). "auto" is the heuristic: measured faster than the shipped
-        model's start on engine v2 (0.77-0.92x, inference included; README)."""
+    async def _warm_starts(
+        self, request: PlanRequestModel, problems: list[PlanProblem], deadline: float
+    ) -> list[WarmStart]:
+        """The start of each problem (one path's, or one front's for many weights): with `warm_start` "model"
+        all of them from one forward pass, else the heuristic's. "auto" is the heuristic: measured faster than
+        the shipped model's start on engine v2 (0.77-0.92x, inference included; README)."""
         predictor = self.predictor
         if request.warm_start != "model":
-            return None, 0.0, "heuristic", None
+            return [HEURISTIC] * len(problems)
         if predictor is None:
-            return None, 0.0, "heuristic", "no model is loaded: planned from the heuristic start"
-        if problem.n_waypoints > predictor.max_waypoints:
-            return None, 0.0, "heuristic", (
-                f"the model covers at most {predictor.max_waypoints} waypoints: planned from the heuristic start"
+            return [WarmStart(None, 0.0, "heuristic", "no model is loaded: planned from the heuristic start")] * len(
+                problems
             )
+        if max(p.n_waypoints for p in problems) > predictor.max_waypoints:
+            note = f"the model covers at most {predictor.max_waypoints} waypoints: planned from the heuristic start"
+            return [WarmStart(None, 0.0, "heuristic", note)] * len(problems)
         begin = time.monotonic()
         try:
-            intervals = await self.batcher.submit(problem, deadline)
+            predictions = await self.batcher.submit_many(problems, deadline)
         except (Overloaded, DeadlineExceeded, Unavailable):
             raise
         except TrajplanError as exc:  # the model failed for this batch: plan from the heuristic instead
             log.warning("warm-start model failed, falling back to the heuristic: %s", exc.message)
             inference_ms = (time.monotonic() - begin) * 1e3
-            return None, inference_ms, "heuristic", "the model failed: planned from the heuristic start"
+            failed = WarmStart(None, inference_ms, "heuristic", "the model failed: planned from the heuristic start")
+            return [failed] * len(problems)
         inference_ms = (time.monotonic() - begin) * 1e3
-        return intervals, inference_ms, "model", None
+        return [WarmStart(intervals, inference_ms, "model") for intervals in predictions]
 
     async def _predict(self, problems: list[PlanProblem]) -> list[np.ndarray | None]:
         """One forward pass for a batch, in the model's own thread so the event loop keeps serving."""
@@ -354,13 +432,13 @@ class PlanningService:
 
     # ------------------------------------------------------------------ bookkeeping
 
-    def _admit(self) -> None:
-        self._inflight += 1
+    def _admit(self, plans: int) -> None:
+        self._inflight += plans
         self._idle.clear()
         self.metrics.inflight.set(self._inflight)
 
-    def _release(self) -> None:
-        self._inflight -= 1
+    def _release(self, plans: int) -> None:
+        self._inflight -= plans
         self.metrics.inflight.set(self._inflight)
         if self._inflight == 0:
             self._idle.set()

@@ -119,3 +119,43 @@ class PlanResponse(_message.Message):
     samples: Samples
     warm_start_note: str
     def __init__(self, status: _Optional[str] = ..., degree: _Optional[int] = ..., knots: _Optional[_Iterable[float]] = ..., coefficients: _Optional[_Iterable[_Union[ControlPoint, _Mapping]]] = ..., waypoint_times: _Optional[_Iterable[float]] = ..., duration: _Optional[float] = ..., jerk: _Optional[float] = ..., objective: _Optional[float] = ..., iterations: _Optional[int] = ..., warm_start: _Optional[str] = ..., model_version: _Optional[str] = ..., max_limit_ratio: _Optional[_Mapping[str, float]] = ..., timings_ms: _Optional[_Mapping[str, float]] = ..., solver_status: _Optional[str] = ..., samples: _Optional[_Union[Samples, _Mapping]] = ..., warm_start_note: _Optional[str] = ...) -> None: ...
+
+class PlanFrontRequest(_message.Message):
+    __slots__ = ("robot", "waypoints", "limits", "warm_start", "refine", "sample_rate_hz", "timeout_ms", "knots_per_interval", "jerk_weights")
+    ROBOT_FIELD_NUMBER: _ClassVar[int]
+    WAYPOINTS_FIELD_NUMBER: _ClassVar[int]
+    LIMITS_FIELD_NUMBER: _ClassVar[int]
+    WARM_START_FIELD_NUMBER: _ClassVar[int]
+    REFINE_FIELD_NUMBER: _ClassVar[int]
+    SAMPLE_RATE_HZ_FIELD_NUMBER: _ClassVar[int]
+    TIMEOUT_MS_FIELD_NUMBER: _ClassVar[int]
+    KNOTS_PER_INTERVAL_FIELD_NUMBER: _ClassVar[int]
+    JERK_WEIGHTS_FIELD_NUMBER: _ClassVar[int]
+    robot: str
+    waypoints: _containers.RepeatedCompositeFieldContainer[Waypoint]
+    limits: Limits
+    warm_start: str
+    refine: bool
+    sample_rate_hz: float
+    timeout_ms: float
+    knots_per_interval: int
+    jerk_weights: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, robot: _Optional[str] = ..., waypoints: _Optional[_Iterable[_Union[Waypoint, _Mapping]]] = ..., limits: _Optional[_Union[Limits, _Mapping]] = ..., warm_start: _Optional[str] = ..., refine: _Optional[bool] = ..., sample_rate_hz: _Optional[float] = ..., timeout_ms: _Optional[float] = ..., knots_per_interval: _Optional[int] = ..., jerk_weights: _Optional[_Iterable[float]] = ...) -> None: ...
+
+class FrontPoint(_message.Message):
+    __slots__ = ("jerk_weight", "duration", "jerk")
+    JERK_WEIGHT_FIELD_NUMBER: _ClassVar[int]
+    DURATION_FIELD_NUMBER: _ClassVar[int]
+    JERK_FIELD_NUMBER: _ClassVar[int]
+    jerk_weight: float
+    duration: float
+    jerk: float
+    def __init__(self, jerk_weight: _Optional[float] = ..., duration: _Optional[float] = ..., jerk: _Optional[float] = ...) -> None: ...
+
+class PlanFrontResponse(_message.Message):
+    __slots__ = ("plans", "front")
+    PLANS_FIELD_NUMBER: _ClassVar[int]
+    FRONT_FIELD_NUMBER: _ClassVar[int]
+    plans: _containers.RepeatedCompositeFieldContainer[PlanResponse]
+    front: _containers.RepeatedCompositeFieldContainer[FrontPoint]
+    def __init__(self, plans: _Optional[_Iterable[_Union[PlanResponse, _Mapping]]] = ..., front: _Optional[_Iterable[_Union[FrontPoint, _Mapping]]] = ...) -> None: ...

@@ -40,6 +40,11 @@ class PlannerStub:
                 request_serializer=trajplan_dot_v1_dot_planner__pb2.PlanRequest.SerializeToString,
                 response_deserializer=trajplan_dot_v1_dot_planner__pb2.PlanResponse.FromString,
                 _registered_method=True)
+        self.PlanFront = channel.unary_unary(
+                '/trajplan.v1.Planner/PlanFront',
+                request_serializer=trajplan_dot_v1_dot_planner__pb2.PlanFrontRequest.SerializeToString,
+                response_deserializer=trajplan_dot_v1_dot_planner__pb2.PlanFrontResponse.FromString,
+                _registered_method=True)
 
 
 class PlannerServicer:
@@ -54,6 +59,14 @@ class PlannerServicer:
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def PlanFront(self, request, context):
+        """One path planned for 2-32 jerk weights (one batched forward pass, the plans across the worker pool): a plan
+        per weight and the non-dominated (duration, jerk) points. A plan that fails for any weight fails the call.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
 
 def add_PlannerServicer_to_server(servicer, server):
     rpc_method_handlers = {
@@ -61,6 +74,11 @@ def add_PlannerServicer_to_server(servicer, server):
                     servicer.Plan,
                     request_deserializer=trajplan_dot_v1_dot_planner__pb2.PlanRequest.FromString,
                     response_serializer=trajplan_dot_v1_dot_planner__pb2.PlanResponse.SerializeToString,
+            ),
+            'PlanFront': grpc.unary_unary_rpc_method_handler(
+                    servicer.PlanFront,
+                    request_deserializer=trajplan_dot_v1_dot_planner__pb2.PlanFrontRequest.FromString,
+                    response_serializer=trajplan_dot_v1_dot_planner__pb2.PlanFrontResponse.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
@@ -91,6 +109,33 @@ class Planner:
             '/trajplan.v1.Planner/Plan',
             trajplan_dot_v1_dot_planner__pb2.PlanRequest.SerializeToString,
             trajplan_dot_v1_dot_planner__pb2.PlanResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def PlanFront(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/trajplan.v1.Planner/PlanFront',
+            trajplan_dot_v1_dot_planner__pb2.PlanFrontRequest.SerializeToString,
+            trajplan_dot_v1_dot_planner__pb2.PlanFrontResponse.FromString,
             options,
             channel_credentials,
             insecure,
