@@ -6,6 +6,8 @@ counted apart from internal errors."""
 from __future__ import annotations
 
 import copy
+import json
+import math
 import select
 import shutil
 import socket
@@ -20,8 +22,15 @@ import httpx
 import numpy as np
 import pytest
 from service_harness import HeuristicPredictor, RunningServer, metric_value, settings, wait_until
-from trajplan.api.grpc import ERROR_FIELD_KEY, PLAN_METHOD, request_from_dict, response_to_dict
-from trajplan.api.proto import planner_pb2_grpc
+from trajplan.api.grpc import (
+    ERROR_FIELD_KEY,
+    FRONT_METHOD,
+    PLAN_METHOD,
+    front_request_from_dict,
+    request_from_dict,
+    response_to_dict,
+)
+from trajplan.api.proto import planner_pb2, planner_pb2_grpc
 from trajplan.api.schemas import parse_request
 from trajplan.core.robot import ROBOTS_DIR, load_profile
 from trajplan.errors import TrajplanError
@@ -79,6 +88,25 @@ ROWS: list[tuple[str, dict[str, Any], str, str]] = [
     ("robot kinova_gen3_6dof/", _moves(ZERO, [0.3] * 6, robot="kinova_gen3_6dof/"), "robot", "unknown robot"),
     ("robot ..", _moves(ZERO, [0.3] * 6, robot=".."), "robot", "unknown robot"),
     ("robot A*300", _moves(ZERO, [0.3] * 6, robot="A" * 300), "robot", "unknown robot 'AAAA"),
+]
+
+
+def _front(**fields: Any) -> dict[str, Any]:
+    return {"waypoints": [ZERO, [0.5, 0.4, -0.3, 0.2, 0.1, 0.6]]} | fields
+
+
+# Front requests (case, request, field the error must name, words over REST, words over gRPC): each is 422 /
+# INVALID_ARGUMENT on PlanFront. gRPC has no `jerk_weight` field there (3 is reserved): that row sends PlanRequest's
+# field 3 beside the front's fields, as a client reusing PlanRequest bytes would; an absent repeated field is empty.
+FRONT_ROWS: list[tuple[str, dict[str, Any], str, str, str]] = [
+    ("1 weight", _front(jerk_weights=[0.5]), "jerk_weights", *["needs 2 to 32 weights, got 1"] * 2),
+    ("33 weights", _front(jerk_weights=[0.01 * i for i in range(33)]), "jerk_weights", *["got 33"] * 2),
+    ("weight 1.0", _front(jerk_weights=[0.5, 1.0]), "jerk_weights[1]", *["1 has no minimiser"] * 2),
+    ("weight NaN", _front(jerk_weights=[0.5, math.nan]), "jerk_weights[1]", *["must be finite"] * 2),
+    ("weight repeated", _front(jerk_weights=[0.5, 0.5]), "jerk_weights[1]", *["repeats jerk_weights[0]"] * 2),
+    ("weights missing", _front(), "jerk_weights", "Field required", "needs 2 to 32 weights, got 0"),
+    ("jerk_weight and jerk_weights", _front(jerk_weight=0.5, jerk_weights=[0.2, 0.7]), "jerk_weight",
+     *["a front takes jerk_weights"] * 2),
 ]
 
 
@@ -148,6 +176,31 @@ def test_hostile_row_is_refused_over_both_protocols(
     assert requests_counted(rest, "internal") + requests_counted(rest, "internal", "grpc") == internal_before
 
 
+@pytest.mark.parametrize(("case", "request_data", "field", "rest_words", "grpc_words"), FRONT_ROWS,
+                         ids=[r[0] for r in FRONT_ROWS])
+def test_hostile_front_row_is_refused_over_both_protocols(
+    server: RunningServer, rest: httpx.Client, stub: planner_pb2_grpc.PlannerStub, case: str,
+    request_data: dict[str, Any], field: str, rest_words: str, grpc_words: str,
+) -> None:
+    invalid_before = requests_counted(rest, "invalid_argument")
+    response = rest.post("/front", content=json.dumps(request_data), headers={"content-type": "application/json"})
+    assert response.status_code == 422, response.text
+    error = response.json()["error"]
+    assert error["type"] == "invalid_argument" and error["field"] == field, error
+    assert rest_words in error["message"], error
+    assert requests_counted(rest, "invalid_argument") == invalid_before + 1
+
+    raw = front_request_from_dict(request_data).SerializeToString()
+    if "jerk_weight" in request_data:
+        raw += planner_pb2.PlanRequest(jerk_weight=request_data["jerk_weight"]).SerializeToString()
+    with grpc.insecure_channel(server.grpc_target) as channel, pytest.raises(grpc.RpcError) as caught:
+        channel.unary_unary(FRONT_METHOD)(raw, timeout=30)
+    assert caught.value.code() == grpc.StatusCode.INVALID_ARGUMENT, caught.value.details()
+    assert dict(caught.value.trailing_metadata() or ())[ERROR_FIELD_KEY] == field
+    assert grpc_words in (caught.value.details() or "")
+    assert_still_serving(rest, stub)
+
+
 def test_unknown_robot_lists_the_known_ones_and_never_reads_a_path(
     rest: httpx.Client, stub: planner_pb2_grpc.PlannerStub, profile_copy: Path
 ) -> None:
@@ -161,12 +214,13 @@ def test_unknown_robot_lists_the_known_ones_and_never_reads_a_path(
     assert_still_serving(rest, stub)
 
 
+@pytest.mark.parametrize("method", [PLAN_METHOD, FRONT_METHOD])
 @pytest.mark.parametrize("garbage", [b"\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff", b"\x0a\x7fshort", b"\x07"])
 def test_grpc_garbage_bytes_are_invalid_argument(
-    server: RunningServer, rest: httpx.Client, stub: planner_pb2_grpc.PlannerStub, garbage: bytes
+    server: RunningServer, rest: httpx.Client, stub: planner_pb2_grpc.PlannerStub, garbage: bytes, method: str
 ) -> None:
     with grpc.insecure_channel(server.grpc_target) as channel:
-        raw = channel.unary_unary(PLAN_METHOD)
+        raw = channel.unary_unary(method)
         with pytest.raises(grpc.RpcError) as caught:
             raw(garbage, timeout=10)
     assert caught.value.code() == grpc.StatusCode.INVALID_ARGUMENT, caught.value.details()
