@@ -19,7 +19,7 @@ import numpy as np
 from scipy.interpolate import BSpline
 
 from trajplan.bench.judge import Trajectory
-from trajplan.core.evaluate import evaluate
+from trajplan.core.evaluate import Evaluation, evaluate
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import span_bezier
 from trajplan.core.warm_start import heuristic_start
@@ -311,11 +311,23 @@ def ruckig_plan(problem: PlanProblem) -> Trajectory:
 
 
 def nsga2_plan(problem: PlanProblem, population: int = 40, generations: int = 60, seed: int = 0) -> Trajectory:
-    """NSGA-II over the waypoint intervals: objectives (T, J), constraints hull ratio − 1 ≤ 0 per limit kind.
+    """NSGA-II's final front (`nsga2_front`), the returned point minimising λ·J + (1 − λ)·T over its feasible
+    members (the least infeasible when none is)."""
+    lam = problem.jerk_weight
+    best = min(
+        nsga2_front(problem, population, generations, seed),
+        key=lambda e: (not e.within_limits, lam * e.jerk + (1 - lam) * e.duration),
+    )
+    return spline_trajectory(best.spline)
+
+
+def nsga2_front(problem: PlanProblem, population: int = 40, generations: int = 60, seed: int = 0) -> list[Evaluation]:
+    """NSGA-II over the waypoint intervals: objectives (T, J), constraints hull ratio − 1 ≤ 0 per limit kind;
+    `population` × `generations` evaluations. Returns the final front's members, evaluated (the heuristic start
+    alone when the run returns none).
 
     The population starts around the heuristic start (the paper's "preliminary feasible set"); intervals range
-    over [0.2, 5] × the heuristic's. The returned point minimises λ·J + (1 − λ)·T over the final front's feasible
-    members.
+    over [0.2, 5] × the heuristic's.
     """
     from pymoo.algorithms.moo.nsga2 import NSGA2
     from pymoo.core.problem import ElementwiseProblem
@@ -339,12 +351,7 @@ def nsga2_plan(problem: PlanProblem, population: int = 40, generations: int = 60
     algorithm = NSGA2(pop_size=population, sampling=np.clip(initial, 0.2 * start, 5.0 * start))
     result = minimize(IntervalProblem(), algorithm, ("n_gen", generations), seed=seed, verbose=False)
     candidates = np.atleast_2d(result.X) if result.X is not None else start[None, :]
-    lam = problem.jerk_weight
-    best = min(
-        (evaluate(problem, x) for x in candidates),
-        key=lambda e: (not e.within_limits, lam * e.jerk + (1 - lam) * e.duration),
-    )
-    return spline_trajectory(best.spline)
+    return [evaluate(problem, x) for x in candidates]
 
 
 def spline_trajectory(spline: BSpline) -> Trajectory:
