@@ -71,9 +71,12 @@ def plot(fronts: dict[str, list[tuple[float, float]]], path: Path, title: str) -
     import matplotlib.pyplot as plt
 
     figure, axes = plt.subplots(figsize=(6.4, 4.4), dpi=120)
-    for (label, points), marker in zip(fronts.items(), ("o", "s", "x"), strict=False):
+    styles: tuple[dict[str, Any], ...] = (
+        {"marker": "o", "markersize": 6, "zorder": 3}, {"marker": "x", "markersize": 4, "zorder": 2}
+    )
+    for (label, points), style in zip(fronts.items(), styles, strict=False):
         durations, jerks = zip(*sorted(points), strict=True)
-        axes.plot(durations, jerks, marker=marker, linestyle="-", linewidth=0.8, label=label)
+        axes.plot(durations, jerks, linestyle="-", linewidth=0.8, label=label, **style)
     axes.set_xlabel("duration T [s]")
     axes.set_ylabel("jerk J = Σₖ sqrt(∫ q⃛ₖ² dt / T)")
     axes.set_yscale("log")
@@ -118,6 +121,9 @@ def main() -> None:
     print(f"NSGA-II / trajplan (model start) time: {nsga_s / model_s:.1f}×")
     print(f"trajplan front points dominated by NSGA-II's: {dominated_count(ours, nsga)} of {len(ours)}; "
           f"NSGA-II's dominated by trajplan's: {dominated_count(nsga, ours)} of {len(nsga)}")
+    for name, points in (("trajplan (model start)", ours), ("NSGA-II", nsga)):
+        durations = [d for d, _ in points]
+        print(f"{name} front durations: {min(durations):.2f} to {max(durations):.2f} s")
     fronts = {
         f"trajplan /front, model start ({1e3 * model_s:.0f} ms)": ours,
         f"NSGA-II {args.population}×{args.generations} ({nsga_s:.1f} s)": nsga,

@@ -25,6 +25,17 @@ def test_readme_cli_example_plans() -> None:
     assert response["status"] == "optimal" and response["degree"] == 5
 
 
+def test_readme_front_example_gives_a_front() -> None:
+    block = next(b for b in code_blocks("bash") if "trajplan front -" in b)
+    command = block.split("\ncurl")[0]  # the CLI line; the curl needs a running server
+    completed = subprocess.run(["bash", "-c", command], capture_output=True, text=True, timeout=120, check=False)
+    assert completed.returncode == 0, completed.stderr
+    response = json.loads(completed.stdout)
+    assert len(response["plans"]) == 5 and response["front"]
+    durations = [point["duration"] for point in response["front"]]
+    assert durations == sorted(durations)
+
+
 def test_readme_grpc_client_example_runs() -> None:
     block = next(b for b in code_blocks("python") if "PlannerStub" in b)
     running = RunningServer(settings()).start()
