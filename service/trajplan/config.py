@@ -53,9 +53,11 @@ class Settings(BaseSettings):
     )
     torch_threads: int = Field(default=1, ge=1, le=64, description="threads of the model's forward pass")
 
-    max_batch_size: int = Field(default=32, ge=1, le=1024, description="requests per model forward pass")
+    max_batch_size: int = Field(
+        default=32, ge=1, le=1024, description="plans per model forward pass; also the most weights of one front"
+    )
     max_wait_ms: float = Field(default=3.0, ge=0, le=1000, description="longest wait to fill a batch")
-    queue_size: int = Field(default=256, ge=1, le=100_000, description="requests admitted at once")
+    queue_size: int = Field(default=256, ge=1, le=100_000, description="plans admitted at once (front: 1 per weight)")
     retry_after_s: float = Field(default=1.0, gt=0, le=3600, description="Retry-After of an overload 503")
 
     default_timeout_ms: float = Field(default=10_000.0, gt=0, le=600_000, description="deadline if none is given")

@@ -47,7 +47,7 @@ class Metrics:
         )
         self.inference_batch_size = Histogram(
             "trajplan_inference_batch_size",
-            "Requests per warm-start model forward pass",
+            "Plans per warm-start model forward pass (a front brings one per jerk weight)",
             buckets=_BATCH_BUCKETS,
             registry=r,
         )
