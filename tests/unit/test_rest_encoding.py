@@ -7,7 +7,7 @@ import json
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from trajplan.api.rest import encode_in_slices
+from trajplan.api.rest import encode_front, encode_in_slices
 
 _ROWS = st.lists(st.lists(st.floats(allow_nan=False), min_size=1, max_size=3), max_size=40)
 
@@ -19,3 +19,13 @@ def test_sliced_encoding_is_json_dumps(t: list[float], position: list, jerk: lis
     encoded = encode_in_slices(result, rows_per_slice)
     assert encoded == json.dumps(result).encode()
     assert json.loads(encoded) == result
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.tuples(st.lists(st.floats(allow_nan=False), max_size=10), st.booleans()), min_size=1, max_size=4))
+def test_a_front_is_encoded_as_json_dumps(plans: list[tuple[list[float], bool]]) -> None:
+    result = {
+        "plans": [{"duration": 1.0} | ({"samples": {"t": t}} if sampled else {}) for t, sampled in plans],
+        "front": [{"jerk_weight": 0.5, "duration": 1.0, "jerk": 2.0}],
+    }
+    assert encode_front(result) == json.dumps(result).encode()

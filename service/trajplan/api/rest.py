@@ -70,6 +70,12 @@ def encode_in_slices(result: dict[str, Any], rows_per_slice: int = 4096) -> byte
     return "".join(parts).encode()
 
 
+def encode_front(result: dict[str, Any]) -> bytes:
+    """`json.dumps(result)` of a front response as bytes, each plan's samples a slice at a time (encode_in_slices)."""
+    plans = [encode_in_slices(plan) if "samples" in plan else json.dumps(plan).encode() for plan in result["plans"]]
+    return b'{"plans": [' + b", ".join(plans) + b'], "front": ' + json.dumps(result["front"]).encode() + b"}"
+
+
 def get_service(request: Request) -> PlanningService:
     service: PlanningService = request.app.state.service
     return service
@@ -181,7 +187,7 @@ def create_app(
         _set_outcome(request, "ok")
         if body.sample_rate_hz is None:
             return Response(json.dumps(result), media_type="application/json")
-        return Response(await asyncio.to_thread(lambda: json.dumps(result).encode()), media_type="application/json")
+        return Response(await asyncio.to_thread(encode_front, result), media_type="application/json")
 
     @app.get("/livez", summary="Liveness: the process serves HTTP")
     async def livez() -> dict[str, str]:
