@@ -34,6 +34,17 @@ def test_readme_has_cli_examples() -> None:
     assert len(CLI_BLOCKS) >= 2  # the plain plan and the replanning example
 
 
+def test_readme_front_example_gives_a_front() -> None:
+    block = next(b for b in code_blocks("bash") if "trajplan front -" in b)
+    command = block.split("\ncurl")[0]  # the CLI line; the curl needs a running server
+    completed = subprocess.run(["bash", "-c", command], capture_output=True, text=True, timeout=120, check=False)
+    assert completed.returncode == 0, completed.stderr
+    response = json.loads(completed.stdout)
+    assert len(response["plans"]) == 5 and response["front"]
+    durations = [point["duration"] for point in response["front"]]
+    assert durations == sorted(durations)
+
+
 def test_readme_python_client_example_runs() -> None:
     block = next(b for b in code_blocks("python") if "trajplan_client" in b)
     running = RunningServer(settings()).start()

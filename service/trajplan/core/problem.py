@@ -84,7 +84,7 @@ class PlanProblem:
         waypoints). start_state / end_state: {"velocity": K values, "acceleration": K values}, each part
         optional (absent: 0). Raises InvalidRequest naming the field and the bound."""
         array = _waypoint_array(waypoints, profile.dof, max_waypoints)
-        weight = _jerk_weight(jerk_weight)
+        weight = check_jerk_weight(jerk_weight)
         limits = _limits(profile.limits, limit_overrides or {}, profile.dof)
         _check_positions(array, limits, profile.joint_names)
         states = None
@@ -160,13 +160,14 @@ def _waypoint_array(
     return array
 
 
-def _jerk_weight(value: object) -> float:
-    weight = finite_number(value, "jerk_weight")
+def check_jerk_weight(value: object, field: str = "jerk_weight") -> float:
+    """λ ∈ [0, 1) as a float. Raises InvalidRequest naming `field` (also a front's `jerk_weights[i]`)."""
+    weight = finite_number(value, field)
     if not 0.0 <= weight < 1.0:
         reason = "must be in [0, 1)"
         if weight == 1.0:
             reason += "; 1 has no minimiser (jerk → 0 as duration → ∞)"
-        raise InvalidRequest("jerk_weight", f"{reason}, got {weight:g}")
+        raise InvalidRequest(field, f"{reason}, got {weight:g}")
     return weight
 
 
