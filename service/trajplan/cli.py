@@ -1,4 +1,5 @@
-"""The `trajplan` command: `plan` requests from a file or stdin, `serve` the REST and gRPC service."""
+"""The `trajplan` command: `plan` requests from a file or stdin, `serve` the REST and gRPC service, list the
+`robots`, `bench` against the peers."""
 
 from __future__ import annotations
 
@@ -17,6 +18,8 @@ def main(argv: list[str] | None = None) -> int:
     plan_cmd = commands.add_parser("plan", help="plan one request object or a JSON array of them")
     plan_cmd.add_argument("file", help="JSON file, or - for stdin")
 
+    commands.add_parser("robots", help="print the robot profiles as GET /robots lists them (JSON)")
+
     serve_cmd = commands.add_parser("serve", help="serve REST and gRPC in one process")
     serve_cmd.add_argument("--host", default=None)
     serve_cmd.add_argument("--http-port", type=int, default=None)
@@ -28,10 +31,13 @@ def main(argv: list[str] | None = None) -> int:
     bench_cmd.add_argument("--out", required=True, help="output folder")
     bench_cmd.add_argument("--methods", default=None, help="comma-separated subset of the methods")
     bench_cmd.add_argument("--model-store", default="model_store", help="where the learned models are")
+    bench_cmd.add_argument("--robot", default=None, help="robot profile to plan for (default: the contract's)")
 
     args = parser.parse_args(argv)
     if args.command == "plan":
         return _plan(args.file)
+    if args.command == "robots":
+        return _robots()
     if args.command == "serve":
         from trajplan.main import serve
 
@@ -63,6 +69,25 @@ def _bench(args: argparse.Namespace) -> int:
     run_benchmark(lengths, args.cases, Path(args.out), predictors, methods,
                   progress=lambda line: print(line, file=sys.stderr, flush=True))
     print(Path(args.out, "report.md").read_text())
+    return 0
+
+
+def _robots() -> int:
+    """GET /robots of a server started with the same settings (environment): the shipped profiles, the
+    operator's robots_dir, and the version of the model that server would load."""
+    from trajplan.config import Settings
+    from trajplan.core.robot import RobotRegistry
+    from trajplan.runtime.service import robot_list, stored_model
+
+    try:
+        settings = Settings()
+        registry = RobotRegistry.scan(*([settings.robots_dir] if settings.robots_dir is not None else []))
+        listing = robot_list(registry, stored_model(settings))
+    except (TrajplanError, ValueError) as exc:
+        print(f"trajplan: {exc}", file=sys.stderr)
+        return 1
+    json.dump(listing, sys.stdout)
+    sys.stdout.write("\n")
     return 0
 
 

@@ -12,6 +12,7 @@ from typing import Any, TypeVar
 import numpy as np
 from trajplan.config import Settings
 from trajplan.core.problem import PlanProblem
+from trajplan.core.robot import DEFAULT_ROBOT
 from trajplan.core.warm_start import heuristic_start
 from trajplan.main import Application, bind_socket
 
@@ -45,6 +46,7 @@ class HeuristicPredictor:
     pass begins, so tests can hold requests inside inference without sleeping."""
 
     version = "heuristic-test-1"
+    robot = DEFAULT_ROBOT
     max_waypoints = 48
 
     def __init__(self, gate: threading.Event | None = None) -> None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import contextvars
 import logging
+import math
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
@@ -125,6 +126,42 @@ def response_to_dict(message: planner_pb2.PlanResponse) -> dict[str, Any]:
     return data
 
 
+_ROBOT_LIMITS = ("position_lower", "position_upper", "velocity", "acceleration", "jerk")
+_UNBOUNDED = {"position_lower": -math.inf, "position_upper": math.inf}  # REST's null bound (the proto's comment)
+
+
+def robots_from_dict(data: dict[str, Any]) -> planner_pb2.ListRobotsResponse:
+    """The GET /robots body (`PlanningService.robot_list`) → a ListRobotsResponse; a null position bound → ±inf."""
+    robots = []
+    for entry in data["robots"]:
+        limits = {
+            name: [_UNBOUNDED[name] if value is None else value for value in entry["limits"][name]]
+            for name in _ROBOT_LIMITS
+        }
+        robots.append(planner_pb2.RobotInfo(
+            name=entry["name"], dof=entry["dof"], joint_names=entry["joint_names"],
+            limits=planner_pb2.RobotLimits(**limits), model_version=entry["model_version"],
+        ))
+    return planner_pb2.ListRobotsResponse(robots=robots)
+
+
+def robots_to_dict(message: planner_pb2.ListRobotsResponse) -> dict[str, Any]:
+    """A ListRobotsResponse → the GET /robots JSON body (an infinite position bound → null)."""
+    return {"robots": [
+        {
+            "name": info.name,
+            "dof": info.dof,
+            "joint_names": list(info.joint_names),
+            "limits": {
+                name: [None if name in _UNBOUNDED and math.isinf(v) else v for v in getattr(info.limits, name)]
+                for name in _ROBOT_LIMITS
+            },
+            "model_version": info.model_version if info.HasField("model_version") else None,
+        }
+        for info in message.robots
+    ]}
+
+
 # ---------------------------------------------------------------------------------------------- servicer
 
 
@@ -150,6 +187,11 @@ class PlannerServicer(planner_pb2_grpc.PlannerServicer):
             await abort(context, TrajplanError("internal error; the server logged the details"))
         _outcome.set("ok")
         return reply
+
+    async def ListRobots(  # noqa: N802 - the RPC's name
+        self, request: planner_pb2.ListRobotsRequest, context: grpc.aio.ServicerContext
+    ) -> planner_pb2.ListRobotsResponse:
+        return robots_from_dict(self.service.robot_list())
 
 
 async def abort(context: grpc.aio.ServicerContext, error: TrajplanError) -> NoReturn:

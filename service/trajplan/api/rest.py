@@ -19,7 +19,13 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from trajplan import __version__
 from trajplan.api.errors import codes_for, codes_for_kind, kind_for_http_status, retry_after_s
-from trajplan.api.schemas import EXAMPLE_REQUEST, PlanRequestModel, PlanResponseModel, error_field
+from trajplan.api.schemas import (
+    EXAMPLE_REQUEST,
+    PlanRequestModel,
+    PlanResponseModel,
+    RobotListModel,
+    error_field,
+)
 from trajplan.errors import TrajplanError
 from trajplan.metrics import CONTENT_TYPE, Metrics
 from trajplan.runtime.service import PlanningService
@@ -143,6 +149,10 @@ def create_app(
         # Samples can be tens of MB of JSON (up to max_samples values): encoded in a thread, a slice at a time,
         # so that the event loop keeps serving (probes, other requests) meanwhile.
         return Response(await asyncio.to_thread(encode_in_slices, result), media_type="application/json")
+
+    @app.get("/robots", summary="The robot profiles a request may name", response_model=RobotListModel)
+    async def robots(service: Annotated[PlanningService, Depends(get_service)]) -> dict[str, Any]:
+        return service.robot_list()
 
     @app.get("/livez", summary="Liveness: the process serves HTTP")
     async def livez() -> dict[str, str]:

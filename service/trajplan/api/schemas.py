@@ -98,6 +98,32 @@ class PlanResponseModel(BaseModel):
     samples: dict[str, Any] | None = None
 
 
+class RobotLimitsModel(BaseModel):
+    """A robot profile's limits, each a list of K per-joint values."""
+
+    position_lower: list[float | None] = Field(description="rad; null where a continuous joint has no bound")
+    position_upper: list[float | None] = Field(description="rad; null where a continuous joint has no bound")
+    velocity: list[float] = Field(description="rad/s")
+    acceleration: list[float] = Field(description="rad/s²")
+    jerk: list[float] = Field(description="rad/s³")
+
+
+class RobotInfoModel(BaseModel):
+    """One robot profile a request may name in `robot`."""
+
+    name: str
+    dof: int = Field(description="K, the number of joint values in each waypoint")
+    joint_names: list[str]
+    limits: RobotLimitsModel
+    model_version: str | None = Field(description="the learned warm start for this robot; null: heuristic only")
+
+
+class RobotListModel(BaseModel):
+    """GET /robots: every robot profile the server plans for."""
+
+    robots: list[RobotInfoModel]
+
+
 def error_field(location: tuple[Any, ...]) -> str:
     """A pydantic error location → the contract's field path, e.g. ('waypoints', 3, 1) → 'waypoints[3][1]'."""
     text = ""

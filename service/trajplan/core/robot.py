@@ -13,6 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -53,6 +54,24 @@ class RobotProfile:
     @property
     def dof(self) -> int:
         return len(self.joint_names)
+
+    def describe(self) -> dict[str, Any]:
+        """The profile as the contract lists it (GET /robots, without `model_version`): name, dof, joint_names and
+        limits, each a list of K numbers: position_lower, position_upper [rad] (None where a continuous joint has
+        no bound), velocity [rad/s], acceleration [rad/s²], jerk [rad/s³]."""
+        limits = self.limits
+        return {
+            "name": self.name,
+            "dof": self.dof,
+            "joint_names": list(self.joint_names),
+            "limits": {
+                "position_lower": _bounds(limits.position_lower),
+                "position_upper": _bounds(limits.position_upper),
+                "velocity": limits.velocity.tolist(),
+                "acceleration": limits.acceleration.tolist(),
+                "jerk": limits.jerk.tolist(),
+            },
+        }
 
     def configuration(self, angles: np.ndarray) -> np.ndarray:
         """Joint angles (K,) [rad] → pinocchio configuration (nq,)."""
@@ -192,6 +211,11 @@ def _load_folder(name: str, folder: Path) -> RobotProfile:
         model=model,
         end_effector_frame=spec.get("end_effector_frame", "end_effector_link"),
     )
+
+
+def _bounds(values: np.ndarray) -> list[float | None]:
+    """Position bounds (K,) [rad] as a list, an infinite bound (a continuous joint's) as None."""
+    return [float(v) if np.isfinite(v) else None for v in values]
 
 
 def _per_joint(values: list[float], dof: int, robot: str, key: str) -> np.ndarray:

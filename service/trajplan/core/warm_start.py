@@ -49,11 +49,13 @@ def heuristic_start(problem: PlanProblem) -> Evaluation:
 class IntervalPredictor(Protocol):
     """A learned warm start: predicts the waypoint intervals of many problems in one forward pass.
 
-    `predict` returns, per problem, intervals (I − 1,) [s] or None where the prediction is unusable (too many
-    waypoints for the model, non-finite or non-positive output); callers then fall back to the heuristic.
+    `predict` returns, per problem, intervals (I − 1,) [s] or None where the prediction is unusable (another
+    robot than `robot`, too many waypoints for the model, non-finite or non-positive output); callers then fall
+    back to the heuristic.
     """
 
     version: str
+    robot: str  # the robot profile the model was trained for
     max_waypoints: int
 
     def predict(self, problems: Sequence[PlanProblem]) -> list[np.ndarray | None]: ...

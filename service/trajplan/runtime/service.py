@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import logging
 import time
 from collections.abc import Callable
@@ -15,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from trajplan.config import Settings
 from trajplan.core.problem import check_sample_count
-from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry
+from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry, shipped_robots
 from trajplan.errors import DeadlineExceeded, InvalidRequest, ModelError, Overloaded, TrajplanError, Unavailable
 from trajplan.metrics import Metrics
 from trajplan.runtime.batcher import MicroBatcher
@@ -30,7 +31,6 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-ROBOTS = (DEFAULT_ROBOT,)  # the profiles every worker loads before it is ready
 # The model store shipped with a checkout: <repo>/model_store/<robot>/DEFAULT names the default version.
 SHIPPED_STORE = Path(__file__).resolve().parents[3] / "model_store"
 
@@ -55,6 +55,35 @@ def _is_store_without_default(location: Path) -> bool:
     """A model store (not one version's folder) holding no DEFAULT pointer for the robot, e.g. the image's
     store before a model ships. A DEFAULT that names a missing or broken version still fails loudly."""
     return not (location / "config.json").is_file() and not (location / DEFAULT_ROBOT / "DEFAULT").is_file()
+
+
+def stored_model(settings: Settings) -> tuple[str, str] | None:
+    """(robot, version) of the model a service with `settings` loads at start, read from its config.json without
+    loading the weights (`trajplan robots`); None when it plans from the heuristic. Raises ModelError when the
+    config cannot be read (the service would not start either)."""
+    location = model_location(settings)
+    if location is None:
+        return None
+    folder = location
+    try:
+        if not (location / "config.json").is_file():
+            folder = location / DEFAULT_ROBOT / (location / DEFAULT_ROBOT / "DEFAULT").read_text().strip()
+        config = json.loads((folder / "config.json").read_text())
+        return str(config["robot"]), str(config.get("version", folder.name))
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ModelError(f"model {folder}: cannot read its config.json: {exc}") from exc
+
+
+def robot_list(robots: RobotRegistry, model: tuple[str, str] | None) -> dict[str, Any]:
+    """The contract's GET /robots body: every profile of `robots` (`RobotProfile.describe`, by name) with the
+    `model_version` of `model` ((robot, version) of the warm-start model) for the robot it was trained for, and
+    None for the others (they plan from the heuristic start)."""
+    entries = []
+    for name in robots.names:
+        entry = robots.load(name).describe()
+        entry["model_version"] = model[1] if model is not None and model[0] == name else None
+        entries.append(entry)
+    return {"robots": entries}
 
 
 def load_predictor(location: Path, *, torch_threads: int = 1, max_batch: int = 32) -> IntervalPredictor:
@@ -124,7 +153,7 @@ class PlanningService:
         self.robots = RobotRegistry.scan(*([settings.robots_dir] if settings.robots_dir is not None else []))
         self.pool = WorkerPool(
             settings.workers,
-            robots=ROBOTS,
+            robots=shipped_robots().names,  # parsed by every worker before it is ready
             queue_size=settings.queue_size,
             abandon_grace_s=settings.abandon_grace_ms / 1e3,
             start_timeout_s=settings.worker_start_timeout_s,
@@ -215,6 +244,11 @@ class PlanningService:
     @property
     def model_version(self) -> str | None:
         return self.predictor.version if self.predictor is not None else None
+
+    def robot_list(self) -> dict[str, Any]:
+        """The robots requests may name, with the loaded model's version for its robot (GET /robots)."""
+        model = (self.predictor.robot, self.predictor.version) if self.predictor is not None else None
+        return robot_list(self.robots, model)
 
     # ------------------------------------------------------------------ planning
 
@@ -330,6 +364,11 @@ class PlanningService:
             return None, 0.0, "heuristic", None
         if predictor is None:
             return None, 0.0, "heuristic", "no model is loaded: planned from the heuristic start"
+        if problem.robot != predictor.robot:
+            return None, 0.0, "heuristic", (
+                f"no model is trained for robot {problem.robot} (the model {predictor.version} is for "
+                f"{predictor.robot}): planned from the heuristic start"
+            )
         if problem.n_waypoints > predictor.max_waypoints:
             return None, 0.0, "heuristic", (
                 f"the model covers at most {predictor.max_waypoints} waypoints: planned from the heuristic start"

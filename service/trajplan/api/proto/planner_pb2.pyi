@@ -119,3 +119,41 @@ class PlanResponse(_message.Message):
     samples: Samples
     warm_start_note: str
     def __init__(self, status: _Optional[str] = ..., degree: _Optional[int] = ..., knots: _Optional[_Iterable[float]] = ..., coefficients: _Optional[_Iterable[_Union[ControlPoint, _Mapping]]] = ..., waypoint_times: _Optional[_Iterable[float]] = ..., duration: _Optional[float] = ..., jerk: _Optional[float] = ..., objective: _Optional[float] = ..., iterations: _Optional[int] = ..., warm_start: _Optional[str] = ..., model_version: _Optional[str] = ..., max_limit_ratio: _Optional[_Mapping[str, float]] = ..., timings_ms: _Optional[_Mapping[str, float]] = ..., solver_status: _Optional[str] = ..., samples: _Optional[_Union[Samples, _Mapping]] = ..., warm_start_note: _Optional[str] = ...) -> None: ...
+
+class ListRobotsRequest(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
+
+class RobotLimits(_message.Message):
+    __slots__ = ("position_lower", "position_upper", "velocity", "acceleration", "jerk")
+    POSITION_LOWER_FIELD_NUMBER: _ClassVar[int]
+    POSITION_UPPER_FIELD_NUMBER: _ClassVar[int]
+    VELOCITY_FIELD_NUMBER: _ClassVar[int]
+    ACCELERATION_FIELD_NUMBER: _ClassVar[int]
+    JERK_FIELD_NUMBER: _ClassVar[int]
+    position_lower: _containers.RepeatedScalarFieldContainer[float]
+    position_upper: _containers.RepeatedScalarFieldContainer[float]
+    velocity: _containers.RepeatedScalarFieldContainer[float]
+    acceleration: _containers.RepeatedScalarFieldContainer[float]
+    jerk: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, position_lower: _Optional[_Iterable[float]] = ..., position_upper: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., acceleration: _Optional[_Iterable[float]] = ..., jerk: _Optional[_Iterable[float]] = ...) -> None: ...
+
+class RobotInfo(_message.Message):
+    __slots__ = ("name", "dof", "joint_names", "limits", "model_version")
+    NAME_FIELD_NUMBER: _ClassVar[int]
+    DOF_FIELD_NUMBER: _ClassVar[int]
+    JOINT_NAMES_FIELD_NUMBER: _ClassVar[int]
+    LIMITS_FIELD_NUMBER: _ClassVar[int]
+    MODEL_VERSION_FIELD_NUMBER: _ClassVar[int]
+    name: str
+    dof: int
+    joint_names: _containers.RepeatedScalarFieldContainer[str]
+    limits: RobotLimits
+    model_version: str
+    def __init__(self, name: _Optional[str] = ..., dof: _Optional[int] = ..., joint_names: _Optional[_Iterable[str]] = ..., limits: _Optional[_Union[RobotLimits, _Mapping]] = ..., model_version: _Optional[str] = ...) -> None: ...
+
+class ListRobotsResponse(_message.Message):
+    __slots__ = ("robots",)
+    ROBOTS_FIELD_NUMBER: _ClassVar[int]
+    robots: _containers.RepeatedCompositeFieldContainer[RobotInfo]
+    def __init__(self, robots: _Optional[_Iterable[_Union[RobotInfo, _Mapping]]] = ...) -> None: ...

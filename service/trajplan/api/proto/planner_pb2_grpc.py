@@ -40,6 +40,11 @@ class PlannerStub:
                 request_serializer=trajplan_dot_v1_dot_planner__pb2.PlanRequest.SerializeToString,
                 response_deserializer=trajplan_dot_v1_dot_planner__pb2.PlanResponse.FromString,
                 _registered_method=True)
+        self.ListRobots = channel.unary_unary(
+                '/trajplan.v1.Planner/ListRobots',
+                request_serializer=trajplan_dot_v1_dot_planner__pb2.ListRobotsRequest.SerializeToString,
+                response_deserializer=trajplan_dot_v1_dot_planner__pb2.ListRobotsResponse.FromString,
+                _registered_method=True)
 
 
 class PlannerServicer:
@@ -54,6 +59,13 @@ class PlannerServicer:
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def ListRobots(self, request, context):
+        """The robot profiles a PlanRequest may name (REST: GET /robots).
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
 
 def add_PlannerServicer_to_server(servicer, server):
     rpc_method_handlers = {
@@ -61,6 +73,11 @@ def add_PlannerServicer_to_server(servicer, server):
                     servicer.Plan,
                     request_deserializer=trajplan_dot_v1_dot_planner__pb2.PlanRequest.FromString,
                     response_serializer=trajplan_dot_v1_dot_planner__pb2.PlanResponse.SerializeToString,
+            ),
+            'ListRobots': grpc.unary_unary_rpc_method_handler(
+                    servicer.ListRobots,
+                    request_deserializer=trajplan_dot_v1_dot_planner__pb2.ListRobotsRequest.FromString,
+                    response_serializer=trajplan_dot_v1_dot_planner__pb2.ListRobotsResponse.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
@@ -91,6 +108,33 @@ class Planner:
             '/trajplan.v1.Planner/Plan',
             trajplan_dot_v1_dot_planner__pb2.PlanRequest.SerializeToString,
             trajplan_dot_v1_dot_planner__pb2.PlanResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def ListRobots(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/trajplan.v1.Planner/ListRobots',
+            trajplan_dot_v1_dot_planner__pb2.ListRobotsRequest.SerializeToString,
+            trajplan_dot_v1_dot_planner__pb2.ListRobotsResponse.FromString,
             options,
             channel_credentials,
             insecure,
