@@ -31,7 +31,7 @@ def main(argv: list[str] | None = None) -> int:
     bench_cmd.add_argument("--out", required=True, help="output folder")
     bench_cmd.add_argument("--methods", default=None, help="comma-separated subset of the methods")
     bench_cmd.add_argument("--model-store", default="model_store", help="where the learned models are")
-    bench_cmd.add_argument("--robot", default=None, help="robot profile to plan for (default: the contract's)")
+    bench_cmd.add_argument("--robot", default=None, help="robot profile to plan for (default: kinova_gen3_6dof)")
 
     args = parser.parse_args(argv)
     if args.command == "plan":
@@ -65,9 +65,15 @@ def _bench(args: argparse.Namespace) -> int:
     if unknown:
         print(f"trajplan: unknown methods {unknown}; known: {', '.join(METHODS)}", file=sys.stderr)
         return 2
-    predictors = load_predictors(Path(args.model_store))
+    from trajplan.core.robot import DEFAULT_ROBOT, available_robots
+
+    robot = args.robot or DEFAULT_ROBOT
+    if robot not in available_robots():
+        print(f"trajplan: unknown --robot {robot!r}; known: {', '.join(available_robots())}", file=sys.stderr)
+        return 2
+    predictors = load_predictors(Path(args.model_store), robot)
     run_benchmark(lengths, args.cases, Path(args.out), predictors, methods,
-                  progress=lambda line: print(line, file=sys.stderr, flush=True))
+                  progress=lambda line: print(line, file=sys.stderr, flush=True), robot=robot)
     print(Path(args.out, "report.md").read_text())
     return 0
 

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from trajplan.bench.judge import Trajectory, derivatives
-from trajplan.core.robot import RobotProfile
+from trajplan.core.robot import DEFAULT_ROBOT, RobotProfile
 
 if TYPE_CHECKING:
     from trajplan.bench.run import Case, Row
@@ -58,20 +58,21 @@ def summary_table(rows: Sequence[Row], length: int) -> tuple[list[str], list[dic
 
 def write_report(
     rows: Sequence[Row], path: Path, *, lengths: Sequence[int], cases: int, skipped: Sequence[str],
-    environment: dict[str, Any],
+    environment: dict[str, Any], robot: str = DEFAULT_ROBOT,
 ) -> None:
     methods = list(dict.fromkeys(r.method for r in rows))
     reference = _reference(methods)
     lines = [
         "# trajplan against its peers",
         "",
-        f"Command: `trajplan bench --lengths {','.join(map(str, lengths))} --cases {cases} --out DIR`  ",
+        f"Command: `trajplan bench --robot {robot} --lengths {','.join(map(str, lengths))} --cases {cases} "
+        "--out DIR`  ",
         f"Machine: {environment}  ",
-        "Every method plans the same held-out cases (Gen3 tool paths, λ uniform in [0, 0.95)) and is judged by the "
-        "same evaluator: samples at ≥ 1 kHz, J = Σ sqrt(∫ q⃛² dt / T) (jerk differentiated numerically where a "
-        "method does not define it), objective λ·J + (1 − λ)·T, feasible = every position, velocity, acceleration "
-        "and jerk limit held at every sample (ratio ≤ 1 + 1e-6). Planning time: wall time per case in one process, "
-        "one-time set-up (model loading) excluded.",
+        f"Every method plans the same held-out cases ({robot}: tool paths in the Gen3's workspace, λ uniform in "
+        "[0, 0.95)) and is judged by the same evaluator: samples at ≥ 1 kHz, J = Σ sqrt(∫ q⃛² dt / T) (jerk "
+        "differentiated numerically where a method does not define it), objective λ·J + (1 − λ)·T, feasible = "
+        "every position, velocity, acceleration and jerk limit held at every sample (ratio ≤ 1 + 1e-6). Planning "
+        "time: wall time per case in one process, one-time set-up (model loading) excluded.",
         "",
         f"`speed-up` = median over cases of (method's time / {reference}'s time); `gain` = median over cases of "
         f"(method's objective − {reference}'s) / method's objective: what {reference} saves against that method.",

@@ -1,9 +1,10 @@
 """`trajplan bench`: every method on the same held-out cases, judged by one evaluator; results, report, plots.
 
 Cases are tool paths sampled as the dataset samples them (`learn.dataset.sample_path`, Cartesian waypoints in
-the Gen3's workspace, joint values by IK) from a seed the training data never used, with λ uniform in
-[0, 0.95) and the profile's limits. Planning time is the wall time of one method on one case in this process,
-after each method's one-time set-up (model loading), which is not counted.
+the Gen3's workspace, joint values by the chosen robot's IK, so each robot gets the points it reaches) from a
+seed the training data never used, with λ uniform in [0, 0.95) and the profile's limits. Planning time is the
+wall time of one method on one case in this process, after each method's one-time set-up (model loading), which
+is not counted.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from trajplan.bench import peers
 from trajplan.bench.judge import Trajectory, judge
 from trajplan.core.planner import PlanResult, plan
 from trajplan.core.problem import PlanProblem
-from trajplan.core.robot import RobotProfile, load_profile
+from trajplan.core.robot import DEFAULT_ROBOT, RobotProfile, load_profile
 from trajplan.core.sqp import SqpSolver
 from trajplan.core.warm_start import IntervalPredictor
 from trajplan.learn.dataset import tool_path
@@ -110,11 +111,13 @@ class Methods:
 
 def run_benchmark(
     lengths: list[int], cases: int, out: Path, predictors: dict[str, IntervalPredictor] | None = None,
-    methods: list[str] | None = None, progress: Callable[[str], None] | None = None,
+    methods: list[str] | None = None, progress: Callable[[str], None] | None = None, robot: str = DEFAULT_ROBOT,
 ) -> list[Row]:
-    """Run, write DIR/results.json, DIR/report.md and the PNG plots; return the rows."""
-    profile = load_profile("kinova_gen3_6dof")
-    runner = Methods(predictors or {})
+    """Run on the profile `robot` (UnknownRobot for another name), write DIR/results.json, DIR/report.md and the
+    PNG plots; return the rows. The learned methods run only where `predictors` holds a model for `robot`."""
+    profile = load_profile(robot)
+    predictors = {name: p for name, p in (predictors or {}).items() if p.robot == robot}
+    runner = Methods(predictors)
     chosen = [m for m in (methods or METHODS) if m in runner.available()]
     skipped = [m for m in (methods or METHODS) if m not in chosen]
     out.mkdir(parents=True, exist_ok=True)
@@ -147,13 +150,13 @@ def run_benchmark(
     from trajplan.bench.report import plot_all, write_report
 
     write_report(rows, out / "report.md", lengths=lengths, cases=cases, skipped=skipped,
-                 environment=_environment())
+                 environment=_environment(), robot=robot)
     if sample_case is not None:
         plot_all(rows, out, samples, sample_case, profile)
     return rows
 
 
-def load_predictors(store: Path, robot: str = "kinova_gen3_6dof") -> dict[str, IntervalPredictor]:
+def load_predictors(store: Path, robot: str = DEFAULT_ROBOT) -> dict[str, IntervalPredictor]:
     """The learned warm starts found in the model store: "transformer" (the default version) and "lstm"."""
     from trajplan.errors import ModelError
     from trajplan.runtime.model_store import DEFAULT_POINTER, LSTM_POINTER, ModelWarmStart
