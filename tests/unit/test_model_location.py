@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from trajplan.config import Settings
 from trajplan.errors import ModelError
-from trajplan.runtime.service import load_predictor, model_location
+from trajplan.runtime.service import load_predictor, model_location, stored_model
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -37,3 +37,21 @@ def test_model_can_be_switched_off(tmp_path: Path) -> None:
     (tmp_path / "kinova_gen3_6dof").mkdir()
     (tmp_path / "kinova_gen3_6dof" / "DEFAULT").write_text("v1\n")
     assert model_location(Settings(model_dir=tmp_path, warm_start_model=False)) is None
+
+
+def test_stored_model_names_what_the_service_loads_without_loading_it() -> None:
+    """`trajplan robots` lists the model version a server would load: the same (robot, version) as the loaded
+    predictor, for the store and for one version's folder; none when the model is off."""
+    store = ROOT / "model_store"
+    predictor = load_predictor(store)
+    assert stored_model(Settings(model_dir=store)) == (predictor.robot, predictor.version)
+    version_folder = store / predictor.robot / predictor.version
+    assert stored_model(Settings(model_dir=version_folder)) == (predictor.robot, load_predictor(version_folder).version)
+    assert stored_model(Settings(model_dir=store, warm_start_model=False)) is None
+
+
+def test_stored_model_refuses_a_pointer_to_nothing(tmp_path: Path) -> None:
+    (tmp_path / "kinova_gen3_6dof").mkdir()
+    (tmp_path / "kinova_gen3_6dof" / "DEFAULT").write_text("v9\n")
+    with pytest.raises(ModelError, match="v9"):
+        stored_model(Settings(model_dir=tmp_path))

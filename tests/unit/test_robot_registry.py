@@ -13,6 +13,7 @@ from trajplan.core.robot import DEFAULT_ROBOT, ROBOTS_DIR, RobotRegistry, load_p
 from trajplan.errors import UnknownRobot
 
 SHIPPED = ROBOTS_DIR / DEFAULT_ROBOT
+SHIPPED_NAMES = sorted(spec.parent.name for spec in ROBOTS_DIR.glob("*/profile.json"))
 _opened: list[str] = []
 
 
@@ -44,7 +45,7 @@ def test_anything_but_a_listed_name_is_an_unknown_robot(name: str, operator_dir:
             registry.load(requested)
         assert info.value.field == "robot"
         assert info.value.reason.startswith("unknown robot '")
-        assert info.value.reason.endswith("known robots: gen3_copy, kinova_gen3_6dof")
+        assert info.value.reason.endswith(f"known robots: {', '.join(sorted([*SHIPPED_NAMES, 'gen3_copy']))}")
         assert len(info.value.reason) < 200
     assert _opened == []  # nothing was opened, let alone a profile at a requested path
 
@@ -63,7 +64,7 @@ def test_one_cache_entry_per_real_profile(operator_dir: Path) -> None:
 def test_an_operator_profile_is_served_by_its_folder_name(operator_dir: Path) -> None:
     profile = RobotRegistry.scan(operator_dir).load("gen3_copy")
     assert profile.name == "gen3_copy" and profile.dof == 6
-    assert shipped_robots().names == [DEFAULT_ROBOT]  # the shipped list does not change
+    assert shipped_robots().names == SHIPPED_NAMES  # the shipped list does not change
 
 
 def test_an_operator_profile_may_not_shadow_a_shipped_one(tmp_path: Path) -> None:
