@@ -1,4 +1,5 @@
-"""Seeded random sweep over path lengths and jerk weights, judged by the independent evaluator."""
+"""Seeded random sweep over path lengths and jerk weights, judged by the independent evaluator: the Gen3 6-DOF in
+depth, every other shipped profile on a few seeded cases, and random requests on every profile."""
 
 from __future__ import annotations
 
@@ -8,13 +9,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
-from trajplan.core.robot import RobotProfile
+from trajplan.core.robot import DEFAULT_ROBOT, RobotProfile, available_robots, load_profile
 from trajplan.core.sqp import SqpSolver
 from trajplan.errors import InfeasibleProblem
 from trajplan.learn.cases import random_walk
 
 from tests.evaluator import check_response
 
+# A few cases per other profile: both ends of λ, a short and a long path.
+PROFILE_CASES = [(2, 0.0), (5, 0.95), (12, 0.3), (24, 0.6)]
 CASES = [(2, 0.0), (2, 0.7), (3, 0.3), (4, 0.05), (5, 0.95), (6, 0.0), (6, 0.5), (8, 0.9), (12, 0.2),
          (12, 0.6), (17, 0.4), (24, 0.0), (24, 0.8), (33, 0.5), (48, 0.3), (60, 0.1)]
 
@@ -33,6 +36,32 @@ def test_sweep_invariants(gen3: RobotProfile, cache: SqpSolver, n_waypoints: int
     assert result["status"] in ("optimal", "feasible")
     assert result["iterations"] > 0 or n_waypoints == 2
     check_response(result, waypoints, gen3, jerk_weight)
+
+
+@pytest.mark.parametrize("robot", [name for name in available_robots() if name != DEFAULT_ROBOT])
+@pytest.mark.parametrize(("n_waypoints", "jerk_weight"), PROFILE_CASES)
+def test_every_profile_plans_from_the_heuristic_and_refines(
+    cache: SqpSolver, robot: str, n_waypoints: int, jerk_weight: float
+) -> None:
+    """The heuristic start and the SQP from it on every other profile, passing the evaluator; continuous joints
+    wander over several turns (±10 rad) in the random walk. The start alone (refine=False) may leave a position
+    range near a limit (then the SQP's retry with more knots plans it), which is the `infeasible` error."""
+    profile = load_profile(robot)
+    rng = np.random.default_rng(2000 + n_waypoints * 7 + int(jerk_weight * 100))
+    waypoints = random_walk(profile, n_waypoints, rng)
+    problem = PlanProblem.create(profile, waypoints, jerk_weight)
+    refined = plan(problem, cache).to_dict()
+    assert refined["status"] in ("optimal", "feasible") and refined["warm_start"] == "heuristic"
+    assert refined["iterations"] > 0 or n_waypoints == 2
+    check_response(refined, waypoints, profile, jerk_weight)
+    try:
+        start = plan(problem, cache, refine=False)
+    except InfeasibleProblem as error:
+        assert "position limit" in error.message and n_waypoints > 2  # a rest-to-rest move never overshoots
+        return
+    assert start.iterations == 0 and start.warm_start == "heuristic"
+    check_response(start.to_dict(), waypoints, profile, jerk_weight)
+    assert refined["objective"] <= start.objective * (1 + 1e-5)  # the SQP converges to 1e-6 of the objective
 
 
 def test_refinement_never_worse_than_its_start(gen3: RobotProfile, cache: SqpSolver) -> None:
@@ -157,27 +186,29 @@ def test_start_outside_a_position_range_falls_back_to_the_heuristic(gen3: RobotP
 
 @settings(max_examples=40, deadline=None)
 @given(
+    robot=st.sampled_from(available_robots()),
     n_waypoints=st.integers(2, 9),
     jerk_weight=st.floats(0.0, 0.99),
     seed=st.integers(0, 2**31),
     spread=st.sampled_from([0.0, 0.01, 0.3, 1.0, 3.0]),
 )
 def test_any_request_inside_the_limits_plans_or_says_infeasible(
-    gen3: RobotProfile, n_waypoints: int, jerk_weight: float, seed: int, spread: float
+    robot: str, n_waypoints: int, jerk_weight: float, seed: int, spread: float
 ) -> None:
-    """Waypoints anywhere inside the limits (repeats, tiny and huge steps, near the limits): a trajectory that
-    passes the independent evaluator, or the `infeasible` error; nothing else."""
+    """Waypoints anywhere inside the limits of any profile (repeats, tiny and huge steps, near the limits): a
+    trajectory that passes the independent evaluator, or the `infeasible` error; nothing else."""
+    profile = load_profile(robot)
     rng = np.random.default_rng(seed)
-    lower = np.where(gen3.limits.bounded, gen3.limits.position_lower, -20.0)
-    upper = np.where(gen3.limits.bounded, gen3.limits.position_upper, 20.0)
+    lower = np.where(profile.limits.bounded, profile.limits.position_lower, -20.0)
+    upper = np.where(profile.limits.bounded, profile.limits.position_upper, 20.0)
     centre = rng.uniform(lower, upper)
-    waypoints = np.clip(centre + spread * rng.normal(size=(n_waypoints, gen3.dof)), lower, upper)
-    problem = PlanProblem.create(gen3, waypoints, jerk_weight)
+    waypoints = np.clip(centre + spread * rng.normal(size=(n_waypoints, profile.dof)), lower, upper)
+    problem = PlanProblem.create(profile, waypoints, jerk_weight)
     try:
         result = plan(problem, _SHARED_CACHE)
     except InfeasibleProblem:
         return
-    check_response(result.to_dict(), waypoints, gen3, jerk_weight)
+    check_response(result.to_dict(), waypoints, profile, jerk_weight)
 
 
 _SHARED_CACHE = SqpSolver()
