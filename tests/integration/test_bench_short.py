@@ -31,3 +31,20 @@ def test_short_bench_run_writes_results_report_and_plots(tmp_path: Path) -> None
     assert "Not run: transformer+sqp, transformer, lstm+sqp" in report
     for name in ("time_vs_length.png", "boxplot_time.png", "sample_trajectory.png"):
         assert (out / name).stat().st_size > 10_000
+
+
+def test_bench_runs_on_another_robot_and_refuses_an_unknown_one(tmp_path: Path) -> None:
+    out = tmp_path / "ur5e"
+    command = [sys.executable, "-m", "trajplan.cli", "bench", "--lengths", "4", "--cases", "2", "--methods",
+               "sqp,transformer+sqp", "--out", str(out)]
+    completed = subprocess.run([*command, "--robot", "ur5e"], capture_output=True, text=True, timeout=300,
+                               check=False)
+    assert completed.returncode == 0, completed.stderr
+    rows = json.loads((out / "results.json").read_text())
+    assert [(row["method"], row["waypoints"]) for row in rows] == [("sqp", 4)] * 2
+    assert all(row["feasible"] for row in rows)
+    report = (out / "report.md").read_text()
+    assert "`trajplan bench --robot ur5e" in report and "Not run: transformer+sqp" in report  # no UR5e model
+    refused = subprocess.run([*command, "--robot", "ur10e"], capture_output=True, text=True, timeout=120,
+                             check=False)
+    assert refused.returncode == 2 and "unknown --robot 'ur10e'" in refused.stderr and "ur5e" in refused.stderr

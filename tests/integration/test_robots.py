@@ -61,6 +61,15 @@ def test_rest_grpc_and_the_profiles_agree(rest: httpx.Client, stub: planner_pb2_
     assert continuous["kinova_gen3_7dof"] == 4 and continuous["ur5e"] == 0  # null bounds where joints turn freely
 
 
+def test_openapi_declares_the_listing(rest: httpx.Client) -> None:
+    spec = rest.get("/openapi.json").json()
+    schema = spec["paths"]["/robots"]["get"]["responses"]["200"]["content"]["application/json"]["schema"]
+    assert schema == {"$ref": "#/components/schemas/RobotListModel"}
+    assert set(spec["components"]["schemas"]["RobotInfoModel"]["required"]) == {
+        "name", "dof", "joint_names", "limits", "model_version"
+    }
+
+
 def test_the_cli_prints_what_get_robots_serves(rest: httpx.Client) -> None:
     env = {k: v for k, v in os.environ.items() if not k.startswith("TRAJPLAN_")}
     completed = subprocess.run([sys.executable, "-m", "trajplan.cli", "robots"], capture_output=True, text=True,
