@@ -9,7 +9,13 @@ pytest.importorskip("grpc_tools")
 
 from trajplan.api import proto_gen  # noqa: E402
 from trajplan.api.proto import planner_pb2  # noqa: E402
-from trajplan.api.schemas import PlanRequestModel, PlanResponseModel  # noqa: E402
+from trajplan.api.schemas import (  # noqa: E402
+    PlanRequestModel,
+    PlanResponseModel,
+    RobotInfoModel,
+    RobotLimitsModel,
+    RobotListModel,
+)
 
 
 def test_committed_stubs_match_a_fresh_generation() -> None:
@@ -29,3 +35,12 @@ def test_messages_mirror_the_rest_fields() -> None:
     assert planner_pb2.DESCRIPTOR.package == "trajplan.v1"
     assert list(planner_pb2.Waypoint.DESCRIPTOR.fields_by_name) == ["positions"]
     assert list(planner_pb2.ControlPoint.DESCRIPTOR.fields_by_name) == ["values"]
+
+
+def test_robot_messages_mirror_the_rest_listing() -> None:
+    assert set(planner_pb2.ListRobotsResponse.DESCRIPTOR.fields_by_name) == set(RobotListModel.model_fields)
+    assert set(planner_pb2.RobotInfo.DESCRIPTOR.fields_by_name) == set(RobotInfoModel.model_fields)
+    assert set(planner_pb2.RobotLimits.DESCRIPTOR.fields_by_name) == set(RobotLimitsModel.model_fields)
+    methods = planner_pb2.DESCRIPTOR.services_by_name["Planner"].methods_by_name
+    assert methods["ListRobots"].input_type.name == "ListRobotsRequest"
+    assert methods["ListRobots"].output_type.name == "ListRobotsResponse"
