@@ -23,7 +23,7 @@ from service_harness import HeuristicPredictor, RunningServer, metric_value, set
 from trajplan.api.grpc import ERROR_FIELD_KEY, PLAN_METHOD, request_from_dict, response_to_dict
 from trajplan.api.proto import planner_pb2_grpc
 from trajplan.api.schemas import parse_request
-from trajplan.core.robot import ROBOTS_DIR, load_profile
+from trajplan.core.robot import ROBOTS_DIR, available_robots, load_profile
 from trajplan.errors import TrajplanError
 
 from tests.evaluator import check_response
@@ -154,7 +154,7 @@ def test_unknown_robot_lists_the_known_ones_and_never_reads_a_path(
     by_path = rest.post("/plan", json=_moves(ZERO, [0.3] * 6, robot=str(profile_copy)))
     assert by_path.status_code == 422
     message = by_path.json()["error"]["message"]
-    assert "known robots: gen3_copy, kinova_gen3_6dof" in message
+    assert f"known robots: {', '.join(sorted([*available_robots(), 'gen3_copy']))}" in message
     # The operator's folder (a setting, not the request) is where that profile is served from, by name.
     by_name = rest.post("/plan", json=_moves(ZERO, [0.3] * 6, robot="gen3_copy"))
     assert by_name.status_code == 200, by_name.text
