@@ -1,5 +1,5 @@
 """The `trajplan` command: `plan` requests or a Pareto `front` from a file or stdin, `serve` the REST and gRPC
-service, `bench` against the peers."""
+service, list the `robots`, `bench` against the peers."""
 
 from __future__ import annotations
 
@@ -24,6 +24,7 @@ def main(argv: list[str] | None = None) -> int:
 
     front_cmd = commands.add_parser("front", help="plan one path for several jerk weights (the POST /front body)")
     front_cmd.add_argument("file", help="JSON file, or - for stdin")
+    commands.add_parser("robots", help="print the robot profiles as GET /robots lists them (JSON)")
 
     serve_cmd = commands.add_parser("serve", help="serve REST and gRPC in one process")
     serve_cmd.add_argument("--host", default=None)
@@ -36,12 +37,15 @@ def main(argv: list[str] | None = None) -> int:
     bench_cmd.add_argument("--out", required=True, help="output folder")
     bench_cmd.add_argument("--methods", default=None, help="comma-separated subset of the methods")
     bench_cmd.add_argument("--model-store", default="model_store", help="where the learned models are")
+    bench_cmd.add_argument("--robot", default=None, help="robot profile to plan for (default: kinova_gen3_6dof)")
 
     args = parser.parse_args(argv)
     if args.command == "plan":
         return _plan(args.file)
     if args.command == "front":
         return _front(args.file)
+    if args.command == "robots":
+        return _robots()
     if args.command == "serve":
         from trajplan.main import serve
 
@@ -69,10 +73,35 @@ def _bench(args: argparse.Namespace) -> int:
     if unknown:
         print(f"trajplan: unknown methods {unknown}; known: {', '.join(METHODS)}", file=sys.stderr)
         return 2
-    predictors = load_predictors(Path(args.model_store))
+    from trajplan.core.robot import DEFAULT_ROBOT, available_robots
+
+    robot = args.robot or DEFAULT_ROBOT
+    if robot not in available_robots():
+        print(f"trajplan: unknown --robot {robot!r}; known: {', '.join(available_robots())}", file=sys.stderr)
+        return 2
+    predictors = load_predictors(Path(args.model_store), robot)
     run_benchmark(lengths, args.cases, Path(args.out), predictors, methods,
-                  progress=lambda line: print(line, file=sys.stderr, flush=True))
+                  progress=lambda line: print(line, file=sys.stderr, flush=True), robot=robot)
     print(Path(args.out, "report.md").read_text())
+    return 0
+
+
+def _robots() -> int:
+    """GET /robots of a server started with the same settings (environment): the shipped profiles, the
+    operator's robots_dir, and the version of the model that server would load."""
+    from trajplan.config import Settings
+    from trajplan.core.robot import RobotRegistry
+    from trajplan.runtime.service import robot_list, stored_model
+
+    try:
+        settings = Settings()
+        registry = RobotRegistry.scan(*([settings.robots_dir] if settings.robots_dir is not None else []))
+        listing = robot_list(registry, stored_model(settings))
+    except (TrajplanError, ValueError) as exc:
+        print(f"trajplan: {exc}", file=sys.stderr)
+        return 1
+    json.dump(listing, sys.stdout)
+    sys.stdout.write("\n")
     return 0
 
 

@@ -29,6 +29,7 @@ from trajplan.api.schemas import (
     PlanRequestModel,
     PlanResponseModel,
     Readiness,
+    RobotListModel,
     error_field,
 )
 from trajplan.errors import TrajplanError
@@ -218,6 +219,9 @@ def create_app(
         if body.sample_rate_hz is None:
             return Response(json.dumps(result), media_type="application/json")
         return Response(await asyncio.to_thread(encode_front, result), media_type="application/json")
+    @app.get("/robots", summary="The robot profiles a request may name", response_model=RobotListModel)
+    async def robots(service: Annotated[PlanningService, Depends(get_service)]) -> dict[str, Any]:
+        return service.robot_list()
 
     @app.get("/livez", summary="Liveness: the process serves HTTP")
     async def livez() -> dict[str, str]:

@@ -201,3 +201,41 @@ class PlanFrontResponse(_message.Message):
     plans: _containers.RepeatedCompositeFieldContainer[PlanResponse]
     front: _containers.RepeatedCompositeFieldContainer[FrontPoint]
     def __init__(self, plans: _Optional[_Iterable[_Union[PlanResponse, _Mapping]]] = ..., front: _Optional[_Iterable[_Union[FrontPoint, _Mapping]]] = ...) -> None: ...
+
+class ListRobotsRequest(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
+
+class RobotLimits(_message.Message):
+    __slots__ = ("position_lower", "position_upper", "velocity", "acceleration", "jerk")
+    POSITION_LOWER_FIELD_NUMBER: _ClassVar[int]
+    POSITION_UPPER_FIELD_NUMBER: _ClassVar[int]
+    VELOCITY_FIELD_NUMBER: _ClassVar[int]
+    ACCELERATION_FIELD_NUMBER: _ClassVar[int]
+    JERK_FIELD_NUMBER: _ClassVar[int]
+    position_lower: _containers.RepeatedScalarFieldContainer[float]
+    position_upper: _containers.RepeatedScalarFieldContainer[float]
+    velocity: _containers.RepeatedScalarFieldContainer[float]
+    acceleration: _containers.RepeatedScalarFieldContainer[float]
+    jerk: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, position_lower: _Optional[_Iterable[float]] = ..., position_upper: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., acceleration: _Optional[_Iterable[float]] = ..., jerk: _Optional[_Iterable[float]] = ...) -> None: ...
+
+class RobotInfo(_message.Message):
+    __slots__ = ("name", "dof", "joint_names", "limits", "model_version")
+    NAME_FIELD_NUMBER: _ClassVar[int]
+    DOF_FIELD_NUMBER: _ClassVar[int]
+    JOINT_NAMES_FIELD_NUMBER: _ClassVar[int]
+    LIMITS_FIELD_NUMBER: _ClassVar[int]
+    MODEL_VERSION_FIELD_NUMBER: _ClassVar[int]
+    name: str
+    dof: int
+    joint_names: _containers.RepeatedScalarFieldContainer[str]
+    limits: RobotLimits
+    model_version: str
+    def __init__(self, name: _Optional[str] = ..., dof: _Optional[int] = ..., joint_names: _Optional[_Iterable[str]] = ..., limits: _Optional[_Union[RobotLimits, _Mapping]] = ..., model_version: _Optional[str] = ...) -> None: ...
+
+class ListRobotsResponse(_message.Message):
+    __slots__ = ("robots",)
+    ROBOTS_FIELD_NUMBER: _ClassVar[int]
+    robots: _containers.RepeatedCompositeFieldContainer[RobotInfo]
+    def __init__(self, robots: _Optional[_Iterable[_Union[RobotInfo, _Mapping]]] = ...) -> None: ...

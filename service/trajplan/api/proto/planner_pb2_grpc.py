@@ -45,6 +45,11 @@ class PlannerStub:
                 request_serializer=trajplan_dot_v1_dot_planner__pb2.PlanFrontRequest.SerializeToString,
                 response_deserializer=trajplan_dot_v1_dot_planner__pb2.PlanFrontResponse.FromString,
                 _registered_method=True)
+        self.ListRobots = channel.unary_unary(
+                '/trajplan.v1.Planner/ListRobots',
+                request_serializer=trajplan_dot_v1_dot_planner__pb2.ListRobotsRequest.SerializeToString,
+                response_deserializer=trajplan_dot_v1_dot_planner__pb2.ListRobotsResponse.FromString,
+                _registered_method=True)
 
 
 class PlannerServicer:
@@ -67,6 +72,13 @@ class PlannerServicer:
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def ListRobots(self, request, context):
+        """The robot profiles a PlanRequest may name (REST: GET /robots).
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
 
 def add_PlannerServicer_to_server(servicer, server):
     rpc_method_handlers = {
@@ -79,6 +91,11 @@ def add_PlannerServicer_to_server(servicer, server):
                     servicer.PlanFront,
                     request_deserializer=trajplan_dot_v1_dot_planner__pb2.PlanFrontRequest.FromString,
                     response_serializer=trajplan_dot_v1_dot_planner__pb2.PlanFrontResponse.SerializeToString,
+            ),
+            'ListRobots': grpc.unary_unary_rpc_method_handler(
+                    servicer.ListRobots,
+                    request_deserializer=trajplan_dot_v1_dot_planner__pb2.ListRobotsRequest.FromString,
+                    response_serializer=trajplan_dot_v1_dot_planner__pb2.ListRobotsResponse.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
@@ -136,6 +153,33 @@ class Planner:
             '/trajplan.v1.Planner/PlanFront',
             trajplan_dot_v1_dot_planner__pb2.PlanFrontRequest.SerializeToString,
             trajplan_dot_v1_dot_planner__pb2.PlanFrontResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def ListRobots(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/trajplan.v1.Planner/ListRobots',
+            trajplan_dot_v1_dot_planner__pb2.ListRobotsRequest.SerializeToString,
+            trajplan_dot_v1_dot_planner__pb2.ListRobotsResponse.FromString,
             options,
             channel_credentials,
             insecure,
