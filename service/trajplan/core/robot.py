@@ -65,6 +65,14 @@ class RobotProfile:
                 q[joint.idx_q] = angles[k]
         return q
 
+    def neutral_angles(self) -> np.ndarray:
+        """The model's neutral configuration (pinocchio's `neutral`) as joint angles (K,) [rad]."""
+        q = pin.neutral(self.model)
+        return np.array([
+            np.arctan2(q[joint.idx_q + 1], q[joint.idx_q]) if joint.nq == 2 else q[joint.idx_q]
+            for joint in self.model.joints[1:]
+        ])
+
     def forward_kinematics(self, angles: np.ndarray) -> pin.SE3:
         """Pose of the end-effector frame in the base frame for joint angles (K,) [rad]."""
         data = self.model.createData()
