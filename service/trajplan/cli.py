@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from typing import Any
 
 from trajplan.errors import TrajplanError
@@ -109,7 +110,9 @@ def _plan_one(cache: Any, data: Any) -> dict[str, Any]:
 
     try:
         request = parse_request(data)
+        begin = time.perf_counter()
         problem = request.to_problem()
+        ik_ms = (time.perf_counter() - begin) * 1e3
         rate = request.sample_rate_hz
         if rate is not None:
             problem.check_sample_budget(rate, DEFAULT_MAX_SAMPLES)
@@ -119,6 +122,9 @@ def _plan_one(cache: Any, data: Any) -> dict[str, Any]:
         result["warm_start_note"] = (
             "trajplan plan loads no model: planned from the heuristic start" if request.warm_start == "model" else None
         )
+        if request.poses is not None:
+            result["waypoints"] = problem.waypoints.tolist()
+            result["timings_ms"]["ik"] = ik_ms
         if rate is not None:
             result["samples"] = capped_samples(result["knots"], result["coefficients"], rate, DEFAULT_MAX_SAMPLES)
     except TrajplanError as exc:

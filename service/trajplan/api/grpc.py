@@ -46,7 +46,13 @@ _outcome: contextvars.ContextVar[str] = contextvars.ContextVar("trajplan_grpc_ou
 
 def request_to_dict(message: planner_pb2.PlanRequest) -> dict[str, Any]:
     """A PlanRequest message → the REST JSON request object (absent optional fields are left out)."""
-    data: dict[str, Any] = {"waypoints": [list(w.positions) for w in message.waypoints]}
+    data: dict[str, Any] = {}
+    if message.waypoints or not message.poses:  # an empty list of both reads as no waypoints, as before
+        data["waypoints"] = [list(w.positions) for w in message.waypoints]
+    if message.poses:
+        data["poses"] = [{"position": list(p.position), "orientation": list(p.orientation)} for p in message.poses]
+    if message.HasField("seed"):
+        data["seed"] = list(message.seed.values)
     for name in _OPTIONAL_SCALARS:
         if message.HasField(name):
             data[name] = getattr(message, name)
@@ -62,7 +68,12 @@ def request_to_dict(message: planner_pb2.PlanRequest) -> dict[str, Any]:
 def request_from_dict(data: dict[str, Any]) -> planner_pb2.PlanRequest:
     """A REST JSON request object → a PlanRequest message (for clients and tests)."""
     fields: dict[str, Any] = {k: data[k] for k in _OPTIONAL_SCALARS if data.get(k) is not None}
-    fields["waypoints"] = [planner_pb2.Waypoint(positions=row) for row in data.get("waypoints", [])]
+    fields["waypoints"] = [planner_pb2.Waypoint(positions=row) for row in data.get("waypoints") or []]
+    fields["poses"] = [
+        planner_pb2.Pose(position=pose["position"], orientation=pose["orientation"]) for pose in data.get("poses") or []
+    ]
+    if data.get("seed") is not None:
+        fields["seed"] = planner_pb2.JointValues(values=data["seed"])
     if data.get("limits") is not None:
         fields["limits"] = planner_pb2.Limits(
             **{k: planner_pb2.JointValues(values=v) for k, v in data["limits"].items() if v is not None}
@@ -86,6 +97,7 @@ def response_from_dict(data: dict[str, Any]) -> planner_pb2.PlanResponse:
         max_limit_ratio=data["max_limit_ratio"],
         timings_ms=data["timings_ms"],
         solver_status=data.get("solver_status", ""),
+        waypoints=[planner_pb2.Waypoint(positions=row) for row in data.get("waypoints") or []],
     )
     if data.get("model_version") is not None:
         message.model_version = data["model_version"]
@@ -118,6 +130,8 @@ def response_to_dict(message: planner_pb2.PlanResponse) -> dict[str, Any]:
         "timings_ms": dict(message.timings_ms),
         "solver_status": message.solver_status,
     }
+    if message.waypoints:
+        data["waypoints"] = [list(w.positions) for w in message.waypoints]
     if message.HasField("samples"):
         data["samples"] = {"t": list(message.samples.t)} | {
             name: [list(row.values) for row in getattr(message.samples, name)] for name in _SAMPLE_SERIES

@@ -8,11 +8,13 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from trajplan.core.planner import AUTO_KNOTS_PER_INTERVAL, DEFAULT_KNOTS_PER_INTERVAL, MAX_KNOTS_PER_INTERVAL
+from trajplan.core.poses import PoseTargets, joint_waypoints
 from trajplan.core.problem import DEFAULT_MAX_WAYPOINTS, PlanProblem
-from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry, shipped_robots
+from trajplan.core.robot import DEFAULT_ROBOT, RobotProfile, RobotRegistry, shipped_robots
 from trajplan.errors import InvalidRequest
 
 MAX_SAMPLE_RATE_HZ = 10_000.0
@@ -34,13 +36,33 @@ class LimitOverrides(BaseModel):
     jerk: list[float] | None = Field(default=None, description="rad/s³ per joint")
 
 
+class PoseModel(BaseModel):
+    """A tool pose: the end-effector frame's placement in the robot's base frame."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+    position: list[float] = Field(description="[x, y, z] [m]")
+    orientation: list[float] = Field(description="unit quaternion [x, y, z, w]")
+
+
 class PlanRequestModel(BaseModel):
     """A plan request. Units: radians, seconds."""
 
     model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra={"examples": [EXAMPLE_REQUEST]})
 
     robot: str = Field(default=DEFAULT_ROBOT, description="robot profile name")
-    waypoints: list[list[float]] = Field(description="I × K joint values [rad], I ≥ 2")
+    waypoints: list[list[float]] | None = Field(
+        default=None, description="I × K joint values [rad], I ≥ 2; exactly one of `waypoints` and `poses`"
+    )
+    poses: list[PoseModel] | None = Field(
+        default=None,
+        description="instead of `waypoints`: I ≥ 2 tool poses in the base frame, turned into joint waypoints by "
+        "inverse kinematics (each solved from the one before; the response's `waypoints` are the result)",
+    )
+    seed: list[float] | None = Field(
+        default=None, description="with `poses`: K joint values [rad] the first pose's inverse kinematics starts "
+        "from; default the robot's neutral pose",
+    )
     jerk_weight: float = Field(default=0.5, description="λ in λ·J + (1 − λ)·T, in [0, 1)")
     limits: LimitOverrides | None = None
     warm_start: Literal["auto", "model", "heuristic"] = Field(
@@ -67,14 +89,36 @@ class PlanRequestModel(BaseModel):
         return self.limits.model_dump() if self.limits is not None else {}
 
     def to_problem(
-        self, robots: RobotRegistry | None = None, *, max_waypoints: int = DEFAULT_MAX_WAYPOINTS
+        self,
+        robots: RobotRegistry | None = None,
+        *,
+        max_waypoints: int = DEFAULT_MAX_WAYPOINTS,
+        deadline: float | None = None,
     ) -> PlanProblem:
-        """Validate against the robot profile, looked up by name in `robots` (default: the shipped profiles).
-        Raises InvalidRequest (or UnknownRobot) naming the field."""
+        """Validate against the robot profile, looked up by name in `robots` (default: the shipped profiles); with
+        `poses`, their inverse kinematics gives the waypoints (stopped at `deadline`, time.monotonic() [s]).
+        Raises InvalidRequest (or UnknownRobot) naming the field, DeadlineExceeded."""
         profile = (robots or shipped_robots()).load(self.robot)
+        waypoints = self._joint_waypoints(profile, max_waypoints, deadline)
         return PlanProblem.create(
-            profile, self.waypoints, self.jerk_weight, self.limit_overrides(), max_waypoints=max_waypoints
+            profile, waypoints, self.jerk_weight, self.limit_overrides(), max_waypoints=max_waypoints
         )
+
+    def _joint_waypoints(
+        self, profile: RobotProfile, max_waypoints: int, deadline: float | None
+    ) -> list[list[float]] | np.ndarray:
+        """The request's joint waypoints: given, or found by inverse kinematics for its poses."""
+        if self.poses is None:
+            if self.waypoints is None:
+                raise InvalidRequest("waypoints", "required: I × K joint values, or tool poses in `poses` instead")
+            if self.seed is not None:
+                raise InvalidRequest("seed", "is where the inverse kinematics of `poses` starts: only with poses")
+            return self.waypoints
+        if self.waypoints is not None:
+            raise InvalidRequest("poses", "give either waypoints (joint values) or poses (tool poses), not both")
+        poses = [pose.model_dump() for pose in self.poses]
+        targets = PoseTargets.create(profile, poses, self.seed, max_poses=max_waypoints)
+        return joint_waypoints(profile, targets, deadline=deadline)
 
 
 class PlanResponseModel(BaseModel):
@@ -91,6 +135,9 @@ class PlanResponseModel(BaseModel):
     iterations: int
     warm_start: str
     warm_start_note: str | None = None
+    waypoints: list[list[float]] | None = Field(
+        default=None, description="only with `poses`: the I × K joint waypoints [rad] inverse kinematics found"
+    )
     model_version: str | None
     max_limit_ratio: dict[str, float]
     timings_ms: dict[str, float]

@@ -232,8 +232,10 @@ class PlanningService:
         if self.draining or not self._started:
             self.metrics.rejections.labels(reason="draining").inc()
             raise Unavailable("the service is shutting down" if self.draining else "the service is starting")
-        problem = self._problem(request)
         budget = self._deadline(request, start, deadline, margin_s)
+        begin = time.monotonic()
+        problem = await self._problem(request, budget)
+        ik_ms = (time.monotonic() - begin) * 1e3 if request.poses is not None else None
         if self._inflight >= self.settings.queue_size:
             self.metrics.rejections.labels(reason="overloaded").inc()
             raise Overloaded(
@@ -244,7 +246,7 @@ class PlanningService:
         try:
             loop = asyncio.get_running_loop()
             async with asyncio.timeout_at(loop.time() + (budget.at - time.monotonic())):
-                return await self._plan(request, problem, start, budget.at)
+                return await self._plan(request, problem, start, budget.at, ik_ms)
         except (TimeoutError, DeadlineExceeded):
             self.metrics.rejections.labels(reason="deadline_exceeded").inc()
             raise DeadlineExceeded(f"the plan did not finish within {budget.quoted}") from None
@@ -260,15 +262,26 @@ class PlanningService:
         finally:
             self._release()
 
-    def _problem(self, request: PlanRequestModel) -> PlanProblem:
-        """The request's problem within the configured bounds. Raises InvalidRequest naming the field."""
-        problem = request.to_problem(self.robots, max_waypoints=self.settings.max_waypoints)
+    async def _problem(self, request: PlanRequestModel, budget: Deadline) -> PlanProblem:
+        """The request's problem within the configured bounds. Raises InvalidRequest naming the field, and
+        DeadlineExceeded when the inverse kinematics of its poses (run in a thread: about 0.5 ms a pose, so that
+        the event loop keeps serving meanwhile) did not finish within the budget."""
         if request.timeout_ms is not None and request.timeout_ms > self.settings.max_timeout_ms:
             raise InvalidRequest(
                 "timeout_ms",
                 f"must be at most {self.settings.max_timeout_ms:g} ms (the server's maximum), "
                 f"got {request.timeout_ms:g}",
             )
+        if request.poses is None:
+            problem = request.to_problem(self.robots, max_waypoints=self.settings.max_waypoints)
+        else:
+            try:
+                problem = await asyncio.to_thread(
+                    request.to_problem, self.robots, max_waypoints=self.settings.max_waypoints, deadline=budget.at
+                )
+            except DeadlineExceeded:
+                self.metrics.rejections.labels(reason="deadline_exceeded").inc()
+                raise DeadlineExceeded(f"the plan did not finish within {budget.quoted}") from None
         if request.sample_rate_hz is not None:
             problem.check_sample_budget(request.sample_rate_hz, self.settings.max_samples)
         return problem
@@ -288,8 +301,9 @@ class PlanningService:
         return Deadline(caller - margin_s, f"the client's deadline ({left_ms:.3g} ms were left when it arrived)")
 
     async def _plan(
-        self, request: PlanRequestModel, problem: PlanProblem, start: float, deadline: float
+        self, request: PlanRequestModel, problem: PlanProblem, start: float, deadline: float, ik_ms: float | None
     ) -> dict[str, Any]:
+        """Plan an admitted request; `ik_ms`: milliseconds its poses' inverse kinematics took (None: no poses)."""
         intervals, inference_ms, warm_start, note = await self._warm_start(request, problem, deadline)
         options: dict[str, Any] = {
             "initial_intervals": intervals,
@@ -306,6 +320,9 @@ class PlanningService:
             note = "the model's prediction was unusable or left a position range: planned from the heuristic start"
         result["warm_start_note"] = note
         timings: dict[str, float] = result["timings_ms"]
+        if ik_ms is not None:
+            result["waypoints"] = problem.waypoints.tolist()
+            timings["ik"] = ik_ms
         if request.sample_rate_hz is not None:
             begin = time.monotonic()
             result["samples"] = await asyncio.to_thread(
@@ -314,7 +331,7 @@ class PlanningService:
             )
             timings["samples"] = (time.monotonic() - begin) * 1e3
         timings["total"] = (time.monotonic() - start) * 1e3
-        for stage in ("queue", "inference", "sqp", "total"):
+        for stage in ("queue", "inference", "sqp", "total", *(["ik"] if ik_ms is not None else [])):
             self.metrics.observe_stage(stage, float(timings.get(stage, 0.0)))
         self.metrics.sqp_iterations.observe(result.get("iterations", 0))
         return result

@@ -24,7 +24,7 @@ _sym_db = _symbol_database.Default()
 
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x19trajplan/v1/planner.proto\x12\x0btrajplan.v1\"\x1d\n\x08Waypoint\x12\x11\n\tpositions\x18\x01 \x03(\x01\"\x1e\n\x0c\x43ontrolPoint\x12\x0e\n\x06values\x18\x01 \x03(\x01\"\x1d\n\x0bJointValues\x12\x0e\n\x06values\x18\x01 \x03(\x01\"\x8c\x01\n\x06Limits\x12*\n\x08velocity\x18\x01 \x01(\x0b\x32\x18.trajplan.v1.JointValues\x12.\n\x0c\x61\x63\x63\x65leration\x18\x02 \x01(\x0b\x32\x18.trajplan.v1.JointValues\x12&\n\x04jerk\x18\x03 \x01(\x0b\x32\x18.trajplan.v1.JointValues\"\xfc\x02\n\x0bPlanRequest\x12\x12\n\x05robot\x18\x01 \x01(\tH\x00\x88\x01\x01\x12(\n\twaypoints\x18\x02 \x03(\x0b\x32\x15.trajplan.v1.Waypoint\x12\x18\n\x0bjerk_weight\x18\x03 \x01(\x01H\x01\x88\x01\x01\x12#\n\x06limits\x18\x04 \x01(\x0b\x32\x13.trajplan.v1.Limits\x12\x17\n\nwarm_start\x18\x05 \x01(\tH\x02\x88\x01\x01\x12\x13\n\x06refine\x18\x06 \x01(\x08H\x03\x88\x01\x01\x12\x1b\n\x0esample_rate_hz\x18\x07 \x01(\x01H\x04\x88\x01\x01\x12\x17\n\ntimeout_ms\x18\x08 \x01(\x01H\x05\x88\x01\x01\x12\x1f\n\x12knots_per_interval\x18\t \x01(\x05H\x06\x88\x01\x01\x42\x08\n\x06_robotB\x0e\n\x0c_jerk_weightB\r\n\x0b_warm_startB\t\n\x07_refineB\x11\n\x0f_sample_rate_hzB\r\n\x0b_timeout_msB\x15\n\x13_knots_per_interval\"\xc4\x01\n\x07Samples\x12\t\n\x01t\x18\x01 \x03(\x01\x12*\n\x08position\x18\x02 \x03(\x0b\x32\x18.trajplan.v1.JointValues\x12*\n\x08velocity\x18\x03 \x03(\x0b\x32\x18.trajplan.v1.JointValues\x12.\n\x0c\x61\x63\x63\x65leration\x18\x04 \x03(\x0b\x32\x18.trajplan.v1.JointValues\x12&\n\x04jerk\x18\x05 \x03(\x0b\x32\x18.trajplan.v1.JointValues\"\xec\x04\n\x0cPlanResponse\x12\x0e\n\x06status\x18\x01 \x01(\t\x12\x0e\n\x06\x64\x65gree\x18\x02 \x01(\x05\x12\r\n\x05knots\x18\x03 \x03(\x01\x12/\n\x0c\x63oefficients\x18\x04 \x03(\x0b\x32\x19.trajplan.v1.ControlPoint\x12\x16\n\x0ewaypoint_times\x18\x05 \x03(\x01\x12\x10\n\x08\x64uration\x18\x06 \x01(\x01\x12\x0c\n\x04jerk\x18\x07 \x01(\x01\x12\x11\n\tobjective\x18\x08 \x01(\x01\x12\x12\n\niterations\x18\t \x01(\x05\x12\x12\n\nwarm_start\x18\n \x01(\t\x12\x1a\n\rmodel_version\x18\x0b \x01(\tH\x00\x88\x01\x01\x12\x45\n\x0fmax_limit_ratio\x18\x0c \x03(\x0b\x32,.trajplan.v1.PlanResponse.MaxLimitRatioEntry\x12<\n\ntimings_ms\x18\r \x03(\x0b\x32(.trajplan.v1.PlanResponse.TimingsMsEntry\x12\x15\n\rsolver_status\x18\x0e \x01(\t\x12%\n\x07samples\x18\x0f \x01(\x0b\x32\x14.trajplan.v1.Samples\x12\x1c\n\x0fwarm_start_note\x18\x10 \x01(\tH\x01\x88\x01\x01\x1a\x34\n\x12MaxLimitRatioEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x01:\x02\x38\x01\x1a\x30\n\x0eTimingsMsEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x01:\x02\x38\x01\x42\x10\n\x0e_model_versionB\x12\n\x10_warm_start_note2F\n\x07Planner\x12;\n\x04Plan\x12\x18.trajplan.v1.PlanRequest\x1a\x19.trajplan.v1.PlanResponseb\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x19trajplan/v1/planner.proto\x12\x0btrajplan.v1\"\x1d\n\x08Waypoint\x12\x11\n\tpositions\x18\x01 \x03(\x01\"\x1e\n\x0c\x43ontrolPoint\x12\x0e\n\x06values\x18\x01 \x03(\x01\"\x1d\n\x0bJointValues\x12\x0e\n\x06values\x18\x01 \x03(\x01\"-\n\x04Pose\x12\x10\n\x08position\x18\x01 \x03(\x01\x12\x13\n\x0borientation\x18\x02 \x03(\x01\"\x8c\x01\n\x06Limits\x12*\n\x08velocity\x18\x01 \x01(\x0b\x32\x18.trajplan.v1.JointValues\x12.\n\x0c\x61\x63\x63\x65leration\x18\x02 \x01(\x0b\x32\x18.trajplan.v1.JointValues\x12&\n\x04jerk\x18\x03 \x01(\x0b\x32\x18.trajplan.v1.JointValues\"\xc6\x03\n\x0bPlanRequest\x12\x12\n\x05robot\x18\x01 \x01(\tH\x00\x88\x01\x01\x12(\n\twaypoints\x18\x02 \x03(\x0b\x32\x15.trajplan.v1.Waypoint\x12\x18\n\x0bjerk_weight\x18\x03 \x01(\x01H\x01\x88\x01\x01\x12#\n\x06limits\x18\x04 \x01(\x0b\x32\x13.trajplan.v1.Limits\x12\x17\n\nwarm_start\x18\x05 \x01(\tH\x02\x88\x01\x01\x12\x13\n\x06refine\x18\x06 \x01(\x08H\x03\x88\x01\x01\x12\x1b\n\x0esample_rate_hz\x18\x07 \x01(\x01H\x04\x88\x01\x01\x12\x17\n\ntimeout_ms\x18\x08 \x01(\x01H\x05\x88\x01\x01\x12\x1f\n\x12knots_per_interval\x18\t \x01(\x05H\x06\x88\x01\x01\x12 \n\x05poses\x18\x0c \x03(\x0b\x32\x11.trajplan.v1.Pose\x12&\n\x04seed\x18\r \x01(\x0b\x32\x18.trajplan.v1.JointValuesB\x08\n\x06_robotB\x0e\n\x0c_jerk_weightB\r\n\x0b_warm_startB\t\n\x07_refineB\x11\n\x0f_sample_rate_hzB\r\n\x0b_timeout_msB\x15\n\x13_knots_per_interval\"\xc4\x01\n\x07Samples\x12\t\n\x01t\x18\x01 \x03(\x01\x12*\n\x08position\x18\x02 \x03(\x0b\x32\x18.trajplan.v1.JointValues\x12*\n\x08velocity\x18\x03 \x03(\x0b\x32\x18.trajplan.v1.JointValues\x12.\n\x0c\x61\x63\x63\x65leration\x18\x04 \x03(\x0b\x32\x18.trajplan.v1.JointValues\x12&\n\x04jerk\x18\x05 \x03(\x0b\x32\x18.trajplan.v1.JointValues\"\x96\x05\n\x0cPlanResponse\x12\x0e\n\x06status\x18\x01 \x01(\t\x12\x0e\n\x06\x64\x65gree\x18\x02 \x01(\x05\x12\r\n\x05knots\x18\x03 \x03(\x01\x12/\n\x0c\x63oefficients\x18\x04 \x03(\x0b\x32\x19.trajplan.v1.ControlPoint\x12\x16\n\x0ewaypoint_times\x18\x05 \x03(\x01\x12\x10\n\x08\x64uration\x18\x06 \x01(\x01\x12\x0c\n\x04jerk\x18\x07 \x01(\x01\x12\x11\n\tobjective\x18\x08 \x01(\x01\x12\x12\n\niterations\x18\t \x01(\x05\x12\x12\n\nwarm_start\x18\n \x01(\t\x12\x1a\n\rmodel_version\x18\x0b \x01(\tH\x00\x88\x01\x01\x12\x45\n\x0fmax_limit_ratio\x18\x0c \x03(\x0b\x32,.trajplan.v1.PlanResponse.MaxLimitRatioEntry\x12<\n\ntimings_ms\x18\r \x03(\x0b\x32(.trajplan.v1.PlanResponse.TimingsMsEntry\x12\x15\n\rsolver_status\x18\x0e \x01(\t\x12%\n\x07samples\x18\x0f \x01(\x0b\x32\x14.trajplan.v1.Samples\x12\x1c\n\x0fwarm_start_note\x18\x10 \x01(\tH\x01\x88\x01\x01\x12(\n\twaypoints\x18\x11 \x03(\x0b\x32\x15.trajplan.v1.Waypoint\x1a\x34\n\x12MaxLimitRatioEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x01:\x02\x38\x01\x1a\x30\n\x0eTimingsMsEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x01:\x02\x38\x01\x42\x10\n\x0e_model_versionB\x12\n\x10_warm_start_note2F\n\x07Planner\x12;\n\x04Plan\x12\x18.trajplan.v1.PlanRequest\x1a\x19.trajplan.v1.PlanResponseb\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
@@ -41,18 +41,20 @@ if not _descriptor._USE_C_DESCRIPTORS:
   _globals['_CONTROLPOINT']._serialized_end=103
   _globals['_JOINTVALUES']._serialized_start=105
   _globals['_JOINTVALUES']._serialized_end=134
-  _globals['_LIMITS']._serialized_start=137
-  _globals['_LIMITS']._serialized_end=277
-  _globals['_PLANREQUEST']._serialized_start=280
-  _globals['_PLANREQUEST']._serialized_end=660
-  _globals['_SAMPLES']._serialized_start=663
-  _globals['_SAMPLES']._serialized_end=859
-  _globals['_PLANRESPONSE']._serialized_start=862
-  _globals['_PLANRESPONSE']._serialized_end=1482
-  _globals['_PLANRESPONSE_MAXLIMITRATIOENTRY']._serialized_start=1342
-  _globals['_PLANRESPONSE_MAXLIMITRATIOENTRY']._serialized_end=1394
-  _globals['_PLANRESPONSE_TIMINGSMSENTRY']._serialized_start=1396
-  _globals['_PLANRESPONSE_TIMINGSMSENTRY']._serialized_end=1444
-  _globals['_PLANNER']._serialized_start=1484
-  _globals['_PLANNER']._serialized_end=1554
+  _globals['_POSE']._serialized_start=136
+  _globals['_POSE']._serialized_end=181
+  _globals['_LIMITS']._serialized_start=184
+  _globals['_LIMITS']._serialized_end=324
+  _globals['_PLANREQUEST']._serialized_start=327
+  _globals['_PLANREQUEST']._serialized_end=781
+  _globals['_SAMPLES']._serialized_start=784
+  _globals['_SAMPLES']._serialized_end=980
+  _globals['_PLANRESPONSE']._serialized_start=983
+  _globals['_PLANRESPONSE']._serialized_end=1645
+  _globals['_PLANRESPONSE_MAXLIMITRATIOENTRY']._serialized_start=1505
+  _globals['_PLANRESPONSE_MAXLIMITRATIOENTRY']._serialized_end=1557
+  _globals['_PLANRESPONSE_TIMINGSMSENTRY']._serialized_start=1559
+  _globals['_PLANRESPONSE_TIMINGSMSENTRY']._serialized_end=1607
+  _globals['_PLANNER']._serialized_start=1647
+  _globals['_PLANNER']._serialized_end=1717
 # @@protoc_insertion_point(module_scope)

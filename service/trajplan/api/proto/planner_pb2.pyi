@@ -24,6 +24,14 @@ class JointValues(_message.Message):
     values: _containers.RepeatedScalarFieldContainer[float]
     def __init__(self, values: _Optional[_Iterable[float]] = ...) -> None: ...
 
+class Pose(_message.Message):
+    __slots__ = ("position", "orientation")
+    POSITION_FIELD_NUMBER: _ClassVar[int]
+    ORIENTATION_FIELD_NUMBER: _ClassVar[int]
+    position: _containers.RepeatedScalarFieldContainer[float]
+    orientation: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, position: _Optional[_Iterable[float]] = ..., orientation: _Optional[_Iterable[float]] = ...) -> None: ...
+
 class Limits(_message.Message):
     __slots__ = ("velocity", "acceleration", "jerk")
     VELOCITY_FIELD_NUMBER: _ClassVar[int]
@@ -35,7 +43,7 @@ class Limits(_message.Message):
     def __init__(self, velocity: _Optional[_Union[JointValues, _Mapping]] = ..., acceleration: _Optional[_Union[JointValues, _Mapping]] = ..., jerk: _Optional[_Union[JointValues, _Mapping]] = ...) -> None: ...
 
 class PlanRequest(_message.Message):
-    __slots__ = ("robot", "waypoints", "jerk_weight", "limits", "warm_start", "refine", "sample_rate_hz", "timeout_ms", "knots_per_interval")
+    __slots__ = ("robot", "waypoints", "jerk_weight", "limits", "warm_start", "refine", "sample_rate_hz", "timeout_ms", "knots_per_interval", "poses", "seed")
     ROBOT_FIELD_NUMBER: _ClassVar[int]
     WAYPOINTS_FIELD_NUMBER: _ClassVar[int]
     JERK_WEIGHT_FIELD_NUMBER: _ClassVar[int]
@@ -45,6 +53,8 @@ class PlanRequest(_message.Message):
     SAMPLE_RATE_HZ_FIELD_NUMBER: _ClassVar[int]
     TIMEOUT_MS_FIELD_NUMBER: _ClassVar[int]
     KNOTS_PER_INTERVAL_FIELD_NUMBER: _ClassVar[int]
+    POSES_FIELD_NUMBER: _ClassVar[int]
+    SEED_FIELD_NUMBER: _ClassVar[int]
     robot: str
     waypoints: _containers.RepeatedCompositeFieldContainer[Waypoint]
     jerk_weight: float
@@ -54,7 +64,9 @@ class PlanRequest(_message.Message):
     sample_rate_hz: float
     timeout_ms: float
     knots_per_interval: int
-    def __init__(self, robot: _Optional[str] = ..., waypoints: _Optional[_Iterable[_Union[Waypoint, _Mapping]]] = ..., jerk_weight: _Optional[float] = ..., limits: _Optional[_Union[Limits, _Mapping]] = ..., warm_start: _Optional[str] = ..., refine: _Optional[bool] = ..., sample_rate_hz: _Optional[float] = ..., timeout_ms: _Optional[float] = ..., knots_per_interval: _Optional[int] = ...) -> None: ...
+    poses: _containers.RepeatedCompositeFieldContainer[Pose]
+    seed: JointValues
+    def __init__(self, robot: _Optional[str] = ..., waypoints: _Optional[_Iterable[_Union[Waypoint, _Mapping]]] = ..., jerk_weight: _Optional[float] = ..., limits: _Optional[_Union[Limits, _Mapping]] = ..., warm_start: _Optional[str] = ..., refine: _Optional[bool] = ..., sample_rate_hz: _Optional[float] = ..., timeout_ms: _Optional[float] = ..., knots_per_interval: _Optional[int] = ..., poses: _Optional[_Iterable[_Union[Pose, _Mapping]]] = ..., seed: _Optional[_Union[JointValues, _Mapping]] = ...) -> None: ...
 
 class Samples(_message.Message):
     __slots__ = ("t", "position", "velocity", "acceleration", "jerk")
@@ -71,7 +83,7 @@ class Samples(_message.Message):
     def __init__(self, t: _Optional[_Iterable[float]] = ..., position: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ..., velocity: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ..., acceleration: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ..., jerk: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ...) -> None: ...
 
 class PlanResponse(_message.Message):
-    __slots__ = ("status", "degree", "knots", "coefficients", "waypoint_times", "duration", "jerk", "objective", "iterations", "warm_start", "model_version", "max_limit_ratio", "timings_ms", "solver_status", "samples", "warm_start_note")
+    __slots__ = ("status", "degree", "knots", "coefficients", "waypoint_times", "duration", "jerk", "objective", "iterations", "warm_start", "model_version", "max_limit_ratio", "timings_ms", "solver_status", "samples", "warm_start_note", "waypoints")
     class MaxLimitRatioEntry(_message.Message):
         __slots__ = ("key", "value")
         KEY_FIELD_NUMBER: _ClassVar[int]
@@ -102,6 +114,7 @@ class PlanResponse(_message.Message):
     SOLVER_STATUS_FIELD_NUMBER: _ClassVar[int]
     SAMPLES_FIELD_NUMBER: _ClassVar[int]
     WARM_START_NOTE_FIELD_NUMBER: _ClassVar[int]
+    WAYPOINTS_FIELD_NUMBER: _ClassVar[int]
     status: str
     degree: int
     knots: _containers.RepeatedScalarFieldContainer[float]
@@ -118,4 +131,5 @@ class PlanResponse(_message.Message):
     solver_status: str
     samples: Samples
     warm_start_note: str
-    def __init__(self, status: _Optional[str] = ..., degree: _Optional[int] = ..., knots: _Optional[_Iterable[float]] = ..., coefficients: _Optional[_Iterable[_Union[ControlPoint, _Mapping]]] = ..., waypoint_times: _Optional[_Iterable[float]] = ..., duration: _Optional[float] = ..., jerk: _Optional[float] = ..., objective: _Optional[float] = ..., iterations: _Optional[int] = ..., warm_start: _Optional[str] = ..., model_version: _Optional[str] = ..., max_limit_ratio: _Optional[_Mapping[str, float]] = ..., timings_ms: _Optional[_Mapping[str, float]] = ..., solver_status: _Optional[str] = ..., samples: _Optional[_Union[Samples, _Mapping]] = ..., warm_start_note: _Optional[str] = ...) -> None: ...
+    waypoints: _containers.RepeatedCompositeFieldContainer[Waypoint]
+    def __init__(self, status: _Optional[str] = ..., degree: _Optional[int] = ..., knots: _Optional[_Iterable[float]] = ..., coefficients: _Optional[_Iterable[_Union[ControlPoint, _Mapping]]] = ..., waypoint_times: _Optional[_Iterable[float]] = ..., duration: _Optional[float] = ..., jerk: _Optional[float] = ..., objective: _Optional[float] = ..., iterations: _Optional[int] = ..., warm_start: _Optional[str] = ..., model_version: _Optional[str] = ..., max_limit_ratio: _Optional[_Mapping[str, float]] = ..., timings_ms: _Optional[_Mapping[str, float]] = ..., solver_status: _Optional[str] = ..., samples: _Optional[_Union[Samples, _Mapping]] = ..., warm_start_note: _Optional[str] = ..., waypoints: _Optional[_Iterable[_Union[Waypoint, _Mapping]]] = ...) -> None: ...
