@@ -13,6 +13,7 @@ than MAX_BRANCH_STEP_RAD from the previous pose's: an elbow or wrist flip swings
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -30,7 +31,7 @@ QUATERNION_NORM_TOLERANCE = 1e-3  # |‖q‖ − 1| accepted (then normalised): 
 MAX_BRANCH_STEP_RAD = np.pi / 2  # largest joint step between consecutive poses' solutions
 MAX_ITERATION_STEP_RAD = 0.2  # largest joint step of one iteration
 MAX_ITERATIONS = 200
-DAMPING = 1e-4  # λ of the damped least-squares step: Jᵀ (J Jᵀ + λ² I)⁻¹ e
+DAMPING = 1e-2  # λ of the damped least-squares step: Jᵀ (J Jᵀ + λ² I)⁻¹ e
 # The iteration stops this far inside the tolerances, so that the independent check passes with margin.
 _CONVERGED = 1e-3
 
@@ -64,11 +65,18 @@ class PoseTargets:
             raise InvalidRequest("poses", f"at most {max_poses} poses, got {len(poses)}")
         positions = np.empty((len(poses), 3))
         rotations = np.empty((len(poses), 3, 3))
+        reach = reach_bound(profile)
         for i, pose in enumerate(poses):
             if not isinstance(pose, Mapping):
                 raise InvalidRequest(f"poses[{i}]", "must be an object with position and orientation")
             positions[i] = _numbers(pose.get("position"), 3, f"poses[{i}].position", "[x, y, z] in metres")
             rotations[i] = _rotation(pose.get("orientation"), f"poses[{i}].orientation")
+            distance = math.hypot(*positions[i])  # (no overflow for 1e300)
+            if distance > reach:
+                raise InvalidRequest(
+                    f"poses[{i}]", f"is {distance:.6g} m from the base frame's origin, out of reach (the tool is "
+                    f"never more than {reach:.4g} m away, the sum of the robot's link lengths)"
+                )
         start = profile.neutral_angles() if seed is None else _seed(profile, seed)
         return cls(positions=positions, rotations=rotations, seed=start)
 
@@ -78,6 +86,15 @@ class PoseTargets:
     def placement(self, i: int) -> pin.SE3:
         """Pose i as a pinocchio placement."""
         return pin.SE3(self.rotations[i], self.positions[i])
+
+
+def reach_bound(profile: RobotProfile) -> float:
+    """An upper bound [m] on the tool's distance from the base frame's origin: the sum of the lengths of every
+    joint's offset from its parent and of the end-effector frame's from its joint."""
+    model = profile.model
+    frame = model.frames[model.getFrameId(profile.end_effector_frame)]
+    links = sum(float(np.linalg.norm(placement.translation)) for placement in model.jointPlacements[1:])
+    return links + float(np.linalg.norm(frame.placement.translation))
 
 
 def joint_waypoints(profile: RobotProfile, targets: PoseTargets, *, deadline: float | None = None) -> np.ndarray:
@@ -125,15 +142,30 @@ def solve_pose(profile: RobotProfile, target: pin.SE3, seed: np.ndarray) -> np.n
         ):
             break
         jacobian = pin.Jlog6(target_in_tool) @ pin.getFrameJacobian(model, data, frame, pin.LOCAL)
-        step = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + DAMPING**2 * np.eye(6), error)
-        largest = float(np.max(np.abs(step)))
-        if largest > MAX_ITERATION_STEP_RAD:
-            step *= MAX_ITERATION_STEP_RAD / largest
-        theta = np.clip(theta + step, lower, upper)
+        theta = np.clip(theta + _step(jacobian, error, theta, lower, upper), lower, upper)
     position_error, angle_error = pose_error(profile, theta, target)
     if position_error <= POSITION_TOLERANCE_M and angle_error <= ORIENTATION_TOLERANCE_RAD:
         return theta
     return None
+
+
+def _step(
+    jacobian: np.ndarray, error: np.ndarray, theta: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> np.ndarray:
+    """The damped least-squares step (K,) [rad] for the log error (6,) with d error / dθ = `jacobian` (6, K),
+    joints at a position limit that the step would push outward held (their columns dropped, the step solved
+    again), scaled so that no joint moves more than MAX_ITERATION_STEP_RAD."""
+    step = _damped(jacobian, error)
+    blocked = ((theta <= lower) & (step < 0)) | ((theta >= upper) & (step > 0))
+    if blocked.any():
+        step = _damped(np.where(blocked, 0.0, jacobian), error)
+        step[blocked] = 0.0
+    largest = float(np.max(np.abs(step)))
+    return step * (MAX_ITERATION_STEP_RAD / largest) if largest > MAX_ITERATION_STEP_RAD else step
+
+
+def _damped(jacobian: np.ndarray, error: np.ndarray) -> np.ndarray:
+    return jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + DAMPING**2 * np.eye(len(error)), error)
 
 
 def pose_error(profile: RobotProfile, angles: np.ndarray, target: pin.SE3) -> tuple[float, float]:
