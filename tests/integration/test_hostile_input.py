@@ -6,6 +6,7 @@ counted apart from internal errors."""
 from __future__ import annotations
 
 import copy
+import json
 import select
 import shutil
 import socket
@@ -19,6 +20,7 @@ import grpc
 import httpx
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 from service_harness import HeuristicPredictor, RunningServer, metric_value, settings, wait_until
 from trajplan.api.grpc import ERROR_FIELD_KEY, PLAN_METHOD, request_from_dict, response_to_dict
 from trajplan.api.proto import planner_pb2_grpc
@@ -50,6 +52,23 @@ def _many_waypoints(count: int) -> list[list[float]]:
     return [[0.001 * (i % 100)] * 6 for i in range(count)]
 
 
+def _tool_pose(angles: list[float]) -> dict[str, list[float]]:
+    placement = load_profile("kinova_gen3_6dof").forward_kinematics(np.array(angles))
+    quaternion = Rotation.from_matrix(placement.rotation).as_quat()
+    return {"position": placement.translation.tolist(), "orientation": quaternion.tolist()}
+
+
+REACHABLE = _tool_pose([0.1, 0.2, 0.3, 0.1, 0.2, 0.1])  # solved from the default (neutral) seed
+
+
+def _poses(*changes: dict[str, Any], **fields: Any) -> dict[str, Any]:
+    """Three poses, the second with `changes` applied (each a pose's fields), plus request `fields`."""
+    second = REACHABLE.copy()
+    for change in changes:
+        second |= change
+    return {"poses": [REACHABLE, second, REACHABLE], "jerk_weight": 0.5} | fields
+
+
 # (case, request, field the error must name, words the message must hold): each is 422 / INVALID_ARGUMENT.
 ROWS: list[tuple[str, dict[str, Any], str, str]] = [
     ("1e300 on a continuous joint", _moves(ZERO, [1e300, 0, 0, 0, 0, 0]), "waypoints[1][0]", "±1000 rad"),
@@ -79,6 +98,27 @@ ROWS: list[tuple[str, dict[str, Any], str, str]] = [
     ("robot kinova_gen3_6dof/", _moves(ZERO, [0.3] * 6, robot="kinova_gen3_6dof/"), "robot", "unknown robot"),
     ("robot ..", _moves(ZERO, [0.3] * 6, robot=".."), "robot", "unknown robot"),
     ("robot A*300", _moves(ZERO, [0.3] * 6, robot="A" * 300), "robot", "unknown robot 'AAAA"),
+    ("pose position of 2", _poses({"position": [0.3, 0.0]}), "poses[1].position", "3 numbers"),
+    ("pose position of 4", _poses({"position": [0.3, 0.0, 0.5, 1.0]}), "poses[1].position", "3 numbers"),
+    ("orientation of 3", _poses({"orientation": [0.0, 0.0, 1.0]}), "poses[1].orientation", "4 numbers"),
+    ("zero quaternion", _poses({"orientation": [0.0] * 4}), "poses[1].orientation", "unit quaternion"),
+    ("non-unit quaternion", _poses({"orientation": [0.0, 0.0, 0.0, 1.1]}), "poses[1].orientation",
+     "norm 1.1"),
+    ("NaN in a pose position", _poses({"position": [0.3, float("nan"), 0.5]}), "poses[1].position[1]", "finite"),
+    ("NaN in a quaternion", _poses({"orientation": [float("nan"), 0.0, 0.0, 1.0]}), "poses[1].orientation[0]",
+     "finite"),
+    ("1e300 m away", _poses({"position": [1e300, 0.0, 0.0]}), "poses[1]", "out of reach"),
+    ("a pose below the base", _poses({"position": [0.0, 0.0, -0.9]}), "poses[1]",
+     "no inverse-kinematics solution"),
+    ("1001 poses", {"poses": [REACHABLE] * 1001}, "poses", "at most 1000 poses"),
+    ("one pose", {"poses": [REACHABLE]}, "poses", "at least 2 poses"),
+    ("waypoints and poses", _poses(waypoints=[ZERO, ZERO]), "poses", "not both"),
+    ("neither waypoints nor poses", {"jerk_weight": 0.5}, "waypoints", "poses"),
+    ("seed of 5", _poses(seed=[0.0] * 5), "seed", "6 joint values"),
+    ("seed outside a limit", _poses(seed=[0.0, 0.0, 2.6, 0.0, 0.0, 0.0]), "seed[2]", "outside"),
+    ("seed 1e300", _poses(seed=[1e300, 0.0, 0.0, 0.0, 0.0, 0.0]), "seed[0]", "±1000"),
+    ("NaN seed", _poses(seed=[0.0, float("nan"), 0.0, 0.0, 0.0, 0.0]), "seed[1]", "finite"),
+    ("seed without poses", _moves(ZERO, [0.3] * 6, seed=ZERO), "seed", "only with poses"),
 ]
 
 
@@ -132,7 +172,8 @@ def test_hostile_row_is_refused_over_both_protocols(
     words: str,
 ) -> None:
     internal_before = requests_counted(rest, "internal") + requests_counted(rest, "internal", "grpc")
-    response = rest.post("/plan", json=request_data)
+    # Python's JSON: NaN goes out as the token a sloppy client would send
+    response = rest.post("/plan", content=json.dumps(request_data), headers={"content-type": "application/json"})
     assert response.status_code == 422, response.text
     error = response.json()["error"]
     assert error["type"] == "invalid_argument" and error["field"] == field, error

@@ -36,6 +36,7 @@ def problem_error(body: dict) -> InvalidRequest:
         ({"waypoints": GOOD, "jerk_weight": -0.1}, "jerk_weight", "[0, 1)"),
         ({"waypoints": GOOD, "jerk_weight": math.nan}, "jerk_weight", "finite"),
         ({"waypoints": GOOD, "robot": "ur5"}, "robot", "unknown robot"),
+        ({}, "waypoints", "or tool poses"),  # waypoints or poses: checked with the problem, not by the schema
     ],
 )
 def test_bad_values_name_the_field(body: dict, field: str, words: str) -> None:
@@ -56,7 +57,6 @@ def test_bad_values_name_the_field(body: dict, field: str, words: str) -> None:
         ({"waypoints": GOOD, "limits": {"torque": [1] * 6}}, "limits.torque"),
         ({"waypoints": GOOD, "warm_start": "magic"}, "warm_start"),
         ({"waypoints": GOOD, "sample_rate_hz": 0}, "sample_rate_hz"),
-        ({}, "waypoints"),
     ],
 )
 def test_non_numbers_and_shapes_name_the_field(body: dict, field: str) -> None:

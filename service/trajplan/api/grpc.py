@@ -47,7 +47,7 @@ _outcome: contextvars.ContextVar[str] = contextvars.ContextVar("trajplan_grpc_ou
 def request_to_dict(message: planner_pb2.PlanRequest) -> dict[str, Any]:
     """A PlanRequest message → the REST JSON request object (absent optional fields are left out)."""
     data: dict[str, Any] = {}
-    if message.waypoints or not message.poses:  # an empty list of both reads as no waypoints, as before
+    if message.waypoints:  # proto3 cannot tell an empty list from none: empty is absent
         data["waypoints"] = [list(w.positions) for w in message.waypoints]
     if message.poses:
         data["poses"] = [{"position": list(p.position), "orientation": list(p.orientation)} for p in message.poses]
