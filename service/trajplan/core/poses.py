@@ -33,7 +33,7 @@ MAX_ITERATION_STEP_RAD = 0.2  # largest joint step of one iteration
 MAX_ITERATIONS = 200
 DAMPING = 1e-2  # λ of the damped least-squares step: Jᵀ (J Jᵀ + λ² I)⁻¹ e
 # The iteration stops this far inside the tolerances, so that the independent check passes with margin.
-_CONVERGED = 1e-3
+_CONVERGED = 1e-2
 
 
 @dataclass(frozen=True)

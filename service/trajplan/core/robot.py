@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from functools import cache
+from functools import cache, cached_property
 from pathlib import Path
 
 import numpy as np
@@ -56,14 +56,22 @@ class RobotProfile:
 
     def configuration(self, angles: np.ndarray) -> np.ndarray:
         """Joint angles (K,) [rad] → pinocchio configuration (nq,)."""
+        plain, continuous = self._configuration_layout
+        angles = np.asarray(angles, dtype=float)
         q = np.zeros(self.model.nq)
-        for k, joint in enumerate(self.model.joints[1:]):
-            if joint.nq == 2:
-                q[joint.idx_q] = np.cos(angles[k])
-                q[joint.idx_q + 1] = np.sin(angles[k])
-            else:
-                q[joint.idx_q] = angles[k]
+        q[plain[1]] = angles[plain[0]]
+        q[continuous[1]] = np.cos(angles[continuous[0]])
+        q[continuous[1] + 1] = np.sin(angles[continuous[0]])
         return q
+
+    @cached_property
+    def _configuration_layout(self) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+        """(joint indices k, their idx_q) of the one-coordinate joints, and of the continuous ones stored as
+        (cos θ, sin θ) at idx_q, idx_q + 1: `configuration` is one vectorised step (it runs in every IK iteration)."""
+        joints = list(self.model.joints)[1:]
+        plain = [(k, joint.idx_q) for k, joint in enumerate(joints) if joint.nq == 1]
+        continuous = [(k, joint.idx_q) for k, joint in enumerate(joints) if joint.nq == 2]
+        return _index_pairs(plain), _index_pairs(continuous)
 
     def neutral_angles(self) -> np.ndarray:
         """The model's neutral configuration (pinocchio's `neutral`) as joint angles (K,) [rad]."""
@@ -200,6 +208,11 @@ def _load_folder(name: str, folder: Path) -> RobotProfile:
         model=model,
         end_effector_frame=spec.get("end_effector_frame", "end_effector_link"),
     )
+
+
+def _index_pairs(pairs: list[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
+    array = np.array(pairs, dtype=int).reshape(-1, 2)
+    return array[:, 0], array[:, 1]
 
 
 def _per_joint(values: list[float], dof: int, robot: str, key: str) -> np.ndarray:
