@@ -25,6 +25,14 @@ def test_readme_cli_example_plans() -> None:
     assert response["status"] == "optimal" and response["degree"] == 5
 
 
+def test_readme_poses_example_plans() -> None:
+    block = next(b for b in code_blocks("bash") if '"poses"' in b)
+    completed = subprocess.run(["bash", "-c", block], capture_output=True, text=True, timeout=120, check=False)
+    assert completed.returncode == 0, completed.stderr
+    response = json.loads(completed.stdout)
+    assert response["status"] == "optimal" and len(response["waypoints"]) == 3
+
+
 def test_readme_grpc_client_example_runs() -> None:
     block = next(b for b in code_blocks("python") if "PlannerStub" in b)
     running = RunningServer(settings()).start()
