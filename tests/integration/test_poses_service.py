@@ -75,6 +75,13 @@ def test_a_plan_through_poses_over_both_protocols(
     assert metric_value(metrics, "trajplan_stage_duration_seconds_count", {"stage": "ik"}) >= 2
 
 
+def test_the_documented_example_plans(rest: httpx.Client) -> None:
+    openapi = rest.get("/openapi.json").json()
+    examples = openapi["paths"]["/plan"]["post"]["requestBody"]["content"]["application/json"]["examples"]
+    response = rest.post("/plan", json=examples["three tool poses"]["value"])
+    assert response.status_code == 200 and len(response.json()["waypoints"]) == 3, response.text
+
+
 def test_joint_waypoints_get_no_waypoints_back(rest: httpx.Client, stub: planner_pb2_grpc.PlannerStub) -> None:
     request = {"waypoints": [[0.0] * 6, [0.3] * 6]}
     assert "waypoints" not in rest.post("/plan", json=request).json()

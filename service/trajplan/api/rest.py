@@ -19,7 +19,13 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from trajplan import __version__
 from trajplan.api.errors import codes_for, codes_for_kind, kind_for_http_status, retry_after_s
-from trajplan.api.schemas import EXAMPLE_REQUEST, PlanRequestModel, PlanResponseModel, error_field
+from trajplan.api.schemas import (
+    EXAMPLE_POSES_REQUEST,
+    EXAMPLE_REQUEST,
+    PlanRequestModel,
+    PlanResponseModel,
+    error_field,
+)
 from trajplan.errors import TrajplanError
 from trajplan.metrics import CONTENT_TYPE, Metrics
 from trajplan.runtime.service import PlanningService
@@ -132,7 +138,10 @@ def create_app(
         request: Request,
         body: Annotated[
             PlanRequestModel,
-            Body(openapi_examples={"three waypoints": {"summary": "a 3-waypoint plan", "value": EXAMPLE_REQUEST}}),
+            Body(openapi_examples={
+                "three waypoints": {"summary": "a 3-waypoint plan", "value": EXAMPLE_REQUEST},
+                "three tool poses": {"summary": "a plan through 3 tool poses", "value": EXAMPLE_POSES_REQUEST},
+            }),
         ],
         service: Annotated[PlanningService, Depends(get_service)],
     ) -> Response:

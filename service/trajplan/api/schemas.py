@@ -26,6 +26,19 @@ EXAMPLE_REQUEST: dict[str, Any] = {
 }
 
 
+# Three tool poses of the Gen3 (its configurations [0.2, 0.6, 1.6, 0.3, 0.9, 0.1] and two near it), 4 decimals.
+EXAMPLE_POSES_REQUEST: dict[str, Any] = {
+    "robot": DEFAULT_ROBOT,
+    "poses": [
+        {"position": [-0.1765, 0.0767, 0.7439], "orientation": [0.8037, -0.0327, -0.5464, -0.2335]},
+        {"position": [-0.0757, 0.0748, 0.8191], "orientation": [0.7423, -0.0895, -0.5664, -0.3466]},
+        {"position": [-0.1363, 0.2094, 0.6978], "orientation": [0.8245, -0.0431, -0.2796, -0.4901]},
+    ],
+    "seed": [0.0, 0.5, 1.5, 0.0, 1.0, 0.0],
+    "jerk_weight": 0.5,
+}
+
+
 class LimitOverrides(BaseModel):
     """Per-joint overrides of the robot's limits, each K positive numbers."""
 

@@ -112,11 +112,11 @@ def joint_waypoints(profile: RobotProfile, targets: PoseTargets, *, deadline: fl
             raise DeadlineExceeded(f"the deadline passed while solving the inverse kinematics of poses[{i}]")
         solution = solve_pose(profile, targets.placement(i), previous)
         if solution is None:
-            source = f"poses[{i - 1}]'s solution" if i else "the seed"
+            source = f"poses[{i - 1}]'s solution" if i else "the seed (a seed nearer its solution may help)"
             raise InvalidRequest(
                 f"poses[{i}]",
                 f"no inverse-kinematics solution within {POSITION_TOLERANCE_M:g} m and {ORIENTATION_TOLERANCE_RAD:g} "
-                f"rad (within the joint position limits) was found from {source}; the pose may be out of reach",
+                f"rad inside the joint position limits was found from {source}; the pose may be out of reach",
             )
         solution = unwrapped(solution, previous, continuous)
         if i:
