@@ -264,8 +264,8 @@ class PlanningService:
 
     async def _problem(self, request: PlanRequestModel, budget: Deadline) -> PlanProblem:
         """The request's problem within the configured bounds. Raises InvalidRequest naming the field, and
-        DeadlineExceeded when the inverse kinematics of its poses (run in a thread: about 0.5 ms a pose, so that
-        the event loop keeps serving meanwhile) did not finish within the budget."""
+        DeadlineExceeded when the inverse kinematics of its poses did not finish within the budget. The IK runs in a
+        thread (48 poses: 24-87 ms measured on 2 loaded cores; 1000: about 1 s), so the event loop keeps serving."""
         if request.timeout_ms is not None and request.timeout_ms > self.settings.max_timeout_ms:
             raise InvalidRequest(
                 "timeout_ms",
@@ -331,8 +331,10 @@ class PlanningService:
             )
             timings["samples"] = (time.monotonic() - begin) * 1e3
         timings["total"] = (time.monotonic() - start) * 1e3
-        for stage in ("queue", "inference", "sqp", "total", *(["ik"] if ik_ms is not None else [])):
+        for stage in ("queue", "inference", "sqp", "total"):
             self.metrics.observe_stage(stage, float(timings.get(stage, 0.0)))
+        if ik_ms is not None:
+            self.metrics.observe_stage("ik", ik_ms)
         self.metrics.sqp_iterations.observe(result.get("iterations", 0))
         return result
 
