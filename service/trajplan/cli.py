@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from typing import TYPE_CHECKING, Any
 
 from trajplan.errors import TrajplanError
@@ -180,14 +181,19 @@ def _plan_one(cache: Any, data: Any) -> dict[str, Any]:
 
     try:
         request = parse_request(data)
-        return _planned(cache, request, request.to_problem(), DEFAULT_MAX_SAMPLES)
+        begin = time.perf_counter()
+        problem = request.to_problem()
+        ik_ms = (time.perf_counter() - begin) * 1e3 if request.poses is not None else None
+        return _planned(cache, request, problem, DEFAULT_MAX_SAMPLES, ik_ms)
     except TrajplanError as exc:
         return {"error": exc.to_dict()}
 
 
-def _planned(cache: Any, request: PlanRequestModel, problem: PlanProblem, max_samples: int) -> dict[str, Any]:
-    """The response dict of `problem` planned with `request`'s options, samples within `max_samples` values.
-    Raises TrajplanError."""
+def _planned(
+    cache: Any, request: PlanRequestModel, problem: PlanProblem, max_samples: int, ik_ms: float | None = None
+) -> dict[str, Any]:
+    """The response dict of `problem` planned with `request`'s options, samples within `max_samples` values; with
+    `poses`, the joint waypoints inverse kinematics found (in `ik_ms` [ms]). Raises TrajplanError."""
     from trajplan.core.planner import plan
     from trajplan.core.robot import load_profile
     from trajplan.runtime.service import capped_samples
@@ -199,6 +205,10 @@ def _planned(cache: Any, request: PlanRequestModel, problem: PlanProblem, max_sa
     result["warm_start_note"] = (
         "the trajplan CLI loads no model: planned from the heuristic start" if request.warm_start == "model" else None
     )
+    if request.poses is not None:
+        result["waypoints"] = problem.waypoints.tolist()
+        if ik_ms is not None:
+            result["timings_ms"]["ik"] = ik_ms
     if rate is not None:
         result["samples"] = capped_samples(
             result["knots"], result["coefficients"], rate, max_samples,

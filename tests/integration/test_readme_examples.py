@@ -45,6 +45,14 @@ def test_readme_front_example_gives_a_front() -> None:
     assert durations == sorted(durations)
 
 
+def test_readme_poses_example_plans() -> None:
+    block = next(b for b in code_blocks("bash") if '"poses"' in b)
+    completed = subprocess.run(["bash", "-c", block], capture_output=True, text=True, timeout=120, check=False)
+    assert completed.returncode == 0, completed.stderr
+    response = json.loads(completed.stdout)
+    assert response["status"] == "optimal" and len(response["waypoints"]) == 3
+
+
 def test_readme_python_client_example_runs() -> None:
     block = next(b for b in code_blocks("python") if "trajplan_client" in b)
     running = RunningServer(settings()).start()

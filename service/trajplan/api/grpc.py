@@ -63,7 +63,13 @@ def _scalars(message_type: type[Message]) -> tuple[str, ...]:
 def request_to_dict(message: planner_pb2.PlanRequest | planner_pb2.PlanFrontRequest) -> dict[str, Any]:
     """A PlanRequest (or the PlanRequest fields of a PlanFrontRequest) → the REST JSON request object (absent
     optional fields are left out)."""
-    data: dict[str, Any] = {"waypoints": [list(w.positions) for w in message.waypoints]}
+    data: dict[str, Any] = {}
+    if message.waypoints:  # proto3 cannot tell an empty list from none: empty is absent
+        data["waypoints"] = [list(w.positions) for w in message.waypoints]
+    if message.poses:
+        data["poses"] = [{"position": list(p.position), "orientation": list(p.orientation)} for p in message.poses]
+    if message.HasField("seed"):
+        data["seed"] = list(message.seed.values)
     for name in _scalars(type(message)):
         if message.HasField(name):
             data[name] = getattr(message, name)
@@ -107,7 +113,12 @@ def front_request_from_dict(data: dict[str, Any]) -> planner_pb2.PlanFrontReques
 
 def _request_fields(message_type: type[Message], data: dict[str, Any]) -> dict[str, Any]:
     fields: dict[str, Any] = {k: data[k] for k in _scalars(message_type) if data.get(k) is not None}
-    fields["waypoints"] = [planner_pb2.Waypoint(positions=row) for row in data.get("waypoints", [])]
+    fields["waypoints"] = [planner_pb2.Waypoint(positions=row) for row in data.get("waypoints") or []]
+    fields["poses"] = [
+        planner_pb2.Pose(position=pose["position"], orientation=pose["orientation"]) for pose in data.get("poses") or []
+    ]
+    if data.get("seed") is not None:
+        fields["seed"] = planner_pb2.JointValues(values=data["seed"])
     if data.get("limits") is not None:
         fields["limits"] = planner_pb2.Limits(**_joint_values_from_dict(data["limits"]))
     for name in STATE_FIELDS:
@@ -132,6 +143,7 @@ def response_from_dict(data: dict[str, Any]) -> planner_pb2.PlanResponse:
         max_limit_ratio=data["max_limit_ratio"],
         timings_ms=data["timings_ms"],
         solver_status=data.get("solver_status", ""),
+        waypoints=[planner_pb2.Waypoint(positions=row) for row in data.get("waypoints") or []],
     )
     if data.get("model_version") is not None:
         message.model_version = data["model_version"]
@@ -188,6 +200,8 @@ def response_to_dict(message: planner_pb2.PlanResponse) -> dict[str, Any]:
         "timings_ms": dict(message.timings_ms),
         "solver_status": message.solver_status,
     }
+    if message.waypoints:
+        data["waypoints"] = [list(w.positions) for w in message.waypoints]
     if message.HasField("samples"):
         data["samples"] = samples_to_dict(message.samples)
     return data

@@ -22,6 +22,7 @@ from trajplan import __version__
 from trajplan.api.errors import codes_for, codes_for_kind, kind_for_http_status, retry_after_s
 from trajplan.api.schemas import (
     EXAMPLE_FRONT_REQUEST,
+    EXAMPLE_POSES_REQUEST,
     EXAMPLE_REQUEST,
     ErrorResponse,
     FrontRequestModel,
@@ -182,6 +183,7 @@ def create_app(
                     "summary": "samples at 100 Hz as a ROS JointTrajectory",
                     "value": EXAMPLE_REQUEST | {"sample_rate_hz": 100, "sample_format": "joint_trajectory"},
                 },
+                "three tool poses": {"summary": "a plan through 3 tool poses", "value": EXAMPLE_POSES_REQUEST},
             }),
         ],
         service: Annotated[PlanningService, Depends(get_service)],

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Literal, TypeVar
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 from pydantic.json_schema import SkipJsonSchema
 from pydantic_core import PydanticCustomError
@@ -16,8 +17,9 @@ from pydantic_core import PydanticCustomError
 from trajplan.core.front import FIELD as FRONT_FIELD
 from trajplan.core.front import MAX_WEIGHTS, MIN_WEIGHTS, check_jerk_weights
 from trajplan.core.planner import AUTO_KNOTS_PER_INTERVAL, DEFAULT_KNOTS_PER_INTERVAL, MAX_KNOTS_PER_INTERVAL
+from trajplan.core.poses import PoseTargets, joint_waypoints
 from trajplan.core.problem import DEFAULT_MAX_WAYPOINTS, PlanProblem
-from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry, shipped_robots
+from trajplan.core.robot import DEFAULT_ROBOT, RobotProfile, RobotRegistry, shipped_robots
 from trajplan.errors import InvalidRequest
 
 MAX_SAMPLE_RATE_HZ = 10_000.0
@@ -26,6 +28,19 @@ ModelT = TypeVar("ModelT", bound=BaseModel)
 EXAMPLE_REQUEST: dict[str, Any] = {
     "robot": DEFAULT_ROBOT,
     "waypoints": [[0, 0, 0, 0, 0, 0], [0.6, 0.3, -0.4, 0.5, 0.2, 1.0], [1.2, -0.2, 0.3, 1.0, -0.4, 2.0]],
+    "jerk_weight": 0.5,
+}
+
+
+# Three tool poses of the Gen3 (its configurations [0.2, 0.6, 1.6, 0.3, 0.9, 0.1] and two near it), 4 decimals.
+EXAMPLE_POSES_REQUEST: dict[str, Any] = {
+    "robot": DEFAULT_ROBOT,
+    "poses": [
+        {"position": [-0.1765, 0.0767, 0.7439], "orientation": [0.8037, -0.0327, -0.5464, -0.2335]},
+        {"position": [-0.0757, 0.0748, 0.8191], "orientation": [0.7423, -0.0895, -0.5664, -0.3466]},
+        {"position": [-0.1363, 0.2094, 0.6978], "orientation": [0.8245, -0.0431, -0.2796, -0.4901]},
+    ],
+    "seed": [0.0, 0.5, 1.5, 0.0, 1.0, 0.0],
     "jerk_weight": 0.5,
 }
 
@@ -49,6 +64,13 @@ class JointStateModel(BaseModel):
     acceleration: list[float] | None = Field(
         default=None, description="rad/s² per joint, within the acceleration limits"
     )
+class PoseModel(BaseModel):
+    """A tool pose: the end-effector frame's placement in the robot's base frame."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+    position: list[float] = Field(description="[x, y, z] [m]")
+    orientation: list[float] = Field(description="unit quaternion [x, y, z, w]")
 
 
 class PlanRequestModel(BaseModel):
@@ -57,7 +79,19 @@ class PlanRequestModel(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra={"examples": [EXAMPLE_REQUEST]})
 
     robot: str = Field(default=DEFAULT_ROBOT, description="robot profile name")
-    waypoints: list[list[float]] = Field(min_length=2, description="I × K joint values [rad], I ≥ 2")
+    waypoints: list[list[float]] | None = Field(
+        default=None, min_length=2,
+        description="I × K joint values [rad], I ≥ 2; exactly one of `waypoints` and `poses`",
+    )
+    poses: list[PoseModel] | None = Field(
+        default=None,
+        description="instead of `waypoints`: I ≥ 2 tool poses in the base frame, turned into joint waypoints by "
+        "inverse kinematics (each solved from the one before; the response's `waypoints` are the result)",
+    )
+    seed: list[float] | None = Field(
+        default=None, description="with `poses`: K joint values [rad] the first pose's inverse kinematics starts "
+        "from; default the robot's neutral pose",
+    )
     jerk_weight: float = Field(default=0.5, description="λ in λ·J + (1 − λ)·T, in [0, 1)")
     limits: LimitOverrides | None = None
     warm_start: Literal["auto", "model", "heuristic"] = Field(
@@ -99,22 +133,44 @@ class PlanRequestModel(BaseModel):
         return self.limits.model_dump() if self.limits is not None else {}
 
     def to_problem(
-        self, robots: RobotRegistry | None = None, *, max_waypoints: int = DEFAULT_MAX_WAYPOINTS
+        self,
+        robots: RobotRegistry | None = None,
+        *,
+        max_waypoints: int = DEFAULT_MAX_WAYPOINTS,
+        deadline: float | None = None,
     ) -> PlanProblem:
-        """Validate against the robot profile, looked up by name in `robots` (default: the shipped profiles).
-        Raises InvalidRequest (or UnknownRobot) naming the field."""
+        """Validate against the robot profile, looked up by name in `robots` (default: the shipped profiles); with
+        `poses`, their inverse kinematics gives the waypoints (stopped at `deadline`, time.monotonic() [s]).
+        Raises InvalidRequest (or UnknownRobot) naming the field, DeadlineExceeded."""
         profile = (robots or shipped_robots()).load(self.robot)
         if "sample_format" in self.model_fields_set and self.sample_rate_hz is None:
             raise InvalidRequest("sample_format", "needs sample_rate_hz: without a rate no samples are returned")
+        waypoints = self._joint_waypoints(profile, max_waypoints, deadline)
         return PlanProblem.create(
             profile,
-            self.waypoints,
+            waypoints,
             self.jerk_weight,
             self.limit_overrides(),
             start_state=self.start_state.model_dump() if self.start_state is not None else None,
             end_state=self.end_state.model_dump() if self.end_state is not None else None,
             max_waypoints=max_waypoints,
         )
+
+    def _joint_waypoints(
+        self, profile: RobotProfile, max_waypoints: int, deadline: float | None
+    ) -> list[list[float]] | np.ndarray:
+        """The request's joint waypoints: given, or found by inverse kinematics for its poses."""
+        if self.poses is None:
+            if self.waypoints is None:
+                raise InvalidRequest("waypoints", "required: I × K joint values, or tool poses in `poses` instead")
+            if self.seed is not None:
+                raise InvalidRequest("seed", "is where the inverse kinematics of `poses` starts: only with poses")
+            return self.waypoints
+        if self.waypoints is not None:
+            raise InvalidRequest("poses", "give either waypoints (joint values) or poses (tool poses), not both")
+        poses = [pose.model_dump() for pose in self.poses]
+        targets = PoseTargets.create(profile, poses, self.seed, max_poses=max_waypoints)
+        return joint_waypoints(profile, targets, deadline=deadline)
 
 
 class SampleArrays(BaseModel):
@@ -195,6 +251,9 @@ class PlanResponseModel(BaseModel):
     iterations: int = Field(description="SQP iterations, 0 when refine is false")
     warm_start: Literal["model", "heuristic"] = Field(description="the warm start actually used")
     warm_start_note: str | None = Field(default=None, description="why the start differs from the one asked for")
+    waypoints: list[list[float]] | None = Field(
+        default=None, description="only with `poses`: the I × K joint waypoints [rad] inverse kinematics found"
+    )
     model_version: str | None = Field(description="the model that gave the warm start, else null")
     max_limit_ratio: dict[str, float] = Field(
         description="largest |value| / limit over the trajectory: position, velocity, acceleration, jerk"

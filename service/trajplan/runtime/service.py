@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import json
 import logging
 import time
@@ -290,12 +291,14 @@ class PlanningService:
         """
         start = time.monotonic()
         self._check_open()
-        problem = self._problem(request)
         budget = self._deadline(request, start, deadline, margin_s)
+        begin = time.monotonic()
+        problem = await self._problem(request, budget)
+        ik_ms = (time.monotonic() - begin) * 1e3 if request.poses is not None else None
 
         async def planned() -> dict[str, Any]:
             (warm,) = await self._warm_starts(request, [problem], budget.at)
-            return await self._plan(request, problem, warm, start, budget.at, self.settings.max_samples)
+            return await self._plan(request, problem, warm, start, budget.at, self.settings.max_samples, ik_ms)
 
         return await self._admitted(1, budget, planned)
 
@@ -314,18 +317,22 @@ class PlanningService:
         """
         start = time.monotonic()
         self._check_open()
-        problems = request.to_problems(
-            self.robots, max_waypoints=self.settings.max_waypoints,
+        budget = self._deadline(request, start, deadline, margin_s)
+        to_problems = functools.partial(
+            request.to_problems, self.robots, max_waypoints=self.settings.max_waypoints,
             max_weights=min(MAX_WEIGHTS, self.settings.max_batch_size),
         )
+        begin = time.monotonic()
+        # with poses, their inverse kinematics (once for every weight) runs in a thread, as for one plan
+        problems = await asyncio.to_thread(to_problems) if request.poses is not None else to_problems()
+        ik_ms = (time.monotonic() - begin) * 1e3 if request.poses is not None else None
         max_samples = self.settings.max_samples // len(problems)
         self._check_bounds(request, problems[0], max_samples)
-        budget = self._deadline(request, start, deadline, margin_s)
 
         async def planned() -> dict[str, Any]:
             starts = await self._warm_starts(request, problems, budget.at)
             tasks = [
-                asyncio.ensure_future(self._plan(request, problem, warm, start, budget.at, max_samples))
+                asyncio.ensure_future(self._plan(request, problem, warm, start, budget.at, max_samples, ik_ms))
                 for problem, warm in zip(problems, starts, strict=True)
             ]
             try:
@@ -374,9 +381,20 @@ class PlanningService:
         finally:
             self._release(plans)
 
-    def _problem(self, request: PlanRequestModel) -> PlanProblem:
-        """The request's problem within the configured bounds. Raises InvalidRequest naming the field."""
-        problem = request.to_problem(self.robots, max_waypoints=self.settings.max_waypoints)
+    async def _problem(self, request: PlanRequestModel, budget: Deadline) -> PlanProblem:
+        """The request's problem within the configured bounds. Raises InvalidRequest naming the field, and
+        DeadlineExceeded when the inverse kinematics of its poses did not finish within the budget. The IK runs in a
+        thread (48 poses: 24-87 ms measured on 2 loaded cores; 1000: about 1 s), so the event loop keeps serving."""
+        if request.poses is None:
+            problem = request.to_problem(self.robots, max_waypoints=self.settings.max_waypoints)
+        else:
+            try:
+                problem = await asyncio.to_thread(
+                    request.to_problem, self.robots, max_waypoints=self.settings.max_waypoints, deadline=budget.at
+                )
+            except DeadlineExceeded:
+                self.metrics.rejections.labels(reason="deadline_exceeded").inc()
+                raise DeadlineExceeded(f"the plan did not finish within {budget.quoted}") from None
         self._check_bounds(request, problem, self.settings.max_samples)
         return problem
 
@@ -407,9 +425,10 @@ class PlanningService:
 
     async def _plan(
         self, request: PlanRequestModel, problem: PlanProblem, warm: WarmStart, start: float, deadline: float,
-        max_samples: int,
+        max_samples: int, ik_ms: float | None = None,
     ) -> dict[str, Any]:
-        """One problem through the worker pool from `warm`, its samples (at most `max_samples` values) added."""
+        """One problem through the worker pool from `warm`, its samples (at most `max_samples` values) added;
+        `ik_ms`: milliseconds its poses' inverse kinematics took (None: no poses)."""
         options: dict[str, Any] = {
             "initial_intervals": warm.intervals,
             "warm_start": warm.label,
@@ -426,6 +445,9 @@ class PlanningService:
             note = "the model's prediction was unusable or left a position range: planned from the heuristic start"
         result["warm_start_note"] = note
         timings: dict[str, float] = result["timings_ms"]
+        if ik_ms is not None:
+            result["waypoints"] = problem.waypoints.tolist()
+            timings["ik"] = ik_ms
         if request.sample_rate_hz is not None:
             begin = time.monotonic()
             result["samples"] = await asyncio.to_thread(
@@ -436,6 +458,8 @@ class PlanningService:
         timings["total"] = (time.monotonic() - start) * 1e3
         for stage in ("queue", "inference", "sqp", "total"):
             self.metrics.observe_stage(stage, float(timings.get(stage, 0.0)))
+        if ik_ms is not None:
+            self.metrics.observe_stage("ik", ik_ms)
         self.metrics.sqp_iterations.observe(result.get("iterations", 0))
         return result
 

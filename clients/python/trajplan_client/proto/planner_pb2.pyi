@@ -24,6 +24,14 @@ class JointValues(_message.Message):
     values: _containers.RepeatedScalarFieldContainer[float]
     def __init__(self, values: _Optional[_Iterable[float]] = ...) -> None: ...
 
+class Pose(_message.Message):
+    __slots__ = ("position", "orientation")
+    POSITION_FIELD_NUMBER: _ClassVar[int]
+    ORIENTATION_FIELD_NUMBER: _ClassVar[int]
+    position: _containers.RepeatedScalarFieldContainer[float]
+    orientation: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, position: _Optional[_Iterable[float]] = ..., orientation: _Optional[_Iterable[float]] = ...) -> None: ...
+
 class Limits(_message.Message):
     __slots__ = ("velocity", "acceleration", "jerk")
     VELOCITY_FIELD_NUMBER: _ClassVar[int]
@@ -43,7 +51,7 @@ class JointState(_message.Message):
     def __init__(self, velocity: _Optional[_Union[JointValues, _Mapping]] = ..., acceleration: _Optional[_Union[JointValues, _Mapping]] = ...) -> None: ...
 
 class PlanRequest(_message.Message):
-    __slots__ = ("robot", "waypoints", "jerk_weight", "limits", "warm_start", "refine", "sample_rate_hz", "timeout_ms", "knots_per_interval", "start_state", "end_state", "sample_format")
+    __slots__ = ("robot", "waypoints", "jerk_weight", "limits", "warm_start", "refine", "sample_rate_hz", "timeout_ms", "knots_per_interval", "start_state", "end_state", "sample_format", "poses", "seed")
     ROBOT_FIELD_NUMBER: _ClassVar[int]
     WAYPOINTS_FIELD_NUMBER: _ClassVar[int]
     JERK_WEIGHT_FIELD_NUMBER: _ClassVar[int]
@@ -56,6 +64,8 @@ class PlanRequest(_message.Message):
     START_STATE_FIELD_NUMBER: _ClassVar[int]
     END_STATE_FIELD_NUMBER: _ClassVar[int]
     SAMPLE_FORMAT_FIELD_NUMBER: _ClassVar[int]
+    POSES_FIELD_NUMBER: _ClassVar[int]
+    SEED_FIELD_NUMBER: _ClassVar[int]
     robot: str
     waypoints: _containers.RepeatedCompositeFieldContainer[Waypoint]
     jerk_weight: float
@@ -68,7 +78,9 @@ class PlanRequest(_message.Message):
     start_state: JointState
     end_state: JointState
     sample_format: str
-    def __init__(self, robot: _Optional[str] = ..., waypoints: _Optional[_Iterable[_Union[Waypoint, _Mapping]]] = ..., jerk_weight: _Optional[float] = ..., limits: _Optional[_Union[Limits, _Mapping]] = ..., warm_start: _Optional[str] = ..., refine: _Optional[bool] = ..., sample_rate_hz: _Optional[float] = ..., timeout_ms: _Optional[float] = ..., knots_per_interval: _Optional[int] = ..., start_state: _Optional[_Union[JointState, _Mapping]] = ..., end_state: _Optional[_Union[JointState, _Mapping]] = ..., sample_format: _Optional[str] = ...) -> None: ...
+    poses: _containers.RepeatedCompositeFieldContainer[Pose]
+    seed: JointValues
+    def __init__(self, robot: _Optional[str] = ..., waypoints: _Optional[_Iterable[_Union[Waypoint, _Mapping]]] = ..., jerk_weight: _Optional[float] = ..., limits: _Optional[_Union[Limits, _Mapping]] = ..., warm_start: _Optional[str] = ..., refine: _Optional[bool] = ..., sample_rate_hz: _Optional[float] = ..., timeout_ms: _Optional[float] = ..., knots_per_interval: _Optional[int] = ..., start_state: _Optional[_Union[JointState, _Mapping]] = ..., end_state: _Optional[_Union[JointState, _Mapping]] = ..., sample_format: _Optional[str] = ..., poses: _Optional[_Iterable[_Union[Pose, _Mapping]]] = ..., seed: _Optional[_Union[JointValues, _Mapping]] = ...) -> None: ...
 
 class JointTrajectoryPoint(_message.Message):
     __slots__ = ("time_from_start", "positions", "velocities", "accelerations")
@@ -107,7 +119,7 @@ class Samples(_message.Message):
     def __init__(self, t: _Optional[_Iterable[float]] = ..., position: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ..., velocity: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ..., acceleration: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ..., jerk: _Optional[_Iterable[_Union[JointValues, _Mapping]]] = ..., joint_trajectory: _Optional[_Union[JointTrajectory, _Mapping]] = ...) -> None: ...
 
 class PlanResponse(_message.Message):
-    __slots__ = ("status", "degree", "knots", "coefficients", "waypoint_times", "duration", "jerk", "objective", "iterations", "warm_start", "model_version", "max_limit_ratio", "timings_ms", "solver_status", "samples", "warm_start_note")
+    __slots__ = ("status", "degree", "knots", "coefficients", "waypoint_times", "duration", "jerk", "objective", "iterations", "warm_start", "model_version", "max_limit_ratio", "timings_ms", "solver_status", "samples", "warm_start_note", "waypoints")
     class MaxLimitRatioEntry(_message.Message):
         __slots__ = ("key", "value")
         KEY_FIELD_NUMBER: _ClassVar[int]
@@ -138,6 +150,7 @@ class PlanResponse(_message.Message):
     SOLVER_STATUS_FIELD_NUMBER: _ClassVar[int]
     SAMPLES_FIELD_NUMBER: _ClassVar[int]
     WARM_START_NOTE_FIELD_NUMBER: _ClassVar[int]
+    WAYPOINTS_FIELD_NUMBER: _ClassVar[int]
     status: str
     degree: int
     knots: _containers.RepeatedScalarFieldContainer[float]
@@ -154,10 +167,11 @@ class PlanResponse(_message.Message):
     solver_status: str
     samples: Samples
     warm_start_note: str
-    def __init__(self, status: _Optional[str] = ..., degree: _Optional[int] = ..., knots: _Optional[_Iterable[float]] = ..., coefficients: _Optional[_Iterable[_Union[ControlPoint, _Mapping]]] = ..., waypoint_times: _Optional[_Iterable[float]] = ..., duration: _Optional[float] = ..., jerk: _Optional[float] = ..., objective: _Optional[float] = ..., iterations: _Optional[int] = ..., warm_start: _Optional[str] = ..., model_version: _Optional[str] = ..., max_limit_ratio: _Optional[_Mapping[str, float]] = ..., timings_ms: _Optional[_Mapping[str, float]] = ..., solver_status: _Optional[str] = ..., samples: _Optional[_Union[Samples, _Mapping]] = ..., warm_start_note: _Optional[str] = ...) -> None: ...
+    waypoints: _containers.RepeatedCompositeFieldContainer[Waypoint]
+    def __init__(self, status: _Optional[str] = ..., degree: _Optional[int] = ..., knots: _Optional[_Iterable[float]] = ..., coefficients: _Optional[_Iterable[_Union[ControlPoint, _Mapping]]] = ..., waypoint_times: _Optional[_Iterable[float]] = ..., duration: _Optional[float] = ..., jerk: _Optional[float] = ..., objective: _Optional[float] = ..., iterations: _Optional[int] = ..., warm_start: _Optional[str] = ..., model_version: _Optional[str] = ..., max_limit_ratio: _Optional[_Mapping[str, float]] = ..., timings_ms: _Optional[_Mapping[str, float]] = ..., solver_status: _Optional[str] = ..., samples: _Optional[_Union[Samples, _Mapping]] = ..., warm_start_note: _Optional[str] = ..., waypoints: _Optional[_Iterable[_Union[Waypoint, _Mapping]]] = ...) -> None: ...
 
 class PlanFrontRequest(_message.Message):
-    __slots__ = ("robot", "waypoints", "limits", "warm_start", "refine", "sample_rate_hz", "timeout_ms", "knots_per_interval", "start_state", "end_state", "sample_format", "jerk_weights")
+    __slots__ = ("robot", "waypoints", "limits", "warm_start", "refine", "sample_rate_hz", "timeout_ms", "knots_per_interval", "start_state", "end_state", "poses", "seed", "sample_format", "jerk_weights")
     ROBOT_FIELD_NUMBER: _ClassVar[int]
     WAYPOINTS_FIELD_NUMBER: _ClassVar[int]
     LIMITS_FIELD_NUMBER: _ClassVar[int]
@@ -168,6 +182,8 @@ class PlanFrontRequest(_message.Message):
     KNOTS_PER_INTERVAL_FIELD_NUMBER: _ClassVar[int]
     START_STATE_FIELD_NUMBER: _ClassVar[int]
     END_STATE_FIELD_NUMBER: _ClassVar[int]
+    POSES_FIELD_NUMBER: _ClassVar[int]
+    SEED_FIELD_NUMBER: _ClassVar[int]
     SAMPLE_FORMAT_FIELD_NUMBER: _ClassVar[int]
     JERK_WEIGHTS_FIELD_NUMBER: _ClassVar[int]
     robot: str
@@ -180,9 +196,11 @@ class PlanFrontRequest(_message.Message):
     knots_per_interval: int
     start_state: JointState
     end_state: JointState
+    poses: _containers.RepeatedCompositeFieldContainer[Pose]
+    seed: JointValues
     sample_format: str
     jerk_weights: _containers.RepeatedScalarFieldContainer[float]
-    def __init__(self, robot: _Optional[str] = ..., waypoints: _Optional[_Iterable[_Union[Waypoint, _Mapping]]] = ..., limits: _Optional[_Union[Limits, _Mapping]] = ..., warm_start: _Optional[str] = ..., refine: _Optional[bool] = ..., sample_rate_hz: _Optional[float] = ..., timeout_ms: _Optional[float] = ..., knots_per_interval: _Optional[int] = ..., start_state: _Optional[_Union[JointState, _Mapping]] = ..., end_state: _Optional[_Union[JointState, _Mapping]] = ..., sample_format: _Optional[str] = ..., jerk_weights: _Optional[_Iterable[float]] = ...) -> None: ...
+    def __init__(self, robot: _Optional[str] = ..., waypoints: _Optional[_Iterable[_Union[Waypoint, _Mapping]]] = ..., limits: _Optional[_Union[Limits, _Mapping]] = ..., warm_start: _Optional[str] = ..., refine: _Optional[bool] = ..., sample_rate_hz: _Optional[float] = ..., timeout_ms: _Optional[float] = ..., knots_per_interval: _Optional[int] = ..., start_state: _Optional[_Union[JointState, _Mapping]] = ..., end_state: _Optional[_Union[JointState, _Mapping]] = ..., poses: _Optional[_Iterable[_Union[Pose, _Mapping]]] = ..., seed: _Optional[_Union[JointValues, _Mapping]] = ..., sample_format: _Optional[str] = ..., jerk_weights: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class FrontPoint(_message.Message):
     __slots__ = ("jerk_weight", "duration", "jerk")
