@@ -23,6 +23,7 @@ import pinocchio as pin
 
 from trajplan.core.problem import MAX_ABS_POSITION
 from trajplan.core.robot import RobotProfile
+from trajplan.core.validation import finite_number
 from trajplan.errors import DeadlineExceeded, InvalidRequest
 
 POSITION_TOLERANCE_M = 1e-4
