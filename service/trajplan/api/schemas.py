@@ -224,7 +224,8 @@ class FrontRequestModel(PlanRequestModel):
     def plan_request(self, jerk_weight: float) -> PlanRequestModel:
         """The plan request for one of the weights: every field of this request, `jerk_weight` set."""
         fields = {name: getattr(self, name) for name in PlanRequestModel.model_fields if name != "jerk_weight"}
-        return PlanRequestModel.model_construct(**fields, jerk_weight=jerk_weight)
+        given = (self.model_fields_set & set(fields)) | {"jerk_weight"}  # what the client set, as for one plan
+        return PlanRequestModel.model_construct(given, **fields, jerk_weight=jerk_weight)
 
     def to_problems(
         self, robots: RobotRegistry | None = None, *, max_waypoints: int = DEFAULT_MAX_WAYPOINTS,
