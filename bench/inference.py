@@ -21,9 +21,7 @@ import torch
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import load_profile
 from trajplan.learn.dataset import tool_path
-from trajplan.runtime.model_store import ModelWarmStart, load_model, resolve
-
-STORE = Path(__file__).resolve().parents[1] / "model_store"
+from trajplan.runtime.model_store import SHIPPED_STORE, ModelWarmStart, load_model, resolve
 
 
 def _median_ms(function: Callable[[], object], repeats: int) -> float:
@@ -45,7 +43,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=20)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    directory = args.model or resolve(STORE, "kinova_gen3_6dof")
+    directory = args.model or resolve(SHIPPED_STORE, "kinova_gen3_6dof")
     predictor = ModelWarmStart(load_model(directory), max_batch=args.batch)
     profile = load_profile(predictor.robot)
     print(f"model {directory} ({predictor.loaded.config.architecture}), batch {args.batch}, "

@@ -17,7 +17,7 @@ from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import load_profile
 from trajplan.core.sqp import SqpSolver
 from trajplan.learn.dataset import tool_path
-from trajplan.runtime.service import SHIPPED_STORE, load_predictor
+from trajplan.runtime.model_store import SHIPPED_STORE, load_predictor
 
 
 def main() -> None:

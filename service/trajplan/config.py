@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 MIB = 1024 * 1024
@@ -96,7 +96,8 @@ class Settings(BaseSettings):
     model_dir: Path | None = Field(
         default=None,
         description="a model store (model_store/, its robot's DEFAULT version is loaded) or one model version's "
-        "folder; unset: the model_store/ shipped beside the package when it holds a default model, else none",
+        "folder; unset: the store installed with the package (trajplan/model_store) when it holds a default "
+        "model, else none",
     )
 
     @field_validator("model_dir")
@@ -131,4 +132,9 @@ class Settings(BaseSettings):
     def load(cls, **overrides: Any) -> Settings:
         """Settings from the environment with `overrides` (command-line flags) on top; None means not given."""
         return cls(**{k: v for k, v in overrides.items() if v is not None})
+
+
+def setting_errors(error: ValidationError) -> list[str]:
+    """One line per refused setting, naming it: "invalid setting model_dir: ...", for the commands to print."""
+    return [f"invalid setting {'.'.join(str(p) for p in e['loc']) or 'settings'}: {e['msg']}" for e in error.errors()]
 

@@ -22,7 +22,7 @@ from pydantic import ValidationError
 from trajplan.api.grpc import GrpcServer, create_server
 from trajplan.api.http_protocol import ConnectionLimits, guarded_protocol
 from trajplan.api.rest import create_app
-from trajplan.config import Settings
+from trajplan.config import Settings, setting_errors
 from trajplan.metrics import Metrics
 from trajplan.runtime.service import PlanningService
 
@@ -207,9 +207,8 @@ def serve(host: str | None = None, http_port: int | None = None, grpc_port: int 
     try:
         settings = Settings.load(host=host, http_port=http_port, grpc_port=grpc_port)
     except ValidationError as exc:
-        for error in exc.errors():
-            where = ".".join(str(p) for p in error["loc"]) or "settings"
-            print(f"trajplan: invalid setting {where}: {error['msg']}", file=sys.stderr)
+        for line in setting_errors(exc):
+            print(f"trajplan: {line}", file=sys.stderr)
         return 2
     try:
         sock = bind_socket(settings.host, settings.http_port)

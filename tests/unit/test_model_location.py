@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from trajplan.config import Settings
 from trajplan.errors import ModelError
-from trajplan.runtime.service import load_predictor, model_location
+from trajplan.runtime.model_store import SHIPPED_STORE, load_predictor, model_location
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -37,3 +37,10 @@ def test_model_can_be_switched_off(tmp_path: Path) -> None:
     (tmp_path / "kinova_gen3_6dof").mkdir()
     (tmp_path / "kinova_gen3_6dof" / "DEFAULT").write_text("v1\n")
     assert model_location(Settings(model_dir=tmp_path, warm_start_model=False)) is None
+
+
+def test_without_model_dir_the_store_installed_with_the_package_serves() -> None:
+    """`trajplan/model_store` is, in a checkout, the link to the repository's model_store/ (a wheel holds the
+    files: tests/integration/test_wheel_install.py)."""
+    assert model_location(Settings(model_dir=None)) == SHIPPED_STORE
+    assert SHIPPED_STORE.resolve() == (ROOT / "model_store").resolve()

@@ -14,12 +14,19 @@ Layout:
 `load_model` refuses (ModelError, naming the file and what differs) a missing file, a checksum mismatch, a
 config for another robot or DOF, unknown config keys, tensors missing, extra or of another shape than the
 config's model has, and non-finite weights or statistics.
+
+Discovery (`model_location`, used by `trajplan serve`, `plan` and `bench` alike): `TRAJPLAN_MODEL_DIR` when set,
+else `SHIPPED_STORE`, the store installed inside the package (`trajplan/model_store`: in a checkout a link to
+the repository's `model_store/`, in a wheel, a site-packages install or the image the files themselves), so it
+is found from any working directory.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import logging
 import math
 import os
 import threading
@@ -27,7 +34,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -43,7 +50,13 @@ from trajplan.core.model import (
     shared_time_law,
 )
 from trajplan.core.problem import PlanProblem
+from trajplan.core.robot import DEFAULT_ROBOT
 from trajplan.errors import ModelError
+
+if TYPE_CHECKING:
+    from trajplan.config import Settings
+
+log = logging.getLogger(__name__)
 
 FORMAT = 1
 WEIGHTS = "model.safetensors"
@@ -55,6 +68,8 @@ CHECKSUMS = "checksums.json"
 FILES = (WEIGHTS, CONFIG, NORMALISATION, METRICS, MANIFEST)
 DEFAULT_POINTER = "DEFAULT"
 LSTM_POINTER = "LSTM"  # the LSTM baseline the benchmark compares with (never loaded by the service)
+# The store installed with the package: <store>/<robot>/DEFAULT names the default version.
+SHIPPED_STORE = Path(__file__).resolve().parents[1] / "model_store"
 
 
 def sha256(path: Path) -> str:
@@ -132,6 +147,41 @@ def resolve(store: Path, robot: str, version: str | None = None, pointer: str = 
     if not directory.is_dir():
         raise ModelError(f"model store {folder}: version {version!r} not found")
     return directory
+
+
+def store_location(settings: Settings) -> Path:
+    """The model store in use (or one version's folder): `model_dir` (TRAJPLAN_MODEL_DIR), else SHIPPED_STORE."""
+    return settings.model_dir if settings.model_dir is not None else SHIPPED_STORE
+
+
+def model_location(settings: Settings) -> Path | None:
+    """Where the warm-start model comes from: `store_location` when it holds a default model for the robot (or
+    is one version's folder), else None (heuristic warm start; also when `warm_start_model` is off)."""
+    if not settings.warm_start_model:
+        return None
+    location = store_location(settings)
+    if _is_store_without_default(location):
+        if settings.model_dir is not None:
+            log.warning("model store %s has no default model for %s: heuristic warm start", location, DEFAULT_ROBOT)
+        return None
+    return location
+
+
+def _is_store_without_default(location: Path) -> bool:
+    """A model store (not one version's folder) holding no DEFAULT pointer for the robot, e.g. an operator's
+    store before a model ships. A DEFAULT that names a missing or broken version still fails loudly."""
+    return not (location / CONFIG).is_file() and not (location / DEFAULT_ROBOT / DEFAULT_POINTER).is_file()
+
+
+def load_predictor(location: Path, *, torch_threads: int = 1, max_batch: int = 32) -> ModelWarmStart:
+    """The learned warm start from `location`: one version's folder (it holds config.json) or a store whose
+    robot's DEFAULT version is loaded. Raises ModelError when it cannot."""
+    with contextlib.suppress(RuntimeError):  # interop threads can only be set once per process
+        torch.set_num_interop_threads(1)
+    if (location / CONFIG).is_file():
+        loaded = load_model(location, robot=DEFAULT_ROBOT)
+        return ModelWarmStart(loaded, max_batch=max_batch, threads=torch_threads)
+    return ModelWarmStart.from_store(location, DEFAULT_ROBOT, max_batch=max_batch, threads=torch_threads)
 
 
 @dataclass

@@ -10,13 +10,12 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from trajplan.config import Settings
 from trajplan.core.problem import check_sample_count
 from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry
-from trajplan.errors import DeadlineExceeded, InvalidRequest, ModelError, Overloaded, TrajplanError, Unavailable
+from trajplan.errors import DeadlineExceeded, InvalidRequest, Overloaded, TrajplanError, Unavailable
 from trajplan.metrics import Metrics
 from trajplan.runtime.batcher import MicroBatcher
 from trajplan.runtime.workers import WorkerPool
@@ -31,50 +30,33 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 ROBOTS = (DEFAULT_ROBOT,)  # the profiles every worker loads before it is ready
-# The model store shipped with a checkout: <repo>/model_store/<robot>/DEFAULT names the default version.
-SHIPPED_STORE = Path(__file__).resolve().parents[3] / "model_store"
+NO_MODEL_NOTE = "no model is loaded: planned from the heuristic start"
+UNUSABLE_MODEL_NOTE = (
+    "the model's prediction was unusable or left a position range: planned from the heuristic start"
+)
 
 
-def model_location(settings: Settings) -> Path | None:
-    """Where the warm-start model comes from: `model_dir`, else the shipped store when it has a default model
-    for the robot, else None (heuristic warm start)."""
-    if not settings.warm_start_model:
-        return None
-    if settings.model_dir is not None:
-        if _is_store_without_default(settings.model_dir):
-            log.warning("model store %s has no default model for %s: heuristic warm start",
-                        settings.model_dir, DEFAULT_ROBOT)
-            return None
-        return settings.model_dir
-    if (SHIPPED_STORE / DEFAULT_ROBOT / "DEFAULT").is_file():
-        return SHIPPED_STORE
+def model_refusal(predictor: IntervalPredictor | None, problem: PlanProblem) -> str | None:
+    """Why `predictor` cannot give `problem`'s warm start (the response's `warm_start_note`), None if it can."""
+    if predictor is None:
+        return NO_MODEL_NOTE
+    if problem.n_waypoints > predictor.max_waypoints:
+        return f"the model covers at most {predictor.max_waypoints} waypoints: planned from the heuristic start"
     return None
 
 
-def _is_store_without_default(location: Path) -> bool:
-    """A model store (not one version's folder) holding no DEFAULT pointer for the robot, e.g. the image's
-    store before a model ships. A DEFAULT that names a missing or broken version still fails loudly."""
-    return not (location / "config.json").is_file() and not (location / DEFAULT_ROBOT / "DEFAULT").is_file()
+def load_configured_model(settings: Settings) -> IntervalPredictor | None:
+    """The model `settings` name (model_store.model_location), loaded; None: heuristic warm start. Imports
+    torch (seconds), so call it off the event loop and not at import. Raises ModelError when it cannot load."""
+    if not settings.warm_start_model:
+        return None  # without importing the model store (torch)
+    from trajplan.runtime import model_store
 
-
-def load_predictor(location: Path, *, torch_threads: int = 1, max_batch: int = 32) -> IntervalPredictor:
-    """Load the learned warm start (issue 3's model store): `location` is one version's folder (it holds
-    config.json) or a store whose robot's DEFAULT version is loaded. Raises ModelError when it cannot."""
-    try:
-        import torch
-
-        torch.set_num_interop_threads(1)
-    except (ImportError, RuntimeError):  # interop threads can only be set once per process
-        pass
-    try:
-        from trajplan.runtime import model_store
-    except ImportError as exc:
-        raise ModelError(f"a model is configured but the model store cannot be imported: {exc}") from exc
-    if (location / model_store.CONFIG).is_file():
-        loaded = model_store.load_model(location, robot=DEFAULT_ROBOT)
-        return model_store.ModelWarmStart(loaded, max_batch=max_batch, threads=torch_threads)
-    return model_store.ModelWarmStart.from_store(
-        location, DEFAULT_ROBOT, max_batch=max_batch, threads=torch_threads
+    location = model_store.model_location(settings)
+    if location is None:
+        return None
+    return model_store.load_predictor(
+        location, torch_threads=settings.torch_threads, max_batch=settings.max_batch_size
     )
 
 
@@ -160,14 +142,8 @@ class PlanningService:
         workers. A broken profile or model stops the start."""
         for name in self.robots.names:
             self.robots.load(name)
-        location = model_location(self.settings)
-        if self.predictor is None and location is not None:
-            self.predictor = await asyncio.to_thread(
-                load_predictor,
-                location,
-                torch_threads=self.settings.torch_threads,
-                max_batch=self.settings.max_batch_size,
-            )
+        if self.predictor is None:
+            self.predictor = await asyncio.to_thread(load_configured_model, self.settings)
         if self.predictor is not None:
             log.info("warm-start model %s loaded", self.predictor.version)
             self._model_thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="trajplan-model")
@@ -303,7 +279,7 @@ class PlanningService:
         }
         result = await self.pool.submit(problem, options, deadline)
         if intervals is not None and result["warm_start"] != "model":
-            note = "the model's prediction was unusable or left a position range: planned from the heuristic start"
+            note = UNUSABLE_MODEL_NOTE
         result["warm_start_note"] = note
         timings: dict[str, float] = result["timings_ms"]
         if request.sample_rate_hz is not None:
@@ -325,15 +301,11 @@ class PlanningService:
         """Initial intervals (None: heuristic), inference milliseconds, the label of the start used, and why it
         is not the one asked for (None when it is). "auto" is the heuristic: measured faster than the shipped
         model's start on engine v2 (0.77-0.92x, inference included; README)."""
-        predictor = self.predictor
         if request.warm_start != "model":
             return None, 0.0, "heuristic", None
-        if predictor is None:
-            return None, 0.0, "heuristic", "no model is loaded: planned from the heuristic start"
-        if problem.n_waypoints > predictor.max_waypoints:
-            return None, 0.0, "heuristic", (
-                f"the model covers at most {predictor.max_waypoints} waypoints: planned from the heuristic start"
-            )
+        refusal = model_refusal(self.predictor, problem)
+        if refusal is not None:
+            return None, 0.0, "heuristic", refusal
         begin = time.monotonic()
         try:
             intervals = await self.batcher.submit(problem, deadline)
