@@ -1,1 +1,1 @@
-"""Open-loop load generator for trajplan (REST and gRPC): `python -m loadtest --help`."""
+"""Open-loop load generator for trajplan (REST and gRPC): `trajplan loadtest --help`, or `python -m loadtest`."""

@@ -1,8 +1,8 @@
-"""`python -m loadtest`: open-loop load against a trajplan server over REST or gRPC.
+"""`trajplan loadtest` (alias `python -m loadtest`): open-loop load against a trajplan server over REST or gRPC.
 
-One run:   python -m loadtest --target 127.0.0.1:8000 --protocol rest --rate 50 --duration 10 --out runs/lt
-Find max:  python -m loadtest --target 127.0.0.1:8000 --protocol rest --rate 20 --duration 10 --out runs/lt \\
-               --find-max --rate-step 20 --max-rate 400 --p99-ms 100 --waypoints 12
+One run:   trajplan loadtest --target 127.0.0.1:8000 --protocol rest --rate 50 --duration 10 --out runs/lt
+Find max:  trajplan loadtest --target 127.0.0.1:8000 --protocol rest --rate 20 --duration 10 --out runs/lt \\
+             --find-max --rate-step 20 --max-rate 400 --p99-ms 100 --waypoints 12
 
 Writes OUT/summary.json (`sent`, `ok`, `errors`, `throughput_rps`, `latency_ms` {p50, p90, p99, max}, how late
 the client itself sent: `schedule_lag_ms` {p50, p99, max}, `sent_late`, `behind_schedule`, ...) and
@@ -27,9 +27,9 @@ MAX_STEPS = 40
 CASE_POOL = 512
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(prog: str = "python -m loadtest") -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m loadtest", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        prog=prog, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--target", required=True, help="http://host:port, host:port (REST) or host:port (gRPC)")
     parser.add_argument("--protocol", choices=("rest", "grpc"), default="rest")
@@ -238,8 +238,8 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
     return result
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def main(argv: list[str] | None = None, prog: str = "python -m loadtest") -> int:
+    args = build_parser(prog).parse_args(argv)
     try:
         request_count(args.rate, args.duration)
         if args.find_max and args.max_rate < args.rate:

@@ -1,16 +1,33 @@
-"""The `trajplan` command: `plan` requests from a file or stdin, `serve` the REST and gRPC service."""
+"""The `trajplan` command: `plan` requests from a file or stdin, `serve` the REST and gRPC service, `bench` it
+against its peers, `loadtest` a running server."""
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
-from typing import Any
+import time
+from typing import TYPE_CHECKING, Any
 
 from trajplan.errors import TrajplanError
 
+if TYPE_CHECKING:
+    from trajplan.config import Settings
+    from trajplan.core.problem import PlanProblem
+    from trajplan.core.warm_start import IntervalPredictor
+
+# What each command needs beyond the serving install, by extra: {command: (extra, modules)}.
+EXTRAS = {
+    "bench": ("bench", ("toppra", "ruckig", "pymoo", "matplotlib")),
+    "loadtest": ("bench", ("loadtest", "matplotlib")),
+}
+
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["loadtest"]:  # its own parser takes every argument after it (`trajplan loadtest --help`)
+        return _loadtest(argv[1:])
     parser = argparse.ArgumentParser(prog="trajplan", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
 
@@ -27,7 +44,12 @@ def main(argv: list[str] | None = None) -> int:
     bench_cmd.add_argument("--cases", type=int, default=20, help="cases per length")
     bench_cmd.add_argument("--out", required=True, help="output folder")
     bench_cmd.add_argument("--methods", default=None, help="comma-separated subset of the methods")
-    bench_cmd.add_argument("--model-store", default="model_store", help="where the learned models are")
+    bench_cmd.add_argument(
+        "--model-store", default=None,
+        help="where the learned models are; default: TRAJPLAN_MODEL_DIR, else the store installed with trajplan",
+    )
+
+    commands.add_parser("loadtest", add_help=False, help="open-loop load on a running server (loadtest --help)")
 
     args = parser.parse_args(argv)
     if args.command == "plan":
@@ -41,10 +63,50 @@ def main(argv: list[str] | None = None) -> int:
     return 2  # unreachable: argparse requires a command
 
 
+def _missing_extra(command: str) -> bool:
+    """True (and a line on stderr naming the extra to install) when `command`'s extra is not installed."""
+    extra, modules = EXTRAS[command]
+    missing = []
+    for module in modules:
+        try:
+            importlib.import_module(module)
+        except ImportError:
+            missing.append(module)
+    if missing:
+        print(f"trajplan {command} needs the [{extra}] extra (missing: {', '.join(missing)}): "
+              f"pip install 'trajplan[{extra}]'", file=sys.stderr)
+    return bool(missing)
+
+
+def _settings() -> Settings | None:
+    """The service's settings (TRAJPLAN_* variables), or None after printing why they are refused."""
+    from pydantic import ValidationError
+
+    from trajplan.config import Settings, setting_errors
+
+    try:
+        return Settings.load()
+    except ValidationError as exc:
+        for line in setting_errors(exc):
+            print(f"trajplan: {line}", file=sys.stderr)
+        return None
+
+
+def _loadtest(argv: list[str]) -> int:
+    if _missing_extra("loadtest"):
+        return 2
+    from loadtest.cli import main as loadtest_main
+
+    return int(loadtest_main(argv, prog="trajplan loadtest"))
+
+
 def _bench(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    if _missing_extra("bench"):
+        return 2
     from trajplan.bench.run import METHODS, load_predictors, run_benchmark
+    from trajplan.runtime.model_store import store_location
 
     try:
         lengths = [int(x) for x in args.lengths.split(",")]
@@ -59,7 +121,10 @@ def _bench(args: argparse.Namespace) -> int:
     if unknown:
         print(f"trajplan: unknown methods {unknown}; known: {', '.join(METHODS)}", file=sys.stderr)
         return 2
-    predictors = load_predictors(Path(args.model_store))
+    settings = _settings()
+    if settings is None:
+        return 2
+    predictors = load_predictors(Path(args.model_store) if args.model_store else store_location(settings))
     run_benchmark(lengths, args.cases, Path(args.out), predictors, methods,
                   progress=lambda line: print(line, file=sys.stderr, flush=True))
     print(Path(args.out, "report.md").read_text())
@@ -83,13 +148,25 @@ def _plan(path: str) -> int:
         return 2
 
     from trajplan.core.sqp import SqpSolver
+    from trajplan.runtime.service import load_configured_model
 
+    predictor: IntervalPredictor | None = None
+    items = data if isinstance(data, list) else [data]
+    if any(isinstance(item, dict) and item.get("warm_start") == "model" for item in items):
+        settings = _settings()  # the model `serve` would load: TRAJPLAN_MODEL_DIR, else the installed store
+        if settings is None:
+            return 2
+        try:
+            predictor = load_configured_model(settings)
+        except TrajplanError as exc:
+            print(f"trajplan: cannot load the warm-start model: {exc.message}", file=sys.stderr)
+            return 2
     cache = SqpSolver()
     if isinstance(data, list):
-        json.dump([_plan_one(cache, item) for item in data], sys.stdout)
+        json.dump([_plan_one(cache, item, predictor) for item in data], sys.stdout)
         sys.stdout.write("\n")
         return 0
-    outcome = _plan_one(cache, data)
+    outcome = _plan_one(cache, data, predictor)
     if "error" in outcome:
         error = outcome["error"]
         where = f"{error['field']}: " if "field" in error else ""
@@ -100,12 +177,13 @@ def _plan(path: str) -> int:
     return 0
 
 
-def _plan_one(cache: Any, data: Any) -> dict[str, Any]:
-    """One request's response dict, or {"error": ...}; samples stay under the service's default cap."""
+def _plan_one(cache: Any, data: Any, predictor: IntervalPredictor | None) -> dict[str, Any]:
+    """One request's response dict, or {"error": ...}; samples stay under the service's default cap. A request
+    for the "model" warm start is started from `predictor`'s prediction, as `serve` would."""
     from trajplan.api.schemas import parse_request
     from trajplan.core.planner import plan
     from trajplan.core.problem import DEFAULT_MAX_SAMPLES
-    from trajplan.runtime.service import capped_samples
+    from trajplan.runtime.service import UNUSABLE_MODEL_NOTE, capped_samples
 
     try:
         request = parse_request(data)
@@ -113,17 +191,36 @@ def _plan_one(cache: Any, data: Any) -> dict[str, Any]:
         rate = request.sample_rate_hz
         if rate is not None:
             problem.check_sample_budget(rate, DEFAULT_MAX_SAMPLES)
-        result = plan(
-            problem, cache, refine=request.refine, knots_per_interval=request.knots_per_interval
-        ).to_dict()
-        result["warm_start_note"] = (
-            "trajplan plan loads no model: planned from the heuristic start" if request.warm_start == "model" else None
+        intervals, inference_ms, note = (
+            _model_start(predictor, problem) if request.warm_start == "model" else (None, 0.0, None)
         )
+        result = plan(
+            problem, cache, initial_intervals=intervals, warm_start="model", inference_ms=inference_ms,
+            model_version=predictor.version if predictor is not None and intervals is not None else None,
+            refine=request.refine, knots_per_interval=request.knots_per_interval,
+        ).to_dict()
+        if intervals is not None and result["warm_start"] != "model":
+            note = UNUSABLE_MODEL_NOTE
+        result["warm_start_note"] = note
         if rate is not None:
             result["samples"] = capped_samples(result["knots"], result["coefficients"], rate, DEFAULT_MAX_SAMPLES)
     except TrajplanError as exc:
         return {"error": exc.to_dict()}
     return result
+
+
+def _model_start(predictor: IntervalPredictor | None, problem: PlanProblem) -> tuple[Any, float, str | None]:
+    """`predictor`'s initial intervals (I − 1,) [s] for `problem` (None: the heuristic start), the inference
+    time [ms] and why there are none (the response's `warm_start_note`), as `serve` starts a "model" request."""
+    from trajplan.runtime.service import UNUSABLE_MODEL_NOTE, model_refusal
+
+    refusal = model_refusal(predictor, problem)
+    if predictor is None or refusal is not None:
+        return None, 0.0, refusal
+    begin = time.perf_counter()
+    (intervals,) = predictor.predict([problem])
+    inference_ms = (time.perf_counter() - begin) * 1e3
+    return intervals, inference_ms, None if intervals is not None else UNUSABLE_MODEL_NOTE
 
 
 if __name__ == "__main__":
