@@ -1,11 +1,15 @@
-"""Deployment files, checked without a Docker engine: docker/compose.yml, docker/envoy.yaml, docker/prometheus.yml
-and the Grafana provisioning parse and name each other consistently (services, ports, mounted files); the
-Dockerfile's pins, user, HEALTHCHECK and ENTRYPOINT are sound, and the ENTRYPOINT, run outside the container as
-written (loopback host, free ports), serves: /readyz, the HEALTHCHECK command, a short real load test over REST
-and gRPC, and a /metrics scrape that holds every metric the Grafana dashboard queries."""
+"""Deployment files, checked without a Docker engine or a cluster: docker/compose.yml, docker/envoy.yaml,
+docker/prometheus.yml and the Grafana provisioning parse and name each other consistently (services, ports,
+mounted files); the Dockerfile's pins, user, HEALTHCHECK and ENTRYPOINT are sound, it installs the serving
+dependencies only and runs the README's command; deploy/kubernetes validates against the Kubernetes schemas and
+agrees with the image (ports, user, probes, drain time); and the ENTRYPOINT, run outside the container as written
+(loopback host, free ports) with every package outside the serving dependencies unimportable, serves: /readyz,
+the HEALTHCHECK command, a short real load test over REST and gRPC, and a /metrics scrape that holds every metric
+the Grafana dashboard queries."""
 
 from __future__ import annotations
 
+import inspect
 import json
 import os
 import re
@@ -21,11 +25,18 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import kubernetes_validate
 import pytest
 import yaml
+from dependencies import EXTRAS, PROJECT, ROOT, closure, extras, serving, serving_only_env
+from packaging.requirements import Requirement
+from packaging.utils import canonicalize_name
+from trajplan.config import Settings
+from trajplan.metrics import Metrics
+from trajplan.runtime.workers import WorkerPool
 
-ROOT = Path(__file__).resolve().parents[2]
 DOCKER = ROOT / "docker"
+KUBERNETES = ROOT / "deploy" / "kubernetes"
 HTTP_PORT, GRPC_PORT = 8000, 50051
 
 
@@ -122,21 +133,65 @@ def test_image_is_pinned_non_root_and_cpu_only() -> None:
     assert f"http://127.0.0.1:{HTTP_PORT}/readyz" in probe[2]
 
 
-def test_constraints_pin_every_runtime_dependency_within_pyproject() -> None:
-    from packaging.requirements import Requirement
-    from packaging.utils import canonicalize_name
-
+def constraint_pins() -> dict[str, str]:
     pins = {}
     for line in (DOCKER / "constraints.txt").read_text().splitlines():
         if line.strip() and not line.startswith("#"):
             name, _, version = line.partition("==")
             assert version, f"not an exact pin: {line}"
+            assert canonicalize_name(name) not in pins, f"pinned twice: {name}"
             pins[canonicalize_name(name)] = version
-    for spec in tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]:
-        requirement = Requirement(spec)
-        name = canonicalize_name(requirement.name)
-        assert name in pins, f"{name} is not pinned in docker/constraints.txt"
-        assert requirement.specifier.contains(pins[name], prereleases=True), f"{name}=={pins[name]} vs {spec}"
+    return pins
+
+
+def test_constraints_pin_every_dependency_of_every_group_within_pyproject() -> None:
+    pins = constraint_pins()
+    groups = {"serving": PROJECT["dependencies"], **EXTRAS}
+    for group, specs in groups.items():
+        for requirement in map(Requirement, specs):
+            name = canonicalize_name(requirement.name)
+            if name == "trajplan":
+                assert requirement.extras <= set(EXTRAS), f"[{group}] names an unknown extra: {requirement}"
+                continue
+            assert name in pins, f"[{group}] {name} is not pinned in docker/constraints.txt"
+            within = requirement.specifier.contains(pins[name], prereleases=True)
+            assert within, f"{name}=={pins[name]} vs {requirement}"
+        unpinned = sorted(set(closure(specs)) - set(pins))
+        assert not unpinned, f"[{group}] pulls in packages docker/constraints.txt does not pin: {unpinned}"
+    stale = sorted(set(pins) - serving() - extras())
+    assert not stale, f"docker/constraints.txt pins packages no group needs: {stale}"
+
+
+def test_the_serving_dependencies_are_only_what_serving_needs() -> None:
+    serving_names = {canonicalize_name(Requirement(spec).name) for spec in PROJECT["dependencies"]}
+    for package in ("toppra", "ruckig", "pymoo", "matplotlib", "tqdm", "httpx"):
+        assert package not in serving(), f"{package} is in the serving closure"
+        assert any(package in {canonicalize_name(Requirement(s).name) for s in group} for group in EXTRAS.values())
+    assert {"fastapi", "grpcio", "torch", "pin"} <= serving_names
+    dev = {Requirement(spec).name: Requirement(spec) for spec in EXTRAS["dev"]}
+    assert dev["trajplan"].extras == set(EXTRAS) - {"dev"}  # the README's `.[dev]` installs what the tests need
+
+
+def test_the_image_installs_the_serving_dependencies_only() -> None:
+    """The build stage installs pyproject's [project.dependencies] under the pins, then the package without
+    dependencies; torch comes from the CPU index without its own (those come pinned from the second install)."""
+    runs = [args for kw, args in dockerfile_instructions() if kw == "RUN"]
+    installs = [run for run in runs if "pip install" in run]
+    assert len(installs) == 3, installs
+    torch_cpu, dependencies, package = installs
+    assert "--no-deps --index-url https://download.pytorch.org/whl/cpu torch==2.13.0" in torch_cpu
+    assert "['project']['dependencies']" in dependencies
+    assert "-c /tmp/constraints.txt -r /tmp/serving.txt" in dependencies
+    assert "--no-deps" in package and package.rstrip().endswith("pip check")
+    assert not re.search(r"\.\[|trajplan\[|-r /tmp/constraints", " ".join(runs)), "an extra or every pin is installed"
+    assert "TRAJPLAN_MODEL_DIR" not in _image_env()  # the model ships inside the installed package
+
+
+def test_the_image_runs_the_readmes_serve_command() -> None:
+    readme = (ROOT / "README.md").read_text()
+    first_block = readme.split("```bash\n", 1)[1].split("```", 1)[0]
+    (line,) = [line for line in first_block.splitlines() if line.startswith("trajplan serve")]
+    assert entrypoint() == shlex.split(line.split("#", 1)[0])
 
 
 def test_copied_paths_exist_and_the_build_context_admits_them() -> None:
@@ -305,10 +360,155 @@ def exported_names(families: Any) -> set[str]:
 
 def test_dashboard_metrics_are_defined_by_the_service() -> None:
     """Against the service's own metric definitions (trajplan.metrics); the live scrape below checks a server."""
-    metrics = pytest.importorskip("trajplan.metrics")
-    defined = exported_names(metrics.Metrics().registry.collect())
+    defined = exported_names(Metrics().registry.collect())
     missing = queried_metrics() - defined - PROMETHEUS_SYNTHESISED
     assert not missing, f"the dashboard queries metrics the service does not define: {sorted(missing)}"
+
+
+# ---------------------------------------------------------------------------------------------- Kubernetes
+
+OLDEST_KUBERNETES = "1.27.0"  # the oldest release the manifests are checked against (docs/deployment.md)
+GRPC_STOP_S = 1.0  # Application._drain stops the gRPC server with this grace once the requests drained
+# The main process's share of a replica's memory: 404 MiB resident after 80 REST plans with the shipped model
+# (2 workers of about 140 MiB each beside it), measured with `ps -o rss` on `trajplan serve`; 512 MiB allowed.
+MAIN_PROCESS_MIB = 512
+
+
+def kubernetes_documents() -> dict[tuple[str, str], dict]:
+    """{(kind, name): manifest} of every resource deploy/kubernetes/kustomization.yaml lists."""
+    documents = {}
+    for name in yaml.safe_load((KUBERNETES / "kustomization.yaml").read_text())["resources"]:
+        for document in yaml.safe_load_all((KUBERNETES / name).read_text()):
+            documents[(document["kind"], document["metadata"]["name"])] = document
+    return documents
+
+
+def _pod(documents: dict) -> dict:
+    return documents[("Deployment", "trajplan")]["spec"]["template"]
+
+
+def _container(documents: dict) -> dict:
+    (container,) = _pod(documents)["spec"]["containers"]
+    return container
+
+
+def _settings_of(container: dict) -> Settings:
+    """The settings the container's TRAJPLAN_* environment gives, checked as the service checks them at start."""
+    values = {e["name"].removeprefix("TRAJPLAN_").lower(): e["value"] for e in container["env"]}
+    assert all(e["name"].startswith("TRAJPLAN_") for e in container["env"])
+    return Settings(**values)
+
+
+def _mebibytes(quantity: str) -> float:
+    number, unit = re.fullmatch(r"(\d+(?:\.\d+)?)(Mi|Gi)", quantity).groups()
+    return float(number) * {"Mi": 1, "Gi": 1024}[unit]
+
+
+def test_kustomization_lists_every_manifest() -> None:
+    listed = yaml.safe_load((KUBERNETES / "kustomization.yaml").read_text())["resources"]
+    assert sorted(listed) == sorted(p.name for p in KUBERNETES.glob("*.yaml") if p.name != "kustomization.yaml")
+    assert sorted(kind for kind, _ in kubernetes_documents()) == [
+        "ConfigMap", "Deployment", "HorizontalPodAutoscaler", "PodDisruptionBudget", "Service", "Service"
+    ]
+
+
+@pytest.mark.parametrize("version", [OLDEST_KUBERNETES, kubernetes_validate.latest_version()])
+def test_manifests_validate_against_the_kubernetes_schemas(version: str) -> None:
+    for (kind, name), document in kubernetes_documents().items():
+        try:
+            kubernetes_validate.validate(document, version, strict=True)
+        except kubernetes_validate.ValidationError as error:
+            pytest.fail(f"{kind} {name} (Kubernetes {version}) at {list(error.path)}: {error.message}")
+
+
+def test_the_deployment_runs_the_image_as_built(compose: dict) -> None:
+    documents = kubernetes_documents()
+    pod, container = _pod(documents), _container(documents)
+    assert container["image"] == compose["services"]["planner"]["image"] == f"trajplan:{PROJECT['version']}"
+    assert "command" not in container and "args" not in container  # the image's ENTRYPOINT, the README's command
+    ports = {port["name"]: port["containerPort"] for port in container["ports"]}
+    assert ports == {"http": HTTP_PORT, "grpc": GRPC_PORT}
+    assert set(ports.values()) == {int(port) for port in _one("EXPOSE").split()}
+    uid, gid = (int(part) for part in _one("USER").split(":"))
+    security = pod["spec"]["securityContext"]
+    assert security["runAsNonRoot"] and (security["runAsUser"], security["runAsGroup"]) == (uid, gid)
+    selector = documents[("Deployment", "trajplan")]["spec"]["selector"]["matchLabels"]
+    assert selector.items() <= pod["metadata"]["labels"].items()
+
+
+def test_probes_are_the_services_health_endpoints() -> None:
+    container = _container(kubernetes_documents())
+    for probe, path in (("startupProbe", "/readyz"), ("readinessProbe", "/readyz"), ("livenessProbe", "/livez")):
+        assert container[probe]["httpGet"] == {"path": path, "port": "http"}, probe
+    startup = container["startupProbe"]
+    start_s = startup["periodSeconds"] * startup["failureThreshold"]
+    assert start_s >= _settings_of(container).worker_start_timeout_s  # a replica may take that long to be ready
+    healthcheck = _one("HEALTHCHECK")
+    assert f"--start-period={start_s:g}s" in healthcheck  # the image's own probe allows the same
+
+
+def test_the_environment_is_valid_settings_that_fit_the_limits() -> None:
+    container = _container(kubernetes_documents())
+    settings = _settings_of(container)
+    limits, requests = container["resources"]["limits"], container["resources"]["requests"]
+    assert settings.workers <= float(limits["cpu"])  # the default would count the node's cores, not the limit
+    assert settings.worker_max_rss_mb > 0  # a worker past it is replaced before the pod's limit is reached
+    assert settings.workers * settings.worker_max_rss_mb + MAIN_PROCESS_MIB <= _mebibytes(limits["memory"])
+    assert _mebibytes(requests["memory"]) <= _mebibytes(limits["memory"]) and requests["cpu"] == limits["cpu"]
+
+
+def test_termination_grace_covers_the_prestop_wait_and_the_drain(compose: dict) -> None:
+    """SIGKILL comes terminationGracePeriodSeconds after the pod is told to stop: after preStop, SIGTERM starts
+    the drain (grace_period_s), then the gRPC server and the SQP workers stop (WorkerPool.stop's timeout)."""
+    documents = kubernetes_documents()
+    container = _container(documents)
+    command = container["lifecycle"]["preStop"]["exec"]["command"]
+    assert command[0] == "sleep" and len(command) == 2
+    workers_stop_s = inspect.signature(WorkerPool.stop).parameters["timeout_s"].default
+    drain_s = _settings_of(container).grace_period_s + GRPC_STOP_S + workers_stop_s
+    assert float(command[1]) + drain_s <= _pod(documents)["spec"]["terminationGracePeriodSeconds"]
+    compose_grace = compose["services"]["planner"]["stop_grace_period"]
+    default_grace_s = Settings.model_fields["grace_period_s"].default  # compose leaves it at the default
+    assert float(compose_grace.removesuffix("s")) >= default_grace_s + GRPC_STOP_S + workers_stop_s
+
+
+def test_services_reach_rest_and_every_grpc_pod() -> None:
+    documents = kubernetes_documents()
+    labels = _pod(documents)["metadata"]["labels"]
+    rest, grpc = documents[("Service", "trajplan")]["spec"], documents[("Service", "trajplan-grpc")]["spec"]
+    for spec, port, name in ((rest, HTTP_PORT, "http"), (grpc, GRPC_PORT, "grpc")):
+        assert spec["selector"].items() <= labels.items()
+        assert [(p["port"], p["targetPort"]) for p in spec["ports"]] == [(port, name)]
+    assert rest.get("clusterIP") is None and grpc["clusterIP"] == "None"  # gRPC headless: a DNS record per pod
+
+
+def test_the_autoscaler_and_the_disruption_budget_keep_replicas() -> None:
+    documents = kubernetes_documents()
+    deployment = documents[("Deployment", "trajplan")]
+    assert "replicas" not in deployment["spec"]  # the autoscaler owns the count; an apply would reset it
+    hpa = documents[("HorizontalPodAutoscaler", "trajplan")]["spec"]
+    assert hpa["scaleTargetRef"] == {"apiVersion": "apps/v1", "kind": "Deployment", "name": "trajplan"}
+    (metric,) = hpa["metrics"]
+    assert metric["resource"]["name"] == "cpu" and metric["resource"]["target"]["type"] == "Utilization"
+    pdb = documents[("PodDisruptionBudget", "trajplan")]["spec"]
+    assert pdb["selector"] == deployment["spec"]["selector"]
+    assert 2 <= hpa["minReplicas"] <= hpa["maxReplicas"] and pdb["maxUnavailable"] < hpa["minReplicas"]
+
+
+def test_the_prometheus_scrape_job_finds_the_pods_the_dashboard_selects() -> None:
+    documents = kubernetes_documents()
+    config = yaml.safe_load(documents[("ConfigMap", "trajplan-prometheus-scrape")]["data"]["trajplan.yml"])
+    (job,) = config["scrape_configs"]
+    assert all('job="trajplan"' in expr for expr in dashboard_queries() if "trajplan_" in expr)
+    assert job["job_name"] == "trajplan" and job["metrics_path"] == "/metrics"
+    assert job["kubernetes_sd_configs"] == [{"role": "pod"}]
+    keep = {rule["source_labels"][0]: rule["regex"] for rule in job["relabel_configs"] if rule.get("action") == "keep"}
+    pod_labels = _pod(documents)["metadata"]["labels"]
+    (label,) = [key for key in keep if key.startswith("__meta_kubernetes_pod_label_")]
+    name = label.removeprefix("__meta_kubernetes_pod_label_")
+    assert [value for key, value in pod_labels.items() if re.sub(r"[^a-zA-Z0-9_]", "_", key) == name] == [keep[label]]
+    ports = {port["name"]: port["containerPort"] for port in _container(documents)["ports"]}
+    assert ports[keep["__meta_kubernetes_pod_container_port_name"]] == HTTP_PORT
 
 
 # ---------------------------------------------------------------------------------------------- the entry point, run
@@ -329,15 +529,13 @@ def _get(url: str, timeout: float = 2.0) -> tuple[int, bytes]:
 
 
 def _image_env() -> dict[str, str]:
-    """The Dockerfile's ENV of the final stage, with /app paths mapped to the repository."""
+    """The Dockerfile's ENV of the final stage, but PATH."""
     env: dict[str, str] = {}
     stages = [i for i, (kw, _) in enumerate(dockerfile_instructions()) if kw == "FROM"]
     for keyword, args in dockerfile_instructions()[stages[-1] :]:
         if keyword == "ENV":
             env.update(part.split("=", 1) for part in shlex.split(args))
     env.pop("PATH", None)
-    if "TRAJPLAN_MODEL_DIR" in env:  # the image's path of the shipped model store, here in the checkout
-        env["TRAJPLAN_MODEL_DIR"] = str(ROOT / Path(env["TRAJPLAN_MODEL_DIR"]).relative_to("/app"))
     return env
 
 
@@ -352,17 +550,19 @@ class Served:
 
 @pytest.fixture(scope="module")
 def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
-    """The ENTRYPOINT as written, with the host narrowed to loopback and the ports moved to free ones."""
-    pytest.importorskip("trajplan.main", reason="the service (trajplan serve) has not landed")
+    """The ENTRYPOINT as written, with the host narrowed to loopback and the ports moved to free ones, run from
+    an empty folder with what only the extras install unimportable (the image holds the serving dependencies)."""
     command = entrypoint()
     http_port, grpc_port = _free_port(), _free_port()
     command[command.index("--host") + 1] = "127.0.0.1"
     command[command.index("--http-port") + 1] = str(http_port)
     command[command.index("--grpc-port") + 1] = str(grpc_port)
-    log = tmp_path_factory.mktemp("serve") / "serve.log"
-    env = {**os.environ, **_image_env()}
+    folder = tmp_path_factory.mktemp("serve")
+    log = folder / "serve.log"
+    env = serving_only_env(folder / "serving_only", {**os.environ, **_image_env()})
+    env.pop("TRAJPLAN_MODEL_DIR", None)  # the model store installed with the package, as in the image
     with log.open("wb") as sink:
-        process = subprocess.Popen(command, stdout=sink, stderr=subprocess.STDOUT, env=env, cwd=ROOT)
+        process = subprocess.Popen(command, stdout=sink, stderr=subprocess.STDOUT, env=env, cwd=folder)
     server = Served(process, http_port, grpc_port, log)
     try:
         deadline = time.monotonic() + 180
@@ -389,7 +589,10 @@ def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
 
 def test_served_entrypoint_is_live_ready_and_passes_its_healthcheck(served: Served) -> None:
     assert _get(served.http + "/livez")[0] == 200
-    assert _get(served.http + "/readyz")[0] == 200
+    status, body = _get(served.http + "/readyz")
+    assert status == 200
+    default = (ROOT / "model_store" / "kinova_gen3_6dof" / "DEFAULT").read_text().strip()
+    assert json.loads(body)["model_version"] == default  # found from an empty folder, TRAJPLAN_MODEL_DIR unset
     healthcheck = _one("HEALTHCHECK")
     probe = json.loads(healthcheck[healthcheck.index("CMD") + 3 :])
     code = probe[2].replace(f"127.0.0.1:{HTTP_PORT}", f"127.0.0.1:{served.http_port}")
