@@ -5,9 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from trajplan.bench.run import load_predictors
 from trajplan.config import Settings
 from trajplan.errors import ModelError
-from trajplan.runtime.model_store import SHIPPED_STORE, load_predictor, model_location
+from trajplan.runtime.model_store import SHIPPED_STORE, load_predictor, model_location, store_location
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -44,3 +45,10 @@ def test_without_model_dir_the_store_installed_with_the_package_serves() -> None
     files: tests/integration/test_wheel_install.py)."""
     assert model_location(Settings(model_dir=None)) == SHIPPED_STORE
     assert SHIPPED_STORE.resolve() == (ROOT / "model_store").resolve()
+
+
+def test_bench_finds_both_learned_models_where_serve_finds_its_model(tmp_path: Path) -> None:
+    """`trajplan bench` without --model-store: TRAJPLAN_MODEL_DIR, else the installed store (any directory)."""
+    assert store_location(Settings(model_dir=None)) == SHIPPED_STORE
+    assert store_location(Settings(model_dir=tmp_path)) == tmp_path
+    assert set(load_predictors(store_location(Settings(model_dir=None)))) == {"transformer", "lstm"}
