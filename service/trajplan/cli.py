@@ -97,7 +97,7 @@ def _loadtest(argv: list[str]) -> int:
         return 2
     from loadtest.cli import main as loadtest_main
 
-    return int(loadtest_main(argv, prog="trajplan loadtest"))
+    return loadtest_main(argv, prog="trajplan loadtest")
 
 
 def _bench(args: argparse.Namespace) -> int:

@@ -32,8 +32,9 @@ class Installed:
         self.env = {**os.environ, "PYTHONPATH": str(site)}
         self.env.pop("TRAJPLAN_MODEL_DIR", None)
 
-    def run(self, *args: str, stdin: str | None = None) -> subprocess.CompletedProcess:
-        return _run([str(self.site / "bin" / args[0]), *args[1:]], self.cwd, self.env, stdin)
+    def run(self, *args: str, stdin: str | None = None, **env: str) -> subprocess.CompletedProcess:
+        """Run the installed script args[0] with args[1:], `env` added to the environment."""
+        return _run([str(self.site / "bin" / args[0]), *args[1:]], self.cwd, {**self.env, **env}, stdin)
 
     def python(self, *args: str) -> subprocess.CompletedProcess:
         return _run([sys.executable, *args], self.cwd, self.env)
@@ -85,11 +86,7 @@ def test_installed_plan_with_the_model_warm_start(installed: Installed) -> None:
 
 def test_installed_plan_without_a_model_says_so(installed: Installed, tmp_path: Path) -> None:
     """An operator's empty store (TRAJPLAN_MODEL_DIR) holds no default model: the heuristic, and the note."""
-    installed.env["TRAJPLAN_MODEL_DIR"] = str(tmp_path)
-    try:
-        result = installed.run("trajplan", "plan", "-", stdin=json.dumps(REQUEST))
-    finally:
-        installed.env.pop("TRAJPLAN_MODEL_DIR")
+    result = installed.run("trajplan", "plan", "-", stdin=json.dumps(REQUEST), TRAJPLAN_MODEL_DIR=str(tmp_path))
     assert result.returncode == 0, result.stderr
     response = json.loads(result.stdout)
     assert response["warm_start"] == "heuristic" and response["model_version"] is None
