@@ -208,6 +208,24 @@ def test_copied_paths_exist_and_the_build_context_admits_them() -> None:
             assert (ROOT / path).exists(), f"COPY source {source} missing"
 
 
+def test_links_in_the_package_resolve_in_the_build_stage() -> None:
+    """service/trajplan/model_store links to model_store/: the build stage copies both to the same places, so
+    the package it installs holds the model's files (the wheel test in test_install.py builds from them)."""
+    stages = [i for i, (kw, _) in enumerate(dockerfile_instructions()) if kw == "FROM"]
+    copies = {}  # source -> destination, relative to the build stage's WORKDIR (/src)
+    for keyword, args in dockerfile_instructions()[stages[0] : stages[1]]:
+        if keyword == "COPY":
+            *sources, destination = shlex.split(args)
+            copies.update({source.rstrip("/"): destination.rstrip("/") or "." for source in sources})
+    links = [Path(folder, name) for folder, dirs, files in os.walk(ROOT / "service") for name in dirs + files
+             if Path(folder, name).is_symlink()]
+    assert [link.relative_to(ROOT) for link in links] == [Path("service/trajplan/model_store")]
+    assert copies["service"] == "service"
+    for link in links:
+        target = str(link.resolve().relative_to(ROOT))
+        assert copies.get(target) == target, f"{link} points at {target}, which the build stage does not copy there"
+
+
 # ---------------------------------------------------------------------------------------------- compose
 
 
