@@ -18,6 +18,8 @@ services:
     environment:
       TRAJPLAN_WORKERS: ${TRAJPLAN_WORKERS:-2}
       TRAJPLAN_MAX_BATCH_SIZE: ${TRAJPLAN_MAX_BATCH_SIZE:-32}
+      # a worker past this resident size is replaced between jobs: 2 x 512 MiB + the main process fits 2 GiB
+      TRAJPLAN_WORKER_MAX_RSS_MB: ${TRAJPLAN_WORKER_MAX_RSS_MB:-512}
     expose:
       - "8000"
       - "50051"

@@ -475,6 +475,16 @@ def test_the_environment_is_valid_settings_that_fit_the_limits() -> None:
     assert _mebibytes(requests["memory"]) <= _mebibytes(limits["memory"]) and requests["cpu"] == limits["cpu"]
 
 
+def test_compose_planner_fits_its_memory_limit(compose: dict) -> None:
+    planner = compose["services"]["planner"]
+    values = {name.removeprefix("TRAJPLAN_").lower(): re.sub(r"^\$\{\w+:-(.*)\}$", r"\1", str(value))
+              for name, value in planner["environment"].items()}  # ${VAR:-default}: the default
+    settings = Settings(**values)
+    limit = planner["deploy"]["resources"]["limits"]["memory"]
+    assert limit.endswith("g") and settings.workers <= float(planner["deploy"]["resources"]["limits"]["cpus"])
+    assert settings.workers * settings.worker_max_rss_mb + MAIN_PROCESS_MIB <= float(limit[:-1]) * 1024
+
+
 def test_termination_grace_covers_the_prestop_wait_and_the_drain(compose: dict) -> None:
     """SIGKILL comes terminationGracePeriodSeconds after the pod is told to stop: after preStop, SIGTERM starts
     the drain (grace_period_s), then the gRPC server and the SQP workers stop (WorkerPool.stop's timeout)."""
