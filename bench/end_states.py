@@ -55,7 +55,7 @@ def main() -> None:
             path, _ = tool_path(profile, rng, n_waypoints)
             weight = float(rng.uniform(0, 0.95))
             try:
-                states = {"start_state": _state(rng, profile, args.share), "end_state": _state(rng, profile, args.share)}
+                states = {name: _state(rng, profile, args.share) for name in ("start_state", "end_state")}
                 moving_problem = PlanProblem.create(profile, path, weight, **states)
             except InvalidRequest:
                 continue  # a drawn state the path's ends cannot take (e.g. too fast near a limit)

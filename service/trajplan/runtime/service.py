@@ -13,7 +13,6 @@ import time
 from collections.abc import Awaitable, Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from trajplan.config import Settings
@@ -34,37 +33,50 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-# The model store shipped with a checkout: <repo>/model_store/<robot>/DEFAULT names the default version.
-SHIPPED_STORE = Path(__file__).resolve().parents[3] / "model_store"
+NO_MODEL_NOTE = "no model is loaded: planned from the heuristic start"
+UNUSABLE_MODEL_NOTE = (
+    "the model's prediction was unusable or left a position range: planned from the heuristic start"
+)
 
 
-def model_location(settings: Settings) -> Path | None:
-    """Where the warm-start model comes from: `model_dir`, else the shipped store when it has a default model
-    for the robot, else None (heuristic warm start)."""
-    if not settings.warm_start_model:
-        return None
-    if settings.model_dir is not None:
-        if _is_store_without_default(settings.model_dir):
-            log.warning("model store %s has no default model for %s: heuristic warm start",
-                        settings.model_dir, DEFAULT_ROBOT)
-            return None
-        return settings.model_dir
-    if (SHIPPED_STORE / DEFAULT_ROBOT / "DEFAULT").is_file():
-        return SHIPPED_STORE
+def model_refusal(predictor: IntervalPredictor | None, problem: PlanProblem) -> str | None:
+    """Why `predictor` cannot give `problem`'s warm start (the response's `warm_start_note`), None if it can."""
+    if predictor is None:
+        return NO_MODEL_NOTE
+    if problem.robot != predictor.robot:
+        return (
+            f"no model is trained for robot {problem.robot} (the model {predictor.version} is for "
+            f"{predictor.robot}): planned from the heuristic start"
+        )
+    if problem.n_waypoints > predictor.max_waypoints:
+        return f"the model covers at most {predictor.max_waypoints} waypoints: planned from the heuristic start"
+    if not problem.at_rest:
+        return "the model was trained on paths that start and end at rest: planned from the heuristic start"
     return None
 
 
-def _is_store_without_default(location: Path) -> bool:
-    """A model store (not one version's folder) holding no DEFAULT pointer for the robot, e.g. the image's
-    store before a model ships. A DEFAULT that names a missing or broken version still fails loudly."""
-    return not (location / "config.json").is_file() and not (location / DEFAULT_ROBOT / "DEFAULT").is_file()
+def load_configured_model(settings: Settings) -> IntervalPredictor | None:
+    """The model `settings` name (model_store.model_location), loaded; None: heuristic warm start. Imports
+    torch (seconds), so call it off the event loop and not at import. Raises ModelError when it cannot load."""
+    if not settings.warm_start_model:
+        return None  # without importing the model store (torch)
+    from trajplan.runtime import model_store
+
+    location = model_store.model_location(settings)
+    if location is None:
+        return None
+    return model_store.load_predictor(
+        location, torch_threads=settings.torch_threads, max_batch=settings.max_batch_size
+    )
 
 
 def stored_model(settings: Settings) -> tuple[str, str] | None:
     """(robot, version) of the model a service with `settings` loads at start, read from its config.json without
     loading the weights (`trajplan robots`); None when it plans from the heuristic. Raises ModelError when the
     config cannot be read (the service would not start either)."""
-    location = model_location(settings)
+    from trajplan.runtime import model_store
+
+    location = model_store.model_location(settings)
     if location is None:
         return None
     folder = location
@@ -87,27 +99,6 @@ def robot_list(robots: RobotRegistry, model: tuple[str, str] | None) -> dict[str
         entry["model_version"] = model[1] if model is not None and model[0] == name else None
         entries.append(entry)
     return {"robots": entries}
-
-
-def load_predictor(location: Path, *, torch_threads: int = 1, max_batch: int = 32) -> IntervalPredictor:
-    """Load the learned warm start (issue 3's model store): `location` is one version's folder (it holds
-    config.json) or a store whose robot's DEFAULT version is loaded. Raises ModelError when it cannot."""
-    try:
-        import torch
-
-        torch.set_num_interop_threads(1)
-    except (ImportError, RuntimeError):  # interop threads can only be set once per process
-        pass
-    try:
-        from trajplan.runtime import model_store
-    except ImportError as exc:
-        raise ModelError(f"a model is configured but the model store cannot be imported: {exc}") from exc
-    if (location / model_store.CONFIG).is_file():
-        loaded = model_store.load_model(location, robot=DEFAULT_ROBOT)
-        return model_store.ModelWarmStart(loaded, max_batch=max_batch, threads=torch_threads)
-    return model_store.ModelWarmStart.from_store(
-        location, DEFAULT_ROBOT, max_batch=max_batch, threads=torch_threads
-    )
 
 
 def _sqp_deadline(deadline: float) -> float:
@@ -215,14 +206,8 @@ class PlanningService:
         workers. A broken profile or model stops the start."""
         for name in self.robots.names:
             self.robots.load(name)
-        location = model_location(self.settings)
-        if self.predictor is None and location is not None:
-            self.predictor = await asyncio.to_thread(
-                load_predictor,
-                location,
-                torch_threads=self.settings.torch_threads,
-                max_batch=self.settings.max_batch_size,
-            )
+        if self.predictor is None:
+            self.predictor = await asyncio.to_thread(load_configured_model, self.settings)
         if self.predictor is not None:
             log.info("warm-start model %s loaded", self.predictor.version)
             self._model_thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="trajplan-model")
@@ -442,7 +427,7 @@ class PlanningService:
         result = await self.pool.submit(problem, options, deadline)
         note = warm.note
         if warm.intervals is not None and result["warm_start"] != "model":
-            note = "the model's prediction was unusable or left a position range: planned from the heuristic start"
+            note = UNUSABLE_MODEL_NOTE
         result["warm_start_note"] = note
         timings: dict[str, float] = result["timings_ms"]
         if ik_ms is not None:
@@ -472,22 +457,9 @@ class PlanningService:
         predictor = self.predictor
         if request.warm_start != "model":
             return [HEURISTIC] * len(problems)
-        if predictor is None:
-            return [WarmStart(None, 0.0, "heuristic", "no model is loaded: planned from the heuristic start")] * len(
-                problems
-            )
-        if problems[0].robot != predictor.robot:  # a front's problems share their robot
-            note = (
-                f"no model is trained for robot {problems[0].robot} (the model {predictor.version} is for "
-                f"{predictor.robot}): planned from the heuristic start"
-            )
-            return [WarmStart(None, 0.0, "heuristic", note)] * len(problems)
-        if max(p.n_waypoints for p in problems) > predictor.max_waypoints:
-            note = f"the model covers at most {predictor.max_waypoints} waypoints: planned from the heuristic start"
-            return [WarmStart(None, 0.0, "heuristic", note)] * len(problems)
-        if not problems[0].at_rest:  # a front's problems share their path and end states
-            note = "the model was trained on paths that start and end at rest: planned from the heuristic start"
-            return [WarmStart(None, 0.0, "heuristic", note)] * len(problems)
+        refusal = model_refusal(predictor, problems[0])  # a front's problems share their path, robot and states
+        if refusal is not None:
+            return [WarmStart(None, 0.0, "heuristic", refusal)] * len(problems)
         begin = time.monotonic()
         try:
             predictions = await self.batcher.submit_many(problems, deadline)
