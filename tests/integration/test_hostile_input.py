@@ -125,7 +125,7 @@ ROWS: list[tuple[str, dict[str, Any], str, str]] = [
     ("a pose below the base", _poses({"position": [0.0, 0.0, -0.9]}), "poses[1]",
      "no inverse-kinematics solution"),
     ("1001 poses", {"poses": [REACHABLE] * 1001}, "poses", "at most 1000 poses"),
-    ("one pose", {"poses": [REACHABLE]}, "poses", "at least 2 poses"),
+    ("one pose", {"poses": [REACHABLE]}, "poses", "at least 2 items"),
     ("waypoints and poses", _poses(waypoints=[ZERO, ZERO]), "poses", "not both"),
     ("neither waypoints nor poses", {"jerk_weight": 0.5}, "waypoints", "poses"),
     ("seed of 5", _poses(seed=[0.0] * 5), "seed", "6 joint values"),

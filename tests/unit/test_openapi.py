@@ -51,7 +51,10 @@ def test_readyz_documents_200_and_503(spec: dict[str, Any]) -> None:
 
 def test_waypoints_need_two_and_samples_have_full_schemas(spec: dict[str, Any]) -> None:
     schemas = spec["components"]["schemas"]
-    assert schemas["PlanRequestModel"]["properties"]["waypoints"]["minItems"] == 2
+    # waypoints may be left out for poses: the array alternative needs two, and so does poses
+    for name in ("waypoints", "poses"):
+        alternatives = schemas["PlanRequestModel"]["properties"][name]["anyOf"]
+        assert [a.get("minItems") for a in alternatives if a.get("type") == "array"] == [2], name
     assert schemas["PlanRequestModel"]["properties"]["sample_format"]["enum"] == ["arrays", "joint_trajectory"]
     samples = schemas["PlanResponseModel"]["properties"]["samples"]["anyOf"]
     assert {s.get("$ref") for s in samples} == {

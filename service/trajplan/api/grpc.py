@@ -285,6 +285,11 @@ class PlannerServicer(planner_pb2_grpc.PlannerServicer):
 
         return await _served("PlanFront", context, answer)
 
+    async def ListRobots(  # noqa: N802 - the RPC's name
+        self, request: planner_pb2.ListRobotsRequest, context: grpc.aio.ServicerContext
+    ) -> planner_pb2.ListRobotsResponse:
+        return robots_from_dict(self.service.robot_list())
+
 
 ReplyT = TypeVar("ReplyT")
 
@@ -305,11 +310,6 @@ async def _served(
         await abort(context, TrajplanError("internal error; the server logged the details"))
     _outcome.set("ok")
     return reply
-
-    async def ListRobots(  # noqa: N802 - the RPC's name
-        self, request: planner_pb2.ListRobotsRequest, context: grpc.aio.ServicerContext
-    ) -> planner_pb2.ListRobotsResponse:
-        return robots_from_dict(self.service.robot_list())
 
 
 async def abort(context: grpc.aio.ServicerContext, error: TrajplanError) -> NoReturn:

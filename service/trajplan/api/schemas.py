@@ -84,7 +84,7 @@ class PlanRequestModel(BaseModel):
         description="I × K joint values [rad], I ≥ 2; exactly one of `waypoints` and `poses`",
     )
     poses: list[PoseModel] | None = Field(
-        default=None,
+        default=None, min_length=2,
         description="instead of `waypoints`: I ≥ 2 tool poses in the base frame, turned into joint waypoints by "
         "inverse kinematics (each solved from the one before; the response's `waypoints` are the result)",
     )
