@@ -296,6 +296,7 @@ def _planned(
         problem, cache, initial_intervals=intervals, warm_start="model", inference_ms=inference_ms,
         model_version=predictor.version if predictor is not None and intervals is not None else None,
         refine=request.refine, knots_per_interval=request.knots_per_interval,
+        sample_rate_hz=rate, include_samples=False,  # sampled below, within max_samples
     ).to_dict()
     if intervals is not None and result["warm_start"] != "model":
         note = UNUSABLE_MODEL_NOTE

@@ -164,3 +164,20 @@ def test_cli_plans_from_a_moving_start(gen3: RobotProfile) -> None:
     refused = run_cli(request | {"start_state": {"velocity": [9.0] * 6}})
     assert refused.returncode != 0 and "start_state.velocity[0]" in refused.stderr
     assert len(refused.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("moving", [False, True])
+def test_a_sampled_plan_lasts_whole_sample_periods(gen3: RobotProfile, moving: bool) -> None:
+    """With sample_rate_hz the duration is stretched to a whole number of periods, the end states kept."""
+    rate = 250.0
+    waypoints = _walk(np.random.default_rng(21), gen3, 5)
+    states = {"start_state": _state(np.random.default_rng(22), gen3, 0.3)} if moving else {}
+    problem = PlanProblem.create(gen3, waypoints, 0.5, **states)
+    unsampled = plan(problem, SOLVER)
+    sampled = plan(problem, SOLVER, sample_rate_hz=rate).to_dict()
+    periods = sampled["duration"] * rate
+    assert abs(periods - round(periods)) <= 1e-9
+    assert abs(sampled["duration"] - unsampled.duration) <= 1 / rate  # the next whole period, or with moving
+    assert moving or sampled["duration"] >= unsampled.duration        # ends the one below where that keeps limits
+    check_response(sampled, waypoints, gen3, 0.5, **states)
+    np.testing.assert_allclose(np.diff(sampled["samples"]["t"]), 1 / rate, rtol=0, atol=1e-9)

@@ -58,6 +58,8 @@ def check_joint_trajectory(response: dict[str, Any]) -> None:
     times = np.array([point["time_from_start"] for point in samples["points"]])
     assert np.array_equal(times, sample_times(response["duration"], RATE_HZ))  # exact: JSON floats round-trip
     assert times[-1] == response["duration"] == response["knots"][-1]
+    # the plan lasts a whole number of sample periods: the last step is a full period, like every other
+    np.testing.assert_allclose(np.diff(times), 1 / RATE_HZ, rtol=0, atol=1e-9)
     spline = BSpline(np.asarray(response["knots"]), np.asarray(response["coefficients"]), 5)
     for key, order in (("positions", 0), ("velocities", 1), ("accelerations", 2)):
         values = np.array([point[key] for point in samples["points"]])

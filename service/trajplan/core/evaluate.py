@@ -132,6 +132,30 @@ def repaired(problem: PlanProblem, evaluation: Evaluation) -> Evaluation | None:
     return evaluate_knots(problem, evaluation.knot_times * nearest, positions, knots_per_interval)
 
 
+def on_sample_grid(problem: PlanProblem, evaluation: Evaluation, rate_hz: float) -> Evaluation:
+    """`evaluation` scaled uniformly in time to a whole number of sample periods 1 / `rate_hz` [Hz], so that samples
+    at k / rate end exactly at T: at rest stretched to the next one (≤ one period longer; that only lowers velocity,
+    acceleration and jerk); with moving ends interpolated again on the scaled knots, the next whole number or the
+    one below, whichever keeps every limit, else unscaled (then its last sample stays off the grid)."""
+    periods = np.ceil(evaluation.duration * rate_hz - 1e-9)
+    factor = float(periods / (evaluation.duration * rate_hz))
+    if factor <= 1.0:
+        return evaluation
+    if problem.at_rest:
+        return time_scaled(evaluation, factor, problem.jerk_weight)
+    # Moving ends: a stretch may break a limit the optimum touches (a start acceleration held longer); the whole
+    # number of periods just below is tried too.
+    _, positions, knots_per_interval = _moving_ends(problem, evaluation)
+    for count in (periods, periods - 1):
+        if count < 1:
+            continue
+        factor = float(count / (evaluation.duration * rate_hz))
+        stretched = evaluate_knots(problem, evaluation.knot_times * factor, positions, knots_per_interval)
+        if stretched.within_limits:
+            return stretched
+    return evaluation
+
+
 def _moving_ends(problem: PlanProblem, evaluation: Evaluation) -> tuple[MovingEndsScaling, np.ndarray, int]:
     """The scaling search of `evaluation`'s trajectory, its knot positions (S + 1, K) and knots per interval."""
     knots_per_interval = (len(evaluation.knot_times) - 1) // (len(evaluation.times) - 1)

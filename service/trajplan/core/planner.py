@@ -14,6 +14,7 @@ from trajplan.core.evaluate import (
     evaluate_knots,
     hull_limit_ratios,
     refined_knots,
+    on_sample_grid,
     repaired,
     scaled,
 )
@@ -93,6 +94,7 @@ def plan(
     model_version: str | None = None,
     refine: bool = True,
     sample_rate_hz: float | None = None,
+    include_samples: bool = True,
     inference_ms: float = 0.0,
     knots_per_interval: int | None = None,
     deadline: float | None = None,
@@ -104,7 +106,9 @@ def plan(
     With `refine` False the (time-scaled, hence feasible) start itself is returned. knots_per_interval: spans of
     the spline per waypoint interval (1 to MAX_KNOTS_PER_INTERVAL); None chooses: DEFAULT_KNOTS_PER_INTERVAL,
     then AUTO_KNOTS_PER_INTERVAL when that cannot keep the position limits. deadline: time.monotonic() [s] after
-    which the SQP stops and its best feasible iterate is returned.
+    which the SQP stops and its best feasible iterate is returned. sample_rate_hz: the rate [Hz] the trajectory
+    will be sampled at: its duration is stretched to a whole number of sample periods (at most one more), so
+    every sample, the last at T included, lies on the grid k / rate; `include_samples` returns them too.
     Raises InfeasibleProblem when no trajectory inside the position limits was found, TrajplanError when a
     trajectory fails the final check (never returned).
     """
@@ -142,8 +146,10 @@ def plan(
             f"(best start exceeds a position limit by {100 * (final.hull_ratio['position'] - 1):.3g} % of its range)"
         )
     result_ms = time.perf_counter()
+    if sample_rate_hz:
+        final = on_sample_grid(problem, final, sample_rate_hz)
     ratios = final_check(problem, final)
-    samples = sample(final.spline, sample_rate_hz) if sample_rate_hz else None
+    samples = sample(final.spline, sample_rate_hz) if sample_rate_hz and include_samples else None
     post_ms = (time.perf_counter() - result_ms) * 1e3
     total_ms = (time.perf_counter() - start) * 1e3 + inference_ms
     return PlanResult(

@@ -419,7 +419,8 @@ class PlanningService:
             "warm_start": warm.label,
             "model_version": self.model_version if warm.intervals is not None else None,
             "refine": request.refine,
-            "sample_rate_hz": None,  # sampled here, once the duration is known to keep them under max_samples
+            "sample_rate_hz": request.sample_rate_hz,  # a whole number of periods long
+            "include_samples": False,  # sampled here, once the duration is known, to keep them under max_samples
             "inference_ms": warm.inference_ms,
             "knots_per_interval": request.knots_per_interval,
             "deadline": _sqp_deadline(deadline),
