@@ -13,8 +13,8 @@ from trajplan.core.evaluate import (
     Evaluation,
     evaluate_knots,
     hull_limit_ratios,
-    refined_knots,
     on_sample_grid,
+    refined_knots,
     repaired,
     scaled,
 )
