@@ -2,7 +2,9 @@
 test that takes it runs once per client (REST and gRPC, blocking and asyncio) against that server.
 
 The server has one SQP worker and room for one request at a time, so that a long plan in flight makes the next
-request a real overload (503 / RESOURCE_EXHAUSTED with a retry delay of 1 s)."""
+request a real overload (503 / RESOURCE_EXHAUSTED with a retry delay of 1 s). A Pareto front is admitted as one
+plan per jerk weight against the queue size, so a front of more than one weight needs `roomy_client`: the same
+clients against a second server (started only when a test asks for it) with room for FRONT_QUEUE_SIZE plans."""
 
 from __future__ import annotations
 
@@ -24,6 +26,8 @@ SERVER_ENV = {
     "TRAJPLAN_WARM_START_MODEL": "false",
 }
 RETRY_AFTER_S = 1.0
+FRONT_QUEUE_SIZE = 8  # plans admitted at once by the roomy server: a front of up to 8 jerk weights
+ROOMY_SERVER_ENV = SERVER_ENV | {"TRAJPLAN_QUEUE_SIZE": str(FRONT_QUEUE_SIZE)}
 CLIENT_KINDS = ("rest", "grpc", "rest-async", "grpc-async")
 _CLASSES: dict[str, Any] = {
     "rest": RestClient, "grpc": GrpcClient, "rest-async": AsyncRestClient, "grpc-async": AsyncGrpcClient,
@@ -33,6 +37,12 @@ _CLASSES: dict[str, Any] = {
 @pytest.fixture(scope="session")
 def server() -> Iterator[ServedProcess]:
     with serve_process(SERVER_ENV) as served:
+        yield served
+
+
+@pytest.fixture(scope="session")
+def roomy_server() -> Iterator[ServedProcess]:
+    with serve_process(ROOMY_SERVER_ENV) as served:
         yield served
 
 
@@ -70,6 +80,12 @@ class ClientCall:
 @pytest.fixture(params=CLIENT_KINDS)
 def client(request: pytest.FixtureRequest, server: ServedProcess) -> ClientCall:
     return ClientCall(request.param, server)
+
+
+@pytest.fixture(params=CLIENT_KINDS)
+def roomy_client(request: pytest.FixtureRequest, roomy_server: ServedProcess) -> ClientCall:
+    """`client`, against the server with room for FRONT_QUEUE_SIZE plans at once."""
+    return ClientCall(request.param, roomy_server)
 
 
 @pytest.fixture

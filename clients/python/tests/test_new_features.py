@@ -43,13 +43,19 @@ def test_poses_plan_through_the_joint_waypoints_inverse_kinematics_found(client)
     from trajplan.core.robot import load_profile
 
     robot = load_profile("kinova_gen3_6dof")
-    frames = [robot.forward_kinematics(row) for row in WAYPOINTS]
+    # The tool's poses along a smooth joint path, in steps of at most 0.25 rad: the server refuses consecutive poses
+    # whose solutions lie more than π/2 apart in a joint (a change of configuration), as WAYPOINTS' own would.
+    steps = [np.linspace(a, b, 4, endpoint=False) for a, b in zip(WAYPOINTS[:-1], WAYPOINTS[1:], strict=True)]
+    path = np.concatenate([*steps, WAYPOINTS[-1:]])
+    frames = [robot.forward_kinematics(row) for row in path]
     poses = [Pose(position=f.translation, orientation=pinocchio.Quaternion(f.rotation).coeffs()) for f in frames]
-    plan = client("plan", PlanRequest(poses=poses, seed=WAYPOINTS[0]))
-    assert plan.waypoints is not None and plan.waypoints.shape == (3, 6)
+    plan = client("plan", PlanRequest(poses=poses, seed=path[0]))
+    assert plan.waypoints is not None and plan.waypoints.shape == path.shape
     np.testing.assert_allclose(plan.to_bspline()(plan.waypoint_times), plan.waypoints, atol=1e-6)
-    for joints, frame in zip(plan.waypoints, frames, strict=True):
-        np.testing.assert_allclose(robot.forward_kinematics(joints).translation, frame.translation, atol=1e-3)
+    for joints, frame in zip(plan.waypoints, frames, strict=True):  # the tool on every pose (server: 1e-4 m, 1e-3 rad)
+        reached = robot.forward_kinematics(joints)
+        np.testing.assert_allclose(reached.translation, frame.translation, atol=1e-4)
+        np.testing.assert_allclose(reached.rotation, frame.rotation, atol=1e-3)
 
 
 def test_joint_trajectory_samples_lie_on_the_spline(client) -> None:
@@ -64,9 +70,10 @@ def test_joint_trajectory_samples_lie_on_the_spline(client) -> None:
     np.testing.assert_allclose([p.velocities for p in trajectory.points], spline.derivative(1)(times), atol=1e-6)
 
 
-def test_the_front_has_one_plan_per_weight_in_order(client) -> None:
+def test_the_front_has_one_plan_per_weight_in_order(roomy_client) -> None:
     weights = [0.2, 0.5, 0.8]
-    result = client("plan_front", PlanFrontRequest(waypoints=WAYPOINTS, jerk_weights=weights))
+    # Each weight's plan is admitted against the server's queue size: the roomy server's (conftest) fits them.
+    result = roomy_client("plan_front", PlanFrontRequest(waypoints=WAYPOINTS, jerk_weights=weights))
     assert [p.jerk_weight for p in result.front] == weights and len(result.plans) == len(weights)
     for point, plan in zip(result.front, result.plans, strict=True):
         assert point.duration == pytest.approx(plan.duration) and point.jerk == pytest.approx(plan.jerk)

@@ -156,7 +156,7 @@ class JointTrajectory:
 def _samples(data: Mapping[str, Any] | None) -> Samples | JointTrajectory | None:
     if not data:
         return None
-    return JointTrajectory.from_json(data) if data.get("points") else Samples.from_json(data)
+    return JointTrajectory.from_json(data) if "points" in data else Samples.from_json(data)
 
 
 @dataclass(frozen=True)
@@ -267,5 +267,5 @@ class Robot:
 
 
 def robots_from_json(data: Mapping[str, Any]) -> list[Robot]:
-    """The `{"robots": [...]}` response → its robots."""
-    return [Robot.from_json(r) for r in data["robots"]]
+    """The `{"robots": [...]}` response → its robots (none when the list is absent, as gRPC gives an empty one)."""
+    return [Robot.from_json(r) for r in data.get("robots", [])]

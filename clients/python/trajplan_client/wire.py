@@ -1,11 +1,17 @@
 """The gRPC messages of `trajplan.v1` as the contract's JSON, and back, driven by the message descriptors.
 
-The messages mirror the REST JSON field for field, with one difference: a list of numbers that is one element of
-a list (a waypoint, a control point, a sample row) or a per-joint vector is wrapped in a message of one repeated
-field (`Waypoint.positions`, `ControlPoint.values`, `JointValues.values`). `to_message` wraps them and leaves the
-rest to protobuf's JSON mapping (`json_format.ParseDict`); `to_json` walks the message itself, because
-`json_format.MessageToDict` visits every number in Python (a reply of 250,000 sample values: 0.34 s against this
-walk's 0.055 s). A field added to the proto needs no code here.
+The messages mirror the REST JSON field for field, with three differences:
+- a list of numbers that is one element of a list (a waypoint, a control point, a sample row) or a per-joint
+  vector is wrapped in a message of one repeated field (`Waypoint.positions`, `ControlPoint.values`,
+  `JointValues.values`);
+- proto3 cannot tell an empty repeated field from an absent one: `to_json` leaves an empty list out, as the
+  server's own translation does (`trajplan.api.grpc.request_to_dict`: a request of `poses` has no `waypoints`,
+  a response without poses no `waypoints`); maps stay present;
+- samples of sample_format "joint_trajectory" are REST's `samples` object itself but `Samples.joint_trajectory`
+  (field 6) in gRPC: `to_json` writes such a Samples as its joint trajectory (`_INLINED`).
+`to_message` wraps the lists and leaves the rest to protobuf's JSON mapping (`json_format.ParseDict`); `to_json`
+walks the message itself, because `json_format.MessageToDict` visits every number in Python (a reply of 250,000
+sample values: 0.34 s against this walk's 0.055 s). A field added to the proto needs no code here.
 """
 
 from __future__ import annotations
@@ -16,6 +22,8 @@ from google.protobuf import json_format
 from google.protobuf.message import Message
 
 _WRAPPED_NAMES = ("positions", "values")
+# Message (full name) → the field that, when set, is the whole message in REST's JSON.
+_INLINED = {"trajplan.v1.Samples": "joint_trajectory"}
 
 
 def _wrapped_field(descriptor: Any) -> str | None:
@@ -57,13 +65,19 @@ def to_message(data: dict[str, Any], message_class: type[Message]) -> Message:
 
 
 def to_json(message: Message) -> dict[str, Any]:
-    """A message → the contract's JSON object: unset optional fields and sub-messages left out, every other field
-    (empty lists included) present; numbers stay Python numbers (inf and nan included)."""
+    """A message → the contract's JSON object: unset optional fields and sub-messages and empty lists left out,
+    every other field (maps included, even empty) present; numbers stay Python numbers (inf and nan included)."""
+    inlined = _INLINED.get(message.DESCRIPTOR.full_name)
+    if inlined is not None and message.HasField(inlined):
+        return to_json(getattr(message, inlined))
     out: dict[str, Any] = {}
     for field in message.DESCRIPTOR.fields:
         if field.has_presence and not message.HasField(field.name):
             continue
-        out[field.name] = _field_json(field, getattr(message, field.name))
+        value = getattr(message, field.name)
+        if field.is_repeated and not _is_map(field) and not value:
+            continue  # proto3: an empty list is an absent one
+        out[field.name] = _field_json(field, value)
     return out
 
 
