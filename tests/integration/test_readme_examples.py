@@ -31,7 +31,16 @@ def test_readme_cli_example_plans(block: str) -> None:
 
 
 def test_readme_has_cli_examples() -> None:
-    assert len(CLI_BLOCKS) >= 2  # the plain plan and the replanning example
+    assert len(CLI_BLOCKS) >= 4  # the plain plan, joint_trajectory samples, replanning from motion, tool poses
+
+
+def test_readme_robots_example_lists_every_profile() -> None:
+    block = next(b for b in code_blocks("bash") if "trajplan robots" in b)
+    command = next(line.split("#")[0] for line in block.splitlines() if line.startswith("trajplan robots"))
+    completed = subprocess.run(["bash", "-c", command], capture_output=True, text=True, timeout=120, check=False)
+    assert completed.returncode == 0, completed.stderr
+    names = {robot["name"] for robot in json.loads(completed.stdout)["robots"]}
+    assert names >= {"kinova_gen3_6dof", "kinova_gen3_7dof", "franka_fr3", "ur5e"}
 
 
 def test_readme_front_example_gives_a_front() -> None:

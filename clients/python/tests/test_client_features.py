@@ -1,8 +1,6 @@
-"""The client side of the contract's features that land beside it (start / end states, poses and seed, samples as a
-JointTrajectory, the Pareto front, the robot list), through every client against a real `trajplan serve`.
-
-These need the server's side of each feature and, for gRPC, its messages in proto/trajplan/v1/planner.proto (then
-`python -m trajplan.api.proto_gen` regenerates the client's stubs too); until both are merged these fail."""
+"""The client side of the contract's newer features (start / end states, poses and seed, samples as a
+JointTrajectory, the Pareto front, the robot list), through every client (REST and gRPC, sync and async) against a
+real `trajplan serve`."""
 
 from __future__ import annotations
 
