@@ -92,7 +92,9 @@ def test_cpp_samples_match_the_server_and_scipy(
     response, mine = output["response"], output["samples"]
     theirs = response["samples"]
     assert response["status"] == "optimal" and response["degree"] == 5
-    assert len(mine["t"]) == int(np.floor(response["duration"] * 1000)) + 2  # 1 kHz, then T itself
+    periods = response["duration"] * 1000
+    assert abs(periods - round(periods)) <= 1e-9  # a sampled plan lasts whole periods: 1 kHz to T included
+    assert len(mine["t"]) == round(periods) + 1
     assert mine["t"] == theirs["t"]
     spline = BSpline(np.array(response["knots"]), np.array(response["coefficients"]), 5)
     for order, name in enumerate(SERIES):

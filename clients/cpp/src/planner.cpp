@@ -68,10 +68,16 @@ std::vector<double> sample_times(double duration_s, double rate_hz) {
   if (!(duration_s >= 0.0) || !(rate_hz > 0.0)) {
     throw std::invalid_argument("sample_times needs duration_s >= 0 and rate_hz > 0");
   }
-  const auto count = static_cast<std::size_t>(std::floor(duration_s * rate_hz + 1e-9)) + 1;
-  std::vector<double> times(count);
-  for (std::size_t i = 0; i < count; ++i) times[i] = static_cast<double>(i) / rate_hz;
-  if (times.back() < duration_s) times.push_back(duration_s);
+  // The server's rule (docs/api.md, "The time grid"): t_k = k / rate for every k with t_k more than 1 ns before
+  // T, then T itself (a grid point within 1 ns of T, or past it by rounding, is left out and T stands for it).
+  constexpr double kMinSampleGapS = 1e-9;
+  const auto count = static_cast<std::size_t>(std::floor(duration_s * rate_hz)) + 2;
+  std::vector<double> times{0.0};
+  for (std::size_t i = 1; i < count; ++i) {
+    const double t = static_cast<double>(i) / rate_hz;
+    if (t < duration_s - kMinSampleGapS) times.push_back(t);
+  }
+  times.push_back(duration_s);
   return times;
 }
 

@@ -54,8 +54,9 @@ class Planner {
 // the K joint positions [rad]. Throws std::invalid_argument when the response's arrays do not fit together.
 BSpline trajectory(const v1::PlanResponse& response);
 
-// The times at which the server samples a trajectory of `duration_s` [s] at `rate_hz` [Hz]: i / rate_hz for
-// i = 0 … ⌊duration_s · rate_hz + 1e-9⌋, then duration_s itself when the last of those falls short of it.
+// The times at which the server samples a trajectory of `duration_s` [s] at `rate_hz` [Hz]: i / rate_hz for every
+// i with i / rate_hz more than 1 ns before duration_s, then duration_s itself (a sampled plan lasts a whole number
+// of periods, so that is the last grid point up to rounding).
 std::vector<double> sample_times(double duration_s, double rate_hz);
 
 }  // namespace trajplan
