@@ -17,6 +17,7 @@ from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import RobotProfile, load_profile
 from trajplan.core.sqp import SqpSolver
 from trajplan.errors import InfeasibleProblem, InvalidRequest
+from trajplan.learn.dataset import tool_path
 
 from tests.evaluator import END_STATE_TOL, check_response
 from tests.integration.test_cli_cases import run_cli
@@ -181,3 +182,24 @@ def test_a_sampled_plan_lasts_whole_sample_periods(gen3: RobotProfile, moving: b
     assert moving or sampled["duration"] >= unsampled.duration        # ends the one below where that keeps limits
     check_response(sampled, waypoints, gen3, 0.5, **states)
     np.testing.assert_allclose(np.diff(sampled["samples"]["t"]), 1 / rate, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_moving_ends_on_tool_paths_plan_or_are_infeasible(gen3: RobotProfile, seed: int) -> None:
+    """Tool paths (to the edge of the position ranges) with states within 30 % of the limits: every outcome is a
+    plan that passes the evaluator or a clear infeasible error, never an internal one (the final check caught
+    plans outside a limit here before the start took the v/a/j excess into account)."""
+    rng = np.random.default_rng(300 + seed)
+    path, _ = tool_path(gen3, rng, 12)
+    for _ in range(50):  # states the path's ends can take (others are refused up front, as they should be)
+        states = {"start_state": _state(rng, gen3, 0.3), "end_state": _state(rng, gen3, 0.3)}
+        try:
+            problem = PlanProblem.create(gen3, path, 0.5, **states)
+            break
+        except InvalidRequest:
+            continue
+    try:
+        response = plan(problem, SOLVER).to_dict()
+    except InfeasibleProblem:
+        return
+    check_response(response, path, gen3, 0.5, **states)

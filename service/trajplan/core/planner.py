@@ -123,7 +123,7 @@ def plan(
     status, solver_status = "feasible", "not refined"
     final = initial
     for attempt, count in enumerate(choices if refine else []):
-        if attempt and _inside_positions(final):
+        if attempt and final.within_limits:
             break
         knot_times, positions = refined_knots(initial, problem.waypoints, count)
         if attempt:
@@ -134,17 +134,14 @@ def plan(
         reached = evaluate_knots(problem, times_from_intervals(outcome.spans), outcome.knot_positions, count)
         candidate = _repaired(problem, reached)
         if candidate is not None and (
-            outcome.converged or candidate.objective <= final.objective or not _inside_positions(final)
+            outcome.converged or candidate.objective <= final.objective or not final.within_limits
         ):
             final = candidate
             status = "optimal" if outcome.converged else "feasible"
-    if not _inside_positions(final) and solver_status == "deadline":
-        raise DeadlineExceeded("the deadline passed before a trajectory inside the position limits was found")
-    if not _inside_positions(final):
-        raise InfeasibleProblem(
-            "no trajectory through these waypoints inside the position limits was found "
-            f"(best start exceeds a position limit by {100 * (final.hull_ratio['position'] - 1):.3g} % of its range)"
-        )
+    if not final.within_limits and solver_status == "deadline":
+        raise DeadlineExceeded("the deadline passed before a trajectory inside the limits was found")
+    if not final.within_limits:
+        raise InfeasibleProblem(_infeasible_message(problem, final))
     result_ms = time.perf_counter()
     if sample_rate_hz:
         final = on_sample_grid(problem, final, sample_rate_hz)
@@ -221,6 +218,23 @@ def _start(
 
 def _inside_positions(evaluation: Evaluation) -> bool:
     return evaluation.hull_ratio["position"] <= 1.0 + _POSITION_TOLERANCE
+
+
+def _infeasible_message(problem: PlanProblem, best: Evaluation) -> str:
+    """Why no plan: the position limits (the path itself), else a limit the start and end states could not keep
+    (at rest every time law is scaled into the velocity, acceleration and jerk limits, so only moving ends get
+    here)."""
+    if not _inside_positions(best):
+        return (
+            "no trajectory through these waypoints inside the position limits was found "
+            f"(best start exceeds a position limit by {100 * (best.hull_ratio['position'] - 1):.3g} % of its range)"
+        )
+    kind = max(LIMIT_KINDS[1:], key=lambda k: best.hull_ratio[k])
+    return (
+        f"no trajectory through these waypoints from the given start_state to the end_state keeping the {kind} "
+        f"limits was found (the best exceeds them {best.hull_ratio[kind]:.3g} times); try a state closer to rest "
+        "or more room before the first and after the last waypoint"
+    )
 
 
 def final_check(problem: PlanProblem, evaluation: Evaluation) -> dict[str, float]:

@@ -700,7 +700,7 @@ def _line_search(
     slope = float(step.gradient @ step.x) - penalty * current.violation
     alpha = 1.0
     while alpha >= 2.0**-12:
-        trial = _trial(scaling, layout, current, step, alpha, full_step if alpha == 1.0 else None)
+        trial = _trial(scaling, layout, current, step, alpha, full_step if alpha == 1.0 else None, penalty)
         if trial.objective + penalty * trial.violation <= merit + 1e-4 * alpha * min(slope, 0.0):
             return trial
         alpha *= 0.5
@@ -708,17 +708,23 @@ def _line_search(
 
 
 def _trial(
-    scaling: _Scaling, layout: _Layout, current: _Iterate, step: _Step, alpha: float, projected: _Iterate | None
+    scaling: _Scaling, layout: _Layout, current: _Iterate, step: _Step, alpha: float, projected: _Iterate | None,
+    penalty: float,
 ) -> _Iterate:
     """The projected iterate a fraction `alpha` along `step` (`projected` when already made), then scaled in time
-    by `_time_scale`."""
+    by `_time_scale`. With moving ends the scale is searched on the trajectory's three parts (`time_scaling`) and
+    the knots interpolated again; that scaled iterate replaces the unscaled one only where it lowers the merit
+    f + `penalty`·violation (far outside the limits the least-violating scale can cost more than it saves)."""
     trial = projected if projected is not None else _project(scaling, *_stepped(layout, current, step, alpha))
     if not scaling.problem.at_rest:
-        # Moving ends: the scale is searched on the trajectory's three parts and the knots interpolated again.
         knot_times = times_from_intervals(trial.spans)
         factor = MovingEndsScaling(scaling.problem, knot_times, trial.positions, _BOUND).best_scale()
         factor = max(factor, MIN_SPAN_S / float(trial.spans.min()))
-        return _project(scaling, trial.spans * factor, trial.positions) if abs(factor - 1.0) > 1e-12 else trial
+        if abs(factor - 1.0) <= 1e-12:
+            return trial
+        rescaled = _project(scaling, trial.spans * factor, trial.positions)
+        merits = [x.objective + penalty * x.violation for x in (rescaled, trial)]
+        return rescaled if merits[0] <= merits[1] else trial
     factor = _time_scale(scaling, trial)
     return _time_scaled(scaling, trial, factor) if abs(factor - 1.0) > 1e-12 else trial
 

@@ -78,44 +78,44 @@ class MovingEndsScaling:
         jerk = float(np.sqrt(energy / duration).sum())
         return self._jerk_weight * jerk + (1 - self._jerk_weight) * duration
 
-    def _key(self, scale: float) -> tuple[float, float, float]:
-        """Order of preference: inside the position limits, then the others, then the objective."""
+    def _key(self, scale: float) -> tuple[float, float]:
+        """Order of preference: the least excess over the limits (summed over the kinds), then the objective."""
         return self._keys(np.array([scale]))[0]
 
-    def _keys(self, scales: np.ndarray) -> list[tuple[float, float, float]]:
-        table = self._ratio_table(scales)
-        position = np.maximum(table[0] - self._bound, 0.0)
-        others = np.maximum(table[1:].max(axis=0) - self._bound, 0.0)
-        rows = zip(position, others, scales, strict=True)
-        return [(float(p), float(o), self.objective(float(s))) for p, o, s in rows]
+    def _keys(self, scales: np.ndarray) -> list[tuple[float, float]]:
+        excess = np.maximum(self._ratio_table(scales) - self._bound, 0.0).sum(axis=0)
+        return [(float(e), self.objective(float(s))) for e, s in zip(excess, scales, strict=True)]
+
+    def _keeps_limits(self, scale: float) -> bool:
+        return self._key(scale)[0] == 0.0
 
     def best_scale(self) -> float:
         """The scale with the least objective among those keeping every limit, found on a geometric grid and
         refined between its neighbours (golden section on the objective, bisection on the feasibility edge);
-        when no scale keeps every limit, the one that violates them least (position first)."""
+        when no scale keeps every limit, the one that exceeds them least."""
         reference = self._reference_scale()
         grid = reference * _GRID
         keys = self._keys(grid)
         best = min(range(len(grid)), key=keys.__getitem__)
         candidates = [float(grid[best])]
-        feasible = keys[best][:2] == (0.0, 0.0)
+        feasible = keys[best][0] == 0.0
         if feasible:
             for side in (best - 1, best + 1):
-                if 0 <= side < len(grid) and keys[side][:2] != (0.0, 0.0):
+                if 0 <= side < len(grid) and keys[side][0] != 0.0:
                     candidates.append(self._feasibility_edge(float(grid[best]), float(grid[side])))
             low, high = grid[max(best - 1, 0)], grid[min(best + 1, len(grid) - 1)]
             candidates.append(self._golden(float(low), float(high)))
         scored = [(self._key(s), s) for s in candidates]
         if feasible:
-            scored = [item for item in scored if item[0][:2] == (0.0, 0.0)]
+            scored = [item for item in scored if item[0][0] == 0.0]
         return min(scored)[1]
 
     def nearest_feasible_scale(self, scale: float = 1.0) -> float | None:
         """The scale closest to `scale` (within ±1 %) that keeps every limit, None when there is none."""
-        if self._key(scale)[:2] == (0.0, 0.0):
+        if self._keeps_limits(scale):
             return scale
         for other in (scale * 1.01, scale * 0.99):
-            if self._key(other)[:2] == (0.0, 0.0):
+            if self._keeps_limits(other):
                 return self._feasibility_edge(other, scale)
         return None
 
@@ -129,7 +129,7 @@ class MovingEndsScaling:
         """Bisection between a scale that keeps every limit and one that does not: the edge, on the inside."""
         for _ in range(_REFINE_STEPS):
             middle = np.sqrt(inside * outside)
-            if self._key(middle)[:2] == (0.0, 0.0):
+            if self._keeps_limits(middle):
                 inside = middle
             else:
                 outside = middle

@@ -40,10 +40,11 @@ def candidate_shapes(problem: PlanProblem) -> list[np.ndarray]:
 
 
 def heuristic_start(problem: PlanProblem) -> Evaluation:
-    """The best of the candidate shapes, each optimally time-scaled: feasible in velocity, acceleration and jerk
-    by construction; the lowest objective among those inside the position limits (or the least violating)."""
+    """The best of the candidate shapes, each optimally time-scaled: at rest feasible in velocity, acceleration
+    and jerk by construction; the lowest objective among those inside every limit (or the least violating: the
+    smallest sum of the excess ratios)."""
     evaluations = [scaled(problem, shape) for shape in candidate_shapes(problem)]
-    return min(evaluations, key=lambda e: (max(e.hull_ratio["position"] - 1.0, 0.0), e.objective))
+    return min(evaluations, key=lambda e: (sum(max(r - 1.0, 0.0) for r in e.hull_ratio.values()), e.objective))
 
 
 class IntervalPredictor(Protocol):
