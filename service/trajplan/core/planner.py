@@ -116,7 +116,7 @@ def plan(
     choices = [knots_per_interval] if knots_per_interval is not None else list(AUTO_KNOTS_PER_INTERVAL)
     for count in choices:
         _check_knots(problem, count)
-    warm_start, model_version, initial = _start(problem, initial_intervals, warm_start, model_version)
+    warm_start, model_version, initial = _start(problem, initial_intervals, warm_start, model_version, not refine)
     heuristic_ms = (time.perf_counter() - start) * 1e3
 
     iterations, sqp_ms = 0, 0.0
@@ -202,13 +202,20 @@ def _check_knots(problem: PlanProblem, knots_per_interval: int) -> None:
 
 
 def _start(
-    problem: PlanProblem, initial_intervals: np.ndarray | None, warm_start: str, model_version: str | None
+    problem: PlanProblem, initial_intervals: np.ndarray | None, warm_start: str, model_version: str | None,
+    best_of_both: bool = False,
 ) -> tuple[str, str | None, Evaluation]:
     """The time-scaled start and its label: the given intervals, or the heuristic where they are unusable or
-    leave a position range that the heuristic keeps."""
+    leave a position range that the heuristic keeps; with `best_of_both` (the start is the answer: refine false)
+    whichever of the two keeps the limits with the lower objective."""
     if not usable_intervals(initial_intervals, problem.n_waypoints):
         return "heuristic", None, heuristic_start(problem)
     initial = scaled(problem, np.asarray(initial_intervals, dtype=float))
+    if best_of_both:
+        fallback = heuristic_start(problem)
+        if (not fallback.within_limits, fallback.objective) < (not initial.within_limits, initial.objective):
+            return "heuristic", None, fallback
+        return warm_start, model_version, initial
     if initial.hull_ratio["position"] > 1.0 + _POSITION_TOLERANCE:
         fallback = heuristic_start(problem)
         if fallback.hull_ratio["position"] < initial.hull_ratio["position"]:

@@ -35,7 +35,8 @@ log = logging.getLogger(__name__)
 
 NO_MODEL_NOTE = "no model is loaded: planned from the heuristic start"
 UNUSABLE_MODEL_NOTE = (
-    "the model's prediction was unusable or left a position range: planned from the heuristic start"
+    "the model's prediction was unusable or left a position range (or, with refine false, the heuristic start "
+    "was better): planned from the heuristic start"
 )
 
 
