@@ -1,0 +1,58 @@
+"""Fast mode (`refine: false`) against the refined optimum: `python bench/fast_mode.py [--cases 20]
+[--lengths 12,24,48]`.
+
+In one process, per seeded tool path: the fast answer (the better of the shipped model's time-scaled start and the
+heuristic's; batch-1 inference timed and included) and the refined plan from the heuristic start. Prints the
+median time of the fast answer, the median and p90 of its objective gap to the refined plan, how often the model's
+start won, and how many fast answers kept every limit (the others are `infeasible`: only the SQP finds them).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from trajplan.core.planner import plan
+from trajplan.core.problem import PlanProblem
+from trajplan.core.robot import load_profile
+from trajplan.core.sqp import SqpSolver
+from trajplan.errors import InfeasibleProblem
+from trajplan.learn.dataset import tool_path
+from trajplan.runtime.model_store import SHIPPED_STORE, load_predictor
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--cases", type=int, default=20)
+    parser.add_argument("--lengths", default="12,24,48")
+    args = parser.parse_args()
+    profile = load_profile("kinova_gen3_6dof")
+    predictor = load_predictor(SHIPPED_STORE)
+    solver = SqpSolver()
+    print(f"# model {predictor.version}")
+    print("| I | fast median ms (inference included) | gap median | gap p90 | model start won | answered |")
+    print("|---|---|---|---|---|---|")
+    for n_waypoints in (int(x) for x in args.lengths.split(",")):
+        rng = np.random.default_rng(700 + n_waypoints)
+        times, gaps, model_won = [], [], 0
+        for _ in range(args.cases):
+            path, _ = tool_path(profile, rng, n_waypoints)
+            problem = PlanProblem.create(profile, path, float(rng.uniform(0, 0.95)))
+            refined = plan(problem, solver)
+            began = time.perf_counter()
+            (intervals,) = predictor.predict([problem])
+            try:
+                fast = plan(problem, solver, initial_intervals=intervals, warm_start="model", refine=False)
+            except InfeasibleProblem:
+                continue
+            times.append(time.perf_counter() - began)
+            gaps.append(fast.objective / refined.objective - 1)
+            model_won += fast.warm_start == "model"
+        print(f"| {n_waypoints} | {1e3 * np.median(times):.1f} | {100 * np.median(gaps):.2f} % | "
+              f"{100 * np.percentile(gaps, 90):.2f} % | {model_won}/{len(gaps)} | {len(gaps)}/{args.cases} |",
+              flush=True)
+
+
+if __name__ == "__main__":
+    main()
