@@ -27,7 +27,7 @@
     <child link="half_arm_1_link"/>
     <origin xyz="0 0.005375 -0.12838" rpy="1.5708 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.2497" upper="2.2497" effort="39" velocity="1.3963"/>
+    <limit lower="-2.41" upper="2.41" effort="39" velocity="1.3963"/>
   </joint>
   <joint name="joint_3" type="continuous">
     <parent link="half_arm_1_link"/>
@@ -41,7 +41,7 @@
     <child link="forearm_link"/>
     <origin xyz="0 0.006375 -0.21038" rpy="1.5708 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.5796" upper="2.5796" effort="39" velocity="1.3963"/>
+    <limit lower="-2.66" upper="2.66" effort="39" velocity="1.3963"/>
   </joint>
   <joint name="joint_5" type="continuous">
     <parent link="forearm_link"/>
@@ -55,7 +55,7 @@
     <child link="spherical_wrist_2_link"/>
     <origin xyz="0 0.00017505 -0.10593" rpy="1.5708 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.0996" upper="2.0996" effort="9" velocity="1.2218"/>
+    <limit lower="-2.23" upper="2.23" effort="9" velocity="1.2218"/>
   </joint>
   <joint name="joint_7" type="continuous">
     <parent link="spherical_wrist_2_link"/>
