@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any
+from enum import StrEnum
+from typing import Any, Literal
 
 import numpy as np
 from scipy.interpolate import BSpline
@@ -21,7 +22,7 @@ from trajplan.core.evaluate import (
 from trajplan.core.feasibility import LIMIT_KINDS, dense_limit_ratios, sample
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import DEGREE, times_from_intervals
-from trajplan.core.sqp import SqpSolver
+from trajplan.core.sqp import SolverStatus, SqpSolver
 from trajplan.core.warm_start import heuristic_start
 from trajplan.errors import DeadlineExceeded, InfeasibleProblem, InvalidRequest, TrajplanError
 
@@ -31,6 +32,16 @@ _REPAIR_TOLERANCE = 1e-3
 _POSITION_TOLERANCE = 1e-9
 
 
+class PlanStatus(StrEnum):
+    """The response's `status`: the trajectory keeps every limit in both; `OPTIMAL` when the SQP converged."""
+
+    OPTIMAL = "optimal"
+    FEASIBLE = "feasible"  # limits hold, optimality not proven (stopped early, or refine false)
+
+
+WarmStartLabel = Literal["model", "heuristic"]
+
+
 @dataclass
 class PlanResult:
     """A planned trajectory and its figures, the contract's plan response (`to_dict`).
@@ -38,7 +49,7 @@ class PlanResult:
     knots: (n + 6,) [s]; coefficients: (n, K) [rad]; waypoint_times: (I,) [s].
     """
 
-    status: str
+    status: PlanStatus
     knots: np.ndarray
     coefficients: np.ndarray
     waypoint_times: np.ndarray
@@ -46,16 +57,16 @@ class PlanResult:
     jerk: float
     objective: float
     iterations: int
-    warm_start: str
+    warm_start: WarmStartLabel
     model_version: str | None
     max_limit_ratio: dict[str, float]
     timings_ms: dict[str, float]
     samples: dict[str, Any] | None = None
-    solver_status: str = ""
+    solver_status: SolverStatus = SolverStatus.NOT_REFINED
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
-            "status": self.status,
+            "status": self.status.value,
             "degree": DEGREE,
             "knots": self.knots.tolist(),
             "coefficients": self.coefficients.tolist(),
@@ -68,7 +79,7 @@ class PlanResult:
             "model_version": self.model_version,
             "max_limit_ratio": dict(self.max_limit_ratio),
             "timings_ms": dict(self.timings_ms),
-            "solver_status": self.solver_status,
+            "solver_status": self.solver_status.value,
         }
         if self.samples is not None:
             out["samples"] = self.samples
@@ -90,7 +101,7 @@ def plan(
     solver: SqpSolver,
     *,
     initial_intervals: np.ndarray | None = None,
-    warm_start: str = "heuristic",
+    warm_start: WarmStartLabel = "heuristic",
     model_version: str | None = None,
     refine: bool = True,
     sample_rate_hz: float | None = None,
@@ -120,7 +131,7 @@ def plan(
     heuristic_ms = (time.perf_counter() - start) * 1e3
 
     iterations, sqp_ms = 0, 0.0
-    status, solver_status = "feasible", "not refined"
+    status, solver_status = PlanStatus.FEASIBLE, SolverStatus.NOT_REFINED
     final = initial
     for attempt, count in enumerate(choices if refine else []):
         if attempt and final.within_limits:
@@ -137,8 +148,8 @@ def plan(
             outcome.converged or candidate.objective <= final.objective or not final.within_limits
         ):
             final = candidate
-            status = "optimal" if outcome.converged else "feasible"
-    if not final.within_limits and solver_status == "deadline":
+            status = PlanStatus.OPTIMAL if outcome.converged else PlanStatus.FEASIBLE
+    if not final.within_limits and solver_status == SolverStatus.DEADLINE:
         raise DeadlineExceeded("the deadline passed before a trajectory inside the limits was found")
     if not final.within_limits:
         raise InfeasibleProblem(_infeasible_message(problem, final))
@@ -202,9 +213,9 @@ def _check_knots(problem: PlanProblem, knots_per_interval: int) -> None:
 
 
 def _start(
-    problem: PlanProblem, initial_intervals: np.ndarray | None, warm_start: str, model_version: str | None,
-    best_of_both: bool = False,
-) -> tuple[str, str | None, Evaluation]:
+    problem: PlanProblem, initial_intervals: np.ndarray | None, warm_start: WarmStartLabel,
+    model_version: str | None, best_of_both: bool = False,
+) -> tuple[WarmStartLabel, str | None, Evaluation]:
     """The time-scaled start and its label: the given intervals, or the heuristic where they are unusable or
     leave a position range that the heuristic keeps; with `best_of_both` (the start is the answer: refine false)
     whichever of the two keeps the limits with the lower objective."""

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from enum import StrEnum
 
 import daqp
 import numpy as np
@@ -52,6 +53,18 @@ _STALL_ITERATIONS = 3  # stop when the merit has gained less than the optimality
 _SQRT_EPS = 1e-10  # J = Σ sqrt(E_k/T + ε) keeps the gradient finite for a joint that does not move
 
 
+class SolverStatus(StrEnum):
+    """Why the SQP stopped (the response's `solver_status`)."""
+
+    CONVERGED = "converged"
+    STALLED = "stalled"  # steps no longer pay (e.g. a time-optimal vertex approached by scaling)
+    MAX_ITERATIONS = "max iterations"
+    LINE_SEARCH_FAILED = "line search failed"
+    QP_FAILED = "qp failed"
+    DEADLINE = "deadline"  # the next iteration would have ended past the deadline
+    NOT_REFINED = "not refined"  # refine false: no SQP ran
+
+
 @dataclass(frozen=True)
 class SolverSettings:
     """Options of the SQP."""
@@ -71,7 +84,7 @@ class SqpOutcome:
     knot_positions: np.ndarray
     converged: bool
     iterations: int
-    return_status: str
+    return_status: SolverStatus
     solve_ms: float
 
 
@@ -170,16 +183,16 @@ class SqpSolver:
         multipliers: np.ndarray | None = None
         penalty = 1.0
         history: list[float] = []
-        status, converged, iteration = "max iterations", False, 0
+        status, converged, iteration = SolverStatus.MAX_ITERATIONS, False, 0
         last_duration = 0.0
         for iteration in range(1, self.settings.max_iterations + 1):
             began = time.monotonic()
             if deadline is not None and began + last_duration > deadline:
-                status, iteration = "deadline", iteration - 1  # the next iteration would end past it
+                status, iteration = SolverStatus.DEADLINE, iteration - 1
                 break
             screened = _screened_step(scaling, layout, current, multipliers, self.settings)
             if screened is None:
-                status = "qp failed"
+                status = SolverStatus.QP_FAILED
                 break
             step, full_step = screened
             multipliers = step.multipliers
@@ -188,11 +201,11 @@ class SqpSolver:
             if current.violation <= self.settings.tolerance and predicted <= self.settings.optimality_tolerance * (
                 1.0 + abs(current.objective)
             ):
-                status, converged = "converged", True
+                status, converged = SolverStatus.CONVERGED, True
                 break
             accepted = _line_search(scaling, layout, current, step, full_step, penalty)
             if accepted is None:
-                status = "line search failed"
+                status = SolverStatus.LINE_SEARCH_FAILED
                 converged = current.violation <= self.settings.tolerance and predicted <= 1e-4 * abs(current.objective)
                 break
             history.append(accepted.objective + penalty * accepted.violation)
@@ -201,7 +214,7 @@ class SqpSolver:
             if len(history) > _STALL_ITERATIONS and history[-_STALL_ITERATIONS - 1] - history[-1] <= (
                 self.settings.optimality_tolerance * (1.0 + abs(history[-1]))
             ):
-                status = "stalled"  # steps no longer pay (e.g. a time-optimal vertex approached by scaling)
+                status = SolverStatus.STALLED
                 break
         return SqpOutcome(
             spans=current.spans,

@@ -234,7 +234,7 @@ def ground_truth(
     first: dict[str, Any] = {}
     for number, start in enumerate(starts):
         try:
-            result = plan(problem, cache, initial_intervals=start, warm_start="perturbed")
+            result = plan(problem, cache, initial_intervals=start)  # a perturbed heuristic start is still one
         except TrajplanError:
             continue
         except ValueError:
