@@ -1,6 +1,7 @@
 """Real trajplan servers for the service tests: an `Application` on port 0 (REST and gRPC) in a background thread
 with its own event loop, `trajplan serve` as a child process on free ports, plus real warm-start predictors built
-from the heuristic (no trained model ships yet)."""
+from the heuristic, whose timing a test controls (the shipped model is loaded only where a test asks for it
+with `warm_start_model=True`)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """Warm starts for the SQP: the non-learned heuristic. The learned one enters through the same interface: any
-source of initial intervals (I − 1,) [s] is passed to `refine`."""
+source of initial intervals (I − 1,) [s] is passed to `trajplan.core.planner.plan` as `initial_intervals`."""
 
 from __future__ import annotations
 
