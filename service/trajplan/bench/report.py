@@ -4,15 +4,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from trajplan.bench.judge import Trajectory, derivatives
+from trajplan.bench.records import Case, Row
 from trajplan.core.robot import DEFAULT_ROBOT, RobotProfile
-
-if TYPE_CHECKING:
-    from trajplan.bench.run import Case, Row
 
 
 def _reference(methods: Sequence[str]) -> str:

@@ -14,7 +14,7 @@ import platform
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +23,8 @@ from scipy.interpolate import BSpline
 
 from trajplan.bench import peers
 from trajplan.bench.judge import Trajectory, judge
+from trajplan.bench.records import Case, Row
+from trajplan.bench.report import plot_all, write_report
 from trajplan.core.planner import PlanResult, plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import DEFAULT_ROBOT, RobotProfile, load_profile
@@ -40,31 +42,6 @@ PEERS: dict[str, Callable[[PlanProblem], Trajectory]] = {
     "ruckig": peers.ruckig_plan,
 }
 CASE_SEED = 20_261_213  # never used by dataset generation (whose seeds are small integers)
-
-
-@dataclass(frozen=True)
-class Case:
-    waypoints: np.ndarray
-    jerk_weight: float
-    motion: str
-
-
-@dataclass
-class Row:
-    """One method on one case (results.json; the contract's fields first)."""
-
-    method: str
-    waypoints: int
-    case: int
-    planning_ms: float
-    objective: float
-    duration: float
-    jerk: float
-    feasible: bool
-    max_limit_ratio: dict[str, float]
-    jerk_weight: float
-    waypoint_deviation: float
-    detail: str
 
 
 def make_cases(profile: RobotProfile, length: int, count: int, seed: int = CASE_SEED) -> list[Case]:
@@ -147,8 +124,6 @@ def run_benchmark(
             if progress:
                 progress(f"{length} waypoints: case {index + 1}/{cases}")
     (out / "results.json").write_text(json.dumps([asdict(r) for r in rows], indent=1))
-    from trajplan.bench.report import plot_all, write_report
-
     write_report(rows, out / "report.md", lengths=lengths, cases=cases, skipped=skipped,
                  environment=_environment(), robot=robot)
     if sample_case is not None:
