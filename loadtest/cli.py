@@ -16,12 +16,13 @@ import argparse
 import asyncio
 import json
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from loadtest.cases import make_requests
 from loadtest.clients import GrpcSender, RestSender
 from loadtest.runner import LATE_MS, Outcome, passes, request_count, run_open_loop, summarize
+from loadtest.workload import make_requests
 
 MAX_STEPS = 40
 CASE_POOL = 512
@@ -149,8 +150,11 @@ def _length_range(text: str) -> tuple[int, int]:
     return low, high
 
 
+Run = tuple[dict[str, Any], list[Outcome]]  # one rate step: its summary and its outcomes
+
+
 async def _run(args: argparse.Namespace) -> dict[str, Any]:
-    rates = [args.rate]
+    """Warm up, run one rate (or, with --find-max, the rate steps), plot; the summary.json content."""
     count = request_count(args.rate, args.duration)
     requests = make_requests(
         min(count, CASE_POOL) if not args.find_max else CASE_POOL,
@@ -161,60 +165,12 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
     )
     args.out.mkdir(parents=True, exist_ok=True)
     async with make_sender(args, requests) as send:
-        for i in range(args.warmup):  # keep a cold start out of the measurement (--warmup 0 measures it)
-            try:
-                ok, status, _ = await asyncio.wait_for(send(len(requests) - 1 - i), timeout=max(args.timeout_s, 30.0))
-            except Exception as exc:
-                raise RuntimeError(f"warm-up request to {args.target} failed: {exc!r}") from exc
-            if not ok:
-                raise RuntimeError(f"warm-up request to {args.target} answered {status}")
-
-        async def step(rate: float) -> tuple[dict[str, Any], list[Outcome]]:
-            before = _stats(send)
-            outcomes = await run_open_loop(
-                send,
-                request_count(rate, args.duration),
-                rate,
-                timeout_s=args.timeout_s,
-                max_in_flight=args.max_in_flight,
-            )
-            summary = summarize(outcomes, rate, args.late_ms)
-            summary["client"] = _client_delta(before, _stats(send))
-            summary["passed"] = passes(summary, args.p99_ms)
-            print(_line(summary), flush=True)
-            return summary, outcomes
-
-        if not args.find_max:
-            summary, outcomes = await step(rates[0])
-            best = (summary, outcomes)
-            steps: list[dict[str, Any]] = []
+        await _warm_up(send, args, len(requests))
+        if args.find_max:
+            search = await _find_max(send, args)
+            summary, outcomes = search.best or (search.steps[0], search.last_outcomes)
         else:
-            increment = args.rate_step or args.rate
-            steps, held, missed, best_pair = [], None, None, None
-            rate = args.rate
-            while rate <= args.max_rate and len(steps) < MAX_STEPS:
-                summary, outcomes = await step(rate)
-                steps.append(summary)
-                if not summary["passed"]:
-                    missed = rate
-                    break
-                held, best_pair = rate, (summary, outcomes)
-                rate += increment
-                await asyncio.sleep(args.pause_s)
-            for _ in range(args.refine if missed is not None and held is not None else 0):
-                await asyncio.sleep(args.pause_s)
-                assert held is not None and missed is not None
-                mid = round((held + missed) / 2, 1)
-                if mid in (held, missed):
-                    break
-                summary, outcomes = await step(mid)
-                steps.append(summary)
-                if summary["passed"]:
-                    held, best_pair = mid, (summary, outcomes)
-                else:
-                    missed = mid
-            best = best_pair or (steps[0], outcomes)
-    summary, outcomes = best
+            summary, outcomes = await _step(send, args, args.rate)
     result: dict[str, Any] = {
         "target": args.target,
         "protocol": args.protocol,
@@ -231,11 +187,84 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
         result.update(
             mode="find-max",
             p99_bound_ms=args.p99_ms,
-            max_rate_held=held if best_pair is not None else None,
-            steps=steps,
+            max_rate_held=search.held if search.best is not None else None,
+            steps=search.steps,
         )
-        plot_steps(steps, args.p99_ms, args.out / "steps.png", f"{title}: rate steps")
+        plot_steps(search.steps, args.p99_ms, args.out / "steps.png", f"{title}: rate steps")
     return result
+
+
+async def _warm_up(send: Any, args: argparse.Namespace, n_requests: int) -> None:
+    """--warmup requests, the last ones of the pool, one at a time: keeps a cold start out of the measurement
+    (--warmup 0 measures it). Raises RuntimeError when one fails."""
+    for i in range(args.warmup):
+        try:
+            ok, status, _ = await asyncio.wait_for(send(n_requests - 1 - i), timeout=max(args.timeout_s, 30.0))
+        except Exception as exc:
+            raise RuntimeError(f"warm-up request to {args.target} failed: {exc!r}") from exc
+        if not ok:
+            raise RuntimeError(f"warm-up request to {args.target} answered {status}")
+
+
+async def _step(send: Any, args: argparse.Namespace, rate: float) -> Run:
+    """One open-loop run at `rate` [1/s] for --duration s, summarised (with the sender's counters and whether
+    it held the bound) and printed."""
+    before = _stats(send)
+    outcomes = await run_open_loop(
+        send,
+        request_count(rate, args.duration),
+        rate,
+        timeout_s=args.timeout_s,
+        max_in_flight=args.max_in_flight,
+    )
+    summary = summarize(outcomes, rate, args.late_ms)
+    summary["client"] = _client_delta(before, _stats(send))
+    summary["passed"] = passes(summary, args.p99_ms)
+    print(_line(summary), flush=True)
+    return summary, outcomes
+
+
+@dataclass
+class Search:
+    """The rate steps of --find-max: every step's summary, the highest rate held and its run (None: none held),
+    and the outcomes of the last step run."""
+
+    steps: list[dict[str, Any]] = field(default_factory=list)
+    held: float | None = None
+    best: Run | None = None
+    last_outcomes: list[Outcome] = field(default_factory=list)
+
+    def record(self, rate: float, run: Run) -> bool:
+        """Add a step; True when it held."""
+        self.steps.append(run[0])
+        self.last_outcomes = run[1]
+        if run[0]["passed"]:
+            self.held, self.best = rate, run
+        return bool(run[0]["passed"])
+
+
+async def _find_max(send: Any, args: argparse.Namespace) -> Search:
+    """Raise the rate by --rate-step from --rate until a step misses the bound (or --max-rate, MAX_STEPS), then
+    bisect between the last rate held and the one missed, --refine times at most."""
+    search = Search()
+    increment = args.rate_step or args.rate
+    missed = None
+    rate = args.rate
+    while rate <= args.max_rate and len(search.steps) < MAX_STEPS:
+        if not search.record(rate, await _step(send, args, rate)):
+            missed = rate
+            break
+        rate += increment
+        await asyncio.sleep(args.pause_s)
+    for _ in range(args.refine if missed is not None and search.held is not None else 0):
+        await asyncio.sleep(args.pause_s)
+        assert search.held is not None and missed is not None
+        mid = round((search.held + missed) / 2, 1)
+        if mid in (search.held, missed):
+            break
+        if not search.record(mid, await _step(send, args, mid)):
+            missed = mid
+    return search
 
 
 def main(argv: list[str] | None = None, prog: str = "python -m loadtest") -> int:

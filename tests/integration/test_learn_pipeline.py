@@ -14,7 +14,7 @@ from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import load_profile
 from trajplan.core.sqp import SolverSettings, SqpSolver
 from trajplan.learn.dataset import GenerationSettings, generate, load_dataset, shard_path, verified_feasible
-from trajplan.learn.evaluate import run_evaluation
+from trajplan.learn.model_evaluation import run_evaluation
 from trajplan.learn.train import TrainSettings, run_training
 from trajplan.runtime.model_store import ModelWarmStart
 

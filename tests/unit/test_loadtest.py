@@ -25,7 +25,7 @@ from starlette.requests import Request
 from starlette.responses import JSONResponse
 from starlette.routing import Route
 
-from loadtest import cases, http1
+from loadtest import http1, workload
 from loadtest.cli import main
 from loadtest.clients import RestSender, grpc_target, rest_url, to_grpc_dict
 from loadtest.runner import OVERFLOW, TIMEOUT, Outcome, passes, percentile, run_open_loop, summarize
@@ -34,13 +34,13 @@ from loadtest.runner import OVERFLOW, TIMEOUT, Outcome, passes, percentile, run_
 
 
 def test_length_weights_peak_at_12_over_6_to_24() -> None:
-    weights = cases.length_weights()
+    weights = workload.length_weights()
     lengths = np.arange(6, 25)
     assert weights.shape == lengths.shape
     assert weights.sum() == pytest.approx(1.0)
     assert lengths[np.argmax(weights)] == 12
     assert np.all(weights > 0)
-    drawn = cases.draw_lengths(np.random.default_rng(1), 4000)
+    drawn = workload.draw_lengths(np.random.default_rng(1), 4000)
     assert drawn.min() >= 6 and drawn.max() <= 24
     values, counts = np.unique(drawn, return_counts=True)
     assert values[np.argmax(counts)] == 12
@@ -50,8 +50,8 @@ def test_requests_are_random_walks_inside_the_kinova_limits() -> None:
     from trajplan.core.robot import load_profile
 
     limits = load_profile("kinova_gen3_6dof").limits
-    requests = cases.make_requests(60, seed=3)
-    assert requests == cases.make_requests(60, seed=3)  # seeded
+    requests = workload.make_requests(60, seed=3)
+    assert requests == workload.make_requests(60, seed=3)  # seeded
     for request in requests:
         assert request["robot"] == "kinova_gen3_6dof"
         path = np.array(request["waypoints"])
@@ -61,7 +61,7 @@ def test_requests_are_random_walks_inside_the_kinova_limits() -> None:
         assert np.all(path <= np.where(np.isfinite(limits.position_upper), limits.position_upper, np.pi))
         steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
         assert np.all(steps > 0.05)  # consecutive waypoints distinct
-    assert {len(r["waypoints"]) for r in cases.make_requests(5, waypoints=12)} == {12}
+    assert {len(r["waypoints"]) for r in workload.make_requests(5, waypoints=12)} == {12}
 
 
 def test_request_mirrors() -> None:
@@ -244,7 +244,7 @@ def server() -> Iterator[LocalServer]:
 
 
 def _load(target: str, count: int, rate: float, timeout_s: float = 5.0) -> dict:
-    requests = cases.make_requests(8, seed=0, waypoints=12)
+    requests = workload.make_requests(8, seed=0, waypoints=12)
 
     async def scenario() -> dict:
         async with RestSender(target, requests, connections=64, timeout_s=timeout_s) as send:
@@ -351,7 +351,7 @@ def test_grpc_sender_against_a_local_planner_server() -> None:
         port = server.add_insecure_port("127.0.0.1:0")
         await server.start()
         try:
-            requests = cases.make_requests(4, seed=2)
+            requests = workload.make_requests(4, seed=2)
             async with GrpcSender(f"127.0.0.1:{port}", requests, channels=2, timeout_s=5.0) as send:
                 return summarize(await run_open_loop(send, 20, 50.0, timeout_s=5.0), 50.0)
         finally:
@@ -402,7 +402,7 @@ def test_cancelled_requests_give_their_connections_back(server: LocalServer) -> 
     server.behaviour.service_s = 0.3
 
     async def scenario() -> tuple[list[Outcome], int, tuple[bool, str, float | None]]:
-        requests = cases.make_requests(2, seed=0, waypoints=6)
+        requests = workload.make_requests(2, seed=0, waypoints=6)
         async with RestSender(f"127.0.0.1:{server.port}", requests, connections=2) as send:
             outcomes = await run_open_loop(send, 6, 100.0, timeout_s=0.1)
             assert send._pool is not None

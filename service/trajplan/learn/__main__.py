@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps({v: {"best_val": s.get("best_val")} for v, s in summary.items() if isinstance(s, dict)}
                          | {"exported": summary.get("exported")}, indent=2))
     else:
-        from trajplan.learn.evaluate import run_evaluation
+        from trajplan.learn.model_evaluation import run_evaluation
 
         metrics = run_evaluation(args.data, args.model, args.out, per_length=args.per_length or None,
                                  update_store=args.update_store, threads=args.threads, split=args.split,

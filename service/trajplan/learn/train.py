@@ -217,6 +217,95 @@ def _save_atomic(state: dict[str, Any], path: Path) -> None:
     os.replace(tmp, path)
 
 
+@dataclass
+class _VariantRun:
+    """One variant's training state, as its checkpoint holds it."""
+
+    model: WarmStartModel
+    optimiser: torch.optim.Optimizer
+    scheduler: torch.optim.lr_scheduler.ReduceLROnPlateau
+    history: dict[str, Any]
+    best_state: dict[str, torch.Tensor] | None = None
+    best_val: float = math.inf
+    start_epoch: int = 0
+
+    def keep_if_best(self, val_loss: float) -> None:
+        if val_loss < self.best_val:
+            self.best_val = val_loss
+            self.best_state = {k: v.detach().cpu().clone() for k, v in self.model.state_dict().items()}
+
+    def save(self, epoch: int, path: Path) -> None:
+        _save_atomic(
+            {
+                "model": self.model.state_dict(),
+                "optimiser": self.optimiser.state_dict(),
+                "scheduler": self.scheduler.state_dict(),
+                "history": json.dumps(self.history),
+                "best_model": self.best_state,
+                "best_val": self.best_val,
+                "epoch": epoch,
+                "torch_rng": torch.get_rng_state(),
+            },
+            path,
+        )
+
+    def resume(self, path: Path, device: torch.device) -> None:
+        checkpoint = torch.load(path, map_location=device, weights_only=True)
+        self.model.load_state_dict(checkpoint["model"])
+        self.optimiser.load_state_dict(checkpoint["optimiser"])
+        self.scheduler.load_state_dict(checkpoint["scheduler"])
+        self.history = json.loads(checkpoint["history"])
+        self.best_state, self.best_val = checkpoint["best_model"], float(checkpoint["best_val"])
+        self.start_epoch = int(checkpoint["epoch"]) + 1
+        torch.set_rng_state(checkpoint["torch_rng"].cpu())
+
+
+def _new_run(variant: str, model_config: ModelConfig, settings: TrainSettings, device: torch.device) -> _VariantRun:
+    """A freshly initialised model (seeded by settings.seed), its Adam optimiser and plateau scheduler."""
+    torch.manual_seed(settings.seed)
+    model = build_model(model_config).to(device)
+    optimiser = torch.optim.Adam(model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
+    scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
+        optimiser, factor=settings.plateau_factor, patience=settings.plateau_patience
+    )
+    history: dict[str, Any] = {"variant": variant, "parameters": parameter_count(model), "epochs": []}
+    return _VariantRun(model, optimiser, scheduler, history)
+
+
+def _train_epoch(run: _VariantRun, train: Sequence[Trajectory], norm: Normalisation, settings: TrainSettings,
+                 device: torch.device, epoch: int, bar_label: str, progress: bool) -> dict[str, Any]:
+    """One epoch of optimiser steps over seeded batches; returns the mean training losses ("train"), the steps
+    taken and their wall time ("step_ms" per step, "seconds" in all)."""
+    from tqdm import tqdm
+
+    run.model.train()
+    rng = random.Random(settings.seed * 100_003 + epoch)
+    groups = list(batches(train, settings.batch_size, rng))
+    if settings.max_steps_per_epoch:
+        groups = groups[: settings.max_steps_per_epoch]
+    sums = {"loss": 0.0, "coef": 0.0, "knot": 0.0}
+    count, step_seconds = 0, 0.0
+    bar = tqdm(groups, desc=bar_label, disable=not progress, leave=False)
+    for group in bar:
+        tick = time.perf_counter()
+        batch, targets = make_batch(group, norm, run.model.config.time_law_prior)
+        batch, targets = batch.to(device), targets.to(device)
+        coef, knot = loss_terms(run.model(batch), batch, targets, settings.knot_loss)
+        loss = settings.theta_coef * coef + settings.theta_knot * knot
+        run.optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        if settings.grad_clip:
+            nn.utils.clip_grad_norm_(run.model.parameters(), settings.grad_clip)
+        run.optimiser.step()
+        step_seconds += time.perf_counter() - tick
+        for key, value in (("loss", loss), ("coef", coef), ("knot", knot)):
+            sums[key] += value.item() * len(group)
+        count += len(group)
+        bar.set_postfix(loss=f"{sums['loss'] / count:.4f}")
+    return {"train": {k: v / max(count, 1) for k, v in sums.items()}, "steps": len(groups),
+            "step_ms": 1e3 * step_seconds / max(len(groups), 1), "seconds": step_seconds}
+
+
 def train_variant(
     run_dir: Path,
     variant: str,
@@ -229,93 +318,32 @@ def train_variant(
     progress: bool = True,
 ) -> dict[str, Any]:
     """Train one variant in run_dir/<variant>/, resuming from its checkpoint. Returns the history."""
-    from tqdm import tqdm
-
     folder = run_dir / variant
     folder.mkdir(parents=True, exist_ok=True)
-    torch.manual_seed(settings.seed)
-    model = build_model(model_config).to(device)
-    optimiser = torch.optim.Adam(model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
-    scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
-        optimiser, factor=settings.plateau_factor, patience=settings.plateau_patience
-    )
-    history: dict[str, Any] = {"variant": variant, "parameters": parameter_count(model), "epochs": []}
-    best_state: dict[str, torch.Tensor] | None = None
-    best_val = math.inf
-    start_epoch = 0
+    run = _new_run(variant, model_config, settings, device)
     checkpoint_path = folder / "checkpoint.pt"
     if checkpoint_path.exists():
-        checkpoint = torch.load(checkpoint_path, map_location=device, weights_only=True)
-        model.load_state_dict(checkpoint["model"])
-        optimiser.load_state_dict(checkpoint["optimiser"])
-        scheduler.load_state_dict(checkpoint["scheduler"])
-        history = json.loads(checkpoint["history"])
-        best_state, best_val = checkpoint["best_model"], float(checkpoint["best_val"])
-        start_epoch = int(checkpoint["epoch"]) + 1
-        torch.set_rng_state(checkpoint["torch_rng"].cpu())
-    for epoch in range(start_epoch, settings.epochs):
-        model.train()
-        rng = random.Random(settings.seed * 100_003 + epoch)
-        groups = list(batches(train, settings.batch_size, rng))
-        if settings.max_steps_per_epoch:
-            groups = groups[: settings.max_steps_per_epoch]
-        sums = {"loss": 0.0, "coef": 0.0, "knot": 0.0}
-        count, step_seconds = 0, 0.0
-        bar = tqdm(groups, desc=f"{variant} epoch {epoch + 1}/{settings.epochs}", disable=not progress,
-                   leave=False)
-        for group in bar:
-            tick = time.perf_counter()
-            batch, targets = make_batch(group, norm, model.config.time_law_prior)
-            batch, targets = batch.to(device), targets.to(device)
-            coef, knot = loss_terms(model(batch), batch, targets, settings.knot_loss)
-            loss = settings.theta_coef * coef + settings.theta_knot * knot
-            optimiser.zero_grad(set_to_none=True)
-            loss.backward()
-            if settings.grad_clip:
-                nn.utils.clip_grad_norm_(model.parameters(), settings.grad_clip)
-            optimiser.step()
-            step_seconds += time.perf_counter() - tick
-            for key, value in (("loss", loss), ("coef", coef), ("knot", knot)):
-                sums[key] += value.item() * len(group)
-            count += len(group)
-            bar.set_postfix(loss=f"{sums['loss'] / count:.4f}")
-        validation = _evaluate_loss(model, val, norm, settings, device)
-        scheduler.step(validation["loss"])
-        record = {
-            "epoch": epoch + 1,
-            "train": {k: v / max(count, 1) for k, v in sums.items()},
-            "val": validation,
-            "lr": optimiser.param_groups[0]["lr"],
-            "steps": len(groups),
-            "step_ms": 1e3 * step_seconds / max(len(groups), 1),
-            "seconds": step_seconds,
-        }
-        history["epochs"].append(record)
-        if validation["loss"] < best_val:
-            best_val = validation["loss"]
-            best_state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
+        run.resume(checkpoint_path, device)
+    for epoch in range(run.start_epoch, settings.epochs):
+        label = f"{variant} epoch {epoch + 1}/{settings.epochs}"
+        trained = _train_epoch(run, train, norm, settings, device, epoch, label, progress)
+        validation = _evaluate_loss(run.model, val, norm, settings, device)
+        run.scheduler.step(validation["loss"])
+        record = {"epoch": epoch + 1, "train": trained["train"], "val": validation,
+                  "lr": run.optimiser.param_groups[0]["lr"],
+                  **{k: trained[k] for k in ("steps", "step_ms", "seconds")}}
+        run.history["epochs"].append(record)
+        run.keep_if_best(validation["loss"])
         if progress:
             print(f"{variant} epoch {epoch + 1}: train {record['train']['loss']:.4f} val {validation['loss']:.4f} "
                   f"step {record['step_ms']:.1f} ms lr {record['lr']:.2g}", flush=True)
-        _save_atomic(
-            {
-                "model": model.state_dict(),
-                "optimiser": optimiser.state_dict(),
-                "scheduler": scheduler.state_dict(),
-                "history": json.dumps(history),
-                "best_model": best_state,
-                "best_val": best_val,
-                "epoch": epoch,
-                "torch_rng": torch.get_rng_state(),
-            },
-            checkpoint_path,
-        )
-        (folder / "history.json").write_text(json.dumps(history, indent=2))
-    if best_state is None:
-        best_state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
-    model.load_state_dict(best_state)
-    history["best_val"] = best_val
-    history["model"] = model.cpu()
+        run.save(epoch, checkpoint_path)
+        (folder / "history.json").write_text(json.dumps(run.history, indent=2))
+    if run.best_state is not None:  # else no epoch ran: the model as it is
+        run.model.load_state_dict(run.best_state)
+    history = run.history
+    history["best_val"] = run.best_val
+    history["model"] = run.model.cpu()
     return history
 
 
@@ -363,8 +391,6 @@ def run_training(
     """Train the variants on data_dir's train split (validation on val), plot both loss curves into
     run_dir/loss_curves.png and, with `store` and `version`, export the dual model to store/<robot>/<version>
     (and a trained LSTM baseline to store/<robot>/<version>-lstm, named by the LSTM pointer)."""
-    from trajplan.runtime.model_store import LSTM_POINTER, save_model, set_default_version
-
     settings = settings or TrainSettings()
     if threads:
         torch.set_num_threads(threads)
@@ -394,7 +420,22 @@ def run_training(
         variant: {k: v for k, v in h.items() if k != "model"} for variant, h in histories.items()
     }
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    if store is not None and version is not None and "dual" in histories:
+    if store is not None and version is not None:
+        summary.update(_export(Path(store), robot, version, histories, norm, manifest, settings, torch_device,
+                               set_default))
+    return summary
+
+
+def _export(
+    store: Path, robot: str, version: str, histories: dict[str, dict[str, Any]], norm: Normalisation,
+    manifest: dict[str, Any], settings: TrainSettings, device: torch.device, set_default: bool,
+) -> dict[str, str]:
+    """Save the trained dual model as store/<robot>/<version> (made the default with `set_default`) and a trained
+    LSTM baseline as store/<robot>/<version>-lstm under the LSTM pointer; returns where they went."""
+    from trajplan.runtime.model_store import LSTM_POINTER, save_model, set_default_version
+
+    exported: dict[str, str] = {}
+    if "dual" in histories:
         dual = histories["dual"]
         metrics = {
             "training": {
@@ -402,20 +443,20 @@ def run_training(
                 "epochs": len(dual["epochs"]),
                 "final": dual["epochs"][-1] if dual["epochs"] else None,
                 "settings": asdict(settings),
-                "device": str(torch_device),
+                "device": str(device),
                 "ablation_best_val_loss": histories.get("source_only", {}).get("best_val"),
             }
         }
-        target = save_model(Path(store), robot, version, dual["model"], norm, metrics, manifest)
+        target = save_model(store, robot, version, dual["model"], norm, metrics, manifest)
         if set_default:
-            set_default_version(Path(store), robot, version)
-        summary["exported"] = str(target)
-    if store is not None and version is not None and "lstm" in histories:
+            set_default_version(store, robot, version)
+        exported["exported"] = str(target)
+    if "lstm" in histories:
         lstm = histories["lstm"]
         lstm_metrics = {"training": {"best_val_loss": lstm["best_val"], "epochs": len(lstm["epochs"]),
-                                     "settings": asdict(settings), "device": str(torch_device)}}
+                                     "settings": asdict(settings), "device": str(device)}}
         lstm_version = f"{version}-lstm"
-        save_model(Path(store), robot, lstm_version, lstm["model"], norm, lstm_metrics, manifest)
-        set_default_version(Path(store), robot, lstm_version, pointer=LSTM_POINTER)
-        summary["exported_lstm"] = str(Path(store) / robot / lstm_version)
-    return summary
+        save_model(store, robot, lstm_version, lstm["model"], norm, lstm_metrics, manifest)
+        set_default_version(store, robot, lstm_version, pointer=LSTM_POINTER)
+        exported["exported_lstm"] = str(store / robot / lstm_version)
+    return exported

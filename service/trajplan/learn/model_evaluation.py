@@ -22,6 +22,7 @@ import json
 import time
 from collections import defaultdict
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,8 +30,9 @@ import numpy as np
 import torch
 from scipy.interpolate import BSpline
 
-from trajplan.core.model import control_points
+from trajplan.core.model import Normalisation, control_points
 from trajplan.core.planner import plan, usable_intervals
+from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import load_profile
 from trajplan.core.spline import DEGREE, knot_vector, times_from_intervals
 from trajplan.core.sqp import SolverSettings, SqpSolver
@@ -76,10 +78,24 @@ def _stats(values: Sequence[float]) -> dict[str, float]:
             "worst": float(array.max()), "best": float(array.min()), "mean": float(array.mean())}
 
 
+@dataclass
+class Predictions:
+    """The model's output for each test path i: `intervals[i]` (I − 1,) [s] what the planner gets (None:
+    unusable), `raw_intervals[i]` (I − 1,) [s] the model's time law, usable or not, `coefficients[i]` (n, K) [rad]
+    its spline, `inference_ms[i]` its share of the batch's inference time [ms]."""
+
+    intervals: list[np.ndarray | None]
+    raw_intervals: list[np.ndarray]
+    coefficients: list[np.ndarray | None]
+    inference_ms: np.ndarray
+
+
 def run_evaluation(
     data_dir: Path, model_dir: Path, out: Path, *, per_length: int | None = None, update_store: bool = False,
     threads: int = 1, progress: bool = True, solver: SolverSettings | None = None, split: str = "test",
 ) -> dict[str, Any]:
+    """Evaluate the model in `model_dir` on `split` of the dataset in `data_dir` (at most `per_length` paths of
+    each length); write OUT/rows.json, OUT/metrics.json and the figures; return the metrics."""
     from tqdm import tqdm
 
     torch.set_num_threads(threads)
@@ -87,27 +103,46 @@ def run_evaluation(
     out.mkdir(parents=True, exist_ok=True)
     loaded = load_model(Path(model_dir))
     profile = load_profile(loaded.robot)
-    predictor = ModelWarmStart(loaded, max_batch=INFERENCE_BATCH)
-    test = load_dataset(Path(data_dir), split)
-    if per_length:
-        counts: dict[int, int] = defaultdict(int)
-        kept = []
-        for t in test:
-            if counts[t.n_waypoints] < per_length:
-                kept.append(t)
-                counts[t.n_waypoints] += 1
-        test = kept
+    test = _first_per_length(load_dataset(Path(data_dir), split), per_length)
     if not test:
         raise ValueError(f"{data_dir}: no {split} trajectories")
     problems = [t.problem(profile) for t in test]
-    # Inference in batches of INFERENCE_BATCH paths of one length; per-request time = batch time / batch size.
+    predictions = predict(ModelWarmStart(loaded, max_batch=INFERENCE_BATCH), test, problems, loaded.normalisation)
+    cache = SqpSolver(solver or SolverSettings())
+    rows = [evaluate_path(test[i], problems[i], cache, predictions, i)
+            for i in tqdm(range(len(test)), desc="evaluate", disable=not progress)]
+    summary = summarise(rows)
+    metrics = {"model": str(model_dir), "version": loaded.version, "split": split, "paths": len(rows),
+               "summary": summary}
+    (out / "rows.json").write_text(json.dumps(rows, indent=1, default=float))
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    plot(rows, test, predictions.coefficients, predictions.raw_intervals, out)
+    if update_store:
+        update_metrics(Path(model_dir), "evaluation", summary)
+    return metrics
+
+
+def _first_per_length(trajectories: list[Trajectory], per_length: int | None) -> list[Trajectory]:
+    """The first `per_length` trajectories of each length, in order (all of them for None or 0)."""
+    if not per_length:
+        return trajectories
+    counts: dict[int, int] = defaultdict(int)
+    kept = []
+    for t in trajectories:
+        if counts[t.n_waypoints] < per_length:
+            kept.append(t)
+            counts[t.n_waypoints] += 1
+    return kept
+
+
+def predict(predictor: ModelWarmStart, test: Sequence[Trajectory], problems: Sequence[PlanProblem],
+            normalisation: Normalisation) -> Predictions:
+    """The model's predictions for every path, in batches of INFERENCE_BATCH paths of one length; a path's
+    inference time is its batch's time (after a warm-up pass) divided by the batch size."""
     by_length: dict[int, list[int]] = defaultdict(list)
     for i, t in enumerate(test):
         by_length[t.n_waypoints].append(i)
-    intervals: list[np.ndarray | None] = [None] * len(test)  # what the planner gets (None: unusable)
-    raw_intervals: list[np.ndarray] = [np.empty(0)] * len(test)  # the model's time law, usable or not
-    coefficients: list[np.ndarray | None] = [None] * len(test)
-    inference_ms = np.zeros(len(test))
+    out = Predictions([None] * len(test), [np.empty(0)] * len(test), [None] * len(test), np.zeros(len(test)))
     for _, members in sorted(by_length.items()):
         for first in range(0, len(members), INFERENCE_BATCH):
             chunk = members[first : first + INFERENCE_BATCH]
@@ -117,67 +152,80 @@ def run_evaluation(
             per_request = (time.perf_counter() - tick) * 1e3 / len(chunk)
             raw, shares, duration = predictor.forward([problems[i] for i in chunk])
             for position, i in enumerate(chunk):
-                intervals[i] = predicted[position]
-                raw_intervals[i] = duration[position] * shares[position, : test[i].n_waypoints - 1]
-                inference_ms[i] = per_request
-                coefficients[i] = control_points(raw["coef"][position], test[i].waypoints, loaded.normalisation)
+                out.intervals[i] = predicted[position]
+                out.raw_intervals[i] = duration[position] * shares[position, : test[i].n_waypoints - 1]
+                out.inference_ms[i] = per_request
+                out.coefficients[i] = control_points(raw["coef"][position], test[i].waypoints, normalisation)
+    return out
 
-    cache = SqpSolver(solver or SolverSettings())
-    rows = []
-    for i in tqdm(range(len(test)), desc="evaluate", disable=not progress):
-        t, problem = test[i], problems[i]
-        row: dict[str, Any] = {"index": t.index, "waypoints": t.n_waypoints, "motion": t.motion,
-                               "jerk_weight": t.jerk_weight, "truth_objective": t.objective,
-                               "inference_ms": float(inference_ms[i])}
-        try:
-            heuristic = plan(problem, cache)
-            row.update(heuristic_ms=heuristic.timings_ms["total"], heuristic_iterations=heuristic.iterations,
-                       heuristic_objective=heuristic.objective, heuristic_status=heuristic.status)
-        except (TrajplanError, ValueError) as error:  # ValueError: non-finite SQP output (core.planner)
-            row.update(heuristic_ms=np.nan, heuristic_iterations=-1, heuristic_objective=np.nan,
-                       heuristic_status=f"error: {error}")
-        start = intervals[i]
-        row["model_usable"] = start is not None
-        if usable_intervals(raw_intervals[i], t.n_waypoints) and coefficients[i] is not None:
-            row["joint_error_pct"] = joint_error(t, np.asarray(coefficients[i]), raw_intervals[i])
-            row["interval_shape_error"] = interval_shape_error(t.intervals, raw_intervals[i])
-        row["heuristic_shape_error"] = interval_shape_error(t.intervals, heuristic_start(problem).intervals)
-        # An unusable prediction costs its inference and then plans from the heuristic start, as in the service.
-        try:
-            refined = plan(problem, cache, initial_intervals=start, warm_start="model",
-                           inference_ms=float(inference_ms[i]))
-            row.update(model_ms=refined.timings_ms["total"], model_iterations=refined.iterations,
-                       model_objective=refined.objective, model_status=refined.status,
-                       model_fallback=refined.warm_start != "model")
-        except (TrajplanError, ValueError) as error:  # ValueError: non-finite SQP output (core.planner)
-            row.update(model_ms=np.nan, model_iterations=-1, model_objective=np.nan,
-                       model_status=f"error: {error}")
-        if start is not None:
-            try:
-                alone = plan(problem, cache, initial_intervals=start, warm_start="model", refine=False,
-                             inference_ms=float(inference_ms[i]))
-                if alone.warm_start == "model":
-                    row.update(alone_ms=alone.timings_ms["total"], alone_objective=alone.objective)
-            except TrajplanError as error:
-                row["alone_status"] = f"error: {error}"
-        best = np.nanmin([t.objective, row.get("heuristic_objective", np.nan), row.get("model_objective", np.nan)])
-        row["best_objective"] = float(best)
-        for key in ("heuristic", "model", "alone"):
-            if f"{key}_objective" in row:
-                row[f"{key}_gap_pct"] = 100.0 * (row[f"{key}_objective"] - best) / best
-        if "model_ms" in row and np.isfinite(row["model_ms"]) and np.isfinite(row["heuristic_ms"]):
-            row["speedup"] = row["heuristic_ms"] / row["model_ms"]
-        rows.append(row)
 
-    summary = summarise(rows)
-    metrics = {"model": str(model_dir), "version": loaded.version, "split": split, "paths": len(rows),
-               "summary": summary}
-    (out / "rows.json").write_text(json.dumps(rows, indent=1, default=float))
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    plot(rows, test, coefficients, raw_intervals, out)
-    if update_store:
-        update_metrics(Path(model_dir), "evaluation", summary)
-    return metrics
+def evaluate_path(t: Trajectory, problem: PlanProblem, cache: SqpSolver, predictions: Predictions,
+                  i: int) -> dict[str, Any]:
+    """One row of rows.json: the path, the model's shape errors, the heuristic, model and model-alone plans and
+    their objective gaps to the best known optimum."""
+    inference_ms = float(predictions.inference_ms[i])
+    row: dict[str, Any] = {"index": t.index, "waypoints": t.n_waypoints, "motion": t.motion,
+                           "jerk_weight": t.jerk_weight, "truth_objective": t.objective, "inference_ms": inference_ms}
+    row.update(_heuristic_plan(problem, cache))
+    raw = predictions.raw_intervals[i]
+    coefficients = predictions.coefficients[i]
+    row["model_usable"] = predictions.intervals[i] is not None
+    if usable_intervals(raw, t.n_waypoints) and coefficients is not None:
+        row["joint_error_pct"] = joint_error(t, np.asarray(coefficients), raw)
+        row["interval_shape_error"] = interval_shape_error(t.intervals, raw)
+    row["heuristic_shape_error"] = interval_shape_error(t.intervals, heuristic_start(problem).intervals)
+    row.update(_model_plans(problem, cache, predictions.intervals[i], inference_ms))
+    row.update(_gaps(row, t.objective))
+    return row
+
+
+def _heuristic_plan(problem: PlanProblem, cache: SqpSolver) -> dict[str, Any]:
+    """Planning time [ms], iterations, objective and status from the heuristic start (a TrajplanError is
+    recorded with its message)."""
+    try:
+        heuristic = plan(problem, cache)
+    except TrajplanError as error:
+        return {"heuristic_ms": np.nan, "heuristic_iterations": -1, "heuristic_objective": np.nan,
+                "heuristic_status": f"error: {error}"}
+    return {"heuristic_ms": heuristic.timings_ms["total"], "heuristic_iterations": heuristic.iterations,
+            "heuristic_objective": heuristic.objective, "heuristic_status": heuristic.status}
+
+
+def _model_plans(problem: PlanProblem, cache: SqpSolver, start: np.ndarray | None,
+                 inference_ms: float) -> dict[str, Any]:
+    """The same from the model start `start` (I − 1,) [s] (an unusable prediction, None, costs its inference
+    and then plans from the heuristic start, as in the service), and of the model start alone, not refined."""
+    row: dict[str, Any] = {}
+    try:
+        refined = plan(problem, cache, initial_intervals=start, warm_start="model", inference_ms=inference_ms)
+        row.update(model_ms=refined.timings_ms["total"], model_iterations=refined.iterations,
+                   model_objective=refined.objective, model_status=refined.status,
+                   model_fallback=refined.warm_start != "model")
+    except TrajplanError as error:
+        row.update(model_ms=np.nan, model_iterations=-1, model_objective=np.nan, model_status=f"error: {error}")
+    if start is not None:
+        try:
+            alone = plan(problem, cache, initial_intervals=start, warm_start="model", refine=False,
+                         inference_ms=inference_ms)
+            if alone.warm_start == "model":
+                row.update(alone_ms=alone.timings_ms["total"], alone_objective=alone.objective)
+        except TrajplanError as error:
+            row["alone_status"] = f"error: {error}"
+    return row
+
+
+def _gaps(row: dict[str, Any], truth_objective: float) -> dict[str, Any]:
+    """The best known objective (ground truth, heuristic + SQP, model + SQP), each plan's gap to it [%] and the
+    model start's speed-up over the heuristic start."""
+    best = float(np.nanmin([truth_objective, row.get("heuristic_objective", np.nan),
+                            row.get("model_objective", np.nan)]))
+    out: dict[str, Any] = {"best_objective": best}
+    for key in ("heuristic", "model", "alone"):
+        if f"{key}_objective" in row:
+            out[f"{key}_gap_pct"] = 100.0 * (row[f"{key}_objective"] - best) / best
+    if "model_ms" in row and np.isfinite(row["model_ms"]) and np.isfinite(row["heuristic_ms"]):
+        out["speedup"] = row["heuristic_ms"] / row["model_ms"]
+    return out
 
 
 def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
