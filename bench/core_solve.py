@@ -5,8 +5,8 @@ Prints, per path length, median and p90 of the SQP solve [ms] and of the whole p
 iterations, how many cases converged, and the objective gain over the start. The engine builds nothing per path
 length, so there is no build time to report.
 Wall time in this process; seeded cases with λ uniform in [0, 0.95]: `tool` paths are sampled as the dataset
-samples them (Cartesian tool paths in the Gen3's workspace, joints by IK); `walk` paths are Gaussian random
-walks in joint space (σ = 0.4 rad per step).
+samples them (Cartesian tool paths in the Gen3's workspace, joints by IK); `walk` paths are the project's random
+walk in joint space (`trajplan.core.paths.random_walk`: σ = 0.35 rad per joint and step, reflected at the limits).
 """
 
 from __future__ import annotations
@@ -15,13 +15,13 @@ import argparse
 import platform
 
 import numpy as np
+from trajplan.core.paths import random_walk
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import RobotProfile, load_profile
 from trajplan.core.sqp import SqpSolver
 from trajplan.core.warm_start import heuristic_start
 from trajplan.errors import InfeasibleProblem
-from trajplan.learn.cases import random_walk
 from trajplan.learn.dataset import tool_path
 
 

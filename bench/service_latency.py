@@ -25,6 +25,8 @@ from typing import Any
 
 import httpx
 import numpy as np
+from trajplan.core.paths import random_walk
+from trajplan.core.robot import DEFAULT_ROBOT, RobotProfile, load_profile
 
 # Clients that care about latency disable Nagle's algorithm; without it, a request written as headers then body
 # waits for the server's delayed ACK (40 ms on Linux).
@@ -32,12 +34,11 @@ NODELAY = [(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)]
 SERVING = re.compile(r"serving REST on (http://[\d.]+:\d+)")
 
 
-def request(n_waypoints: int, seed: int) -> dict[str, Any]:
-    """A smooth random path inside the Gen3's position limits."""
-    rng = np.random.default_rng(seed)
-    steps = rng.uniform(-0.25, 0.25, size=(n_waypoints - 1, 6))
-    path = np.vstack([np.zeros(6), np.cumsum(steps, axis=0)])
-    return {"waypoints": np.clip(path, -1.9, 1.9).round(6).tolist(), "jerk_weight": 0.5}
+def request(profile: RobotProfile, n_waypoints: int, seed: int) -> dict[str, Any]:
+    """A plan request body: the project's random walk (`trajplan.core.paths.random_walk`) inside the profile's
+    position limits, seeded, jerk_weight 0.5."""
+    waypoints = random_walk(profile, n_waypoints, np.random.default_rng(seed))
+    return {"waypoints": waypoints.round(6).tolist(), "jerk_weight": 0.5}
 
 
 def percentiles(samples_ms: list[float]) -> str:
@@ -89,6 +90,37 @@ def main() -> int:
         [sys.executable, "-m", "trajplan.cli", "serve", "--http-port", "0", "--grpc-port", "0"],
         stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=os.environ.copy(),
     )
+    try:
+        url = _announced_url(process)
+        if url is None:
+            print("server did not start", file=sys.stderr)
+            return 1
+        gen3 = load_profile(DEFAULT_ROBOT)
+        bodies = [request(gen3, args.waypoints, seed) for seed in range(50)]
+        ready_s, latencies, stages = _sequential(url, bodies, args.requests, launched)
+        print(f"time to ready: {ready_s:.2f} s")
+        print(f"{args.waypoints}-waypoint plan, sequential, REST end to end: {percentiles(latencies)}")
+        print(f"  server timings_ms.total median {statistics.median(stages['total']):.2f} ms, "
+              f"sqp median {statistics.median(stages['sqp']):.2f} ms")
+        print("  server stages, median ms: " + ", ".join(f"{k} {statistics.median(v):.2f}" for k, v in stages.items()))
+        if args.rate > 0:
+            loaded, errors = asyncio.run(open_loop(url, bodies, args.rate, args.duration))
+            print(f"open loop {args.rate:g} req/s for {args.duration:g} s: {percentiles(loaded)}, errors {errors}")
+        print(json.dumps({"ready_s": ready_s, "p50_ms": float(np.percentile(latencies, 50)),
+                          "p90_ms": float(np.percentile(latencies, 90)),
+                          "p99_ms": float(np.percentile(latencies, 99))}))
+        return 0
+    finally:
+        process.send_signal(signal.SIGTERM)
+        try:
+            process.wait(60)
+        except subprocess.TimeoutExpired:
+            process.kill()
+
+
+def _announced_url(process: subprocess.Popen[str]) -> str | None:
+    """The REST URL `trajplan serve` announces on stderr (None if it exits or 120 s pass first); its error lines
+    are echoed."""
     found: dict[str, str] = {}
     announced = threading.Event()
 
@@ -104,48 +136,31 @@ def main() -> int:
         announced.set()
 
     threading.Thread(target=read, daemon=True).start()
-    try:
-        if not announced.wait(120) or "url" not in found:
-            print("server did not start", file=sys.stderr)
-            return 1
-        url = found["url"]
-        with httpx.Client(base_url=url, timeout=30, transport=httpx.HTTPTransport(socket_options=NODELAY)) as client:
-            while client.get("/readyz").status_code != 200:
-                time.sleep(0.05)
-            ready_s = time.perf_counter() - launched
-            bodies = [request(args.waypoints, seed) for seed in range(50)]
-            for body in bodies[:10]:  # warm-up: first requests of each connection and code path
-                client.post("/plan", json=body).raise_for_status()
-            latencies, server_totals, sqp = [], [], []
-            stages: dict[str, list[float]] = {}
-            for i in range(args.requests):
-                start = time.perf_counter()
-                response = client.post("/plan", json=bodies[i % len(bodies)])
-                latencies.append((time.perf_counter() - start) * 1e3)
-                response.raise_for_status()
-                timings = response.json()["timings_ms"]
-                server_totals.append(timings["total"])
-                sqp.append(timings["sqp"])
-                for key, value in timings.items():
-                    stages.setdefault(key, []).append(value)
-        print(f"time to ready: {ready_s:.2f} s")
-        print(f"{args.waypoints}-waypoint plan, sequential, REST end to end: {percentiles(latencies)}")
-        print(f"  server timings_ms.total median {statistics.median(server_totals):.2f} ms, "
-              f"sqp median {statistics.median(sqp):.2f} ms")
-        print("  server stages, median ms: " + ", ".join(f"{k} {statistics.median(v):.2f}" for k, v in stages.items()))
-        if args.rate > 0:
-            loaded, errors = asyncio.run(open_loop(url, bodies, args.rate, args.duration))
-            print(f"open loop {args.rate:g} req/s for {args.duration:g} s: {percentiles(loaded)}, errors {errors}")
-        print(json.dumps({"ready_s": ready_s, "p50_ms": float(np.percentile(latencies, 50)),
-                          "p90_ms": float(np.percentile(latencies, 90)),
-                          "p99_ms": float(np.percentile(latencies, 99))}))
-        return 0
-    finally:
-        process.send_signal(signal.SIGTERM)
-        try:
-            process.wait(60)
-        except subprocess.TimeoutExpired:
-            process.kill()
+    announced.wait(120)
+    return found.get("url")
+
+
+def _sequential(url: str, bodies: list[dict[str, Any]], count: int,
+                launched: float) -> tuple[float, list[float], dict[str, list[float]]]:
+    """Wait for /readyz, warm up on 10 bodies, then `count` plans one after another over one connection: the
+    time from `launched` (perf_counter [s]) to ready [s], each plan's latency [ms] and the server's timings_ms
+    per stage."""
+    latencies: list[float] = []
+    stages: dict[str, list[float]] = {}
+    with httpx.Client(base_url=url, timeout=30, transport=httpx.HTTPTransport(socket_options=NODELAY)) as client:
+        while client.get("/readyz").status_code != 200:
+            time.sleep(0.05)
+        ready_s = time.perf_counter() - launched
+        for body in bodies[:10]:  # warm-up: first requests of each connection and code path
+            client.post("/plan", json=body).raise_for_status()
+        for i in range(count):
+            start = time.perf_counter()
+            response = client.post("/plan", json=bodies[i % len(bodies)])
+            latencies.append((time.perf_counter() - start) * 1e3)
+            response.raise_for_status()
+            for key, value in response.json()["timings_ms"].items():
+                stages.setdefault(key, []).append(value)
+    return ready_s, latencies, stages
 
 
 if __name__ == "__main__":

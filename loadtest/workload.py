@@ -1,9 +1,10 @@
-"""Plan requests drawn from realistic path lengths: random-walk joint waypoints inside a robot's limits.
+"""The load test's workload: plan requests drawn from realistic path lengths, each path the project's random walk
+in joint space (`trajplan.core.paths.random_walk`: a start inside the position limits, steps of a few tenths of a
+radian per joint reflected back inside the bounds, so consecutive waypoints are distinct and reachable;
+continuous joints walk inside [-π, π]).
 
 Path lengths run from 6 to 24 waypoints with 12 the most common (a triangular distribution, mode 12),
-unless a fixed length is asked for. Each path is a random walk in joint space: a start drawn inside the
-position limits, then steps of a few tenths of a radian per joint, reflected back inside the bounds, so
-consecutive waypoints are distinct and reachable. Continuous joints (infinite bounds) walk inside [-π, π].
+unless a fixed length is asked for.
 """
 
 from __future__ import annotations
@@ -38,42 +39,6 @@ def draw_lengths(rng: np.random.Generator, count: int, fixed: int | None = None)
     return rng.choice(lengths, size=count, p=length_weights())
 
 
-def random_walk(
-    rng: np.random.Generator,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    count: int,
-    *,
-    step_rad: float = 0.35,
-    margin_rad: float = 0.05,
-) -> np.ndarray:
-    """(count, K) waypoints [rad]: a random walk inside [lower + margin, upper - margin], K = len(lower).
-
-    Infinite bounds (continuous joints) are replaced by ±π. Each step adds N(0, step_rad²) per joint,
-    reflected at the bounds; a step shorter than step_rad / 4 in norm is redrawn so no two consecutive
-    waypoints coincide.
-    """
-    lo = np.where(np.isfinite(lower), lower, -np.pi) + margin_rad
-    hi = np.where(np.isfinite(upper), upper, np.pi) - margin_rad
-    if np.any(hi <= lo):
-        raise ValueError("position range narrower than the margin")
-    points = np.empty((count, lo.size))
-    points[0] = rng.uniform(lo, hi)
-    for i in range(1, count):
-        while True:
-            step = rng.normal(0.0, step_rad, lo.size)
-            if np.linalg.norm(step) >= step_rad / 4:
-                break
-        points[i] = _reflect(points[i - 1] + step, lo, hi)
-    return points
-
-
-def _reflect(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    span = hi - lo
-    folded = np.mod(x - lo, 2 * span)
-    return lo + np.where(folded > span, 2 * span - folded, folded)
-
-
 def make_requests(
     count: int,
     *,
@@ -84,9 +49,10 @@ def make_requests(
 ) -> list[dict[str, Any]]:
     """`count` plan request bodies (contract field names) for `robot`, seeded, lengths per `draw_lengths` (or
     uniform in `length_range` (low, high) inclusive)."""
+    from trajplan.core.paths import random_walk
     from trajplan.core.robot import load_profile
 
-    limits = load_profile(robot).limits
+    profile = load_profile(robot)
     rng = np.random.default_rng(seed)
     requests = []
     lengths = (
@@ -95,6 +61,6 @@ def make_requests(
         else draw_lengths(rng, count, waypoints)
     )
     for length in lengths:
-        path = random_walk(rng, limits.position_lower, limits.position_upper, int(length))
+        path = random_walk(profile, int(length), rng)
         requests.append({"robot": robot, "waypoints": np.round(path, 6).tolist()})
     return requests

@@ -19,8 +19,9 @@ import pytest
 from service_harness import RunningServer, settings
 from trajplan.api.grpc import ERROR_FIELD_KEY, request_from_dict, response_to_dict, robots_to_dict
 from trajplan.api.proto import planner_pb2, planner_pb2_grpc
+from trajplan.core.paths import random_walk
 from trajplan.core.robot import DEFAULT_ROBOT, available_robots, load_profile
-from trajplan.learn.cases import random_walk
+from trajplan.learn.dataset import tool_path
 
 from tests.evaluator import check_response
 
@@ -106,7 +107,11 @@ def test_a_robot_without_a_model_plans_from_the_heuristic_and_says_so(rest: http
 
 
 def test_the_model_still_serves_its_own_robot(rest: httpx.Client) -> None:
-    body = rest.post("/plan", json=_request(DEFAULT_ROBOT, warm_start="model")).json()
+    """On a tool path as the model was trained on (`learn.dataset.tool_path`); a random walk that starts next to a
+    position limit may get a prediction the planner cannot use (then it says so in `warm_start_note`)."""
+    waypoints, _ = tool_path(load_profile(DEFAULT_ROBOT), np.random.default_rng(16), 6)
+    request = {"robot": DEFAULT_ROBOT, "waypoints": waypoints.tolist(), "jerk_weight": 0.4, "warm_start": "model"}
+    body = rest.post("/plan", json=request).json()
     assert body["warm_start_note"] is None and body["model_version"] == SHIPPED_MODEL
 
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from trajplan.bench import peers
 from trajplan.bench.judge import Trajectory, judge
+from trajplan.core.paths import random_walk
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import RobotProfile
-from trajplan.learn.cases import random_walk
 
 
 def test_judge_measures_a_known_polynomial(gen3: RobotProfile) -> None:
@@ -50,11 +50,13 @@ def test_ruckig_stops_at_every_waypoint_within_all_limits(problem: PlanProblem) 
     assert np.allclose(trajectory.evaluate(np.array([trajectory.duration]), 0), problem.waypoints[-1])
 
 
-@pytest.mark.parametrize("planner", [peers.totg, peers.toppra_plan])
-def test_time_optimal_peers_hold_velocity_and_acceleration(problem: PlanProblem, planner) -> None:  # type: ignore[no-untyped-def]
+# TOPP-RA keeps the limits at its grid points only; between them its constant-acceleration parametrisation
+# overshoots by a few % (measured on 8 seeded 7-waypoint random walks: acceleration up to 3.6 %, velocity 0.8 %).
+@pytest.mark.parametrize(("planner", "tolerance"), [(peers.totg, 1e-2), (peers.toppra_plan, 5e-2)])
+def test_time_optimal_peers_hold_velocity_and_acceleration(problem: PlanProblem, planner, tolerance: float) -> None:  # type: ignore[no-untyped-def]
     verdict = judge(planner(problem), problem.waypoints, problem.limits, problem.jerk_weight)
-    assert verdict.max_limit_ratio["velocity"] <= 1 + 1e-2
-    assert verdict.max_limit_ratio["acceleration"] <= 1 + 1e-2
+    assert verdict.max_limit_ratio["velocity"] <= 1 + tolerance
+    assert verdict.max_limit_ratio["acceleration"] <= 1 + tolerance
 
 
 def test_iptp_passes_every_waypoint(problem: PlanProblem) -> None:
