@@ -37,20 +37,7 @@ def build_parser(prog: str = "python -m loadtest") -> argparse.ArgumentParser:
     parser.add_argument("--rate", type=float, required=True, help="offered rate [req/s] (start rate with --find-max)")
     parser.add_argument("--duration", type=float, required=True, help="seconds of load per run or step")
     parser.add_argument("--out", type=Path, required=True, help="folder for summary.json and the PNGs")
-    parser.add_argument(
-        "--waypoints",
-        type=int,
-        default=None,
-        help="fixed path length; default: 6..24 waypoints, 12 most common",
-    )
-    parser.add_argument(
-        "--waypoint-range",
-        type=_length_range,
-        default=None,
-        help="LOW,HIGH: path lengths uniform in LOW..HIGH (e.g. 2,64) instead of the default mix",
-    )
-    parser.add_argument("--robot", default="kinova_gen3_6dof")
-    parser.add_argument("--seed", type=int, default=0)
+    _add_workload_arguments(parser)
     parser.add_argument("--timeout-s", type=float, default=10.0, help="per-request cut-off [s]")
     parser.add_argument(
         "--connections",
@@ -72,6 +59,30 @@ def build_parser(prog: str = "python -m loadtest") -> argparse.ArgumentParser:
         "is flagged behind_schedule (its latencies include the client's own delay)",
     )
     parser.add_argument("--warmup", type=int, default=5, help="requests sent one by one before measuring, not counted")
+    _add_find_max_arguments(parser)
+    return parser
+
+
+def _add_workload_arguments(parser: argparse.ArgumentParser) -> None:
+    """The requests sent: path lengths, robot, seed."""
+    parser.add_argument(
+        "--waypoints",
+        type=int,
+        default=None,
+        help="fixed path length; default: 6..24 waypoints, 12 most common",
+    )
+    parser.add_argument(
+        "--waypoint-range",
+        type=_length_range,
+        default=None,
+        help="LOW,HIGH: path lengths uniform in LOW..HIGH (e.g. 2,64) instead of the default mix",
+    )
+    parser.add_argument("--robot", default="kinova_gen3_6dof")
+    parser.add_argument("--seed", type=int, default=0)
+
+
+def _add_find_max_arguments(parser: argparse.ArgumentParser) -> None:
+    """--find-max and how it steps the rate."""
     parser.add_argument(
         "--find-max",
         "--step",
@@ -89,7 +100,6 @@ def build_parser(prog: str = "python -m loadtest") -> argparse.ArgumentParser:
         help="bisection steps between the last rate held and the first one missed",
     )
     parser.add_argument("--pause-s", type=float, default=2.0, help="idle time between steps, to drain queues")
-    return parser
 
 
 def make_sender(args: argparse.Namespace, requests: list[dict[str, Any]]) -> RestSender | GrpcSender:

@@ -116,6 +116,8 @@ def write_report(
 def plot_all(
     rows: Sequence[Row], out: Path, samples: dict[str, Trajectory], case: Case, profile: RobotProfile
 ) -> None:
+    """OUT/time_vs_length.png, OUT/boxplot_time.png and OUT/sample_trajectory.png (`samples`: each method's
+    trajectory for `case`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -123,7 +125,18 @@ def plot_all(
 
     methods = list(dict.fromkeys(r.method for r in rows))
     lengths = sorted({r.waypoints for r in rows})
+    _save(plt, _time_against_length(plt, rows, methods, lengths), out / "time_vs_length.png", dpi=120)
+    _save(plt, _time_boxplots(plt, rows, methods, lengths), out / "boxplot_time.png", dpi=120)
+    _save(plt, _sample_trajectories(plt, methods, samples, case, profile), out / "sample_trajectory.png", dpi=110)
 
+
+def _save(plt: Any, fig: Any, path: Path, dpi: int) -> None:
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
+def _time_against_length(plt: Any, rows: Sequence[Row], methods: list[str], lengths: list[int]) -> Any:
     fig, ax = plt.subplots(figsize=(8, 5))
     for method in methods:
         medians = [np.median([r.planning_ms for r in _by(rows, method, n)]) for n in lengths]
@@ -132,40 +145,46 @@ def plot_all(
            title="Planning time against path length")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "time_vs_length.png", dpi=120)
-    plt.close(fig)
+    return fig
 
+
+def _time_boxplots(plt: Any, rows: Sequence[Row], methods: list[str], lengths: list[int]) -> Any:
     fig, axes = plt.subplots(1, len(lengths), figsize=(4 * len(lengths), 4.5), squeeze=False)
     for ax, length in zip(axes[0], lengths, strict=True):
         data = [[r.planning_ms for r in _by(rows, m, length)] for m in methods]
         ax.boxplot(data, tick_labels=methods)
         ax.set(yscale="log", title=f"{length} waypoints", ylabel="planning time [ms]")
         ax.tick_params(axis="x", rotation=70, labelsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "boxplot_time.png", dpi=120)
-    plt.close(fig)
+    return fig
 
-    shown = [m for m in (_reference(methods), "toppra", "ruckig") if m in samples]
+
+def _limit_shares(trajectory: Trajectory, t: np.ndarray, profile: RobotProfile) -> list[np.ndarray]:
+    """Position (bounded joints, −1 and 1 at the range's ends), velocity, acceleration and jerk of `trajectory`
+    at times t (N,) [s], each divided by its limit: four arrays (N, K)."""
     limits = profile.limits
+    values = derivatives(trajectory, t)
+    bounded = limits.bounded
+    centre = (limits.position_upper[bounded] + limits.position_lower[bounded]) / 2
+    half = (limits.position_upper[bounded] - limits.position_lower[bounded]) / 2
+    return [
+        (values[0][:, bounded] - centre) / half,
+        values[1] / limits.velocity,
+        values[2] / limits.acceleration,
+        values[3] / limits.jerk,
+    ]
+
+
+def _sample_trajectories(plt: Any, methods: list[str], samples: dict[str, Trajectory], case: Case,
+                         profile: RobotProfile) -> Any:
+    shown = [m for m in (_reference(methods), "toppra", "ruckig") if m in samples]
     labels = ("position (bounded joints)", "velocity", "acceleration", "jerk")
     fig, axes = plt.subplots(4, len(shown), figsize=(5 * len(shown), 10), squeeze=False, sharey="row")
     for column, method in enumerate(shown):
         trajectory = samples[method]
         t = np.linspace(0.0, trajectory.duration, max(2000, int(trajectory.duration * 1000)))
-        values = derivatives(trajectory, t)
-        bounded = limits.bounded
-        centre = (limits.position_upper[bounded] + limits.position_lower[bounded]) / 2
-        half = (limits.position_upper[bounded] - limits.position_lower[bounded]) / 2
-        scaled = [
-            (values[0][:, bounded] - centre) / half,
-            values[1] / limits.velocity,
-            values[2] / limits.acceleration,
-            values[3] / limits.jerk,
-        ]
-        for row in range(4):
+        for row, shares in enumerate(_limit_shares(trajectory, t, profile)):
             ax = axes[row][column]
-            ax.plot(t, scaled[row], linewidth=0.8)
+            ax.plot(t, shares, linewidth=0.8)
             ax.axhline(1.0, color="k", linestyle="--", linewidth=0.8)
             ax.axhline(-1.0, color="k", linestyle="--", linewidth=0.8)
             ax.set_ylim(-2.5, 2.5)
@@ -175,6 +194,4 @@ def plot_all(
                 ax.set_ylabel(f"{labels[row]} / limit")
         axes[3][column].set_xlabel("t [s]")
     fig.suptitle(f"One {len(case.waypoints)}-waypoint case, λ = {case.jerk_weight:.2f} (values clipped at ±2.5)")
-    fig.tight_layout()
-    fig.savefig(out / "sample_trajectory.png", dpi=110)
-    plt.close(fig)
+    return fig
