@@ -1,7 +1,6 @@
-"""The one synthetic joint-space path of the project: a seeded random walk inside a robot's position limits, for
-the tests, the benchmarks and the load test. (The dataset's paths are tool paths through the Gen3's workspace,
-`trajplan.learn.dataset.tool_path`, which the benchmarks also use where they compare with the training data.)
-numpy only: no torch, no solver."""
+"""Synthetic joint-space paths: a seeded random walk inside a robot's position limits (numpy only: no torch, no
+solver). The project's one such generator; realistic tool paths through a workspace are drawn by the dataset
+generation, which needs inverse kinematics."""
 
 from __future__ import annotations
 
