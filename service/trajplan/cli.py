@@ -253,7 +253,7 @@ def _front(path: str) -> int:
         problems = request.to_problems()
         plans = [_planned(cache, request, p, DEFAULT_MAX_SAMPLES // len(problems), predictor) for p in problems]
     except TrajplanError as exc:
-        return _invalid(exc.to_dict())
+        return _invalid(exc.body())
     json.dump(front_response([p.jerk_weight for p in problems], plans), sys.stdout)
     sys.stdout.write("\n")
     return 0
@@ -272,7 +272,7 @@ def _plan_one(cache: Any, data: Any, predictor: IntervalPredictor | None) -> dic
         ik_ms = (time.perf_counter() - begin) * 1e3 if request.poses is not None else None
         return _planned(cache, request, problem, DEFAULT_MAX_SAMPLES, predictor, ik_ms)
     except TrajplanError as exc:
-        return {"error": exc.to_dict()}
+        return {"error": exc.body()}
 
 
 def _planned(

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import grpc
 
-from trajplan.errors import Overloaded, TrajplanError
+from trajplan.errors import TrajplanError
 
 
 @dataclass(frozen=True)
@@ -57,4 +57,4 @@ def retry_after_s(error: TrajplanError) -> float | None:
     """Seconds for a `Retry-After` header: every 503 carries one, other statuses none."""
     if codes_for(error).http_status != 503:
         return None
-    return error.retry_after_s if isinstance(error, Overloaded) else DEFAULT_RETRY_AFTER_S
+    return error.retry_after_s if error.retry_after_s is not None else DEFAULT_RETRY_AFTER_S

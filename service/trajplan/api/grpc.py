@@ -317,7 +317,7 @@ async def abort(context: grpc.aio.ServicerContext, error: TrajplanError) -> NoRe
     go in the trailing metadata."""
     _outcome.set(error.kind)
     metadata = [(ERROR_TYPE_KEY, error.kind)]
-    if isinstance(error, InvalidRequest):
+    if error.field is not None:
         metadata.append((ERROR_FIELD_KEY, error.field))
     retry = retry_after_s(error)
     if retry is not None:

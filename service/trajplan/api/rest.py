@@ -84,7 +84,7 @@ def error_response(error: TrajplanError) -> JSONResponse:
     retry = retry_after_s(error)
     if retry is not None:
         headers["Retry-After"] = str(max(1, math.ceil(retry)))
-    return JSONResponse({"error": error.to_dict()}, status_code=codes_for(error).http_status, headers=headers)
+    return JSONResponse({"error": error.body()}, status_code=codes_for(error).http_status, headers=headers)
 
 
 def encode_in_slices(result: dict[str, Any], rows_per_slice: int = 4096) -> bytes:

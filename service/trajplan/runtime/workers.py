@@ -38,14 +38,7 @@ from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
 from typing import Any
 
-from trajplan.errors import (
-    DeadlineExceeded,
-    InfeasibleProblem,
-    InvalidRequest,
-    Overloaded,
-    TrajplanError,
-    Unavailable,
-)
+from trajplan.errors import DeadlineExceeded, Overloaded, TrajplanError, Unavailable
 
 log = logging.getLogger(__name__)
 
@@ -91,7 +84,7 @@ def _worker_main(conn: Connection, robots: Sequence[str]) -> None:
         except TrajplanError as exc:
             reply = (job_id, False, exc.to_dict())
         except Exception as exc:  # a bug in the core: report it, keep the worker
-            reply = (job_id, False, {"type": "internal", "message": f"planning failed: {exc!r}"})
+            reply = (job_id, False, TrajplanError(f"planning failed: {exc!r}").to_dict())
         conn.send(_with_rss(reply))
 
 
@@ -115,20 +108,6 @@ def worker_rss_bytes() -> int:
 
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return int(peak) if sys.platform == "darwin" else int(peak) * 1024  # macOS: bytes; Linux, BSD: KiB
-
-
-def error_from_dict(error: dict[str, Any]) -> TrajplanError:
-    """Rebuild the exception a worker reported as `TrajplanError.to_dict()`."""
-    kind, message = error.get("type", "internal"), str(error.get("message", ""))
-    if kind == "invalid_argument":
-        return InvalidRequest(str(error.get("field", "body")), message)
-    classes: dict[str, type[TrajplanError]] = {
-        "infeasible": InfeasibleProblem,
-        "deadline_exceeded": DeadlineExceeded,
-        "unavailable": Unavailable,
-        "overloaded": Overloaded,
-    }
-    return classes.get(kind, TrajplanError)(message)
 
 
 # ---------------------------------------------------------------------------------------------- parent side
@@ -413,7 +392,7 @@ class WorkerPool:
                 payload.setdefault("timings_ms", {})["queue"] = job.queue_ms
                 job.future.set_result(payload)
             else:
-                job.future.set_exception(error_from_dict(payload))
+                job.future.set_exception(TrajplanError.from_dict(payload))
         worker.rss_bytes = int(rss[0]) if rss else None
         if self.max_rss_bytes is not None and worker.rss_bytes is not None and worker.rss_bytes > self.max_rss_bytes:
             self._recycle(worker)
