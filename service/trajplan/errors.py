@@ -81,6 +81,15 @@ class UnknownRobot(InvalidRequest):
         super().__init__("robot", f"unknown robot {shown!r}; known robots: {', '.join(sorted(known))}")
 
 
+class BodyTooLarge(InvalidRequest):
+    """The request body is over the server's limit [bytes], refused before it is parsed (`field` is `body`)."""
+
+    kind = "body_too_large"
+
+    def __init__(self, limit_bytes: int) -> None:
+        super().__init__("body", f"request body over {limit_bytes} bytes")
+
+
 class InfeasibleProblem(TrajplanError):
     """No trajectory through the waypoints keeps every limit (e.g. the path must overshoot a position limit)."""
 

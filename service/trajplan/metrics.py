@@ -25,8 +25,8 @@ CONNECTION_CLOSE_REASONS = ("header_timeout", "body_timeout", "over_limit")
 class Metrics:
     """All trajplan metrics on one registry. Label values are fixed sets (the tuples above; `status` of a
     request is "ok" or an error kind of the error table `trajplan.api.errors.ERROR_TABLE`: 4xx outcomes such as
-    `invalid_argument` (422, 413) and `method_not_allowed` (405), and `client_disconnect` for a client that went
-    away before its response, apart from `internal`)."""
+    `invalid_argument` (422), `body_too_large` (413) and `method_not_allowed` (405), and `client_disconnect` for a
+    client that went away before its response, apart from `internal`)."""
 
     def __init__(self, registry: CollectorRegistry | None = None) -> None:
         self.registry = registry if registry is not None else CollectorRegistry(auto_describe=True)

@@ -9,6 +9,7 @@ import re
 from pathlib import Path
 
 import pytest
+from fastapi.routing import iter_route_contexts
 from pydantic import BaseModel
 from trajplan.api import schemas
 from trajplan.api.errors import ERROR_TABLE
@@ -104,16 +105,18 @@ def test_every_metric_is_documented_with_its_type_and_labels() -> None:
 def test_every_endpoint_is_documented() -> None:
     app = create_app(None, Metrics(), max_body_bytes=1024)  # type: ignore[arg-type]  # routes only, never called
     text = sections()["Endpoints"]
+    routes = list(iter_route_contexts(app.routes))  # app.routes holds the included router itself, unexpanded
     served = [
         f"{method} {route.path}"
-        for route in app.routes
-        for method in sorted(getattr(route, "methods", None) or ())
-        if method != "HEAD" and "oauth2-redirect" not in route.path  # Swagger UI's own OAuth2 page: no OAuth here
+        for route in routes
+        for method in sorted(route.methods or ())
+        if method != "HEAD" and "oauth2-redirect" not in str(route.path)  # Swagger UI's OAuth2 page: no OAuth here
     ]
     assert {"POST /plan", "GET /docs", "GET /redoc", "GET /openapi.json"} <= set(served)
     missing = [endpoint for endpoint in served if f"`{endpoint}`" not in text]
     assert not missing, f"endpoints missing from docs/api.md § Endpoints: {missing}"
-    mounts = [route.path for route in app.routes if not hasattr(route, "methods")]
+    mounts = [route.path for route in routes if route.methods is None]
+    assert mounts, "no mount found: the docs' static files are served from one"
     assert all(f"`{path}/`" in text for path in mounts), mounts
 
 

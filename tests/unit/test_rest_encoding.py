@@ -7,7 +7,7 @@ import json
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from trajplan.api.rest import encode_front, encode_in_slices
+from trajplan.api.routes import encode_front, encode_in_slices
 
 _ROWS = st.lists(st.lists(st.floats(allow_nan=False), min_size=1, max_size=3), max_size=40)
 

@@ -19,7 +19,7 @@ from google.protobuf.unknown_fields import UnknownFieldSet
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
-from trajplan.api.errors import codes_for, retry_after_s
+from trajplan.api.errors import INTERNAL_MESSAGE, codes_for, retry_after_s
 from trajplan.api.proto import planner_pb2, planner_pb2_grpc
 from trajplan.api.schemas import parse_front_request, parse_request
 from trajplan.core.end_states import STATE_FIELDS, STATE_PARTS
@@ -307,7 +307,7 @@ async def _served(
         await abort(context, exc)
     except Exception:  # a bug, not the input: logged, and the client learns nothing of the internals
         log.exception("%s failed", name)
-        await abort(context, TrajplanError("internal error; the server logged the details"))
+        await abort(context, TrajplanError(INTERNAL_MESSAGE))
     _outcome.set("ok")
     return reply
 

@@ -8,20 +8,25 @@ keeps one deadline per connection:
 - body: from the complete head until the end of the body.
 
 A connection past its deadline gets a 408 (when no response has started) and is closed, so the app sees a client
-disconnect. A connection beyond `max_connections` gets a 503 and is closed at once. Each close is reported to
+disconnect. A connection beyond `max_connections` gets a 503 (overloaded) and is closed at once. Both are REST's
+one error response (`trajplan.api.rest_errors.error_response`). Each close is reported to
 `on_close(reason)` with reason "header_timeout", "body_timeout" or "over_limit".
 """
 
 from __future__ import annotations
 
 import asyncio
-import json
 from collections.abc import Callable
 from dataclasses import dataclass
+from http import HTTPStatus
 from typing import ClassVar
 
 import h11
 from uvicorn.protocols.http.h11_impl import H11Protocol
+
+from trajplan.api.errors import FrameworkError
+from trajplan.api.rest_errors import error_response
+from trajplan.errors import Overloaded, TrajplanError
 
 CLOSE_REASONS = ("header_timeout", "body_timeout", "over_limit")
 
@@ -36,13 +41,14 @@ class ConnectionLimits:
     on_close: Callable[[str], None] | None = None
 
 
-def _raw_response(status: int, reason: str, message: str, extra: bytes = b"") -> bytes:
-    """A complete HTTP/1.1 error response with the JSON error body, closing the connection."""
-    body = json.dumps({"error": {"type": "invalid_argument" if status < 500 else "overloaded",
-                                 "message": message}}).encode()
-    head = (f"HTTP/1.1 {status} {reason}\r\ncontent-type: application/json\r\nconnection: close\r\n"
-            f"content-length: {len(body)}\r\n").encode()
-    return head + extra + b"\r\n" + body
+def _raw_response(error: TrajplanError) -> bytes:
+    """The complete HTTP/1.1 response of `error` (REST's one error response, `error_response`), closing the
+    connection."""
+    response = error_response(error)
+    status = HTTPStatus(response.status_code)
+    head = f"HTTP/1.1 {status.value} {status.phrase}\r\n".encode()
+    headers = b"".join(name + b": " + value + b"\r\n" for name, value in response.raw_headers)
+    return head + headers + b"connection: close\r\n\r\n" + response.body
 
 
 def guarded_protocol(limits: ConnectionLimits) -> type[asyncio.Protocol]:
@@ -64,7 +70,7 @@ class _GuardedH11Protocol(H11Protocol):
         super().connection_made(transport)  # type: ignore[arg-type]
         if len(self.connections) > self.limits.max_connections:
             message = f"more than {self.limits.max_connections} connections are open; retry later"
-            self._refuse(_raw_response(503, "Service Unavailable", message, b"retry-after: 1\r\n"), "over_limit")
+            self._refuse(_raw_response(Overloaded(message, retry_after_s=1.0)), "over_limit")
             return
         self._arm("header_timeout")
 
@@ -111,8 +117,8 @@ class _GuardedH11Protocol(H11Protocol):
             return
         part = "head" if phase == "header_timeout" else "body"
         started = self.cycle is not None and self.cycle.response_started
-        response = b"" if started else _raw_response(408, "Request Timeout", f"request {part} not received "
-                                                     f"within {seconds:g} s")
+        timeout = FrameworkError(HTTPStatus.REQUEST_TIMEOUT, f"request {part} not received within {seconds:g} s")
+        response = b"" if started else _raw_response(timeout)
         self._refuse(response, phase)
 
     def _refuse(self, response: bytes, reason: str) -> None:
