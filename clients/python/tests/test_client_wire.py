@@ -8,6 +8,7 @@ import pytest
 from google.protobuf import json_format
 from scipy.interpolate import BSpline
 from trajplan_client import (
+    BodyTooLarge,
     Infeasible,
     InvalidArgument,
     JointTrajectory,
@@ -103,6 +104,9 @@ def test_grpc_joint_trajectory_samples_read_as_the_rest_object() -> None:
         (422, {"error": {"type": "infeasible", "message": "overshoots"}}, None, Infeasible),
         (422, {"error": {"type": "invalid_argument", "field": "limits.jerk", "message": "must be positive"}},
          None, InvalidArgument),
+        (413, {"error": {"type": "body_too_large", "field": "body", "message": "request body over 1024 bytes"}},
+         None, BodyTooLarge),
+        (413, None, None, BodyTooLarge),  # a proxy's 413 without the contract's body
         (503, {"error": {"type": "overloaded", "message": "queue full"}}, "2", Overloaded),
         (503, None, "3", Unavailable),  # a proxy's 503 without the contract's body
         (418, "teapot", None, TrajplanClientError),
@@ -112,6 +116,8 @@ def test_http_errors_map_to_the_contracts_exceptions(status, body, retry_after, 
     error = error_from_http(status, body, retry_after)
     assert type(error) is expected and error.status == status
     if isinstance(error, InvalidArgument):
-        assert error.field == "limits.jerk" and str(error) == "limits.jerk: must be positive"
+        field = body["error"]["field"] if body else "body"
+        message = body["error"]["message"] if body else f"HTTP {status}"
+        assert error.field == field and str(error) == f"{field}: {message}"
     if expected in (Overloaded, Unavailable):
         assert error.retry_after_s == float(retry_after)

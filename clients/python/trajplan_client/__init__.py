@@ -6,6 +6,7 @@ It depends on httpx, grpcio, protobuf, numpy and scipy only; it never imports th
 """
 
 from trajplan_client.errors import (
+    BodyTooLarge,
     DeadlineExceeded,
     Infeasible,
     InternalError,
@@ -37,8 +38,9 @@ from trajplan_client.retry import RetryPolicy
 __version__ = "0.1.0"
 
 __all__ = [
-    "AsyncGrpcClient", "AsyncRestClient", "DeadlineExceeded", "FrontPoint", "GrpcClient", "Infeasible",
-    "InternalError", "InvalidArgument", "JointState", "JointTrajectory", "LimitOverrides", "Overloaded",
-    "PlanFrontRequest", "PlanFrontResponse", "PlanRequest", "PlanResponse", "Pose", "RestClient", "RetryPolicy",
-    "RetryableError", "Robot", "RobotLimits", "Samples", "TrajectoryPoint", "TrajplanClientError", "Unavailable",
+    "AsyncGrpcClient", "AsyncRestClient", "BodyTooLarge", "DeadlineExceeded", "FrontPoint", "GrpcClient",
+    "Infeasible", "InternalError", "InvalidArgument", "JointState", "JointTrajectory", "LimitOverrides",
+    "Overloaded", "PlanFrontRequest", "PlanFrontResponse", "PlanRequest", "PlanResponse", "Pose", "RestClient",
+    "RetryPolicy", "RetryableError", "Robot", "RobotLimits", "Samples", "TrajectoryPoint", "TrajplanClientError",
+    "Unavailable",
 ]

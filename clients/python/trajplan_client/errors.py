@@ -39,6 +39,12 @@ class InvalidArgument(TrajplanClientError):
         self.field = field
 
 
+class BodyTooLarge(InvalidArgument):
+    """The request body was over the server's limit (HTTP 413); `field` is `body`."""
+
+    kind = "body_too_large"
+
+
 class Infeasible(TrajplanClientError):
     """No trajectory through the waypoints keeps every limit."""
 
@@ -79,9 +85,10 @@ class InternalError(TrajplanClientError):
 
 
 _BY_KIND: dict[str, type[TrajplanClientError]] = {
-    cls.kind: cls for cls in (InvalidArgument, Infeasible, Overloaded, Unavailable, DeadlineExceeded, InternalError)
+    cls.kind: cls
+    for cls in (InvalidArgument, BodyTooLarge, Infeasible, Overloaded, Unavailable, DeadlineExceeded, InternalError)
 }
-_KIND_BY_HTTP_STATUS = {422: "invalid_argument", 400: "invalid_argument", 413: "invalid_argument",
+_KIND_BY_HTTP_STATUS = {422: "invalid_argument", 400: "invalid_argument", 413: "body_too_large",
                         503: "unavailable", 504: "deadline_exceeded", 500: "internal"}
 _KIND_BY_GRPC_CODE = {
     grpc.StatusCode.INVALID_ARGUMENT: "invalid_argument",
