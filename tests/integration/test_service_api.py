@@ -169,14 +169,15 @@ def test_body_over_the_limit_is_refused_before_parsing(rest: httpx.Client) -> No
     huge = b'{"waypoints": [' + b"[0,0,0,0,0,0]," * (MAX_BODY // 10) + b"[0,0,0,0,0,0]]}"
     response = rest.post("/plan", content=huge, headers={"content-type": "application/json"})
     assert response.status_code == 413
-    assert response.json()["error"]["field"] == "body"
+    assert response.json()["error"] == {"type": "body_too_large", "field": "body",
+                                        "message": f"request body over {MAX_BODY} bytes"}
 
     def chunks() -> Iterator[bytes]:  # no Content-Length: the limit is enforced while the body streams in
         yield huge[: MAX_BODY // 2]
         yield huge[MAX_BODY // 2 :]
 
     response = rest.post("/plan", content=chunks(), headers={"content-type": "application/json"})
-    assert response.status_code == 413
+    assert response.status_code == 413 and response.json()["error"]["type"] == "body_too_large"
 
 
 def test_probes_docs_and_openapi(rest: httpx.Client) -> None:

@@ -1,17 +1,19 @@
 """The one error table, without starting processes: every error class crosses a pipe through to_dict / from_dict
 unchanged, every kind is a row of the table, and REST (the app's real handlers, in process) and gRPC (a real
 grpc.aio server on port 0) answer every error with the same kind, the table's status and code, and the same field
-and retry delay."""
+and retry delay; the app's own errors and the HTTP server's refusals are the same one response."""
 
 from __future__ import annotations
 
 import asyncio
+import json
 import math
 import pickle
 from collections.abc import AsyncIterator
 from typing import Any
 
 import grpc
+import h11
 import httpx
 import pytest
 from fastapi import FastAPI
@@ -23,8 +25,9 @@ from trajplan.api.errors import (
     kind_for_http_status,
 )
 from trajplan.api.grpc import ERROR_FIELD_KEY, ERROR_RETRY_AFTER_KEY, ERROR_TYPE_KEY, _served
+from trajplan.api.http_protocol import _raw_response
 from trajplan.api.rest import create_app
-from trajplan.api.rest_errors import register_error_handlers
+from trajplan.api.rest_errors import error_response, register_error_handlers
 from trajplan.errors import (
     ERROR_CLASSES,
     BodyTooLarge,
@@ -235,3 +238,22 @@ def test_the_apps_own_errors_are_answered_from_the_table(
         assert response.headers["allow"] == "POST"
     if path in ("/plan", "/front"):  # the planning paths count each outcome by its kind
         assert _counted(metrics, kind) == before + 1
+
+
+@pytest.mark.parametrize(
+    "error",
+    [FrameworkError(408, "request body not received within 5 s"), Overloaded("more than 2 connections are open")],
+    ids=["408", "503"],
+)
+def test_the_http_servers_own_refusals_are_the_same_response(error: TrajplanError) -> None:
+    client = h11.Connection(h11.CLIENT)
+    client.send(h11.Request(method="POST", target="/plan", headers=[("host", "test")]))
+    client.receive_data(_raw_response(error))
+    head, data = client.next_event(), client.next_event()
+    assert isinstance(head, h11.Response) and isinstance(data, h11.Data), (head, data)
+    expected = error_response(error)
+    assert head.status_code == expected.status_code and json.loads(data.data) == {"error": error.body()}
+    headers = {name.decode(): value.decode() for name, value in head.headers}
+    assert headers["connection"] == "close" and headers["content-type"] == "application/json"
+    assert headers.get("retry-after") == ("1" if expected.status_code == 503 else None)
+    assert isinstance(client.next_event(), h11.EndOfMessage)
