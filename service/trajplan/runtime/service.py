@@ -5,7 +5,6 @@ admission (bounded in-flight count of plans), deadlines, draining and metrics.""
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import functools
 import json
 import logging
@@ -169,6 +168,13 @@ class PlanningService:
         self.predictor = predictor
         # Requests name robots from this list only (the shipped profiles and the operator's robots_dir).
         self.robots = RobotRegistry.scan(*([settings.robots_dir] if settings.robots_dir is not None else []))
+        # The readiness state comes first: the pool reports its workers (`_workers_ready`) while it is made.
+        self._started = False
+        self._stopped = False
+        self.draining = False
+        # Called on the event loop with the new value whenever `ready` changes (gRPC health follows it).
+        self.ready_listeners: list[Callable[[bool], None]] = []
+        self._reported_ready: bool | None = None
         self.pool = WorkerPool(
             settings.workers,
             robots=shipped_robots().names,  # parsed by every worker before it is ready
@@ -193,12 +199,6 @@ class PlanningService:
         self._inflight = 0
         self._idle = asyncio.Event()
         self._idle.set()
-        self._started = False
-        self._stopped = False
-        self.draining = False
-        # Called on the event loop with the new value whenever `ready` changes (gRPC health follows it).
-        self.ready_listeners: list[Callable[[bool], None]] = []
-        self._reported_ready: bool | None = None
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -499,10 +499,9 @@ class PlanningService:
         self._update_ready()
 
     def _update_ready(self) -> None:
-        with contextlib.suppress(AttributeError):  # called from the pool before __init__ finished
-            ready = self.ready
-            self.metrics.ready.set(1 if ready else 0)
-            if ready != self._reported_ready:
-                self._reported_ready = ready
-                for listener in self.ready_listeners:
-                    listener(ready)
+        ready = self.ready
+        self.metrics.ready.set(1 if ready else 0)
+        if ready != self._reported_ready:
+            self._reported_ready = ready
+            for listener in self.ready_listeners:
+                listener(ready)
