@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Iterator
 
 import grpc
@@ -21,3 +22,13 @@ def rest(server: RunningServer) -> Iterator[httpx.Client]:
 def stub(server: RunningServer) -> Iterator[planner_pb2_grpc.PlannerStub]:
     with grpc.insecure_channel(server.grpc_target) as channel:
         yield planner_pb2_grpc.PlannerStub(channel)
+
+
+@pytest.fixture(scope="module")
+def gate() -> threading.Event:
+    """Open: the modules' HeuristicPredictor answers at once; a test clears it to hold requests in the model's
+    forward pass, and sets it again."""
+    opened = threading.Event()
+    opened.set()
+    return opened
+

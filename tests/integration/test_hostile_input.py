@@ -164,13 +164,6 @@ def profile_copy(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def gate() -> threading.Event:
-    opened = threading.Event()
-    opened.set()
-    return opened
-
-
-@pytest.fixture(scope="module")
 def server(profile_copy: Path, gate: threading.Event) -> Iterator[RunningServer]:
     running = RunningServer(
         settings(

@@ -34,13 +34,6 @@ FRONT: dict[str, Any] = {"waypoints": PATH, "jerk_weights": WEIGHTS, "warm_start
 
 
 @pytest.fixture(scope="module")
-def gate() -> threading.Event:
-    opened = threading.Event()
-    opened.set()
-    return opened
-
-
-@pytest.fixture(scope="module")
 def predictor(gate: threading.Event) -> HeuristicPredictor:
     return HeuristicPredictor(gate)
 
