@@ -3,8 +3,10 @@
 #
 # Stopping a pod: preStop waits 5 s while the endpoints controller and the proxies stop sending to it, then the
 # container gets SIGTERM and drains: /readyz turns 503, new requests are refused, in-flight ones get
-# TRAJPLAN_GRACE_PERIOD_S (20 s), then the gRPC server (1 s) and the SQP workers (up to 5 s) stop.
-# terminationGracePeriodSeconds covers all of it: 5 + 20 + 1 + 5 = 31 <= 35.
+# TRAJPLAN_GRACE_PERIOD_S (20 s); then the gRPC server stops (1 s), uvicorn waits for the REST requests still
+# running (0.2 s of its own pauses + its timeout_graceful_shutdown, 1 s) and the SQP workers stop (up to 5 s).
+# terminationGracePeriodSeconds covers all of it: 5 + 20 + 1 + 0.2 + 1 + 5 = 32.2 <= 35 (trajplan.main; a test
+# recomputes the sum from the code).
 apiVersion: apps/v1
 kind: Deployment
 metadata:

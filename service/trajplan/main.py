@@ -4,6 +4,11 @@
 Shutdown (SIGTERM or SIGINT): stop admitting requests (new ones get 503 / UNAVAILABLE), report not ready on
 /readyz and gRPC health, let in-flight requests finish within `grace_period_s`, then close both servers, stop the
 workers and exit 0. Building an `Application` starts nothing; importing this module loads no model or solver.
+
+The longest shutdown, SIGTERM to exit: `grace_period_s` (the drain), then `GRPC_STOP_S` (gRPC calls still
+running are cancelled), then uvicorn's own wait, at most `HTTP_STOP_S` (REST requests still running are
+cancelled; the drain already gave them `grace_period_s`), then the SQP workers' stop (`WorkerPool.stop`'s
+timeout). tests/integration/test_deploy_configs.py adds these up against the deployment's termination grace.
 """
 
 from __future__ import annotations
@@ -33,6 +38,9 @@ if TYPE_CHECKING:
     from trajplan.core.warm_start import IntervalPredictor
 
 log = logging.getLogger("trajplan")
+
+GRPC_STOP_S = 1.0  # the gRPC server's grace once the drain is over
+HTTP_STOP_S = 1  # uvicorn's timeout_graceful_shutdown, which only starts once the drain is over
 
 
 class Application:
@@ -113,7 +121,7 @@ class Application:
             lifespan="on",
             log_config=None,
             access_log=False,
-            timeout_graceful_shutdown=max(1, int(settings.grace_period_s)),
+            timeout_graceful_shutdown=HTTP_STOP_S,
             timeout_keep_alive=settings.http_keep_alive_s,
             limit_concurrency=settings.http_max_connections,
             h11_max_incomplete_event_size=settings.http_max_header_bytes,
@@ -158,7 +166,7 @@ class Application:
             await self.grpc.set_serving(False)
         if not await self.service.wait_idle(grace):
             log.warning("grace period over with %d requests in flight", self.service.inflight)
-        await self._stop_grpc(1.0)
+        await self._stop_grpc(GRPC_STOP_S)
         if self._uvicorn is not None:
             self._uvicorn.should_exit = True
 

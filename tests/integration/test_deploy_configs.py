@@ -9,6 +9,7 @@ the Grafana dashboard queries."""
 
 from __future__ import annotations
 
+import asyncio
 import inspect
 import json
 import os
@@ -31,6 +32,7 @@ import yaml
 from dependencies import EXTRAS, PROJECT, ROOT, closure, extras, serving, serving_only_env
 from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
+from trajplan import main
 from trajplan.config import Settings
 from trajplan.metrics import Metrics
 from trajplan.runtime.workers import WorkerPool
@@ -386,7 +388,6 @@ def test_dashboard_metrics_are_defined_by_the_service() -> None:
 # ---------------------------------------------------------------------------------------------- Kubernetes
 
 OLDEST_KUBERNETES = "1.27.0"  # the oldest release the manifests are checked against (docs/deployment.md)
-GRPC_STOP_S = 1.0  # Application._drain stops the gRPC server with this grace once the requests drained
 # The main process's share of a replica's memory: 404 MiB resident after 80 REST plans with the shipped model
 # (2 workers of about 140 MiB each beside it), measured with `ps -o rss` on `trajplan serve`; 512 MiB allowed.
 MAIN_PROCESS_MIB = 512
@@ -485,19 +486,59 @@ def test_compose_planner_fits_its_memory_limit(compose: dict) -> None:
     assert settings.workers * settings.worker_max_rss_mb + MAIN_PROCESS_MIB <= float(limit[:-1]) * 1024
 
 
+def _uvicorn_pauses_s() -> float:
+    """uvicorn's own sleeps between `should_exit` and its wait for the connections: main_loop's tick and the pause
+    in Server.shutdown, read from the installed uvicorn's source."""
+    import uvicorn.server
+
+    total = 0.0
+    for method in (uvicorn.server.Server.main_loop, uvicorn.server.Server.shutdown):
+        sleeps = re.findall(r"asyncio\.sleep\(([\d.]+)\)", inspect.getsource(method))
+        assert sleeps, f"no asyncio.sleep in uvicorn's {method.__name__}: recount the shutdown budget"
+        total += float(sleeps[0])
+    return total
+
+
+def shutdown_budget_s(grace_period_s: float) -> float:
+    """The longest `trajplan serve` takes from SIGTERM to exit, from the code (trajplan.main's docstring): the
+    drain, the gRPC server's grace, uvicorn's pauses and its graceful-shutdown timeout (set by Application.run),
+    then WorkerPool.stop's timeout (a worker still alive after it is killed)."""
+    workers_stop_s = inspect.signature(WorkerPool.stop).parameters["timeout_s"].default
+    return grace_period_s + main.GRPC_STOP_S + _uvicorn_pauses_s() + main.HTTP_STOP_S + workers_stop_s
+
+
+def test_the_application_gives_uvicorn_the_budgeted_timeout() -> None:
+    """uvicorn's graceful-shutdown timeout is the one budgeted, whatever the grace period."""
+    application = main.Application(Settings(grace_period_s=20))
+    captured: dict[str, Any] = {}
+
+    class Stop(Exception):
+        pass
+
+    def server(config: Any) -> Any:
+        captured["config"] = config
+        raise Stop
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(main, "_Server", server)
+        with pytest.raises(Stop), socket.socket() as sock:
+            sock.bind(("127.0.0.1", 0))
+            asyncio.run(application.run(sock))
+    assert captured["config"].timeout_graceful_shutdown == main.HTTP_STOP_S
+
+
 def test_termination_grace_covers_the_prestop_wait_and_the_drain(compose: dict) -> None:
     """SIGKILL comes terminationGracePeriodSeconds after the pod is told to stop: after preStop, SIGTERM starts
-    the drain (grace_period_s), then the gRPC server and the SQP workers stop (WorkerPool.stop's timeout)."""
+    the shutdown, whose longest duration `shutdown_budget_s` adds up from the code."""
     documents = kubernetes_documents()
     container = _container(documents)
     command = container["lifecycle"]["preStop"]["exec"]["command"]
     assert command[0] == "sleep" and len(command) == 2
-    workers_stop_s = inspect.signature(WorkerPool.stop).parameters["timeout_s"].default
-    drain_s = _settings_of(container).grace_period_s + GRPC_STOP_S + workers_stop_s
-    assert float(command[1]) + drain_s <= _pod(documents)["spec"]["terminationGracePeriodSeconds"]
+    budget_s = shutdown_budget_s(_settings_of(container).grace_period_s)
+    assert float(command[1]) + budget_s <= _pod(documents)["spec"]["terminationGracePeriodSeconds"]
     compose_grace = compose["services"]["planner"]["stop_grace_period"]
     default_grace_s = Settings.model_fields["grace_period_s"].default  # compose leaves it at the default
-    assert float(compose_grace.removesuffix("s")) >= default_grace_s + GRPC_STOP_S + workers_stop_s
+    assert float(compose_grace.removesuffix("s")) >= shutdown_budget_s(default_grace_s)
 
 
 def test_services_reach_rest_and_every_grpc_pod() -> None:
