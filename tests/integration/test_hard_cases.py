@@ -50,6 +50,7 @@ def test_hard_case(case: dict[str, Any]) -> None:
 def test_the_file_covers_each_kind_of_case() -> None:
     assert all(set(case) >= {"name", "why", "request"} for case in CASES)
     assert len({case["name"] for case in CASES}) == len(CASES)
-    kinds = {"refused" in c for c in CASES} | {"known_failure" in c for c in CASES}
-    assert kinds == {True, False}
+    assert any("refused" in c for c in CASES), "no case the service refuses"
+    assert any("known_failure" in c for c in CASES), "no known failure"
+    assert any("refused" not in c and "known_failure" not in c for c in CASES), "no case that plans"
     assert any(np.size(c["request"]["waypoints"]) >= 24 * 6 for c in CASES)

@@ -324,14 +324,11 @@ def test_find_max_steps_up_to_the_servers_capacity(server: LocalServer, tmp_path
 def test_grpc_sender_against_a_local_planner_server() -> None:
     """A grpc.aio server on a loopback port 0 with a Plan handler built from the generated messages: the sender's
     pre-serialised requests decode as PlanRequest, and status codes come back as errors by name."""
-    grpc = pytest.importorskip("grpc")
-    try:
-        from loadtest.clients import plan_messages
+    import grpc
 
-        request_cls, response_cls = plan_messages()
-    except (ImportError, RuntimeError) as exc:
-        pytest.skip(f"generated trajplan.v1 stubs not importable: {exc}")
-    from loadtest.clients import GrpcSender
+    from loadtest.clients import GrpcSender, plan_messages
+
+    request_cls, response_cls = plan_messages()  # the committed stubs: a failure here is a failure, not a skip
 
     received: list = []
 

@@ -3,13 +3,10 @@ messages mirror the REST request and response fields."""
 
 from __future__ import annotations
 
-import pytest
-
-pytest.importorskip("grpc_tools")
-
-from trajplan.api import proto_gen  # noqa: E402
-from trajplan.api.proto import planner_pb2  # noqa: E402
-from trajplan.api.schemas import (  # noqa: E402
+import grpc_tools  # noqa: F401 - installed wherever the tests run (proto_gen runs its protoc): fail, not skip
+from trajplan.api import proto_gen
+from trajplan.api.proto import planner_pb2
+from trajplan.api.schemas import (
     PlanRequestModel,
     PlanResponseModel,
     RobotInfoModel,

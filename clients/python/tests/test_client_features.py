@@ -37,7 +37,7 @@ def test_a_start_state_over_the_limits_names_its_field(client) -> None:
 
 
 def test_poses_plan_through_the_joint_waypoints_inverse_kinematics_found(client) -> None:
-    pinocchio = pytest.importorskip("pinocchio")
+    import pinocchio  # the server's dependency, installed wherever the tests run: fail, not skip
     from trajplan.core.robot import load_profile
 
     robot = load_profile("kinova_gen3_6dof")

@@ -11,8 +11,6 @@ import textwrap
 import tomllib
 from pathlib import Path
 
-import pytest
-
 CLIENT_ROOT = Path(__file__).resolve().parents[1]
 REPO = CLIENT_ROOT.parents[1]
 SERVER_ONLY = ("trajplan", "torch", "pinocchio", "fastapi", "pydantic", "casadi", "uvicorn")
@@ -27,8 +25,7 @@ def test_the_only_dependencies_are_httpx_grpcio_protobuf_numpy_and_scipy() -> No
 
 
 def test_the_committed_stubs_match_a_fresh_generation() -> None:
-    pytest.importorskip("grpc_tools")
-    from trajplan.api import proto_gen
+    from trajplan.api import proto_gen  # runs grpc_tools' protoc, installed wherever the tests run
 
     assert proto_gen.differences(proto_gen.CLIENT) == [], "stale client stubs: run python -m trajplan.api.proto_gen"
     stub = (proto_gen.CLIENT.directory / "planner_pb2_grpc.py").read_text()
