@@ -11,11 +11,12 @@ from pathlib import Path
 import pytest
 from fastapi.routing import iter_route_contexts
 from pydantic import BaseModel
+from trajplan.api import grpc as grpc_api
 from trajplan.api import schemas
 from trajplan.api.errors import ERROR_TABLE
 from trajplan.api.proto import planner_pb2
 from trajplan.api.rest import create_app
-from trajplan.metrics import Metrics
+from trajplan.metrics import STAGES, Metrics
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "api.md"
 # Each model and message is documented in its own section of docs/api.md.
@@ -100,6 +101,21 @@ def test_every_metric_is_documented_with_its_type_and_labels() -> None:
         collector = metrics.registry._names_to_collectors[family.name]  # the collector's own label names
         for label in getattr(collector, "_labelnames", ()):
             assert f"`{label}`" in row[2], (name, label, row)
+
+
+def test_every_stage_is_documented_in_the_metric_and_the_timings() -> None:
+    """Each `stage` label value of trajplan_stage_duration_seconds, in its row and among `timings_ms`'s keys."""
+    (metric,) = rows(sections()["Metrics"])["trajplan_stage_duration_seconds"]
+    (timings,) = rows(sections()["Plan response"])["timings_ms"]
+    for stage in STAGES:
+        assert f"`{stage}`" in metric[2], stage
+        assert f"`{stage}`" in timings[3], stage
+
+
+def test_every_grpc_error_metadata_key_is_documented() -> None:
+    text = sections()["Errors"]
+    for key in (grpc_api.ERROR_TYPE_KEY, grpc_api.ERROR_FIELD_KEY, grpc_api.ERROR_RETRY_AFTER_KEY):
+        assert f"`{key}`" in text, key
 
 
 def test_every_endpoint_is_documented() -> None:

@@ -1,6 +1,7 @@
 """trajplan-client: REST and gRPC clients of a trajplan server, blocking and asyncio, with typed requests and
 responses (`trajplan_client.models`), the contract's errors as exceptions (`trajplan_client.errors`) and retries
-of 503 / RESOURCE_EXHAUSTED that wait the server's Retry-After (`trajplan_client.retry`).
+of 503 / UNAVAILABLE, and of RESOURCE_EXHAUSTED the server marked overloaded, that wait the server's Retry-After
+(`trajplan_client.retry`).
 
 It depends on httpx, grpcio, protobuf, numpy and scipy only; it never imports the server package `trajplan`.
 """

@@ -219,7 +219,9 @@ class FrontPoint:
 
 @dataclass(frozen=True)
 class PlanFrontResponse:
-    """The Pareto front of one path: `plans[i]` and `front[i]` belong to the request's `jerk_weights[i]`."""
+    """The Pareto front of one path: `plans[i]` is the plan for the request's `jerk_weights[i]`; `front` holds the
+    non-dominated points among those plans, shortest duration first (each names its `jerk_weight`), so it may be
+    shorter than `plans` and is not in the request's order."""
 
     plans: list[PlanResponse]
     front: list[FrontPoint]
