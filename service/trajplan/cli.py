@@ -151,15 +151,16 @@ def _bench(args: argparse.Namespace) -> int:
 def _robots() -> int:
     """GET /robots of a server started with the same settings (environment): the shipped profiles, the
     operator's robots_dir, and the version of the model that server would load."""
-    from trajplan.config import Settings
     from trajplan.core.robot import RobotRegistry
     from trajplan.runtime.service import robot_list, stored_model
 
+    settings = _settings()
+    if settings is None:
+        return 2
     try:
-        settings = Settings()
         registry = RobotRegistry.scan(*([settings.robots_dir] if settings.robots_dir is not None else []))
         listing = robot_list(registry, stored_model(settings))
-    except (TrajplanError, ValueError) as exc:
+    except (TrajplanError, ValueError) as exc:  # a profile of the operator's robots_dir that does not load
         print(f"trajplan: {exc}", file=sys.stderr)
         return 1
     json.dump(listing, sys.stdout)

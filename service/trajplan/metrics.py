@@ -14,7 +14,7 @@ _BATCH_BUCKETS = (1, 2, 4, 8, 16, 32, 64, 128, 256)
 _ITERATION_BUCKETS = (0, 1, 2, 3, 5, 8, 13, 20, 30, 50, 100, 200)
 
 PROTOCOLS = ("rest", "grpc")
-STAGES = ("queue", "inference", "sqp", "total")
+STAGES = ("queue", "inference", "ik", "sqp", "total")
 QUEUES = ("inference", "sqp")
 REJECTION_REASONS = ("overloaded", "draining", "deadline_exceeded")
 RESTART_REASONS = ("crash", "deadline", "memory")

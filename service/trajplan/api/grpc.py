@@ -288,7 +288,10 @@ class PlannerServicer(planner_pb2_grpc.PlannerServicer):
     async def ListRobots(  # noqa: N802 - the RPC's name
         self, request: planner_pb2.ListRobotsRequest, context: grpc.aio.ServicerContext
     ) -> planner_pb2.ListRobotsResponse:
-        return robots_from_dict(self.service.robot_list())
+        async def answer(deadline: float | None) -> planner_pb2.ListRobotsResponse:
+            return robots_from_dict(self.service.robot_list())
+
+        return await _served("ListRobots", context, answer)
 
 
 ReplyT = TypeVar("ReplyT")

@@ -148,8 +148,7 @@ async def front(
 ) -> Response:
     result = await service.plan_front(body)
     set_outcome(request, "ok")
-    if body.sample_rate_hz is None:
-        return Response(json.dumps(result), media_type="application/json")
+    # Up to 32 plans of up to 8,000 spans each (and their samples): encoded in a thread, off the event loop.
     return Response(await asyncio.to_thread(encode_front, result), media_type="application/json")
 
 

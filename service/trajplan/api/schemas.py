@@ -229,12 +229,13 @@ class FrontRequestModel(PlanRequestModel):
 
     def to_problems(
         self, robots: RobotRegistry | None = None, *, max_waypoints: int = DEFAULT_MAX_WAYPOINTS,
-        max_weights: int = MAX_WEIGHTS,
+        max_weights: int = MAX_WEIGHTS, deadline: float | None = None,
     ) -> list[PlanProblem]:
-        """One problem per weight, in order: the path is validated (and e.g. solved for its joints) once. Raises
-        InvalidRequest naming the field (`jerk_weights[i]` for a bad weight, at most `max_weights` of them)."""
+        """One problem per weight, in order: the path is validated (and its poses solved for their joints, stopped
+        at `deadline`, time.monotonic() [s]) once. Raises InvalidRequest naming the field (`jerk_weights[i]` for a
+        bad weight, at most `max_weights` of them), DeadlineExceeded."""
         weights = check_jerk_weights(self.jerk_weights, max_weights)
-        first = self.plan_request(weights[0]).to_problem(robots, max_waypoints=max_waypoints)
+        first = self.plan_request(weights[0]).to_problem(robots, max_waypoints=max_waypoints, deadline=deadline)
         return [first] + [dataclasses.replace(first, jerk_weight=w) for w in weights[1:]]
 
 

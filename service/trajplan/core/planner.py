@@ -118,8 +118,9 @@ def plan(
     the spline per waypoint interval (1 to MAX_KNOTS_PER_INTERVAL); None chooses: DEFAULT_KNOTS_PER_INTERVAL,
     then AUTO_KNOTS_PER_INTERVAL when that cannot keep the position limits. deadline: time.monotonic() [s] after
     which the SQP stops and its best feasible iterate is returned. sample_rate_hz: the rate [Hz] the trajectory
-    will be sampled at: its duration is stretched to a whole number of sample periods (at most one more), so
-    every sample, the last at T included, lies on the grid k / rate; `include_samples` returns them too.
+    will be sampled at: its duration is scaled to a whole number of sample periods (`on_sample_grid`: at rest
+    the next one; with moving ends the next or the one below, or none when both would break a limit), so that
+    the samples k / rate end at T; `include_samples` returns them too.
     Raises InfeasibleProblem when no trajectory inside the position limits was found, TrajplanError when a
     trajectory fails the final check (never returned).
     """

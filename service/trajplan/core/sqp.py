@@ -18,8 +18,9 @@ Each iteration:
    are condensed onto the spans and free positions, the reduced Hessian eigen-clipped as a whole and the dense
    QP solved by DAQP; long ones stay in the sparse full space, the Hessian eigen-clipped per span and joint, and
    go to PIQP (a proximal interior-point method on the sparse KKT system);
-4. the step is scaled uniformly in time to its best feasible scale (closed form), and a backtracking line
-   search on the l1 merit f + ρ·(violation) accepts it.
+4. the step is scaled uniformly in time to its best feasible scale (closed form at rest; with moving ends searched
+   on the trajectory's three parts, `time_scaling`, and kept only where it lowers the merit), and a backtracking
+   line search on the l1 merit f + ρ·(violation) accepts it.
 One elastic variable (priced `ELASTIC_PRICE` per unit of limit) keeps a QP feasible from an iterate outside a
 position range.
 """

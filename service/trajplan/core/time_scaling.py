@@ -20,7 +20,7 @@ from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import hull_ordinates, interpolate_parts, jerk_gram_rows, spline_spans
 
 _GRID = 2.0 ** np.linspace(-8.0, 8.0, 33)  # scales tried around the rest part's own feasible scale
-_REFINE_STEPS = 30  # each narrows the bracket by ≥ 0.618: far below the grid's step of √2
+_REFINE_STEPS = 20  # each narrows the bracket by ≥ 0.618 (0.618^20 ≈ 7e-5 of a √2 step)
 _CHUNK = 8  # grid scales evaluated together (bounds the memory of long paths)
 
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from trajplan.config import Settings
-from trajplan.core.front import MAX_WEIGHTS, front_response
+from trajplan.core.front import MAX_WEIGHTS, check_jerk_weights, front_response
 from trajplan.core.problem import check_sample_count
 from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry, shipped_robots
 from trajplan.errors import DeadlineExceeded, InvalidRequest, ModelError, Overloaded, TrajplanError, Unavailable
@@ -27,6 +27,7 @@ if TYPE_CHECKING:
     import numpy as np
 
     from trajplan.api.schemas import FrontRequestModel, PlanRequestModel
+    from trajplan.core.planner import WarmStartLabel
     from trajplan.core.problem import PlanProblem
     from trajplan.core.warm_start import IntervalPredictor
 
@@ -79,14 +80,12 @@ def stored_model(settings: Settings) -> tuple[str, str] | None:
     location = model_store.model_location(settings)
     if location is None:
         return None
-    folder = location
+    folder = location if (location / model_store.CONFIG).is_file() else model_store.resolve(location, DEFAULT_ROBOT)
     try:
-        if not (location / "config.json").is_file():
-            folder = location / DEFAULT_ROBOT / (location / DEFAULT_ROBOT / "DEFAULT").read_text().strip()
-        config = json.loads((folder / "config.json").read_text())
+        config = json.loads((folder / model_store.CONFIG).read_text())
         return str(config["robot"]), str(config.get("version", folder.name))
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise ModelError(f"model {folder}: cannot read its config.json: {exc}") from exc
+        raise ModelError(f"model {folder}: cannot read its {model_store.CONFIG}: {exc}") from exc
 
 
 def robot_list(robots: RobotRegistry, model: tuple[str, str] | None) -> dict[str, Any]:
@@ -139,7 +138,7 @@ class WarmStart:
 
     intervals: np.ndarray | None
     inference_ms: float
-    label: str
+    label: WarmStartLabel
     note: str | None = None
 
 
@@ -168,7 +167,7 @@ class PlanningService:
         self.predictor = predictor
         # Requests name robots from this list only (the shipped profiles and the operator's robots_dir).
         self.robots = RobotRegistry.scan(*([settings.robots_dir] if settings.robots_dir is not None else []))
-        # The readiness state comes first: the pool reports its workers (`_workers_ready`) while it is made.
+        # The readiness state first: `ready` and `_update_ready` read it whenever the pool reports its workers.
         self._started = False
         self._stopped = False
         self.draining = False
@@ -277,14 +276,18 @@ class PlanningService:
         """
         start = time.monotonic()
         self._check_open()
+        self._check_timeout(request)
         budget = self._deadline(request, start, deadline, margin_s)
-        begin = time.monotonic()
-        problem = await self._problem(request, budget)
-        ik_ms = (time.monotonic() - begin) * 1e3 if request.poses is not None else None
+        # Waypoints are validated before admission (a bad request is a 422 even under load); poses need their
+        # inverse kinematics, which runs admitted, in a thread, within the deadline.
+        problem = self._problem(request) if request.poses is None else None
 
         async def planned() -> dict[str, Any]:
-            (warm,) = await self._warm_starts(request, [problem], budget.at)
-            return await self._plan(request, problem, warm, start, budget.at, self.settings.max_samples, ik_ms)
+            begin = time.monotonic()
+            solved = problem if problem is not None else await self._problem_from_poses(request, budget)
+            ik_ms = (time.monotonic() - begin) * 1e3 if problem is None else None
+            (warm,) = await self._warm_starts(request, [solved], budget.at)
+            return await self._plan(request, solved, warm, start, budget.at, self.settings.max_samples, ik_ms)
 
         return await self._admitted(1, budget, planned)
 
@@ -294,8 +297,8 @@ class PlanningService:
         """Plan one path for each of the request's `jerk_weights`: the model's starts for all of them in one
         forward pass (with `warm_start` "model"), then the SQP runs spread over the worker pool concurrently.
         At most min(MAX_WEIGHTS, max_batch_size) weights; their samples share the `max_samples` cap equally.
-        deadline and margin_s as for `plan`; the deadline holds for the whole front. A front admits one plan per
-        weight against `queue_size`.
+        deadline and margin_s as for `plan`; the deadline holds for the whole front, poses' inverse kinematics
+        included. A front admits one plan per weight against `queue_size`.
 
         Returns `{"plans": [plan response per weight, same order], "front": [non-dominated {"jerk_weight",
         "duration", "jerk"}, shortest duration first]}`. A plan that fails for any weight fails the whole call
@@ -303,32 +306,37 @@ class PlanningService:
         """
         start = time.monotonic()
         self._check_open()
+        self._check_timeout(request)
+        max_weights = min(MAX_WEIGHTS, self.settings.max_batch_size)
+        count = len(check_jerk_weights(request.jerk_weights, max_weights))
         budget = self._deadline(request, start, deadline, margin_s)
+        max_samples = self.settings.max_samples // count
         to_problems = functools.partial(
-            request.to_problems, self.robots, max_waypoints=self.settings.max_waypoints,
-            max_weights=min(MAX_WEIGHTS, self.settings.max_batch_size),
+            request.to_problems, self.robots, max_waypoints=self.settings.max_waypoints, max_weights=max_weights
         )
-        begin = time.monotonic()
-        # with poses, their inverse kinematics (once for every weight) runs in a thread, as for one plan
-        problems = await asyncio.to_thread(to_problems) if request.poses is not None else to_problems()
-        ik_ms = (time.monotonic() - begin) * 1e3 if request.poses is not None else None
-        max_samples = self.settings.max_samples // len(problems)
-        self._check_bounds(request, problems[0], max_samples)
+        given = to_problems() if request.poses is None else None  # validated before admission, as for one plan
 
         async def planned() -> dict[str, Any]:
+            begin = time.monotonic()
+            problems = given if given is not None else await asyncio.to_thread(to_problems, deadline=budget.at)
+            ik_ms = (time.monotonic() - begin) * 1e3 if given is None else None
+            self._check_samples(request, problems[0], max_samples)
             starts = await self._warm_starts(request, problems, budget.at)
             tasks = [
-                asyncio.ensure_future(self._plan(request, problem, warm, start, budget.at, max_samples, ik_ms))
-                for problem, warm in zip(problems, starts, strict=True)
+                asyncio.ensure_future(
+                    self._plan(request, problem, warm, start, budget.at, max_samples, ik_ms, shared_stages=i == 0)
+                )
+                for i, (problem, warm) in enumerate(zip(problems, starts, strict=True))
             ]
             try:
                 plans = await asyncio.gather(*tasks)
             finally:  # after the first failure the other plans are not waited for
                 for task in tasks:
                     task.cancel()
+                await asyncio.gather(*tasks, return_exceptions=True)  # every outcome retrieved, none logged
             return front_response([p.jerk_weight for p in problems], plans)
 
-        return await self._admitted(len(problems), budget, planned)
+        return await self._admitted(count, budget, planned)
 
     def _check_open(self) -> None:
         if self.draining or not self._started:
@@ -367,31 +375,34 @@ class PlanningService:
         finally:
             self._release(plans)
 
-    async def _problem(self, request: PlanRequestModel, budget: Deadline) -> PlanProblem:
-        """The request's problem within the configured bounds. Raises InvalidRequest naming the field, and
-        DeadlineExceeded when the inverse kinematics of its poses did not finish within the budget. The IK runs in a
-        thread (48 poses: 24-87 ms measured on 2 loaded cores; 1000: about 1 s), so the event loop keeps serving."""
-        if request.poses is None:
-            problem = request.to_problem(self.robots, max_waypoints=self.settings.max_waypoints)
-        else:
-            try:
-                problem = await asyncio.to_thread(
-                    request.to_problem, self.robots, max_waypoints=self.settings.max_waypoints, deadline=budget.at
-                )
-            except DeadlineExceeded:
-                self.metrics.rejections.labels(reason="deadline_exceeded").inc()
-                raise DeadlineExceeded(f"the plan did not finish within {budget.quoted}") from None
-        self._check_bounds(request, problem, self.settings.max_samples)
+    def _problem(self, request: PlanRequestModel) -> PlanProblem:
+        """The problem of a request with waypoints, within the configured bounds. Raises InvalidRequest naming
+        the field."""
+        problem = request.to_problem(self.robots, max_waypoints=self.settings.max_waypoints)
+        self._check_samples(request, problem, self.settings.max_samples)
         return problem
 
-    def _check_bounds(self, request: PlanRequestModel, problem: PlanProblem, max_samples: int) -> None:
-        """timeout_ms within the server's maximum, samples (if asked for) within `max_samples` values."""
+    async def _problem_from_poses(self, request: PlanRequestModel, budget: Deadline) -> PlanProblem:
+        """The problem of a request with poses: their inverse kinematics runs in a thread (`bench/poses.py`
+        measures what it costs), so the event loop keeps serving, and stops at the budget (DeadlineExceeded)."""
+        problem = await asyncio.to_thread(
+            request.to_problem, self.robots, max_waypoints=self.settings.max_waypoints, deadline=budget.at
+        )
+        self._check_samples(request, problem, self.settings.max_samples)
+        return problem
+
+    def _check_timeout(self, request: PlanRequestModel) -> None:
+        """timeout_ms within the server's maximum (checked first: it bounds all the work that follows)."""
         if request.timeout_ms is not None and request.timeout_ms > self.settings.max_timeout_ms:
             raise InvalidRequest(
                 "timeout_ms",
                 f"must be at most {self.settings.max_timeout_ms:g} ms (the server's maximum), "
                 f"got {request.timeout_ms:g}",
             )
+
+    @staticmethod
+    def _check_samples(request: PlanRequestModel, problem: PlanProblem, max_samples: int) -> None:
+        """Samples (if asked for) within `max_samples` values, judged before planning."""
         if request.sample_rate_hz is not None:
             problem.check_sample_budget(request.sample_rate_hz, max_samples)
 
@@ -411,10 +422,12 @@ class PlanningService:
 
     async def _plan(
         self, request: PlanRequestModel, problem: PlanProblem, warm: WarmStart, start: float, deadline: float,
-        max_samples: int, ik_ms: float | None = None,
+        max_samples: int, ik_ms: float | None = None, *, shared_stages: bool = True,
     ) -> dict[str, Any]:
         """One problem through the worker pool from `warm`, its samples (at most `max_samples` values) added;
-        `ik_ms`: milliseconds its poses' inverse kinematics took (None: no poses)."""
+        `ik_ms`: milliseconds its poses' inverse kinematics took (None: no poses). `shared_stages`: observe the
+        stages the call did once (inference, inverse kinematics, total); a front's other plans observe only
+        their own queue and SQP time."""
         options: dict[str, Any] = {
             "initial_intervals": warm.intervals,
             "warm_start": warm.label,
@@ -443,9 +456,9 @@ class PlanningService:
             )
             timings["samples"] = (time.monotonic() - begin) * 1e3
         timings["total"] = (time.monotonic() - start) * 1e3
-        for stage in ("queue", "inference", "sqp", "total"):
+        for stage in ("queue", "sqp") + (("inference", "total") if shared_stages else ()):
             self.metrics.observe_stage(stage, float(timings.get(stage, 0.0)))
-        if ik_ms is not None:
+        if ik_ms is not None and shared_stages:
             self.metrics.observe_stage("ik", ik_ms)
         self.metrics.sqp_iterations.observe(result.get("iterations", 0))
         return result
