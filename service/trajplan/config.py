@@ -139,4 +139,3 @@ class Settings(BaseSettings):
 def setting_errors(error: ValidationError) -> list[str]:
     """One line per refused setting, naming it: "invalid setting model_dir: ...", for the commands to print."""
     return [f"invalid setting {'.'.join(str(p) for p in e['loc']) or 'settings'}: {e['msg']}" for e in error.errors()]
-

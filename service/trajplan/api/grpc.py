@@ -88,6 +88,8 @@ def _joint_values_to_dict(message: Any, names: tuple[str, ...]) -> dict[str, lis
 
 def _joint_values_from_dict(data: dict[str, Any]) -> dict[str, planner_pb2.JointValues]:
     return {name: planner_pb2.JointValues(values=values) for name, values in data.items() if values is not None}
+
+
 def front_request_to_dict(message: planner_pb2.PlanFrontRequest) -> dict[str, Any]:
     """A PlanFrontRequest → the REST JSON front request. PlanRequest's `jerk_weight` (field 3, reserved here)
     sent anyway is kept, so that it is refused by name as over REST."""
@@ -221,6 +223,8 @@ def front_response_to_dict(message: planner_pb2.PlanFrontResponse) -> dict[str, 
         "plans": [response_to_dict(plan) for plan in message.plans],
         "front": [{"jerk_weight": p.jerk_weight, "duration": p.duration, "jerk": p.jerk} for p in message.front],
     }
+
+
 _ROBOT_LIMITS = ("position_lower", "position_upper", "velocity", "acceleration", "jerk")
 _UNBOUNDED = {"position_lower": -math.inf, "position_upper": math.inf}  # REST's null bound (the proto's comment)
 

@@ -64,6 +64,8 @@ class JointStateModel(BaseModel):
     acceleration: list[float] | None = Field(
         default=None, description="rad/s² per joint, within the acceleration limits"
     )
+
+
 class PoseModel(BaseModel):
     """A tool pose: the end-effector frame's placement in the robot's base frame."""
 
@@ -197,6 +199,8 @@ class JointTrajectory(BaseModel):
 
     joint_names: list[str] = Field(description="K joint names of the robot's URDF, in waypoint column order")
     points: list[JointTrajectoryPoint] = Field(description="N points, one per sample time")
+
+
 EXAMPLE_FRONT_REQUEST: dict[str, Any] = {
     k: v for k, v in EXAMPLE_REQUEST.items() if k != "jerk_weight"
 } | {"jerk_weights": [0.1, 0.3, 0.5, 0.7, 0.9]}

@@ -145,7 +145,7 @@ def on_sample_grid(problem: PlanProblem, evaluation: Evaluation, rate_hz: float)
         return time_scaled(evaluation, factor, problem.jerk_weight)
     # Moving ends: a stretch may break a limit the optimum touches (a start acceleration held longer); the whole
     # number of periods just below is tried too.
-    _, positions, knots_per_interval = _moving_ends(problem, evaluation)
+    positions, knots_per_interval = _knot_positions(problem, evaluation)
     for count in (periods, periods - 1):
         if count < 1:
             continue
@@ -158,10 +158,16 @@ def on_sample_grid(problem: PlanProblem, evaluation: Evaluation, rate_hz: float)
 
 def _moving_ends(problem: PlanProblem, evaluation: Evaluation) -> tuple[MovingEndsScaling, np.ndarray, int]:
     """The scaling search of `evaluation`'s trajectory, its knot positions (S + 1, K) and knots per interval."""
+    positions, knots_per_interval = _knot_positions(problem, evaluation)
+    return MovingEndsScaling(problem, evaluation.knot_times, positions), positions, knots_per_interval
+
+
+def _knot_positions(problem: PlanProblem, evaluation: Evaluation) -> tuple[np.ndarray, int]:
+    """`evaluation`'s positions at its knots (S + 1, K) [rad], the waypoints exactly, and its knots per interval."""
     knots_per_interval = (len(evaluation.knot_times) - 1) // (len(evaluation.times) - 1)
     positions = evaluation.spline(evaluation.knot_times)
     positions[::knots_per_interval] = problem.waypoints
-    return MovingEndsScaling(problem, evaluation.knot_times, positions), positions, knots_per_interval
+    return positions, knots_per_interval
 
 
 def time_scaled(evaluation: Evaluation, factor: float, jerk_weight: float) -> Evaluation:

@@ -232,6 +232,8 @@ def _load_folder(name: str, folder: Path) -> RobotProfile:
 def _bounds(values: np.ndarray) -> list[float | None]:
     """Position bounds (K,) [rad] as a list, an infinite bound (a continuous joint's) as None."""
     return [float(v) if np.isfinite(v) else None for v in values]
+
+
 def _index_pairs(pairs: list[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
     array = np.array(pairs, dtype=int).reshape(-1, 2)
     return array[:, 0], array[:, 1]
