@@ -115,6 +115,19 @@ def test_the_deadline_covers_the_inverse_kinematics(gen3: RobotProfile, rest: ht
     response = rest.post("/plan", json=circle_request(gen3) | {"timeout_ms": 0.001})
     assert response.status_code == 504, response.text
     assert "timeout_ms of 0.001 ms" in response.json()["error"]["message"]
+
+
+def test_a_front_through_poses_keeps_its_deadline_and_plans_in_time(gen3: RobotProfile, rest: httpx.Client) -> None:
+    """A front solves its poses once, inside its deadline, like one plan."""
+    front = {k: v for k, v in circle_request(gen3, count=200).items() if k != "jerk_weight"} | {
+        "jerk_weights": [0.2, 0.6], "timeout_ms": 1.0,
+    }
+    late = rest.post("/front", json=front)
+    assert late.status_code == 504, late.text
+    assert "timeout_ms of 1 ms" in late.json()["error"]["message"]
+    in_time = rest.post("/front", json=front | {"timeout_ms": 30_000.0}).json()
+    assert len(in_time["plans"]) == 2 and all(len(plan["waypoints"]) == 200 for plan in in_time["plans"])
+    assert in_time["plans"][0]["waypoints"] == in_time["plans"][1]["waypoints"]  # solved once for every weight
     assert rest.post("/plan", json=circle_request(gen3, count=4)).status_code == 200
 
 
