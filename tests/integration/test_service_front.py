@@ -69,13 +69,17 @@ def assert_front_of(response: dict[str, Any], gen3: RobotProfile, weights: list[
     assert durations == sorted(durations)
 
 
-def test_the_plans_of_one_front_run_on_both_workers(server: RunningServer, rest: httpx.Client) -> None:
-    """Runs first on the fresh server: neither worker has replied to anything before the front."""
-    assert all(rss is None for rss in server.service.pool.worker_rss_bytes().values())
-    response = rest.post("/front", json=FRONT)
-    assert response.status_code == 200, response.text
-    reported = server.service.pool.worker_rss_bytes()
-    assert len(reported) == 2 and all(rss is not None for rss in reported.values()), reported
+def test_the_plans_of_one_front_run_on_both_workers(predictor: HeuristicPredictor) -> None:
+    """On a server of its own: neither worker has replied to anything before the front, both have after it."""
+    fresh = RunningServer(settings(workers=2, queue_size=QUEUE_SIZE), predictor=predictor).start()
+    try:
+        assert all(rss is None for rss in fresh.service.pool.worker_rss_bytes().values())
+        response = httpx.post(f"{fresh.rest_url}/front", json=FRONT, timeout=60)
+        assert response.status_code == 200, response.text
+        reported = fresh.service.pool.worker_rss_bytes()
+        assert len(reported) == 2 and all(rss is not None for rss in reported.values()), reported
+    finally:
+        fresh.stop()
 
 
 def test_a_five_weight_front_over_both_protocols(
