@@ -298,20 +298,18 @@ def _planned(
         model_version=predictor.version if predictor is not None and intervals is not None else None,
         refine=request.refine, knots_per_interval=request.knots_per_interval,
         sample_rate_hz=rate, include_samples=False,  # sampled below, within max_samples
-    ).to_dict()
-    if intervals is not None and result["warm_start"] != "model":
-        note = UNUSABLE_MODEL_NOTE
-    result["warm_start_note"] = note
+    )
+    result.warm_start_note = UNUSABLE_MODEL_NOTE if intervals is not None and result.warm_start != "model" else note
     if request.poses is not None:
-        result["waypoints"] = problem.waypoints.tolist()
+        result.waypoints = problem.waypoints
         if ik_ms is not None:
-            result["timings_ms"]["ik"] = ik_ms
+            result.timings_ms["ik"] = ik_ms
     if rate is not None:
-        result["samples"] = capped_samples(
-            result["knots"], result["coefficients"], rate, max_samples,
+        result.samples = capped_samples(
+            result.knots.tolist(), result.coefficients.tolist(), rate, max_samples,
             sample_format=request.sample_format, joint_names=load_profile(request.robot).joint_names,
         )
-    return result
+    return result.to_dict()
 
 
 def _model_start(predictor: IntervalPredictor | None, problem: PlanProblem) -> tuple[Any, float, str | None]:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from enum import StrEnum
 from typing import Any, Literal
 
@@ -44,9 +44,10 @@ WarmStartLabel = Literal["model", "heuristic"]
 
 @dataclass
 class PlanResult:
-    """A planned trajectory and its figures, the contract's plan response (`to_dict`).
+    """A planned trajectory and its figures, the contract's plan response (`to_dict`). Picklable: it is what a
+    worker process returns. The runtime completes `warm_start_note`, `waypoints` (with poses) and `samples`.
 
-    knots: (n + 6,) [s]; coefficients: (n, K) [rad]; waypoint_times: (I,) [s].
+    knots: (n + 6,) [s]; coefficients: (n, K) [rad]; waypoint_times: (I,) [s]; waypoints: (I, K) [rad].
     """
 
     status: PlanStatus
@@ -63,6 +64,8 @@ class PlanResult:
     timings_ms: dict[str, float]
     samples: dict[str, Any] | None = None
     solver_status: SolverStatus = SolverStatus.NOT_REFINED
+    warm_start_note: str | None = None
+    waypoints: np.ndarray | None = None  # only when inverse kinematics found them (a request with poses)
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -76,14 +79,36 @@ class PlanResult:
             "objective": self.objective,
             "iterations": self.iterations,
             "warm_start": self.warm_start,
+            "warm_start_note": self.warm_start_note,
             "model_version": self.model_version,
             "max_limit_ratio": dict(self.max_limit_ratio),
             "timings_ms": dict(self.timings_ms),
             "solver_status": self.solver_status.value,
         }
+        if self.waypoints is not None:
+            out["waypoints"] = self.waypoints.tolist()
         if self.samples is not None:
             out["samples"] = self.samples
         return out
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """How to plan a problem: `plan`'s keyword arguments as one picklable value, as the runtime sends them to a
+    worker process (`plan(problem, solver, **options.keywords())`)."""
+
+    initial_intervals: np.ndarray | None = None
+    warm_start: WarmStartLabel = "heuristic"
+    model_version: str | None = None
+    refine: bool = True
+    sample_rate_hz: float | None = None
+    include_samples: bool = True
+    inference_ms: float = 0.0
+    knots_per_interval: int | None = None
+    deadline: float | None = None
+
+    def keywords(self) -> dict[str, Any]:
+        return {field.name: getattr(self, field.name) for field in fields(self)}
 
 
 DEFAULT_KNOTS_PER_INTERVAL = 1

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from trajplan.config import Settings
 from trajplan.core.front import MAX_WEIGHTS, check_jerk_weights, front_response
+from trajplan.core.planner import PlanOptions
 from trajplan.core.problem import check_sample_count
 from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry, shipped_robots
 from trajplan.errors import DeadlineExceeded, InvalidRequest, ModelError, Overloaded, TrajplanError, Unavailable
@@ -428,31 +429,31 @@ class PlanningService:
         `ik_ms`: milliseconds its poses' inverse kinematics took (None: no poses). `shared_stages`: observe the
         stages the call did once (inference, inverse kinematics, total); a front's other plans observe only
         their own queue and SQP time."""
-        options: dict[str, Any] = {
-            "initial_intervals": warm.intervals,
-            "warm_start": warm.label,
-            "model_version": self.model_version if warm.intervals is not None else None,
-            "refine": request.refine,
-            "sample_rate_hz": request.sample_rate_hz,  # a whole number of periods long
-            "include_samples": False,  # sampled here, once the duration is known, to keep them under max_samples
-            "inference_ms": warm.inference_ms,
-            "knots_per_interval": request.knots_per_interval,
-            "deadline": _sqp_deadline(deadline),
-        }
+        options = PlanOptions(
+            initial_intervals=warm.intervals,
+            warm_start=warm.label,
+            model_version=self.model_version if warm.intervals is not None else None,
+            refine=request.refine,
+            sample_rate_hz=request.sample_rate_hz,  # a whole number of periods long
+            include_samples=False,  # sampled here, once the duration is known, to keep them under max_samples
+            inference_ms=warm.inference_ms,
+            knots_per_interval=request.knots_per_interval,
+            deadline=_sqp_deadline(deadline),
+        )
         result = await self.pool.submit(problem, options, deadline)
-        note = warm.note
-        if warm.intervals is not None and result["warm_start"] != "model":
-            note = UNUSABLE_MODEL_NOTE
-        result["warm_start_note"] = note
-        timings: dict[str, float] = result["timings_ms"]
+        result.warm_start_note = (
+            UNUSABLE_MODEL_NOTE if warm.intervals is not None and result.warm_start != "model" else warm.note
+        )
+        timings = result.timings_ms
         if ik_ms is not None:
-            result["waypoints"] = problem.waypoints.tolist()
+            result.waypoints = problem.waypoints
             timings["ik"] = ik_ms
         if request.sample_rate_hz is not None:
             begin = time.monotonic()
-            result["samples"] = await asyncio.to_thread(
-                capped_samples, result["knots"], result["coefficients"], request.sample_rate_hz, max_samples,
-                sample_format=request.sample_format, joint_names=self.robots.load(request.robot).joint_names,
+            result.samples = await asyncio.to_thread(
+                capped_samples, result.knots.tolist(), result.coefficients.tolist(), request.sample_rate_hz,
+                max_samples, sample_format=request.sample_format,
+                joint_names=self.robots.load(request.robot).joint_names,
             )
             timings["samples"] = (time.monotonic() - begin) * 1e3
         timings["total"] = (time.monotonic() - start) * 1e3
@@ -460,8 +461,8 @@ class PlanningService:
             self.metrics.observe_stage(stage, float(timings.get(stage, 0.0)))
         if ik_ms is not None and shared_stages:
             self.metrics.observe_stage("ik", ik_ms)
-        self.metrics.sqp_iterations.observe(result.get("iterations", 0))
-        return result
+        self.metrics.sqp_iterations.observe(result.iterations)
+        return result.to_dict()  # the adapters' form: the response's JSON object
 
     async def _warm_starts(
         self, request: PlanRequestModel, problems: list[PlanProblem], deadline: float

@@ -36,9 +36,13 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from trajplan.errors import DeadlineExceeded, Overloaded, TrajplanError, Unavailable
+
+if TYPE_CHECKING:
+    from trajplan.core.planner import PlanOptions, PlanResult
+    from trajplan.core.problem import PlanProblem
 
 log = logging.getLogger(__name__)
 
@@ -80,7 +84,7 @@ def _worker_main(conn: Connection, robots: Sequence[str]) -> None:
             return
         job_id, problem, options = message
         try:
-            reply: tuple[int, bool, dict[str, Any]] = (job_id, True, plan(problem, solver, **options).to_dict())
+            reply: tuple[int, bool, Any] = (job_id, True, plan(problem, solver, **options.keywords()))
         except TrajplanError as exc:
             reply = (job_id, False, exc.to_dict())
         except Exception as exc:  # a bug in the core: report it, keep the worker
@@ -116,10 +120,10 @@ def worker_rss_bytes() -> int:
 @dataclass(eq=False)
 class _Job:
     id: int
-    problem: Any
-    options: dict[str, Any]
+    problem: PlanProblem
+    options: PlanOptions
     deadline: float | None  # time.monotonic() [s]
-    future: asyncio.Future[dict[str, Any]]
+    future: asyncio.Future[PlanResult]
     enqueued: float
     long: bool = False  # more waypoints than the pool's long_waypoints: runs in the long lane
     attempts: int = 0
@@ -277,12 +281,13 @@ class WorkerPool:
     # ------------------------------------------------------------------ planning
 
     async def submit(
-        self, problem: Any, options: dict[str, Any], deadline: float | None = None
-    ) -> dict[str, Any]:
-        """Plan `problem` (a PlanProblem) with `trajplan.core.planner.plan(problem, cache, **options)` on a worker.
+        self, problem: PlanProblem, options: PlanOptions, deadline: float | None = None
+    ) -> PlanResult:
+        """Plan `problem` with `trajplan.core.planner.plan(problem, solver, **options.keywords())` on a worker.
 
-        Returns the result's `to_dict()` with `timings_ms["queue"]` (time waiting for a worker) added. Raises the
-        planner's TrajplanError, Overloaded (queue full), DeadlineExceeded or Unavailable.
+        Returns its PlanResult with `timings_ms["queue"]` (time waiting for a worker) added. Raises the planner's
+        TrajplanError (rebuilt whole from the worker's `to_dict`), Overloaded (queue full), DeadlineExceeded or
+        Unavailable.
         """
         if self._closing or not self._started or self._loop is None:
             raise Unavailable("the SQP worker pool is not running")
@@ -303,9 +308,8 @@ class WorkerPool:
             for timer in job.timers:
                 timer.cancel()
 
-    def _is_long(self, problem: Any) -> bool:
-        count = getattr(problem, "n_waypoints", None)
-        return self.long_waypoints is not None and isinstance(count, int) and count > self.long_waypoints
+    def _is_long(self, problem: PlanProblem) -> bool:
+        return self.long_waypoints is not None and problem.n_waypoints > self.long_waypoints
 
     def _dispatch(self) -> None:
         for worker in list(self._workers):
@@ -389,7 +393,7 @@ class WorkerPool:
         job, worker.job = worker.job, None
         if job is not None and job.id == job_id and not job.future.done():
             if ok:
-                payload.setdefault("timings_ms", {})["queue"] = job.queue_ms
+                payload.timings_ms["queue"] = job.queue_ms
                 job.future.set_result(payload)
             else:
                 job.future.set_exception(TrajplanError.from_dict(payload))
