@@ -251,8 +251,11 @@ def _front(path: str) -> int:
     cache = SqpSolver()
     try:
         request = parse_front_request(data)
+        begin = time.perf_counter()
         problems = request.to_problems()
-        plans = [_planned(cache, request, p, DEFAULT_MAX_SAMPLES // len(problems), predictor) for p in problems]
+        ik_ms = (time.perf_counter() - begin) * 1e3 if request.poses is not None else None
+        cap = DEFAULT_MAX_SAMPLES // len(problems)
+        plans = [_planned(cache, request, p, cap, predictor, ik_ms) for p in problems]
     except TrajplanError as exc:
         return _invalid(exc.body())
     json.dump(front_response([p.jerk_weight for p in problems], plans), sys.stdout)
@@ -285,7 +288,7 @@ def _planned(
     kinematics found (in `ik_ms` [ms]). Raises TrajplanError."""
     from trajplan.core.planner import plan
     from trajplan.core.robot import load_profile
-    from trajplan.runtime.service import UNUSABLE_MODEL_NOTE, capped_samples
+    from trajplan.runtime.service import capped_samples, completed
 
     rate = request.sample_rate_hz
     if rate is not None:
@@ -299,15 +302,11 @@ def _planned(
         refine=request.refine, knots_per_interval=request.knots_per_interval,
         sample_rate_hz=rate, include_samples=False,  # sampled below, within max_samples
     )
-    result.warm_start_note = UNUSABLE_MODEL_NOTE if intervals is not None and result.warm_start != "model" else note
-    if request.poses is not None:
-        result.waypoints = problem.waypoints
-        if ik_ms is not None:
-            result.timings_ms["ik"] = ik_ms
+    completed(result, problem, from_model=intervals is not None, note=note, ik_ms=ik_ms)
     if rate is not None:
         result.samples = capped_samples(
-            result.knots.tolist(), result.coefficients.tolist(), rate, max_samples,
-            sample_format=request.sample_format, joint_names=load_profile(request.robot).joint_names,
+            result, rate, max_samples, sample_format=request.sample_format,
+            joint_names=load_profile(request.robot).joint_names,
         )
     return result.to_dict()
 

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from trajplan.config import Settings
 from trajplan.core.front import MAX_WEIGHTS, check_jerk_weights, front_response
-from trajplan.core.planner import PlanOptions
+from trajplan.core.planner import PlanOptions, PlanResult
 from trajplan.core.problem import check_sample_count
 from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry, shipped_robots
 from trajplan.errors import DeadlineExceeded, InvalidRequest, ModelError, Overloaded, TrajplanError, Unavailable
@@ -108,27 +108,34 @@ def _sqp_deadline(deadline: float) -> float:
     return deadline - max(0.1 * left, 0.02)
 
 
+def completed(
+    result: PlanResult, problem: PlanProblem, *, from_model: bool, note: str | None, ik_ms: float | None
+) -> PlanResult:
+    """`result` with what the planner does not know set on it: why its start is not the one asked for
+    (`from_model`: the model's intervals were given; the planner fell back if its label is not "model"), and
+    with poses the joint waypoints inverse kinematics found and its time `ik_ms` [ms]."""
+    result.warm_start_note = UNUSABLE_MODEL_NOTE if from_model and result.warm_start != "model" else note
+    if ik_ms is not None:
+        result.waypoints = problem.waypoints
+        result.timings_ms["ik"] = ik_ms
+    return result
+
+
 def capped_samples(
-    knots: list[float],
-    coefficients: list[list[float]],
-    rate_hz: float,
-    max_samples: int,
-    *,
-    sample_format: str = "arrays",
+    result: PlanResult, rate_hz: float, max_samples: int, *, sample_format: str = "arrays",
     joint_names: Sequence[str] = (),
 ) -> dict[str, Any]:
-    """Samples of the trajectory `BSpline(knots, coefficients, 5)` at `rate_hz` [Hz] (core.feasibility.sample_times),
-    as arrays or, for `sample_format` "joint_trajectory", as a JointTrajectory shape naming `joint_names` (K,).
-    Refused (InvalidRequest on `sample_rate_hz`) when they would be more than `max_samples` values
+    """Samples of `result`'s trajectory at `rate_hz` [Hz] (core.feasibility.sample_times), as arrays or, for
+    `sample_format` "joint_trajectory", as a JointTrajectory shape naming `joint_names` (K,). Refused
+    (InvalidRequest on `sample_rate_hz`) when they would be more than `max_samples` values
     (duration × rate × joints)."""
-    import numpy as np
     from scipy.interpolate import BSpline
 
     from trajplan.core.feasibility import joint_trajectory, sample
     from trajplan.core.spline import DEGREE
 
-    check_sample_count(float(knots[-1]), rate_hz, len(coefficients[0]), max_samples)
-    arrays = sample(BSpline(np.asarray(knots), np.asarray(coefficients), DEGREE), rate_hz)
+    check_sample_count(float(result.knots[-1]), rate_hz, result.coefficients.shape[1], max_samples)
+    arrays = sample(BSpline(result.knots, result.coefficients, DEGREE), rate_hz)
     return joint_trajectory(arrays, joint_names) if sample_format == "joint_trajectory" else arrays
 
 
@@ -440,19 +447,15 @@ class PlanningService:
             knots_per_interval=request.knots_per_interval,
             deadline=_sqp_deadline(deadline),
         )
-        result = await self.pool.submit(problem, options, deadline)
-        result.warm_start_note = (
-            UNUSABLE_MODEL_NOTE if warm.intervals is not None and result.warm_start != "model" else warm.note
+        result = completed(
+            await self.pool.submit(problem, options, deadline), problem,
+            from_model=warm.intervals is not None, note=warm.note, ik_ms=ik_ms,
         )
         timings = result.timings_ms
-        if ik_ms is not None:
-            result.waypoints = problem.waypoints
-            timings["ik"] = ik_ms
         if request.sample_rate_hz is not None:
             begin = time.monotonic()
             result.samples = await asyncio.to_thread(
-                capped_samples, result.knots.tolist(), result.coefficients.tolist(), request.sample_rate_hz,
-                max_samples, sample_format=request.sample_format,
+                capped_samples, result, request.sample_rate_hz, max_samples, sample_format=request.sample_format,
                 joint_names=self.robots.load(request.robot).joint_names,
             )
             timings["samples"] = (time.monotonic() - begin) * 1e3
