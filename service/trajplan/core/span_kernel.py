@@ -17,6 +17,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
+from scipy.linalg import get_lapack_funcs
 
 from trajplan.core.spline import JERK_GRAM, hull_ordinates, span_bezier
 
@@ -88,22 +90,11 @@ class SpanTerms:
 
 def span_terms(spans: np.ndarray, states: np.ndarray) -> SpanTerms:
     """Evaluate the kernel. spans (S,) [s] > 0; states (S, K, 6): (p0, v0, a0, p1, v1, a1) per span and joint."""
-    h = spans[:, None, None]
-    power = h ** EXPONENTS[None]  # (S, R, 6)
-    value = COEFFICIENTS[None] * power
-    first = value * EXPONENTS[None] / h
-    second = first * (EXPONENTS[None] - 1) / h
-    rows = np.einsum("srj,skj->skr", value, states)
-    d_h = np.einsum("srj,skj->skr", first, states)
-    dd_h = np.einsum("srj,skj->skr", second, states)
-
-    e_power = h ** ENERGY_EXPONENTS[None]  # (S, 6, 6)
-    e_value = ENERGY_MATRIX[None] * e_power
-    e_first = e_value * ENERGY_EXPONENTS[None] / h
-    e_second = e_first * (ENERGY_EXPONENTS[None] - 1) / h
-    mz = np.einsum("sij,skj->ski", e_value, states)
-    energy = np.einsum("ski,ski->sk", states, mz)
-    first_z = np.einsum("sij,skj->ski", e_first, states)
+    value, first, second = span_powers(np.ascontiguousarray(spans, dtype=float))
+    e_value, e_first, e_second = _energy_powers(np.ascontiguousarray(spans, dtype=float))
+    rows, d_h, dd_h, mz, energy, first_z, energy_d_h, energy_dd_h = _contract(
+        value, first, second, e_value, e_first, e_second, np.ascontiguousarray(states, dtype=float)
+    )
     return SpanTerms(
         rows=rows,
         d_state=value,
@@ -112,8 +103,198 @@ def span_terms(spans: np.ndarray, states: np.ndarray) -> SpanTerms:
         dd_h=dd_h,
         energy=np.maximum(energy, 0.0),
         energy_d_state=2 * mz,
-        energy_d_h=np.einsum("ski,ski->sk", states, first_z),
+        energy_d_h=energy_d_h,
         energy_dd_state=2 * e_value,
         energy_dd_h_state=2 * first_z,
-        energy_dd_h=np.einsum("ski,sij,skj->sk", states, e_second, states),
+        energy_dd_h=energy_dd_h,
     )
+
+
+_INT_EXPONENTS = EXPONENTS.astype(np.int64)
+_INT_ENERGY_EXPONENTS = ENERGY_EXPONENTS.astype(np.int64)
+
+
+@njit(cache=True)
+def _powers(h: float) -> np.ndarray:
+    """h^e for e = −5 .. 2 at index e + 5 (every exponent of the kernel), by multiplication."""
+    out = np.empty(8)
+    out[5] = 1.0
+    out[6], out[7] = h, h * h
+    inverse = 1.0 / h
+    for e in range(4, -1, -1):
+        out[e] = out[e + 1] * inverse
+    return out
+
+
+@njit(cache=True)
+def span_powers(spans: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """C_rj h^E_rj (S, R, 6) and its first and second derivatives in h: the rows' linear maps of the end states."""
+    n_spans, n_rows = spans.size, COEFFICIENTS.shape[0]
+    value = np.empty((n_spans, n_rows, 6))
+    first = np.empty((n_spans, n_rows, 6))
+    second = np.empty((n_spans, n_rows, 6))
+    for s in range(n_spans):
+        h = spans[s]
+        powers = _powers(h)
+        for r in range(n_rows):
+            for j in range(6):
+                exponent = EXPONENTS[r, j]
+                v = COEFFICIENTS[r, j] * powers[_INT_EXPONENTS[r, j] + 5]
+                value[s, r, j] = v
+                first[s, r, j] = v * exponent / h
+                second[s, r, j] = v * exponent * (exponent - 1) / (h * h)
+    return value, first, second
+
+
+@njit(cache=True)
+def _energy_powers(spans: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    n_spans = spans.size
+    value = np.empty((n_spans, 6, 6))
+    first = np.empty((n_spans, 6, 6))
+    second = np.empty((n_spans, 6, 6))
+    for s in range(n_spans):
+        h = spans[s]
+        powers = _powers(h)
+        for i in range(6):
+            for j in range(6):
+                exponent = ENERGY_EXPONENTS[i, j]
+                v = ENERGY_MATRIX[i, j] * powers[_INT_ENERGY_EXPONENTS[i, j] + 5]
+                value[s, i, j] = v
+                first[s, i, j] = v * exponent / h
+                second[s, i, j] = v * exponent * (exponent - 1) / (h * h)
+    return value, first, second
+
+
+@njit(cache=True)
+def _contract(value, first, second, e_value, e_first, e_second, states):
+    """The kernel's contractions with the end states: what `span_terms` returns, before packing."""
+    n_spans, n_rows, dof = value.shape[0], value.shape[1], states.shape[1]
+    rows = np.zeros((n_spans, dof, n_rows))
+    d_h = np.zeros((n_spans, dof, n_rows))
+    dd_h = np.zeros((n_spans, dof, n_rows))
+    mz = np.zeros((n_spans, dof, 6))
+    first_z = np.zeros((n_spans, dof, 6))
+    energy = np.zeros((n_spans, dof))
+    energy_d_h = np.zeros((n_spans, dof))
+    energy_dd_h = np.zeros((n_spans, dof))
+    for s in range(n_spans):
+        for k in range(dof):
+            z = states[s, k]
+            for r in range(n_rows):
+                a = b = c = 0.0
+                for j in range(6):
+                    a += value[s, r, j] * z[j]
+                    b += first[s, r, j] * z[j]
+                    c += second[s, r, j] * z[j]
+                rows[s, k, r], d_h[s, k, r], dd_h[s, k, r] = a, b, c
+            for i in range(6):
+                a = b = c = 0.0
+                for j in range(6):
+                    a += e_value[s, i, j] * z[j]
+                    b += e_first[s, i, j] * z[j]
+                    c += e_second[s, i, j] * z[j]
+                mz[s, k, i], first_z[s, k, i] = a, b
+                energy[s, k] += z[i] * a
+                energy_d_h[s, k] += z[i] * b
+                energy_dd_h[s, k] += z[i] * c
+    return rows, d_h, dd_h, mz, energy, first_z, energy_d_h, energy_dd_h
+
+
+# The C⁴ conditions at the S − 1 inner knots (jerk and snap equal on both sides) as a banded linear system in the
+# inner knots' velocities and accelerations, unknown 2(m − 1) + c − 1 for knot m and order c ∈ {1, 2}, equation
+# 2(i − 1) + q at inner knot i (q = 0 jerk, 1 snap). Each equation touches knots i − 1, i, i + 1: bandwidth 3
+# both sides, stored as LAPACK's gbsv wants it (3 extra rows for the pivoting's fill).
+BANDWIDTH = 3
+_EQUATION_ROWS = np.array([[JERK_END, JERK_START], [SNAP_END, SNAP_START]])
+(_GBSV,) = get_lapack_funcs(("gbsv",), (np.zeros(1),))
+
+
+@njit(cache=True)
+def continuity_coefficients(value: np.ndarray, knot: int, q: int) -> np.ndarray:
+    """(3, 3): the coefficient of (p, v, a) of knots knot − 1, knot, knot + 1 in equation q at inner `knot`,
+    from `span_powers`' value (S, R, 6). The equation reads row_end(span knot − 1) − row_start(span knot) = 0."""
+    end_row, start_row = _EQUATION_ROWS[q, 0], _EQUATION_ROWS[q, 1]
+    out = np.empty((3, 3))
+    for c in range(3):
+        out[0, c] = value[knot - 1, end_row, c]
+        out[1, c] = value[knot - 1, end_row, 3 + c] - value[knot, start_row, c]
+        out[2, c] = -value[knot, start_row, 3 + c]
+    return out
+
+
+@njit(cache=True)
+def continuity_band(value: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The continuity system's matrix in the unknown knot velocities and accelerations, each equation divided
+    by its largest coefficient: (band (10, n), row_scale (n,)) for n = 2(S − 1) unknowns; the matrix is
+    row_scale[:, None] × (the equations' own coefficients)."""
+    n_spans = value.shape[0]
+    n = 2 * (n_spans - 1)
+    band = np.zeros((3 * BANDWIDTH + 1, n))
+    row_scale = np.empty(n)
+    for knot in range(1, n_spans):
+        for q in range(2):
+            row = 2 * (knot - 1) + q
+            coefficients = continuity_coefficients(value, knot, q)
+            largest = 0.0
+            for m in range(3):
+                for c in range(1, 3):
+                    largest = max(largest, abs(coefficients[m, c]))
+            row_scale[row] = 1.0 / largest
+            for m in range(3):
+                neighbour = knot - 1 + m
+                if 1 <= neighbour <= n_spans - 1:
+                    for c in range(1, 3):
+                        col = 2 * (neighbour - 1) + c - 1
+                        band[2 * BANDWIDTH + row - col, col] = coefficients[m, c] * row_scale[row]
+    return band, row_scale
+
+
+@njit(cache=True)
+def continuity_rhs(
+    value: np.ndarray, row_scale: np.ndarray, positions: np.ndarray, end_velocities: np.ndarray,
+    end_accelerations: np.ndarray,
+) -> np.ndarray:
+    """(n, K): minus the scaled equations' known part (every knot position, the end knots' velocities and
+    accelerations), so that band · unknowns = rhs is the C⁴ spline through `positions` (S + 1, K)."""
+    n_spans, dof = value.shape[0], positions.shape[1]
+    rhs = np.zeros((2 * (n_spans - 1), dof))
+    for knot in range(1, n_spans):
+        for q in range(2):
+            row = 2 * (knot - 1) + q
+            coefficients = continuity_coefficients(value, knot, q)
+            for m in range(3):
+                neighbour = knot - 1 + m
+                end = 0 if neighbour == 0 else (1 if neighbour == n_spans else -1)
+                for k in range(dof):
+                    known = coefficients[m, 0] * positions[neighbour, k]
+                    if end >= 0:
+                        known += coefficients[m, 1] * end_velocities[end, k]
+                        known += coefficients[m, 2] * end_accelerations[end, k]
+                    rhs[row, k] -= known * row_scale[row]
+    return rhs
+
+
+def knot_derivatives(
+    spans: np.ndarray, positions: np.ndarray, end_velocities: np.ndarray, end_accelerations: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Velocities and accelerations (S + 1, K) at every knot of the quintic spline through `positions` (S + 1, K)
+    [rad] on `spans` (S,) [s] that is C⁴ at every inner knot and has the given end derivatives (2, K) (first
+    row: start): the interpolating spline's knot states, from one banded solve for all joints."""
+    value, _, _ = span_powers(np.ascontiguousarray(spans, dtype=float))
+    velocities = np.empty_like(positions)
+    accelerations = np.empty_like(positions)
+    velocities[[0, -1]], accelerations[[0, -1]] = end_velocities, end_accelerations
+    if len(spans) > 1:
+        band, row_scale = continuity_band(value)
+        rhs = continuity_rhs(value, row_scale, np.ascontiguousarray(positions), end_velocities, end_accelerations)
+        unknowns = solve_band(band, rhs)
+        velocities[1:-1], accelerations[1:-1] = unknowns[0::2], unknowns[1::2]
+    return velocities, accelerations
+
+
+def solve_band(band: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """band⁻¹ rhs for a `continuity_band` matrix, by LAPACK's banded LU with partial pivoting."""
+    _, _, solution, info = _GBSV(BANDWIDTH, BANDWIDTH, band, rhs, overwrite_ab=True)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"the continuity system is singular (gbsv info {info})")
+    return solution

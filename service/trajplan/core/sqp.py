@@ -34,12 +34,12 @@ import daqp
 import numpy as np
 import piqp
 import scipy.sparse as sp
-from scipy.sparse.linalg import splu
 
+from trajplan.core import condensed_qp
 from trajplan.core import span_kernel as kernel
 from trajplan.core.evaluate import best_time_scale
 from trajplan.core.problem import PlanProblem
-from trajplan.core.spline import interpolate, times_from_intervals
+from trajplan.core.spline import times_from_intervals
 from trajplan.core.time_scaling import MovingEndsScaling
 
 MIN_SPAN_S = 1e-3
@@ -260,11 +260,9 @@ def _stepped(layout: _Layout, current: _Iterate, step: _Step, alpha: float) -> t
 
 def _project(scaling: _Scaling, spans: np.ndarray, positions: np.ndarray) -> _Iterate:
     """The iterate at `spans` whose knot states are those of the interpolating spline through `positions`."""
-    times = times_from_intervals(spans)
-    spline = interpolate(times, positions, scaling.problem.end_states)
-    velocities, accelerations = spline(times, 1), spline(times, 2)
-    velocities[[0, -1]] = scaling.end_velocities  # exactly, not the spline's rounding of them
-    accelerations[[0, -1]] = scaling.end_accelerations
+    velocities, accelerations = kernel.knot_derivatives(
+        spans, positions, scaling.end_velocities, scaling.end_accelerations
+    )
     return _iterate(scaling, spans, positions, velocities, accelerations)
 
 
@@ -309,7 +307,7 @@ class _Step:
 
     x: np.ndarray
     scale: np.ndarray
-    gradient: np.ndarray
+    slope: float  # ∇fᵀ(x · scale): the objective's directional derivative along the full step
     model_change: float  # gᵀx + ½xᵀHx, the QP model's predicted change of the objective
     multipliers: np.ndarray  # (S, K, R) signed multipliers of the kernel rows (hull and continuity)
     largest_multiplier: float
@@ -406,31 +404,21 @@ def _assembled(blocks: np.ndarray, index: np.ndarray, n: int, upper_only: bool) 
     )
 
 
-def _global_curvature(
-    scaling: _Scaling, layout: _Layout, current: _Iterate, scale: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+def _jerk_curvature(scaling: _Scaling, current: _Iterate) -> np.ndarray:
     """The part of the objective's Hessian that couples every span: f = φ(T, E_1..E_K) with
-    φ = λ Σ sqrt(E_k/T + ε) + (1 − λ) T. Returns D (n, K + 1), the scaled gradients of T and each E_k, and
-    Φ (K + 1, K + 1), φ's exact Hessian, so that this part is D Φ Dᵀ."""
-    terms = current.terms
-    n_spans, k = layout.n_spans, layout.dof
-    gradients = np.zeros((layout.n_vars, k + 1))
-    gradients[:n_spans, 0] = 1.0
-    gradients[:n_spans, 1:] = terms.energy_d_h
-    mask = layout.local >= 0
-    joint = np.broadcast_to(np.arange(k)[None, :, None], layout.local.shape)
-    np.add.at(gradients, (layout.local[mask], 1 + joint[mask]), terms.energy_d_state[mask])
-    gradients *= scale[:, None]
+    φ = λ Σ sqrt(E_k/T + ε) + (1 − λ) T. Returns Φ (K + 1, K + 1), φ's exact Hessian in (T, E_1..E_K), so that
+    this part is D Φ Dᵀ with D the gradients of T and each E_k."""
+    k = scaling.velocity.size
     lam = scaling.jerk_weight
     duration = float(current.spans.sum())
-    energy = terms.energy.sum(axis=0)
+    energy = current.terms.energy.sum(axis=0)
     rms = current.jerk_rms
     hessian = np.zeros((k + 1, k + 1))
     hessian[0, 0] = lam * float(np.sum(energy / (duration**3 * rms) - energy**2 / (4 * duration**4 * rms**3)))
     cross = lam * (-1 / (2 * duration**2 * rms) + energy / (4 * duration**3 * rms**3))
     hessian[0, 1:] = hessian[1:, 0] = cross
     hessian[1:, 1:] = np.diag(-lam / (4 * duration**2 * rms**3))
-    return gradients, hessian
+    return hessian
 
 
 def _jacobian_entries(
@@ -482,6 +470,35 @@ def _continuity(layout: _Layout, current: _Iterate, scaling: _Scaling, scale: np
             )
         )
     return knots, joints, equations
+
+
+@dataclass(frozen=True)
+class _Screen:
+    """The hull rows a QP holds: those near activity (≥ `screen_threshold` of their limit), active in the last
+    QP, or `extra` (left out before and then driven outside by the step). active (S, K, R_hull); the rest (M,)
+    per held row: its span, joint, hull row index, kernel row and the side (±1) it is bounded on."""
+
+    active: np.ndarray
+    s_idx: np.ndarray
+    k_idx: np.ndarray
+    r_idx: np.ndarray
+    hull_rows: np.ndarray
+    sign: np.ndarray
+
+    @classmethod
+    def create(
+        cls, scaling: _Scaling, current: _Iterate, multipliers: np.ndarray | None, settings: SolverSettings,
+        extra: np.ndarray | None,
+    ) -> _Screen:
+        active = np.abs(current.hull) >= settings.screen_threshold
+        if multipliers is not None:
+            active |= np.abs(multipliers[:, :, kernel.HULL_ROWS]) > 0
+        if extra is not None:
+            active |= extra
+        active &= scaling.row_exists[None]
+        s_idx, k_idx, r_idx = np.nonzero(active)
+        sign = np.where(current.hull[s_idx, k_idx, r_idx] >= 0, 1.0, -1.0)
+        return cls(active, s_idx, k_idx, r_idx, kernel.HULL_ROWS[r_idx], sign)
 
 
 @dataclass(frozen=True)
@@ -540,15 +557,10 @@ def _qp_data(
         (np.concatenate(eq_vals), (np.concatenate(eq_rows), np.concatenate(eq_cols))), shape=(2 * knots.size, n)
     )
 
-    active = np.abs(current.hull) >= settings.screen_threshold
-    if multipliers is not None:
-        active |= np.abs(multipliers[:, :, kernel.HULL_ROWS]) > 0
-    if extra_rows is not None:
-        active |= extra_rows
-    active &= scaling.row_exists[None]
-    s_idx, k_idx, r_idx = np.nonzero(active)
-    hull_rows = kernel.HULL_ROWS[r_idx]
-    sign = np.where(current.hull[s_idx, k_idx, r_idx] >= 0, 1.0, -1.0)
+    screen = _Screen.create(scaling, current, multipliers, settings, extra_rows)
+    active, s_idx, k_idx, r_idx, hull_rows, sign = (
+        screen.active, screen.s_idx, screen.k_idx, screen.r_idx, screen.hull_rows, screen.sign
+    )
     cols, vals = _jacobian_entries(
         layout, current.terms, s_idx, k_idx, hull_rows, sign * scaling.row_scale[k_idx, r_idx], scale
     )
@@ -571,17 +583,29 @@ def _solve_qp(
     settings: SolverSettings,
     extra_rows: np.ndarray | None = None,
 ) -> _Step | None:
-    """One QP around `current`, condensed onto the spans (dense, DAQP) for short paths and sparse (PIQP) for
-    long ones; None when the QP solver fails."""
-    data = _qp_data(scaling, layout, current, multipliers, settings, extra_rows)
+    """One QP around `current`, condensed onto the spans and free positions (dense, DAQP) for short paths and
+    sparse (PIQP) for long ones; None when the QP solver fails."""
     independent = layout.n_spans + layout.free_knots.size * layout.dof
-    solved = None
     if independent <= settings.condense_below:
-        solved = _condensed_solution(scaling, layout, current, data)
-    if solved is None:
-        solved = _sparse_solution(layout, data, elastic=current.violation > 0.0)
-    if solved is None and settings.condense_below < independent <= _CONDENSE_AT_MOST:
-        solved = _condensed_solution(scaling, layout, current, data)  # PIQP stalls on some degenerate QPs
+        step = _condensed_step(scaling, layout, current, multipliers, settings, extra_rows)
+        if step is not None:
+            return step
+    step = _sparse_step(scaling, layout, current, multipliers, settings, extra_rows)
+    if step is None and settings.condense_below < independent <= _CONDENSE_AT_MOST:
+        step = _condensed_step(scaling, layout, current, multipliers, settings, extra_rows)  # PIQP stalls on some
+    return step
+
+
+def _sparse_step(
+    scaling: _Scaling,
+    layout: _Layout,
+    current: _Iterate,
+    multipliers: np.ndarray | None,
+    settings: SolverSettings,
+    extra_rows: np.ndarray | None,
+) -> _Step | None:
+    data = _qp_data(scaling, layout, current, multipliers, settings, extra_rows)
+    solved = _sparse_solution(layout, data, elastic=current.violation > 0.0)
     if solved is None:
         return None
     x, hull_multiplier, equality_multiplier, change = solved
@@ -593,7 +617,7 @@ def _solve_qp(
         np.add.at(step_multipliers, (data.knots - 1, data.joints, np.full_like(data.knots, end_row)), part)
         np.add.at(step_multipliers, (data.knots, data.joints, np.full_like(data.knots, start_row)), -part)
     largest = float(np.max(np.abs(hull_multiplier), initial=0.0))
-    return _Step(x, data.scale, data.gradient, change, step_multipliers, largest, data.active)
+    return _Step(x, data.scale, float(data.gradient @ x), change, step_multipliers, largest, data.active)
 
 
 def _sparse_solution(
@@ -626,61 +650,190 @@ def _sparse_solution(
     return x[:n], np.asarray(result.z_u), np.asarray(result.y), change
 
 
-def _condensed_solution(
-    scaling: _Scaling, layout: _Layout, current: _Iterate, data: _QpData
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
-    """The QP condensed onto the independent variables u (spans, free knot positions): the knot velocities and
-    accelerations z follow from the continuity equations, z = X u + z0. The reduced Hessian WᵀHW (exact,
-    with the jerk term's global part) is eigen-clipped as a whole, so the step is Newton's where the problem is
-    convex; DAQP (dual active set) solves the dense QP. Returns what `_sparse_solution` does."""
-    n, n_spans, k = layout.n_vars, layout.n_spans, layout.dof
-    z_cols = np.arange(n_spans, n_spans + 2 * (n_spans - 1) * k)
-    u_cols = np.setdiff1d(np.arange(n), z_cols)
-    basis = np.zeros((n, u_cols.size))
-    basis[u_cols, np.arange(u_cols.size)] = 1.0
-    offset = np.zeros(n)
-    if z_cols.size:
-        factor = splu(data.a_eq[:, z_cols].tocsc())
-        basis[z_cols] = -factor.solve(data.a_eq[:, u_cols].toarray())
-        offset[z_cols] = factor.solve(data.b_eq)
-    hessian = _assembled(data.blocks, data.index, n, upper_only=False)
-    gradients, outer = _global_curvature(scaling, layout, current, data.scale)
-    reduced_gradients = basis.T @ gradients
-    reduced = basis.T @ (hessian @ basis) + reduced_gradients @ outer @ reduced_gradients.T
-    values, vectors = np.linalg.eigh(reduced)
-    values = np.maximum(values, 1e-8 * max(float(np.abs(values).max()), 1e-12))
-    reduced = (vectors * values) @ vectors.T
-    cost = basis.T @ (data.gradient + hessian @ offset)
-
-    m = data.g_upper.size
-    z_lower, z_upper = data.lower[z_cols] - offset[z_cols], data.upper[z_cols] - offset[z_cols]
-    rows = np.vstack([
-        np.hstack([data.g_matrix @ basis, -np.ones((m, 1))]),
-        np.hstack([basis[z_cols], np.zeros((z_cols.size, 1))]),
-    ])
-    upper = np.concatenate([data.upper[u_cols], [np.inf], data.g_upper - data.g_matrix @ offset, z_upper])
-    lower = np.concatenate([data.lower[u_cols], [0.0], np.full(m, -np.inf), z_lower])
-    qp_hessian = np.zeros((u_cols.size + 1, u_cols.size + 1))
-    qp_hessian[:-1, :-1] = reduced
+def _condensed_step(
+    scaling: _Scaling,
+    layout: _Layout,
+    current: _Iterate,
+    multipliers: np.ndarray | None,
+    settings: SolverSettings,
+    extra_rows: np.ndarray | None,
+) -> _Step | None:
+    """The QP condensed onto the independent variables u (`condensed_qp`): the knot velocities and
+    accelerations follow from the continuity equations. The reduced Hessian WᵀHW (exact, with the jerk term's
+    global part) is eigen-clipped as a whole, so the step is Newton's where the problem is convex; DAQP (dual
+    active set) solves the dense QP. None when DAQP fails (the caller falls back to the sparse QP)."""
+    system = _CondensedSystem.create(scaling, layout, current, multipliers)
+    screen = _Screen.create(scaling, current, multipliers, settings, extra_rows)
+    row_derivatives = _row_derivatives(scaling, current, screen)
+    args = (current.spans, system.sensitivity, system.offset, system.free_slot)
+    g_matrix, shift = condensed_qp.hull_rows(*args, screen.s_idx, screen.k_idx, row_derivatives)
+    g_upper = _BOUND - screen.sign * current.hull[screen.s_idx, screen.k_idx, screen.r_idx] - shift
+    z_rows, z_offset, z_limit = system.knot_state_rows(scaling)
+    lower, upper = _variable_bounds(scaling, layout, current)
+    n_spans, u_cols = layout.n_spans, system.u_columns
+    m, n_u = g_upper.size, u_cols.size
+    z_cols = np.arange(n_spans, n_spans + z_offset.size)
+    qp_hessian = np.zeros((n_u + 1, n_u + 1))
+    qp_hessian[:-1, :-1] = system.hessian
     qp_hessian[-1, -1] = 1e-8
-    arguments = (qp_hessian, np.append(cost, ELASTIC_PRICE), rows, upper, lower, np.zeros(upper.size, dtype=np.int32))
+    rows = np.vstack([np.hstack([g_matrix, -np.ones((m, 1))]), np.hstack([z_rows, np.zeros((z_rows.shape[0], 1))])])
+    qp_upper = np.concatenate([upper[u_cols], [np.inf], g_upper, upper[z_cols] - z_offset])
+    qp_lower = np.concatenate([lower[u_cols], [0.0], np.full(m, -np.inf), lower[z_cols] - z_offset])
+    arguments = (
+        qp_hessian, np.append(system.cost, ELASTIC_PRICE), rows, qp_upper, qp_lower, np.zeros(qp_upper.size, np.int32)
+    )
     x_u, _, exitflag, info = daqp.solve(*arguments)
     if exitflag < 0:  # a degenerate active set cycles: proximal iterations resolve it (measured on 48 waypoints)
         x_u, _, exitflag, info = daqp.solve(*arguments, eps_prox=1e-6)
-    if exitflag < 0:  # still infeasible or out of iterations: the caller falls back to the sparse QP
+    if exitflag < 0:
         return None
-    x_u = np.asarray(x_u)
-    x = basis @ x_u[:-1] + offset
+    step_u = np.asarray(x_u)[:-1]
     dual = np.asarray(info["lam"])
-    bounds = u_cols.size + 1
-    hull_multiplier = np.maximum(dual[bounds : bounds + m], 0.0)
-    z_multiplier = dual[bounds + m :]
-    # The continuity multipliers from the z block of the full KKT conditions: g + Hx + Gᵀμ + (bounds) + Aᵀy = 0.
-    residual = data.gradient + hessian @ x + data.g_matrix.T @ hull_multiplier
-    residual[z_cols] += z_multiplier
-    equality = -splu(data.a_eq[:, z_cols].T.tocsc()).solve(residual[z_cols]) if z_cols.size else np.zeros(0)
-    change = float(cost @ x_u[:-1] + 0.5 * x_u[:-1] @ reduced @ x_u[:-1])
-    return x, hull_multiplier, equality, change
+    hull_multiplier = np.maximum(dual[n_u + 1 : n_u + 1 + m], 0.0)
+    step_multipliers = np.zeros_like(current.terms.rows)
+    step_multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] = hull_multiplier * screen.sign
+    if n_spans > 1:
+        system.add_continuity_multipliers(
+            step_multipliers, step_u, screen, row_derivatives, hull_multiplier, dual[n_u + 1 + m :] / z_limit
+        )
+    x = np.zeros(layout.n_vars)
+    x[u_cols] = step_u
+    x[z_cols] = z_rows @ step_u + z_offset
+    change = float(system.cost @ step_u + 0.5 * step_u @ system.hessian @ step_u)
+    slope = float(system.gradient @ step_u) + system.offset_slope
+    largest = float(np.max(np.abs(hull_multiplier), initial=0.0))
+    return _Step(x, _variable_scale(scaling, layout, current), slope, change, step_multipliers, largest, screen.active)
+
+
+def _row_derivatives(scaling: _Scaling, current: _Iterate, screen: _Screen) -> np.ndarray:
+    """(M, 7): each held hull row's gradient in its span's local variables (h, p0, v0, a0, p1, v1, a1), in
+    limit units and signed to its bounded side."""
+    terms = current.terms
+    factor = screen.sign * scaling.row_scale[screen.k_idx, screen.r_idx]
+    s_idx, rows = screen.s_idx, screen.hull_rows
+    local = np.concatenate([terms.d_h[s_idx, screen.k_idx, rows][:, None], terms.d_state[s_idx, rows]], axis=1)
+    return local * factor[:, None]
+
+
+@dataclass(frozen=True)
+class _CondensedSystem:
+    """The condensed QP's objective around an iterate (`condensed_qp`): the sensitivity X (K, n_z, n_u) and
+    offset o (K, n_z) of the knot states, the eigen-clipped reduced Hessian (n_u, n_u), the linear term `cost`
+    (n_u,), the objective's gradient in u (n_u,) and its change along the offset, and the pieces the KKT
+    multipliers are recovered from."""
+
+    spans: np.ndarray
+    sensitivity: np.ndarray
+    offset: np.ndarray
+    free_slot: np.ndarray
+    u_columns: np.ndarray
+    hessian: np.ndarray
+    cost: np.ndarray
+    gradient: np.ndarray
+    offset_slope: float
+    blocks: np.ndarray
+    local_gradients: np.ndarray
+    factor: condensed_qp.ContinuityFactor | None
+    row_scale: np.ndarray
+
+    @classmethod
+    def create(
+        cls, scaling: _Scaling, layout: _Layout, current: _Iterate, multipliers: np.ndarray | None
+    ) -> _CondensedSystem:
+        n_spans, k = layout.n_spans, layout.dof
+        terms = current.terms
+        free_slot = np.full(n_spans + 1, -1, dtype=np.int64)
+        free_slot[layout.free_knots] = np.arange(layout.free_knots.size)
+        n_u = n_spans + layout.free_knots.size * k
+        energy_weight, through_duration = _objective_weights(scaling, current)
+        blocks = _local_hessian(scaling, current, _row_weights(scaling, multipliers, current), energy_weight)
+        energy_gradients = np.concatenate([terms.energy_d_h[:, :, None], terms.energy_d_state], axis=2)
+        local_gradients = energy_gradients * energy_weight[None, :, None]
+        factor, row_scale = None, np.zeros(0)
+        sensitivity, offset = np.zeros((k, 0, n_u)), np.zeros((k, 0))
+        if n_spans > 1:
+            band, row_scale = kernel.continuity_band(terms.d_state)
+            factor = condensed_qp.ContinuityFactor(band)
+            rhs = condensed_qp.sensitivity_rhs(
+                current.spans, terms.d_state, terms.d_h, terms.rows, row_scale, free_slot, n_u
+            )
+            solved = factor.solve(rhs).reshape(2 * (n_spans - 1), k, n_u + 1).transpose(1, 0, 2)
+            sensitivity, offset = np.ascontiguousarray(solved[:, :, :n_u]), np.ascontiguousarray(solved[:, :, n_u])
+        args = (current.spans, sensitivity, offset, free_slot)
+        hessian, cost, gradients = condensed_qp.reduced_objective(
+            *args, blocks, local_gradients, energy_gradients, through_duration
+        )
+        gradient = gradients[:, 1:] @ energy_weight
+        gradient[:n_spans] += through_duration * current.spans
+        offset_slope = float(np.sum(local_gradients[:, :, 2:] * _local_offsets(offset, n_spans)))
+        reduced = hessian + gradients @ _jerk_curvature(scaling, current) @ gradients.T
+        values, vectors = np.linalg.eigh(reduced)
+        values = np.maximum(values, 1e-8 * max(float(np.abs(values).max()), 1e-12))
+        u_columns = np.concatenate(
+            [np.arange(n_spans), np.arange(n_spans + 2 * (n_spans - 1) * k, layout.n_vars)]
+        )
+        return cls(
+            current.spans, sensitivity, offset, free_slot, u_columns, (vectors * values) @ vectors.T, cost, gradient,
+            offset_slope, blocks, local_gradients, factor, row_scale,
+        )
+
+    def knot_state_rows(self, scaling: _Scaling) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The inner knots' velocity then acceleration steps in limit units, in the layout's order (knot-major,
+        then joint): rows (2(S − 1)K, n_u), offsets and the limit each row was divided by."""
+        k, n_u = self.sensitivity.shape[0], self.sensitivity.shape[2]
+        velocity = self.sensitivity[:, 0::2].transpose(1, 0, 2).reshape(-1, n_u)
+        acceleration = self.sensitivity[:, 1::2].transpose(1, 0, 2).reshape(-1, n_u)
+        inner = velocity.shape[0] // max(k, 1)
+        limit = np.concatenate([np.tile(scaling.velocity, inner), np.tile(scaling.acceleration, inner)])
+        rows = np.vstack([velocity, acceleration]) / limit[:, None]
+        offset = np.concatenate([self.offset[:, 0::2].T.ravel(), self.offset[:, 1::2].T.ravel()]) / limit
+        return rows, offset, limit
+
+    def add_continuity_multipliers(
+        self, out: np.ndarray, step: np.ndarray, screen: _Screen, row_derivatives: np.ndarray,
+        hull_multiplier: np.ndarray, knot_multiplier: np.ndarray,
+    ) -> None:
+        """Add to `out` (S, K, R) the multipliers of the C⁴ equations (on their jerk and snap rows), from the KKT
+        conditions over the knot states: Mᵀ y = −(g + HΔ + Σ μ ∇row + bounds' multipliers)."""
+        assert self.factor is not None
+        k = self.sensitivity.shape[0]
+        residual = condensed_qp.knot_state_residual(
+            self.spans, self.sensitivity,
+            self.offset, self.free_slot, self.blocks, self.local_gradients, step, screen.s_idx, screen.k_idx,
+            row_derivatives, hull_multiplier,
+        )
+        half = knot_multiplier.size // 2
+        residual[0::2] += knot_multiplier[:half].reshape(-1, k)
+        residual[1::2] += knot_multiplier[half:].reshape(-1, k)
+        equality = self.row_scale[:, None] * self.factor.solve(-residual, transposed=True)
+        pairs = ((kernel.JERK_END, kernel.JERK_START), (kernel.SNAP_END, kernel.SNAP_START))
+        for q, (end_row, start_row) in enumerate(pairs):
+            out[:-1, :, end_row] += equality[q::2]
+            out[1:, :, start_row] -= equality[q::2]
+
+
+def _local_offsets(offset: np.ndarray, n_spans: int) -> np.ndarray:
+    """(S, K, 5) the offsets of each span's local (p0, v0, a0, p1, v1, a1) but p0: zero for positions."""
+    k = offset.shape[0]
+    knot = np.zeros((n_spans + 1, k, 2))
+    knot[1:-1] = offset.reshape(k, -1, 2).transpose(1, 0, 2)
+    out = np.zeros((n_spans, k, 5))
+    out[:, :, 0:2] = knot[:-1]
+    out[:, :, 3:5] = knot[1:]
+    return out
+
+
+def _local_hessian(scaling: _Scaling, current: _Iterate, weights: np.ndarray, energy_weight: np.ndarray) -> np.ndarray:
+    """(S, K, 7, 7): the Lagrangian's Hessian per span and joint over (h, p0, v0, a0, p1, v1, a1), true units."""
+    terms = current.terms
+    n_spans, k = terms.energy.shape
+    blocks = np.empty((n_spans, k, 7, 7))
+    hz = np.einsum("skr,srj->skj", weights, terms.dd_h_state) + terms.energy_dd_h_state * energy_weight[None, :, None]
+    blocks[:, :, 0, 0] = np.einsum("skr,skr->sk", weights, terms.dd_h) + terms.energy_dd_h * energy_weight[None]
+    blocks[:, :, 0, 1:] = hz
+    blocks[:, :, 1:, 0] = hz
+    blocks[:, :, 1:, 1:] = terms.energy_dd_state[:, None] * energy_weight[None, :, None, None]
+    return blocks
 
 
 def _variable_bounds(scaling: _Scaling, layout: _Layout, current: _Iterate) -> tuple[np.ndarray, np.ndarray]:
@@ -711,7 +864,7 @@ def _line_search(
     second-order overshoot of a linearised limit (the Maratos effect), and the global direction that the
     per-span Hessian models too convex (all spans together, through J's sqrt(E/T)) is minimised exactly."""
     merit = current.objective + penalty * current.violation
-    slope = float(step.gradient @ step.x) - penalty * current.violation
+    slope = step.slope - penalty * current.violation
     alpha = 1.0
     while alpha >= 2.0**-12:
         trial = _trial(scaling, layout, current, step, alpha, full_step if alpha == 1.0 else None, penalty)
