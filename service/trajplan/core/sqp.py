@@ -34,6 +34,7 @@ import daqp
 import numpy as np
 import piqp
 import scipy.sparse as sp
+from threadpoolctl import threadpool_limits
 
 from trajplan.core import condensed_qp
 from trajplan.core import span_kernel as kernel
@@ -159,12 +160,27 @@ class _Scaling:
         self.end_accelerations = np.stack([states.start_acceleration, states.end_acceleration])  # (2, K)
 
 
+def _single_threaded_blas() -> None:
+    """Limit every BLAS/LAPACK in this process (numpy's and scipy's OpenBLAS) to one thread, once. The engine's
+    matrices have a few hundred rows at most and a process plans one problem at a time: a thread pool there only
+    synchronises (measured: 48-waypoint plans 4.5× slower with OpenBLAS's default threads on 2 busy cores). It is
+    process-wide, so the solver sets it when it is made: what constructs an SqpSolver plans in this process."""
+    global _BLAS_LIMITED
+    if not _BLAS_LIMITED:
+        threadpool_limits(limits=1, user_api="blas")
+        _BLAS_LIMITED = True
+
+
+_BLAS_LIMITED = False
+
+
 class SqpSolver:
     """Refines a start by SQP. Holds no per-shape state, so one instance serves every path length and is cheap
     to make; not thread-safe (use one per thread)."""
 
     def __init__(self, settings: SolverSettings | None = None) -> None:
         self.settings = settings or SolverSettings()
+        _single_threaded_blas()
 
     def solve(
         self,
@@ -679,9 +695,9 @@ def _condensed_step(
     rows = np.vstack([np.hstack([g_matrix, -np.ones((m, 1))]), np.hstack([z_rows, np.zeros((z_rows.shape[0], 1))])])
     qp_upper = np.concatenate([upper[u_cols], [np.inf], g_upper, upper[z_cols] - z_offset])
     qp_lower = np.concatenate([lower[u_cols], [0.0], np.full(m, -np.inf), lower[z_cols] - z_offset])
-    arguments = (
-        qp_hessian, np.append(system.cost, ELASTIC_PRICE), rows, qp_upper, qp_lower, np.zeros(qp_upper.size, np.int32)
-    )
+    sense = np.zeros(qp_upper.size, np.int32)  # DAQP's working set starts empty: starting it from the last QP's
+    # active rows (sense bit 1) was no faster (median 1.03× the time, 6 tool paths of 48 waypoints)
+    arguments = (qp_hessian, np.append(system.cost, ELASTIC_PRICE), rows, qp_upper, qp_lower, sense)
     x_u, _, exitflag, info = daqp.solve(*arguments)
     if exitflag < 0:  # a degenerate active set cycles: proximal iterations resolve it (measured on 48 waypoints)
         x_u, _, exitflag, info = daqp.solve(*arguments, eps_prox=1e-6)
