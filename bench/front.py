@@ -37,7 +37,7 @@ async def trajplan_fronts(body: dict[str, Any], runs: int, starts: list[str]) ->
     out = {}
     try:
         for start in starts:
-            request = parse_front_request(body | {"warm_start": start})
+            request = parse_front_request(body | {"warm_start": start}).front_call()
             await service.plan_front(request)  # warm-up
             seconds = []
             for _ in range(runs):

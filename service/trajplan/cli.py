@@ -6,17 +6,21 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import math
 import sys
 import time
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from trajplan.errors import TrajplanError
 
 if TYPE_CHECKING:
-    from trajplan.api.schemas import PlanRequestModel
     from trajplan.config import Settings
     from trajplan.core.problem import PlanProblem
+    from trajplan.core.robot import RobotRegistry
+    from trajplan.core.sqp import SqpSolver
     from trajplan.core.warm_start import IntervalPredictor
+    from trajplan.runtime.requests import RequestOptions
 
 # What each command needs beyond the serving install, by extra: {command: (extra, modules)}.
 EXTRAS = {
@@ -53,7 +57,10 @@ def main(argv: list[str] | None = None) -> int:
         "--model-store", default=None,
         help="where the learned models are; default: TRAJPLAN_MODEL_DIR, else the store installed with trajplan",
     )
-    bench_cmd.add_argument("--robot", default=None, help="robot profile to plan for (default: kinova_gen3_6dof)")
+    bench_cmd.add_argument(
+        "--robot", default=None, help="robot profile to plan for (default: the default_robot setting, "
+        "TRAJPLAN_DEFAULT_ROBOT)",
+    )
 
     commands.add_parser("loadtest", add_help=False, help="open-loop load on a running server (loadtest --help)")
 
@@ -132,14 +139,14 @@ def _bench(args: argparse.Namespace) -> int:
     if unknown:
         print(f"trajplan: unknown methods {unknown}; known: {', '.join(METHODS)}", file=sys.stderr)
         return 2
-    from trajplan.core.robot import DEFAULT_ROBOT, available_robots
+    from trajplan.core.robot import available_robots
 
-    robot = args.robot or DEFAULT_ROBOT
-    if robot not in available_robots():
-        print(f"trajplan: unknown --robot {robot!r}; known: {', '.join(available_robots())}", file=sys.stderr)
-        return 2
     settings = _settings()
     if settings is None:
+        return 2
+    robot = args.robot or settings.default_robot
+    if robot not in available_robots():
+        print(f"trajplan: unknown --robot {robot!r}; known: {', '.join(available_robots())}", file=sys.stderr)
         return 2
     predictors = load_predictors(Path(args.model_store) if args.model_store else store_location(settings), robot)
     run_benchmark(lengths, args.cases, Path(args.out), predictors, methods,
@@ -151,14 +158,15 @@ def _bench(args: argparse.Namespace) -> int:
 def _robots() -> int:
     """GET /robots of a server started with the same settings (environment): the shipped profiles, the
     operator's robots_dir, and the version of the model that server would load."""
-    from trajplan.core.robot import RobotRegistry
     from trajplan.runtime.service import robot_list, stored_model
 
     settings = _settings()
     if settings is None:
         return 2
+    registry, status = _registry(settings)
+    if registry is None:
+        return status
     try:
-        registry = RobotRegistry.scan(*([settings.robots_dir] if settings.robots_dir is not None else []))
         listing = robot_list(registry, stored_model(settings))
     except (TrajplanError, ValueError) as exc:  # a profile of the operator's robots_dir that does not load
         print(f"trajplan: {exc}", file=sys.stderr)
@@ -166,6 +174,18 @@ def _robots() -> int:
     json.dump(listing, sys.stdout)
     sys.stdout.write("\n")
     return 0
+
+
+def _registry(settings: Settings) -> tuple[RobotRegistry | None, int]:
+    """The robots a server with `settings` plans for (the shipped profiles and robots_dir), and 0; or None and
+    exit status 1 after a one-line error (a profile name found twice)."""
+    from trajplan.core.robot import RobotRegistry
+
+    try:
+        return RobotRegistry.scan(*([settings.robots_dir] if settings.robots_dir is not None else [])), 0
+    except ValueError as exc:
+        print(f"trajplan: {exc}", file=sys.stderr)
+        return None, 1
 
 
 def _read_json(path: str) -> tuple[Any, int]:
@@ -192,23 +212,46 @@ def _invalid(error: dict[str, Any]) -> int:
     return 1
 
 
+@dataclass(frozen=True)
+class _Local:
+    """What `trajplan plan` and `front` plan with, as `serve` would: the settings' robots (the shipped ones and
+    robots_dir), its default robot and waypoint bound, one SQP solver, the model (for a "model" warm start)."""
+
+    settings: Settings
+    robots: RobotRegistry
+    solver: SqpSolver
+    predictor: IntervalPredictor | None
+
+
+def _local(items: list[Any]) -> tuple[_Local | None, int]:
+    """The `_Local` for planning `items` (request objects), and 0; or None and exit status 2 (1 for a robots_dir
+    profile that does not load) after a one-line error."""
+    from trajplan.core.sqp import SqpSolver
+
+    settings = _settings()
+    if settings is None:
+        return None, 2
+    predictor, status = _predictor_for(items, settings)
+    if status:
+        return None, status
+    robots, status = _registry(settings)
+    if robots is None:
+        return None, status
+    return _Local(settings, robots, SqpSolver(), predictor), 0
+
+
 def _plan(path: str) -> int:
     data, status = _read_json(path)
     if status:
         return status
-    items = data if isinstance(data, list) else [data]
-    predictor, status = _predictor_for(items)
-    if status:
+    local, status = _local(data if isinstance(data, list) else [data])
+    if local is None:
         return status
-
-    from trajplan.core.sqp import SqpSolver
-
-    cache = SqpSolver()
     if isinstance(data, list):
-        json.dump([_plan_one(cache, item, predictor) for item in data], sys.stdout)
+        json.dump([_plan_one(local, item) for item in data], sys.stdout)
         sys.stdout.write("\n")
         return 0
-    outcome = _plan_one(cache, data, predictor)
+    outcome = _plan_one(local, data)
     if "error" in outcome:
         return _invalid(outcome["error"])
     json.dump(outcome, sys.stdout)
@@ -216,16 +259,13 @@ def _plan(path: str) -> int:
     return 0
 
 
-def _predictor_for(items: list[Any]) -> tuple[IntervalPredictor | None, int]:
+def _predictor_for(items: list[Any], settings: Settings) -> tuple[IntervalPredictor | None, int]:
     """The model `serve` would load (TRAJPLAN_MODEL_DIR, else the installed store) when a request asks for the
     "model" warm start, else None; and 0, or exit status 2 after a one-line error."""
     if not any(isinstance(item, dict) and item.get("warm_start") == "model" for item in items):
         return None, 0
     from trajplan.runtime.service import load_configured_model
 
-    settings = _settings()
-    if settings is None:
-        return None, 2
     try:
         return load_configured_model(settings), 0
     except TrajplanError as exc:
@@ -239,23 +279,23 @@ def _front(path: str) -> int:
     data, status = _read_json(path)
     if status:
         return status
-    predictor, status = _predictor_for([data])
-    if status:
+    local, status = _local([data])
+    if local is None:
         return status
 
     from trajplan.api.schemas import parse_front_request
     from trajplan.core.front import front_response
-    from trajplan.core.problem import DEFAULT_MAX_SAMPLES
-    from trajplan.core.sqp import SqpSolver
 
-    cache = SqpSolver()
     try:
-        request = parse_front_request(data)
+        call = parse_front_request(data).front_call()
+        call.options.check(math.inf)  # no deadline here: timeout_ms is not enforced
         begin = time.perf_counter()
-        problems = request.to_problems()
-        ik_ms = (time.perf_counter() - begin) * 1e3 if request.poses is not None else None
-        cap = DEFAULT_MAX_SAMPLES // len(problems)
-        plans = [_planned(cache, request, p, cap, predictor, ik_ms) for p in problems]
+        problems = call.problems(
+            local.robots, default_robot=local.settings.default_robot, max_waypoints=local.settings.max_waypoints
+        )
+        ik_ms = (time.perf_counter() - begin) * 1e3 if call.path.poses is not None else None
+        cap = local.settings.max_samples // len(problems)
+        plans = [_planned(local, call.options, p, cap, ik_ms) for p in problems]
     except TrajplanError as exc:
         return _invalid(exc.body())
     json.dump(front_response([p.jerk_weight for p in problems], plans), sys.stdout)
@@ -263,50 +303,50 @@ def _front(path: str) -> int:
     return 0
 
 
-def _plan_one(cache: Any, data: Any, predictor: IntervalPredictor | None) -> dict[str, Any]:
-    """One request's response dict, or {"error": ...}; samples stay under the service's default cap. A request
-    for the "model" warm start is started from `predictor`'s prediction, as `serve` would."""
+def _plan_one(local: _Local, data: Any) -> dict[str, Any]:
+    """One request's response dict, or {"error": ...}; samples stay under the settings' cap. A request for the
+    "model" warm start is started from the model's prediction, as `serve` would."""
     from trajplan.api.schemas import parse_request
-    from trajplan.core.problem import DEFAULT_MAX_SAMPLES
 
     try:
-        request = parse_request(data)
+        call = parse_request(data).plan_call()
+        call.options.check(math.inf)  # no deadline here: timeout_ms is not enforced
         begin = time.perf_counter()
-        problem = request.to_problem()
-        ik_ms = (time.perf_counter() - begin) * 1e3 if request.poses is not None else None
-        return _planned(cache, request, problem, DEFAULT_MAX_SAMPLES, predictor, ik_ms)
+        problem = call.problem(
+            local.robots, default_robot=local.settings.default_robot, max_waypoints=local.settings.max_waypoints
+        )
+        ik_ms = (time.perf_counter() - begin) * 1e3 if call.path.poses is not None else None
+        return _planned(local, call.options, problem, local.settings.max_samples, ik_ms)
     except TrajplanError as exc:
         return {"error": exc.body()}
 
 
 def _planned(
-    cache: Any, request: PlanRequestModel, problem: PlanProblem, max_samples: int,
-    predictor: IntervalPredictor | None, ik_ms: float | None = None,
+    local: _Local, options: RequestOptions, problem: PlanProblem, max_samples: int, ik_ms: float | None = None
 ) -> dict[str, Any]:
-    """The response dict of `problem` planned with `request`'s options (the "model" warm start from `predictor`,
-    as `serve` starts it), samples within `max_samples` values; with `poses`, the joint waypoints inverse
-    kinematics found (in `ik_ms` [ms]). Raises TrajplanError."""
+    """The response dict of `problem` planned with `options` (the "model" warm start from the model, as `serve`
+    starts it), samples within `max_samples` values; with poses, the joint waypoints inverse kinematics found
+    (in `ik_ms` [ms]). Raises TrajplanError."""
     from trajplan.core.planner import plan
-    from trajplan.core.robot import load_profile
     from trajplan.runtime.service import capped_samples, completed
 
-    rate = request.sample_rate_hz
+    rate, predictor = options.sample_rate_hz, local.predictor
     if rate is not None:
         problem.check_sample_budget(rate, max_samples)
     intervals, inference_ms, note = (
-        _model_start(predictor, problem) if request.warm_start == "model" else (None, 0.0, None)
+        _model_start(predictor, problem) if options.warm_start == "model" else (None, 0.0, None)
     )
     result = plan(
-        problem, cache, initial_intervals=intervals, warm_start="model", inference_ms=inference_ms,
+        problem, local.solver, initial_intervals=intervals, warm_start="model", inference_ms=inference_ms,
         model_version=predictor.version if predictor is not None and intervals is not None else None,
-        refine=request.refine, knots_per_interval=request.knots_per_interval,
+        refine=options.refine, knots_per_interval=options.knots_per_interval,
         sample_rate_hz=rate, include_samples=False,  # sampled below, within max_samples
     )
     completed(result, problem, from_model=intervals is not None, note=note, ik_ms=ik_ms)
     if rate is not None:
         result.samples = capped_samples(
-            result, rate, max_samples, sample_format=request.sample_format,
-            joint_names=load_profile(request.robot).joint_names,
+            result, rate, max_samples, sample_format=options.samples_shape,
+            joint_names=local.robots.load(problem.robot).joint_names,
         )
     return result.to_dict()
 

@@ -7,8 +7,10 @@ import os
 from pathlib import Path
 from typing import Any
 
-from pydantic import Field, ValidationError, field_validator, model_validator
+from pydantic import Field, ValidationError, ValidationInfo, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry
 
 MIB = 1024 * 1024
 
@@ -74,6 +76,11 @@ class Settings(BaseSettings):
     robots_dir: Path | None = Field(
         default=None, description="an operator's folder of robot profiles (<name>/profile.json) beside the shipped ones"
     )
+    default_robot: str = Field(
+        default=DEFAULT_ROBOT,
+        description="the robot a request plans for when it names none, and whose model the model store gives; a "
+        "shipped profile or one of robots_dir",
+    )
 
     # HTTP connection hygiene (uvicorn, h11): a request's head and body must arrive within these times.
     http_header_timeout_s: float = Field(
@@ -114,6 +121,16 @@ class Settings(BaseSettings):
     def _robots_dir_exists(cls, value: Path | None) -> Path | None:
         if value is not None and not value.is_dir():
             raise ValueError(f"robots_dir {str(value)!r} is not a folder")
+        return value
+
+    @field_validator("default_robot")
+    @classmethod
+    def _default_robot_known(cls, value: str, info: ValidationInfo) -> str:
+        """A profile of the registry the service will scan (the shipped ones and robots_dir)."""
+        robots_dir = info.data.get("robots_dir")
+        names = RobotRegistry.scan(*([robots_dir] if robots_dir is not None else [])).names
+        if value not in names:
+            raise ValueError(f"default_robot {value!r} is no robot profile; known: {', '.join(names)}")
         return value
 
     @model_validator(mode="after")

@@ -41,7 +41,7 @@ def test_hard_case(case: dict[str, Any]) -> None:
     problem = request.to_problem()
     response = plan(problem, SqpSolver(), knots_per_interval=request.knots_per_interval).to_dict()
     check_response(
-        response, problem.waypoints, load_profile(request.robot), request.jerk_weight, data.get("limits"),
+        response, problem.waypoints, load_profile(problem.robot), request.jerk_weight, data.get("limits"),
         data.get("start_state"), data.get("end_state"),
     )
     assert response["objective"] <= case["objective_at_most"], case["why"]

@@ -131,3 +131,33 @@ def test_waypoints_of_another_dof_are_refused(
         stub.Plan(request_from_dict(request), timeout=30)
     assert caught.value.code() == grpc.StatusCode.INVALID_ARGUMENT
     assert dict(caught.value.trailing_metadata() or ())[ERROR_FIELD_KEY] == "waypoints[0]"
+
+
+def test_a_server_with_another_default_robot_plans_an_unnamed_robot_for_it() -> None:
+    """`default_robot` (TRAJPLAN_DEFAULT_ROBOT) is the robot of a request without `robot`, over REST, gRPC, a
+    front and `trajplan plan` alike: 7-DOF waypoints plan for the Franka, whose joints name the samples."""
+    franka = load_profile("franka_fr3")
+    request = {k: v for k, v in _request(franka.name).items() if k != "robot"}
+    request |= {"sample_rate_hz": 50.0, "sample_format": "joint_trajectory"}
+    front_request = {k: v for k, v in request.items() if k != "jerk_weight"} | {"jerk_weights": [0.2, 0.6]}
+    running = RunningServer(settings(default_robot=franka.name)).start()
+    try:
+        with httpx.Client(base_url=running.rest_url, timeout=60) as rest, grpc.insecure_channel(
+            running.grpc_target
+        ) as channel:
+            by_rest = rest.post("/plan", json=request)
+            by_grpc = planner_pb2_grpc.PlannerStub(channel).Plan(request_from_dict(request), timeout=60)
+            front = rest.post("/front", json=front_request)
+    finally:
+        running.stop()
+    assert by_rest.status_code == 200, by_rest.text
+    assert front.status_code == 200, front.text
+    env = os.environ | {"TRAJPLAN_DEFAULT_ROBOT": franka.name}
+    by_cli = subprocess.run([sys.executable, "-m", "trajplan.cli", "plan", "-"], input=json.dumps(request),
+                            capture_output=True, text=True, timeout=120, check=False, env=env)
+    assert by_cli.returncode == 0, by_cli.stderr
+    plans = [(by_rest.json(), 0.4), (response_to_dict(by_grpc), 0.4), (json.loads(by_cli.stdout), 0.4)]
+    plans += list(zip(front.json()["plans"], front_request["jerk_weights"], strict=True))
+    for body, weight in plans:
+        check_response(body, np.asarray(request["waypoints"]), franka, weight)
+        assert body["samples"]["joint_names"] == list(franka.joint_names)

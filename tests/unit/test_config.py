@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import shutil
+from pathlib import Path
+
 import pytest
 from pydantic import ValidationError
 from trajplan.config import Settings, default_workers
+from trajplan.core.robot import ROBOTS_DIR
 
 
 def test_defaults_are_safe_for_a_two_core_machine(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -45,3 +49,15 @@ def test_environment_then_flags(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_unsafe_values_are_refused(overrides: dict) -> None:
     with pytest.raises(ValidationError):
         Settings(**overrides)
+
+
+def test_the_default_robot_is_a_profile_of_the_registry(tmp_path: Path) -> None:
+    """default_robot (TRAJPLAN_DEFAULT_ROBOT) names a shipped profile or one of robots_dir, checked at start."""
+    assert Settings(default_robot="ur5e").default_robot == "ur5e"
+    with pytest.raises(ValidationError, match="default_robot 'no_such_robot' is no robot profile; known: franka_fr3"):
+        Settings(default_robot="no_such_robot")
+    operator = tmp_path / "my_arm"
+    shutil.copytree(ROBOTS_DIR / "ur5e", operator)
+    assert Settings(robots_dir=tmp_path, default_robot="my_arm").default_robot == "my_arm"
+    with pytest.raises(ValidationError, match="default_robot"):
+        Settings(default_robot="my_arm")  # not without its robots_dir

@@ -274,8 +274,8 @@ class PlannerServicer(planner_pb2_grpc.PlannerServicer):
         self, request: planner_pb2.PlanRequest, context: grpc.aio.ServicerContext
     ) -> planner_pb2.PlanResponse:
         async def answer(deadline: float | None) -> planner_pb2.PlanResponse:
-            parsed = parse_request(request_to_dict(request))
-            return response_from_dict(await self.service.plan(parsed, deadline=deadline, margin_s=DEADLINE_MARGIN_S))
+            call = parse_request(request_to_dict(request)).plan_call()
+            return response_from_dict(await self.service.plan(call, deadline=deadline, margin_s=DEADLINE_MARGIN_S))
 
         return await _served("Plan", context, answer)
 
@@ -283,8 +283,8 @@ class PlannerServicer(planner_pb2_grpc.PlannerServicer):
         self, request: planner_pb2.PlanFrontRequest, context: grpc.aio.ServicerContext
     ) -> planner_pb2.PlanFrontResponse:
         async def answer(deadline: float | None) -> planner_pb2.PlanFrontResponse:
-            parsed = parse_front_request(front_request_to_dict(request))
-            result = await self.service.plan_front(parsed, deadline=deadline, margin_s=DEADLINE_MARGIN_S)
+            call = parse_front_request(front_request_to_dict(request)).front_call()
+            result = await self.service.plan_front(call, deadline=deadline, margin_s=DEADLINE_MARGIN_S)
             return front_response_from_dict(result)
 
         return await _served("PlanFront", context, answer)

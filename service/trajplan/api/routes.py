@@ -119,7 +119,7 @@ async def plan(
     ],
     service: ServiceDep,
 ) -> Response:
-    result = await service.plan(body)
+    result = await service.plan(body.plan_call())
     set_outcome(request, "ok")
     if "samples" not in result:
         return Response(json.dumps(result), media_type="application/json")
@@ -146,7 +146,7 @@ async def front(
     ],
     service: ServiceDep,
 ) -> Response:
-    result = await service.plan_front(body)
+    result = await service.plan_front(body.front_call())
     set_outcome(request, "ok")
     # Up to 32 plans of up to 8,000 spans each (and their samples): encoded in a thread, off the event loop.
     return Response(await asyncio.to_thread(encode_front, result), media_type="application/json")

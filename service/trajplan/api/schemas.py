@@ -6,21 +6,20 @@ finiteness) live in `trajplan.core.problem.PlanProblem.create`, so every adapter
 
 from __future__ import annotations
 
-import dataclasses
+import math
 from typing import Any, Literal, TypeVar
 
-import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 from pydantic.json_schema import SkipJsonSchema
 from pydantic_core import PydanticCustomError
 
 from trajplan.core.front import FIELD as FRONT_FIELD
-from trajplan.core.front import MAX_WEIGHTS, MIN_WEIGHTS, check_jerk_weights
+from trajplan.core.front import MAX_WEIGHTS, MIN_WEIGHTS
 from trajplan.core.planner import AUTO_KNOTS_PER_INTERVAL, DEFAULT_KNOTS_PER_INTERVAL, MAX_KNOTS_PER_INTERVAL
-from trajplan.core.poses import PoseTargets, joint_waypoints
 from trajplan.core.problem import DEFAULT_MAX_WAYPOINTS, PlanProblem
-from trajplan.core.robot import DEFAULT_ROBOT, RobotProfile, RobotRegistry, shipped_robots
+from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry, shipped_robots
 from trajplan.errors import InvalidRequest
+from trajplan.runtime.requests import FrontCall, PathSpec, PlanCall, RequestOptions
 
 MAX_SAMPLE_RATE_HZ = 10_000.0
 ModelT = TypeVar("ModelT", bound=BaseModel)
@@ -80,7 +79,10 @@ class PlanRequestModel(BaseModel):
 
     model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra={"examples": [EXAMPLE_REQUEST]})
 
-    robot: str = Field(default=DEFAULT_ROBOT, description="robot profile name")
+    robot: str | SkipJsonSchema[None] = Field(  # None: left out (null is refused, as for any string)
+        default=None, description=f"robot profile name; omitted: the server's default_robot setting "
+        f"(TRAJPLAN_DEFAULT_ROBOT, default {DEFAULT_ROBOT})",
+    )
     waypoints: list[list[float]] | None = Field(
         default=None, min_length=2,
         description="I × K joint values [rad], I ≥ 2; exactly one of `waypoints` and `poses`",
@@ -131,8 +133,39 @@ class PlanRequestModel(BaseModel):
         default=None, description="velocity and acceleration at the last waypoint; omitted: at rest"
     )
 
-    def limit_overrides(self) -> dict[str, list[float] | None]:
-        return self.limits.model_dump() if self.limits is not None else {}
+    @field_validator("robot", mode="before")
+    @classmethod
+    def _robot_not_null(cls, value: Any) -> Any:
+        if value is None:
+            raise PydanticCustomError("string_type", "Input should be a valid string")
+        return value
+
+    def path(self) -> PathSpec:
+        """The request's path for the runtime (checked there, against the robot's profile)."""
+        return PathSpec(
+            robot=self.robot,
+            waypoints=self.waypoints,
+            poses=[pose.model_dump() for pose in self.poses] if self.poses is not None else None,
+            seed=self.seed,
+            limits=self.limits.model_dump() if self.limits is not None else {},
+            start_state=self.start_state.model_dump() if self.start_state is not None else None,
+            end_state=self.end_state.model_dump() if self.end_state is not None else None,
+        )
+
+    def options(self) -> RequestOptions:
+        """The request's options for the runtime; `sample_format` None when the client left it out."""
+        return RequestOptions(
+            warm_start=self.warm_start,
+            refine=self.refine,
+            sample_rate_hz=self.sample_rate_hz,
+            sample_format=self.sample_format if "sample_format" in self.model_fields_set else None,
+            timeout_ms=self.timeout_ms,
+            knots_per_interval=self.knots_per_interval,
+        )
+
+    def plan_call(self) -> PlanCall:
+        """The runtime's form of this request (`PlanningService.plan`)."""
+        return PlanCall(self.path(), self.jerk_weight, self.options())
 
     def to_problem(
         self,
@@ -141,38 +174,14 @@ class PlanRequestModel(BaseModel):
         max_waypoints: int = DEFAULT_MAX_WAYPOINTS,
         deadline: float | None = None,
     ) -> PlanProblem:
-        """Validate against the robot profile, looked up by name in `robots` (default: the shipped profiles); with
-        `poses`, their inverse kinematics gives the waypoints (stopped at `deadline`, time.monotonic() [s]).
-        Raises InvalidRequest (or UnknownRobot) naming the field, DeadlineExceeded."""
-        profile = (robots or shipped_robots()).load(self.robot)
-        if "sample_format" in self.model_fields_set and self.sample_rate_hz is None:
-            raise InvalidRequest("sample_format", "needs sample_rate_hz: without a rate no samples are returned")
-        waypoints = self._joint_waypoints(profile, max_waypoints, deadline)
-        return PlanProblem.create(
-            profile,
-            waypoints,
-            self.jerk_weight,
-            self.limit_overrides(),
-            start_state=self.start_state.model_dump() if self.start_state is not None else None,
-            end_state=self.end_state.model_dump() if self.end_state is not None else None,
-            max_waypoints=max_waypoints,
+        """The request's problem as a server with default settings checks it (for tests and scripts): the robot
+        looked up in `robots` (default: the shipped profiles; unnamed: DEFAULT_ROBOT), with `poses` their inverse
+        kinematics stopped at `deadline`, time.monotonic() [s]. Raises InvalidRequest (or UnknownRobot) naming the
+        field, DeadlineExceeded."""
+        self.options().check(math.inf)
+        return self.plan_call().problem(
+            robots or shipped_robots(), default_robot=DEFAULT_ROBOT, max_waypoints=max_waypoints, deadline=deadline
         )
-
-    def _joint_waypoints(
-        self, profile: RobotProfile, max_waypoints: int, deadline: float | None
-    ) -> list[list[float]] | np.ndarray:
-        """The request's joint waypoints: given, or found by inverse kinematics for its poses."""
-        if self.poses is None:
-            if self.waypoints is None:
-                raise InvalidRequest("waypoints", "required: I × K joint values, or tool poses in `poses` instead")
-            if self.seed is not None:
-                raise InvalidRequest("seed", "is where the inverse kinematics of `poses` starts: only with poses")
-            return self.waypoints
-        if self.waypoints is not None:
-            raise InvalidRequest("poses", "give either waypoints (joint values) or poses (tool poses), not both")
-        poses = [pose.model_dump() for pose in self.poses]
-        targets = PoseTargets.create(profile, poses, self.seed, max_poses=max_waypoints)
-        return joint_waypoints(profile, targets, deadline=deadline)
 
 
 class SampleArrays(BaseModel):
@@ -231,16 +240,22 @@ class FrontRequestModel(PlanRequestModel):
         given = (self.model_fields_set & set(fields)) | {"jerk_weight"}  # what the client set, as for one plan
         return PlanRequestModel.model_construct(given, **fields, jerk_weight=jerk_weight)
 
+    def front_call(self) -> FrontCall:
+        """The runtime's form of this request (`PlanningService.plan_front`)."""
+        return FrontCall(self.path(), self.jerk_weights, self.options())
+
     def to_problems(
         self, robots: RobotRegistry | None = None, *, max_waypoints: int = DEFAULT_MAX_WAYPOINTS,
         max_weights: int = MAX_WEIGHTS, deadline: float | None = None,
     ) -> list[PlanProblem]:
-        """One problem per weight, in order: the path is validated (and its poses solved for their joints, stopped
-        at `deadline`, time.monotonic() [s]) once. Raises InvalidRequest naming the field (`jerk_weights[i]` for a
-        bad weight, at most `max_weights` of them), DeadlineExceeded."""
-        weights = check_jerk_weights(self.jerk_weights, max_weights)
-        first = self.plan_request(weights[0]).to_problem(robots, max_waypoints=max_waypoints, deadline=deadline)
-        return [first] + [dataclasses.replace(first, jerk_weight=w) for w in weights[1:]]
+        """One problem per weight, as `to_problem` checks one (for tests and scripts): the path is validated (and
+        its poses solved) once. Raises InvalidRequest naming the field (`jerk_weights[i]` for a bad weight, at
+        most `max_weights` of them), DeadlineExceeded."""
+        self.options().check(math.inf)
+        return self.front_call().problems(
+            robots or shipped_robots(), default_robot=DEFAULT_ROBOT, max_waypoints=max_waypoints,
+            max_weights=max_weights, deadline=deadline,
+        )
 
 
 class PlanResponseModel(BaseModel):

@@ -21,7 +21,8 @@ import pinocchio as pin
 from trajplan.errors import UnknownRobot
 
 ROBOTS_DIR = Path(__file__).resolve().parent.parent / "robots"
-# The robot a request plans for when it names none (the contract's default); the one place this name lives.
+# The shipped default profile, the one place this name lives: the default of the service's `default_robot` setting
+# (trajplan.config; the service reads the setting, never this) and of the offline tools (learn/, bench/).
 DEFAULT_ROBOT = "kinova_gen3_6dof"
 
 

@@ -13,6 +13,7 @@ import sys
 from dataclasses import asdict
 from pathlib import Path
 
+from trajplan.core.robot import DEFAULT_ROBOT
 from trajplan.core.sqp import SolverSettings
 
 
@@ -28,7 +29,7 @@ def _parser() -> argparse.ArgumentParser:
     gen.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     gen.add_argument("--perturbed-starts", type=int, default=2)
     gen.add_argument("--max-iterations", type=int, default=SolverSettings().max_iterations)
-    gen.add_argument("--robot", default="kinova_gen3_6dof")
+    gen.add_argument("--robot", default=DEFAULT_ROBOT, help=f"robot profile (default: {DEFAULT_ROBOT})")
     gen.add_argument("--lengths", help="comma-separated path lengths to draw from uniformly instead of the mix")
     gen.add_argument("--no-progress", action="store_true")
 

@@ -49,7 +49,7 @@ from trajplan.core.evaluate import evaluate
 from trajplan.core.feasibility import dense_limit_ratios
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
-from trajplan.core.robot import RobotProfile, load_profile
+from trajplan.core.robot import DEFAULT_ROBOT, RobotProfile, load_profile
 from trajplan.core.sqp import SolverSettings, SqpSolver
 from trajplan.core.warm_start import heuristic_start
 from trajplan.errors import TrajplanError
@@ -88,7 +88,7 @@ HASH_DECIMALS = 6
 class GenerationSettings:
     """Everything that determines the dataset (and `shard_size`, which determines the files)."""
 
-    robot: str = "kinova_gen3_6dof"
+    robot: str = DEFAULT_ROBOT  # the core's shipped default: datasets are made offline, without the settings
     seed: int = 0
     count: int = 20_000
     shard_size: int = 50

@@ -155,33 +155,39 @@ def store_location(settings: Settings) -> Path:
 
 
 def model_location(settings: Settings) -> Path | None:
-    """Where the warm-start model comes from: `store_location` when it holds a default model for the robot (or
-    is one version's folder), else None (heuristic warm start; also when `warm_start_model` is off)."""
+    """Where the warm-start model comes from: `store_location` when it holds a default model for the settings'
+    `default_robot` (or is one version's folder), else None (heuristic warm start; also when `warm_start_model`
+    is off)."""
     if not settings.warm_start_model:
         return None
     location = store_location(settings)
-    if _is_store_without_default(location):
+    if _is_store_without_default(location, settings.default_robot):
         if settings.model_dir is not None:
-            log.warning("model store %s has no default model for %s: heuristic warm start", location, DEFAULT_ROBOT)
+            log.warning(
+                "model store %s has no default model for %s: heuristic warm start", location, settings.default_robot
+            )
         return None
     return location
 
 
-def _is_store_without_default(location: Path) -> bool:
-    """A model store (not one version's folder) holding no DEFAULT pointer for the robot, e.g. an operator's
-    store before a model ships. A DEFAULT that names a missing or broken version still fails loudly."""
-    return not (location / CONFIG).is_file() and not (location / DEFAULT_ROBOT / DEFAULT_POINTER).is_file()
+def _is_store_without_default(location: Path, robot: str) -> bool:
+    """A model store (not one version's folder) holding no DEFAULT pointer for `robot`, e.g. an operator's store
+    before a model ships. A DEFAULT that names a missing or broken version still fails loudly."""
+    return not (location / CONFIG).is_file() and not (location / robot / DEFAULT_POINTER).is_file()
 
 
-def load_predictor(location: Path, *, torch_threads: int = 1, max_batch: int = 32) -> ModelWarmStart:
-    """The learned warm start from `location`: one version's folder (it holds config.json) or a store whose
-    robot's DEFAULT version is loaded. Raises ModelError when it cannot."""
+def load_predictor(
+    location: Path, *, robot: str = DEFAULT_ROBOT, torch_threads: int = 1, max_batch: int = 32
+) -> ModelWarmStart:
+    """The learned warm start for `robot` from `location`: one version's folder (it holds config.json) or a store
+    whose `robot`'s DEFAULT version is loaded (the service names its `default_robot` setting; DEFAULT_ROBOT is
+    for the scripts). Raises ModelError when it cannot."""
     with contextlib.suppress(RuntimeError):  # interop threads can only be set once per process
         torch.set_num_interop_threads(1)
     if (location / CONFIG).is_file():
-        loaded = load_model(location, robot=DEFAULT_ROBOT)
+        loaded = load_model(location, robot=robot)
         return ModelWarmStart(loaded, max_batch=max_batch, threads=torch_threads)
-    return ModelWarmStart.from_store(location, DEFAULT_ROBOT, max_batch=max_batch, threads=torch_threads)
+    return ModelWarmStart.from_store(location, robot, max_batch=max_batch, threads=torch_threads)
 
 
 @dataclass

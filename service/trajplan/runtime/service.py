@@ -1,6 +1,7 @@
-"""The planning service the adapters call: request → problem → batched model warm start (or the heuristic) →
-SQP worker pool → response dict; a Pareto front is one such request planned for many jerk weights at once. Owns
-admission (bounded in-flight count of plans), deadlines, draining and metrics."""
+"""The planning service the adapters call: a call (`trajplan.runtime.requests`, core values: no wire schema) →
+problem → batched model warm start (or the heuristic) → SQP worker pool → response dict; a Pareto front is one
+such call planned for many jerk weights at once. Owns admission (bounded in-flight count of plans), deadlines,
+draining and metrics. Imports nothing of `trajplan.api`."""
 
 from __future__ import annotations
 
@@ -18,16 +19,16 @@ from trajplan.config import Settings
 from trajplan.core.front import MAX_WEIGHTS, check_jerk_weights, front_response
 from trajplan.core.planner import PlanOptions, PlanResult
 from trajplan.core.problem import check_sample_count
-from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry, shipped_robots
-from trajplan.errors import DeadlineExceeded, InvalidRequest, ModelError, Overloaded, TrajplanError, Unavailable
+from trajplan.core.robot import RobotRegistry, shipped_robots
+from trajplan.errors import DeadlineExceeded, ModelError, Overloaded, TrajplanError, Unavailable
 from trajplan.metrics import Metrics
 from trajplan.runtime.batcher import MicroBatcher
+from trajplan.runtime.requests import FrontCall, PlanCall, RequestOptions
 from trajplan.runtime.workers import WorkerPool
 
 if TYPE_CHECKING:
     import numpy as np
 
-    from trajplan.api.schemas import FrontRequestModel, PlanRequestModel
     from trajplan.core.planner import WarmStartLabel
     from trajplan.core.problem import PlanProblem
     from trajplan.core.warm_start import IntervalPredictor
@@ -68,7 +69,8 @@ def load_configured_model(settings: Settings) -> IntervalPredictor | None:
     if location is None:
         return None
     return model_store.load_predictor(
-        location, torch_threads=settings.torch_threads, max_batch=settings.max_batch_size
+        location, robot=settings.default_robot, torch_threads=settings.torch_threads,
+        max_batch=settings.max_batch_size,
     )
 
 
@@ -81,7 +83,10 @@ def stored_model(settings: Settings) -> tuple[str, str] | None:
     location = model_store.model_location(settings)
     if location is None:
         return None
-    folder = location if (location / model_store.CONFIG).is_file() else model_store.resolve(location, DEFAULT_ROBOT)
+    if (location / model_store.CONFIG).is_file():
+        folder = location
+    else:
+        folder = model_store.resolve(location, settings.default_robot)
     try:
         config = json.loads((folder / model_store.CONFIG).read_text())
         return str(config["robot"]), str(config.get("version", folder.name))
@@ -272,37 +277,46 @@ class PlanningService:
 
     # ------------------------------------------------------------------ planning
 
-    async def plan(
-        self, request: PlanRequestModel, *, deadline: float | None = None, margin_s: float = 0.0
-    ) -> dict[str, Any]:
-        """Plan one validated request. deadline: time.monotonic() [s] of the caller (e.g. a gRPC client's
-        deadline), which the service aims to meet `margin_s` [s] early; the earlier of it and the request's
-        `timeout_ms` (or the default) applies, and a DeadlineExceeded message names the one that did.
+    async def plan(self, call: PlanCall, *, deadline: float | None = None, margin_s: float = 0.0) -> dict[str, Any]:
+        """Plan one call. deadline: time.monotonic() [s] of the caller (e.g. a gRPC client's deadline), which the
+        service aims to meet `margin_s` [s] early; the earlier of it and the call's `timeout_ms` (or the default)
+        applies, and a DeadlineExceeded message names the one that did.
 
         Returns the contract's response dict. Raises TrajplanError (InvalidRequest, InfeasibleProblem,
         Overloaded, DeadlineExceeded, Unavailable; an internal failure's details are logged, not returned).
         """
         start = time.monotonic()
         self._check_open()
-        self._check_timeout(request)
-        budget = self._deadline(request, start, deadline, margin_s)
+        options = call.options
+        options.check(self.settings.max_timeout_ms)
+        budget = self._deadline(options, start, deadline, margin_s)
+
+        def problem_of(deadline: float | None = None) -> PlanProblem:
+            problem = call.problem(
+                self.robots, default_robot=self.settings.default_robot, max_waypoints=self.settings.max_waypoints,
+                deadline=deadline,
+            )
+            self._check_samples(options, problem, self.settings.max_samples)
+            return problem
+
         # Waypoints are validated before admission (a bad request is a 422 even under load); poses need their
-        # inverse kinematics, which runs admitted, in a thread, within the deadline.
-        problem = self._problem(request) if request.poses is None else None
+        # inverse kinematics, which runs admitted, in a thread (`bench/poses.py` measures what it costs), within
+        # the deadline.
+        given = problem_of() if call.path.poses is None else None
 
         async def planned() -> dict[str, Any]:
             begin = time.monotonic()
-            solved = problem if problem is not None else await self._problem_from_poses(request, budget)
-            ik_ms = (time.monotonic() - begin) * 1e3 if problem is None else None
-            (warm,) = await self._warm_starts(request, [solved], budget.at)
-            return await self._plan(request, solved, warm, start, budget.at, self.settings.max_samples, ik_ms)
+            problem = given if given is not None else await asyncio.to_thread(problem_of, budget.at)
+            ik_ms = (time.monotonic() - begin) * 1e3 if given is None else None
+            (warm,) = await self._warm_starts(options, [problem], budget.at)
+            return await self._plan(options, problem, warm, start, budget.at, self.settings.max_samples, ik_ms)
 
         return await self._admitted(1, budget, planned)
 
     async def plan_front(
-        self, request: FrontRequestModel, *, deadline: float | None = None, margin_s: float = 0.0
+        self, call: FrontCall, *, deadline: float | None = None, margin_s: float = 0.0
     ) -> dict[str, Any]:
-        """Plan one path for each of the request's `jerk_weights`: the model's starts for all of them in one
+        """Plan one path for each of the call's `jerk_weights`: the model's starts for all of them in one
         forward pass (with `warm_start` "model"), then the SQP runs spread over the worker pool concurrently.
         At most min(MAX_WEIGHTS, max_batch_size) weights; their samples share the `max_samples` cap equally.
         deadline and margin_s as for `plan`; the deadline holds for the whole front, poses' inverse kinematics
@@ -314,25 +328,27 @@ class PlanningService:
         """
         start = time.monotonic()
         self._check_open()
-        self._check_timeout(request)
+        options = call.options
+        options.check(self.settings.max_timeout_ms)
         max_weights = min(MAX_WEIGHTS, self.settings.max_batch_size)
-        count = len(check_jerk_weights(request.jerk_weights, max_weights))
-        budget = self._deadline(request, start, deadline, margin_s)
+        count = len(check_jerk_weights(call.jerk_weights, max_weights))
+        budget = self._deadline(options, start, deadline, margin_s)
         max_samples = self.settings.max_samples // count
-        to_problems = functools.partial(
-            request.to_problems, self.robots, max_waypoints=self.settings.max_waypoints, max_weights=max_weights
+        problems_of = functools.partial(
+            call.problems, self.robots, default_robot=self.settings.default_robot,
+            max_waypoints=self.settings.max_waypoints, max_weights=max_weights,
         )
-        given = to_problems() if request.poses is None else None  # validated before admission, as for one plan
+        given = problems_of() if call.path.poses is None else None  # validated before admission, as for one plan
 
         async def planned() -> dict[str, Any]:
             begin = time.monotonic()
-            problems = given if given is not None else await asyncio.to_thread(to_problems, deadline=budget.at)
+            problems = given if given is not None else await asyncio.to_thread(problems_of, deadline=budget.at)
             ik_ms = (time.monotonic() - begin) * 1e3 if given is None else None
-            self._check_samples(request, problems[0], max_samples)
-            starts = await self._warm_starts(request, problems, budget.at)
+            self._check_samples(options, problems[0], max_samples)
+            starts = await self._warm_starts(options, problems, budget.at)
             tasks = [
                 asyncio.ensure_future(
-                    self._plan(request, problem, warm, start, budget.at, max_samples, ik_ms, shared_stages=i == 0)
+                    self._plan(options, problem, warm, start, budget.at, max_samples, ik_ms, shared_stages=i == 0)
                 )
                 for i, (problem, warm) in enumerate(zip(problems, starts, strict=True))
             ]
@@ -383,43 +399,16 @@ class PlanningService:
         finally:
             self._release(plans)
 
-    def _problem(self, request: PlanRequestModel) -> PlanProblem:
-        """The problem of a request with waypoints, within the configured bounds. Raises InvalidRequest naming
-        the field."""
-        problem = request.to_problem(self.robots, max_waypoints=self.settings.max_waypoints)
-        self._check_samples(request, problem, self.settings.max_samples)
-        return problem
-
-    async def _problem_from_poses(self, request: PlanRequestModel, budget: Deadline) -> PlanProblem:
-        """The problem of a request with poses: their inverse kinematics runs in a thread (`bench/poses.py`
-        measures what it costs), so the event loop keeps serving, and stops at the budget (DeadlineExceeded)."""
-        problem = await asyncio.to_thread(
-            request.to_problem, self.robots, max_waypoints=self.settings.max_waypoints, deadline=budget.at
-        )
-        self._check_samples(request, problem, self.settings.max_samples)
-        return problem
-
-    def _check_timeout(self, request: PlanRequestModel) -> None:
-        """timeout_ms within the server's maximum (checked first: it bounds all the work that follows)."""
-        if request.timeout_ms is not None and request.timeout_ms > self.settings.max_timeout_ms:
-            raise InvalidRequest(
-                "timeout_ms",
-                f"must be at most {self.settings.max_timeout_ms:g} ms (the server's maximum), "
-                f"got {request.timeout_ms:g}",
-            )
-
     @staticmethod
-    def _check_samples(request: PlanRequestModel, problem: PlanProblem, max_samples: int) -> None:
+    def _check_samples(options: RequestOptions, problem: PlanProblem, max_samples: int) -> None:
         """Samples (if asked for) within `max_samples` values, judged before planning."""
-        if request.sample_rate_hz is not None:
-            problem.check_sample_budget(request.sample_rate_hz, max_samples)
+        if options.sample_rate_hz is not None:
+            problem.check_sample_budget(options.sample_rate_hz, max_samples)
 
-    def _deadline(
-        self, request: PlanRequestModel, start: float, caller: float | None, margin_s: float
-    ) -> Deadline:
+    def _deadline(self, options: RequestOptions, start: float, caller: float | None, margin_s: float) -> Deadline:
         """The deadline that applies: timeout_ms (or the default), or the caller's if that is earlier."""
-        if request.timeout_ms is not None:
-            own = Deadline(start + request.timeout_ms / 1e3, f"its timeout_ms of {request.timeout_ms:g} ms")
+        if options.timeout_ms is not None:
+            own = Deadline(start + options.timeout_ms / 1e3, f"its timeout_ms of {options.timeout_ms:g} ms")
         else:
             default_ms = self.settings.default_timeout_ms
             own = Deadline(start + default_ms / 1e3, f"the server's default timeout of {default_ms:g} ms")
@@ -429,34 +418,34 @@ class PlanningService:
         return Deadline(caller - margin_s, f"the client's deadline ({left_ms:.3g} ms were left when it arrived)")
 
     async def _plan(
-        self, request: PlanRequestModel, problem: PlanProblem, warm: WarmStart, start: float, deadline: float,
+        self, options: RequestOptions, problem: PlanProblem, warm: WarmStart, start: float, deadline: float,
         max_samples: int, ik_ms: float | None = None, *, shared_stages: bool = True,
     ) -> dict[str, Any]:
         """One problem through the worker pool from `warm`, its samples (at most `max_samples` values) added;
         `ik_ms`: milliseconds its poses' inverse kinematics took (None: no poses). `shared_stages`: observe the
         stages the call did once (inference, inverse kinematics, total); a front's other plans observe only
         their own queue and SQP time."""
-        options = PlanOptions(
+        planner_options = PlanOptions(
             initial_intervals=warm.intervals,
             warm_start=warm.label,
             model_version=self.model_version if warm.intervals is not None else None,
-            refine=request.refine,
-            sample_rate_hz=request.sample_rate_hz,  # a whole number of periods long
+            refine=options.refine,
+            sample_rate_hz=options.sample_rate_hz,  # a whole number of periods long
             include_samples=False,  # sampled here, once the duration is known, to keep them under max_samples
             inference_ms=warm.inference_ms,
-            knots_per_interval=request.knots_per_interval,
+            knots_per_interval=options.knots_per_interval,
             deadline=_sqp_deadline(deadline),
         )
         result = completed(
-            await self.pool.submit(problem, options, deadline), problem,
+            await self.pool.submit(problem, planner_options, deadline), problem,
             from_model=warm.intervals is not None, note=warm.note, ik_ms=ik_ms,
         )
         timings = result.timings_ms
-        if request.sample_rate_hz is not None:
+        if options.sample_rate_hz is not None:
             begin = time.monotonic()
             result.samples = await asyncio.to_thread(
-                capped_samples, result, request.sample_rate_hz, max_samples, sample_format=request.sample_format,
-                joint_names=self.robots.load(request.robot).joint_names,
+                capped_samples, result, options.sample_rate_hz, max_samples, sample_format=options.samples_shape,
+                joint_names=self.robots.load(problem.robot).joint_names,
             )
             timings["samples"] = (time.monotonic() - begin) * 1e3
         timings["total"] = (time.monotonic() - start) * 1e3
@@ -468,13 +457,13 @@ class PlanningService:
         return result.to_dict()  # the adapters' form: the response's JSON object
 
     async def _warm_starts(
-        self, request: PlanRequestModel, problems: list[PlanProblem], deadline: float
+        self, options: RequestOptions, problems: list[PlanProblem], deadline: float
     ) -> list[WarmStart]:
         """The start of each problem (one path's, or one front's for many weights): with `warm_start` "model"
         all of them from one forward pass, else the heuristic's. "auto" is the heuristic: measured faster than
         the shipped model's start on engine v2 (0.77-0.92x, inference included; README)."""
         predictor = self.predictor
-        if request.warm_start != "model":
+        if options.warm_start != "model":
             return [HEURISTIC] * len(problems)
         refusal = model_refusal(predictor, problems[0])  # a front's problems share their path, robot and states
         if refusal is not None:
