@@ -13,11 +13,14 @@ import grpc
 import httpx
 import numpy as np
 import pytest
+from fastapi.routing import APIRoute, iter_route_contexts
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
+from pydantic import BaseModel
 from service_harness import REQUEST, RunningServer, metric_value, settings
 from trajplan.api.grpc import ERROR_FIELD_KEY, request_from_dict, response_to_dict
 from trajplan.api.proto import planner_pb2_grpc
+from trajplan.api.schemas import EXAMPLE_POSES_REQUEST, FrontResponseModel, PlanResponseModel
 from trajplan.core.robot import load_profile
 
 from tests.evaluator import check_response
@@ -229,3 +232,51 @@ def test_metrics_carry_the_histograms(rest: httpx.Client, stub: planner_pb2_grpc
         assert name in text, name
     assert metric_value(text, "trajplan_sqp_iterations_count") >= 2
     assert metric_value(text, "trajplan_ready") == 1
+
+
+def _declared(server: RunningServer, path: str) -> type[BaseModel]:
+    """The response_model the REST route of `path` declares (what the OpenAPI document describes)."""
+    contexts = iter_route_contexts(server.application.app.routes)  # app.routes holds the router unexpanded
+    (route,) = [c.original_route for c in contexts if c.path == path and isinstance(c.original_route, APIRoute)]
+    assert isinstance(route.response_model, type) and issubclass(route.response_model, BaseModel), route
+    return route.response_model
+
+
+@pytest.mark.parametrize(
+    ("case", "body", "present"),
+    [
+        ("waypoints", REQUEST, set()),
+        ("arrays", REQUEST | {"sample_rate_hz": 50.0}, {"samples"}),
+        ("joint trajectory", REQUEST | {"sample_rate_hz": 50.0, "sample_format": "joint_trajectory"}, {"samples"}),
+        ("poses", EXAMPLE_POSES_REQUEST, {"waypoints"}),
+    ],
+)
+def test_a_served_plan_validates_against_the_declared_model(
+    server: RunningServer, rest: httpx.Client, case: str, body: dict[str, Any], present: set[str]
+) -> None:
+    """Every field of the served body is one of the declared model's, and validates as it; `samples` and
+    `waypoints` are left out (not null) unless asked for, `warm_start_note` and `model_version` are null."""
+    model = _declared(server, "/plan")
+    assert model is PlanResponseModel
+    response = rest.post("/plan", json=body)
+    assert response.status_code == 200, response.text
+    served = response.json()
+    assert set(served) <= set(model.model_fields), set(served) - set(model.model_fields)
+    assert set(served) & {"samples", "waypoints"} == present
+    assert {"warm_start_note", "model_version"} <= set(served)
+    parsed = model.model_validate(served)
+    assert parsed.model_dump(include=set(served)) == served
+
+
+def test_a_served_front_validates_against_the_declared_model(server: RunningServer, rest: httpx.Client) -> None:
+    model = _declared(server, "/front")
+    assert model is FrontResponseModel
+    body = {k: v for k, v in REQUEST.items() if k != "jerk_weight"} | {"jerk_weights": [0.2, 0.7]}
+    response = rest.post("/front", json=body)
+    assert response.status_code == 200, response.text
+    served = response.json()
+    parsed = model.model_validate(served)
+    assert set(served) == set(model.model_fields)
+    for plan in served["plans"]:
+        assert set(plan) <= set(PlanResponseModel.model_fields) and "samples" not in plan
+    assert [p.model_dump(include=set(served["plans"][0])) for p in parsed.plans] == served["plans"]

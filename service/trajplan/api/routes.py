@@ -101,8 +101,9 @@ router = APIRouter()
 @router.post(
     PLAN_PATH,
     summary="Plan a trajectory through the waypoints",
-    response_model=None,
-    responses={200: {"model": PlanResponseModel, "description": "the planned trajectory"}, **plan_error_responses()},
+    response_model=PlanResponseModel,  # the document's; the route encodes the body itself (plan_response)
+    response_description="the planned trajectory",
+    responses=plan_error_responses(),
 )
 async def plan(
     request: Request,
@@ -134,9 +135,9 @@ async def plan(
     description="One plan per weight (same order) and the non-dominated (duration, jerk) points among them, "
     "shortest duration first. The model's starts come from one forward pass, the plans run across the worker "
     "pool; a plan that fails for any weight fails the whole call with its error.",
-    response_model=None,
-    responses={200: {"model": FrontResponseModel, "description": "the plans and their front"},
-               **plan_error_responses()},
+    response_model=FrontResponseModel,  # the document's; the route encodes the body itself (encode_front)
+    response_description="the plans and their front",
+    responses=plan_error_responses(),
 )
 async def front(
     request: Request,
