@@ -155,12 +155,56 @@ def plan(
         _check_knots(problem, count)
     warm_start, model_version, initial = _start(problem, initial_intervals, warm_start, model_version, not refine)
     heuristic_ms = (time.perf_counter() - start) * 1e3
+    refined = _refine(problem, solver, initial, choices if refine else [], deadline)
+    checked = time.perf_counter()
+    final = on_sample_grid(problem, refined.best, sample_rate_hz) if sample_rate_hz else refined.best
+    ratios = final_check(problem, final)
+    samples = sample(final.spline, sample_rate_hz) if sample_rate_hz and include_samples else None
+    timings_ms = {"inference": inference_ms, "warm_start": heuristic_ms, "sqp": refined.sqp_ms,
+                  "check": (time.perf_counter() - checked) * 1e3}
+    timings_ms["total"] = (time.perf_counter() - start) * 1e3 + inference_ms
+    return PlanResult(
+        status=refined.status,
+        knots=np.asarray(final.spline.t, dtype=float),
+        coefficients=np.asarray(final.spline.c, dtype=float),
+        waypoint_times=final.times,
+        duration=final.duration,
+        jerk=final.jerk,
+        objective=final.objective,
+        iterations=refined.iterations,
+        warm_start=warm_start,
+        model_version=model_version,
+        max_limit_ratio=ratios,
+        timings_ms=timings_ms,
+        samples=samples,
+        solver_status=refined.solver_status,
+    )
 
+
+@dataclass(frozen=True)
+class _Refinement:
+    """What the SQP attempts of one plan reached: the best trajectory inside every limit, its status, the last
+    attempt's stopping reason, and the iterations and solve time [ms] of all attempts together."""
+
+    best: Evaluation
+    status: PlanStatus
+    solver_status: SolverStatus
+    iterations: int
+    sqp_ms: float
+
+
+def _refine(
+    problem: PlanProblem, solver: SqpSolver, initial: Evaluation, choices: list[int], deadline: float | None
+) -> _Refinement:
+    """The SQP from `initial`, once per knots-per-interval count of `choices` until a trajectory keeps every limit
+    (none: `initial` itself, refine false); a retry starts with its inner knots pulled inside the position ranges.
+    A solve replaces the best when it converged, is no worse, or the best breaks a limit.
+    Raises DeadlineExceeded (the deadline stopped it first) or InfeasibleProblem when none keeps the limits."""
     iterations, sqp_ms = 0, 0.0
     status, solver_status = PlanStatus.FEASIBLE, SolverStatus.NOT_REFINED
-    final = initial
-    for attempt, count in enumerate(choices if refine else []):
-        if attempt and final.within_limits:
+    best = initial
+    for attempt, count in enumerate(choices):
+        if attempt and best.within_limits:
             break
         knot_times, positions = refined_knots(initial, problem.waypoints, count)
         if attempt:
@@ -171,43 +215,15 @@ def plan(
         reached = evaluate_knots(problem, times_from_intervals(outcome.spans), outcome.knot_positions, count)
         candidate = _repaired(problem, reached)
         if candidate is not None and (
-            outcome.converged or candidate.objective <= final.objective or not final.within_limits
+            outcome.converged or candidate.objective <= best.objective or not best.within_limits
         ):
-            final = candidate
+            best = candidate
             status = PlanStatus.OPTIMAL if outcome.converged else PlanStatus.FEASIBLE
-    if not final.within_limits and solver_status == SolverStatus.DEADLINE:
+    if not best.within_limits and solver_status == SolverStatus.DEADLINE:
         raise DeadlineExceeded("the deadline passed before a trajectory inside the limits was found")
-    if not final.within_limits:
-        raise InfeasibleProblem(_infeasible_message(problem, final))
-    result_ms = time.perf_counter()
-    if sample_rate_hz:
-        final = on_sample_grid(problem, final, sample_rate_hz)
-    ratios = final_check(problem, final)
-    samples = sample(final.spline, sample_rate_hz) if sample_rate_hz and include_samples else None
-    post_ms = (time.perf_counter() - result_ms) * 1e3
-    total_ms = (time.perf_counter() - start) * 1e3 + inference_ms
-    return PlanResult(
-        status=status,
-        knots=np.asarray(final.spline.t, dtype=float),
-        coefficients=np.asarray(final.spline.c, dtype=float),
-        waypoint_times=final.times,
-        duration=final.duration,
-        jerk=final.jerk,
-        objective=final.objective,
-        iterations=iterations,
-        warm_start=warm_start,
-        model_version=model_version,
-        max_limit_ratio=ratios,
-        timings_ms={
-            "inference": inference_ms,
-            "warm_start": heuristic_ms,
-            "sqp": sqp_ms,
-            "check": post_ms,
-            "total": total_ms,
-        },
-        samples=samples,
-        solver_status=solver_status,
-    )
+    if not best.within_limits:
+        raise InfeasibleProblem(_infeasible_message(problem, best))
+    return _Refinement(best, status, solver_status, iterations, sqp_ms)
 
 
 def _inside_ranges(problem: PlanProblem, positions: np.ndarray, knots_per_interval: int) -> np.ndarray:
