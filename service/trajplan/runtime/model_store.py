@@ -216,17 +216,7 @@ def load_model(
 ) -> LoadedModel:
     """Load and check the model in `directory`; `robot` and `dof`, when given, must match its config."""
     directory = Path(directory)
-    missing = [name for name in (*FILES, CHECKSUMS) if not (directory / name).is_file()]
-    if missing:
-        raise ModelError(f"model {directory}: missing {', '.join(missing)}")
-    checksums = _read_json(directory, CHECKSUMS)
-    if not isinstance(checksums, dict) or set(checksums) != set(FILES):
-        raise ModelError(f"model {directory}: {CHECKSUMS} must list exactly {', '.join(FILES)}")
-    for name in FILES:
-        actual = sha256(directory / name)
-        if actual != checksums[name]:
-            raise ModelError(f"model {directory}: {name} checksum mismatch (file changed or corrupted: "
-                             f"sha256 {actual[:12]}…, expected {str(checksums[name])[:12]}…)")
+    _check_files(directory)
     stored = _read_json(directory, CONFIG)
     if not isinstance(stored, dict) or stored.get("format") != FORMAT:
         found = stored.get("format") if isinstance(stored, dict) else None
@@ -243,11 +233,43 @@ def load_model(
         normalisation = Normalisation.from_dict(_read_json(directory, NORMALISATION), config.dof)
     except (TypeError, ValueError) as error:
         raise ModelError(f"model {directory}: bad {NORMALISATION}: {error}") from error
+    model = build_model(config)
+    model.load_state_dict(_checked_weights(directory, model), strict=True)
+    model.to(device).eval()
+    return LoadedModel(
+        robot=str(stored.get("robot")),
+        version=str(stored.get("version", directory.name)),
+        model=model,
+        config=config,
+        normalisation=normalisation,
+        metrics=_read_json(directory, METRICS),
+        manifest=_read_json(directory, MANIFEST),
+        directory=directory,
+    )
+
+
+def _check_files(directory: Path) -> None:
+    """Every file of a version there, each with the sha256 its checksums.json lists. Raises ModelError."""
+    missing = [name for name in (*FILES, CHECKSUMS) if not (directory / name).is_file()]
+    if missing:
+        raise ModelError(f"model {directory}: missing {', '.join(missing)}")
+    checksums = _read_json(directory, CHECKSUMS)
+    if not isinstance(checksums, dict) or set(checksums) != set(FILES):
+        raise ModelError(f"model {directory}: {CHECKSUMS} must list exactly {', '.join(FILES)}")
+    for name in FILES:
+        actual = sha256(directory / name)
+        if actual != checksums[name]:
+            raise ModelError(f"model {directory}: {name} checksum mismatch (file changed or corrupted: "
+                             f"sha256 {actual[:12]}…, expected {str(checksums[name])[:12]}…)")
+
+
+def _checked_weights(directory: Path, model: WarmStartModel) -> dict[str, torch.Tensor]:
+    """The stored tensors: exactly the ones of `model` (built from the config), of its shapes, finite. Raises
+    ModelError naming the first few that are not."""
     try:
         tensors = load_file(str(directory / WEIGHTS), device="cpu")
     except (SafetensorError, OSError, ValueError) as error:
         raise ModelError(f"model {directory}: cannot read {WEIGHTS}: {error}") from error
-    model = build_model(config)
     expected = {k: tuple(v.shape) for k, v in model.state_dict().items()}
     found = {k: tuple(v.shape) for k, v in tensors.items()}
     problems = []
@@ -262,18 +284,7 @@ def load_model(
     bad = [k for k, v in tensors.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
     if bad:
         raise ModelError(f"model {directory}: non-finite weights in {bad[:5]}")
-    model.load_state_dict(tensors, strict=True)
-    model.to(device).eval()
-    return LoadedModel(
-        robot=str(stored.get("robot")),
-        version=str(stored.get("version", directory.name)),
-        model=model,
-        config=config,
-        normalisation=normalisation,
-        metrics=_read_json(directory, METRICS),
-        manifest=_read_json(directory, MANIFEST),
-        directory=directory,
-    )
+    return tensors
 
 
 class ModelWarmStart:
