@@ -291,10 +291,10 @@ class PlanningService:
         options.check(self.settings.max_timeout_ms)
         budget = self._deadline(options, start, deadline, margin_s)
 
-        def problem_of(deadline: float | None = None) -> PlanProblem:
+        def problem_of(ik_deadline: float | None = None) -> PlanProblem:
             problem = call.problem(
                 self.robots, default_robot=self.settings.default_robot, max_waypoints=self.settings.max_waypoints,
-                deadline=deadline,
+                deadline=ik_deadline,
             )
             self._check_samples(options, problem, self.settings.max_samples)
             return problem
