@@ -101,8 +101,9 @@ router = APIRouter()
 @router.post(
     PLAN_PATH,
     summary="Plan a trajectory through the waypoints",
-    response_model=None,
-    responses={200: {"model": PlanResponseModel, "description": "the planned trajectory"}, **plan_error_responses()},
+    response_model=PlanResponseModel,  # the document's; the route encodes the body itself (plan_response)
+    response_description="the planned trajectory",
+    responses=plan_error_responses(),
 )
 async def plan(
     request: Request,
@@ -119,7 +120,7 @@ async def plan(
     ],
     service: ServiceDep,
 ) -> Response:
-    result = await service.plan(body)
+    result = await service.plan(body.plan_call())
     set_outcome(request, "ok")
     if "samples" not in result:
         return Response(json.dumps(result), media_type="application/json")
@@ -134,9 +135,9 @@ async def plan(
     description="One plan per weight (same order) and the non-dominated (duration, jerk) points among them, "
     "shortest duration first. The model's starts come from one forward pass, the plans run across the worker "
     "pool; a plan that fails for any weight fails the whole call with its error.",
-    response_model=None,
-    responses={200: {"model": FrontResponseModel, "description": "the plans and their front"},
-               **plan_error_responses()},
+    response_model=FrontResponseModel,  # the document's; the route encodes the body itself (encode_front)
+    response_description="the plans and their front",
+    responses=plan_error_responses(),
 )
 async def front(
     request: Request,
@@ -146,7 +147,7 @@ async def front(
     ],
     service: ServiceDep,
 ) -> Response:
-    result = await service.plan_front(body)
+    result = await service.plan_front(body.front_call())
     set_outcome(request, "ok")
     # Up to 32 plans of up to 8,000 spans each (and their samples): encoded in a thread, off the event loop.
     return Response(await asyncio.to_thread(encode_front, result), media_type="application/json")

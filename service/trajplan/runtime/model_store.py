@@ -155,33 +155,39 @@ def store_location(settings: Settings) -> Path:
 
 
 def model_location(settings: Settings) -> Path | None:
-    """Where the warm-start model comes from: `store_location` when it holds a default model for the robot (or
-    is one version's folder), else None (heuristic warm start; also when `warm_start_model` is off)."""
+    """Where the warm-start model comes from: `store_location` when it holds a default model for the settings'
+    `default_robot` (or is one version's folder), else None (heuristic warm start; also when `warm_start_model`
+    is off)."""
     if not settings.warm_start_model:
         return None
     location = store_location(settings)
-    if _is_store_without_default(location):
+    if _is_store_without_default(location, settings.default_robot):
         if settings.model_dir is not None:
-            log.warning("model store %s has no default model for %s: heuristic warm start", location, DEFAULT_ROBOT)
+            log.warning(
+                "model store %s has no default model for %s: heuristic warm start", location, settings.default_robot
+            )
         return None
     return location
 
 
-def _is_store_without_default(location: Path) -> bool:
-    """A model store (not one version's folder) holding no DEFAULT pointer for the robot, e.g. an operator's
-    store before a model ships. A DEFAULT that names a missing or broken version still fails loudly."""
-    return not (location / CONFIG).is_file() and not (location / DEFAULT_ROBOT / DEFAULT_POINTER).is_file()
+def _is_store_without_default(location: Path, robot: str) -> bool:
+    """A model store (not one version's folder) holding no DEFAULT pointer for `robot`, e.g. an operator's store
+    before a model ships. A DEFAULT that names a missing or broken version still fails loudly."""
+    return not (location / CONFIG).is_file() and not (location / robot / DEFAULT_POINTER).is_file()
 
 
-def load_predictor(location: Path, *, torch_threads: int = 1, max_batch: int = 32) -> ModelWarmStart:
-    """The learned warm start from `location`: one version's folder (it holds config.json) or a store whose
-    robot's DEFAULT version is loaded. Raises ModelError when it cannot."""
+def load_predictor(
+    location: Path, *, robot: str = DEFAULT_ROBOT, torch_threads: int = 1, max_batch: int = 32
+) -> ModelWarmStart:
+    """The learned warm start for `robot` from `location`: one version's folder (it holds config.json) or a store
+    whose `robot`'s DEFAULT version is loaded (the service names its `default_robot` setting; DEFAULT_ROBOT is
+    for the scripts). Raises ModelError when it cannot."""
     with contextlib.suppress(RuntimeError):  # interop threads can only be set once per process
         torch.set_num_interop_threads(1)
     if (location / CONFIG).is_file():
-        loaded = load_model(location, robot=DEFAULT_ROBOT)
+        loaded = load_model(location, robot=robot)
         return ModelWarmStart(loaded, max_batch=max_batch, threads=torch_threads)
-    return ModelWarmStart.from_store(location, DEFAULT_ROBOT, max_batch=max_batch, threads=torch_threads)
+    return ModelWarmStart.from_store(location, robot, max_batch=max_batch, threads=torch_threads)
 
 
 @dataclass
@@ -210,17 +216,7 @@ def load_model(
 ) -> LoadedModel:
     """Load and check the model in `directory`; `robot` and `dof`, when given, must match its config."""
     directory = Path(directory)
-    missing = [name for name in (*FILES, CHECKSUMS) if not (directory / name).is_file()]
-    if missing:
-        raise ModelError(f"model {directory}: missing {', '.join(missing)}")
-    checksums = _read_json(directory, CHECKSUMS)
-    if not isinstance(checksums, dict) or set(checksums) != set(FILES):
-        raise ModelError(f"model {directory}: {CHECKSUMS} must list exactly {', '.join(FILES)}")
-    for name in FILES:
-        actual = sha256(directory / name)
-        if actual != checksums[name]:
-            raise ModelError(f"model {directory}: {name} checksum mismatch (file changed or corrupted: "
-                             f"sha256 {actual[:12]}…, expected {str(checksums[name])[:12]}…)")
+    _check_files(directory)
     stored = _read_json(directory, CONFIG)
     if not isinstance(stored, dict) or stored.get("format") != FORMAT:
         found = stored.get("format") if isinstance(stored, dict) else None
@@ -237,11 +233,43 @@ def load_model(
         normalisation = Normalisation.from_dict(_read_json(directory, NORMALISATION), config.dof)
     except (TypeError, ValueError) as error:
         raise ModelError(f"model {directory}: bad {NORMALISATION}: {error}") from error
+    model = build_model(config)
+    model.load_state_dict(_checked_weights(directory, model), strict=True)
+    model.to(device).eval()
+    return LoadedModel(
+        robot=str(stored.get("robot")),
+        version=str(stored.get("version", directory.name)),
+        model=model,
+        config=config,
+        normalisation=normalisation,
+        metrics=_read_json(directory, METRICS),
+        manifest=_read_json(directory, MANIFEST),
+        directory=directory,
+    )
+
+
+def _check_files(directory: Path) -> None:
+    """Every file of a version there, each with the sha256 its checksums.json lists. Raises ModelError."""
+    missing = [name for name in (*FILES, CHECKSUMS) if not (directory / name).is_file()]
+    if missing:
+        raise ModelError(f"model {directory}: missing {', '.join(missing)}")
+    checksums = _read_json(directory, CHECKSUMS)
+    if not isinstance(checksums, dict) or set(checksums) != set(FILES):
+        raise ModelError(f"model {directory}: {CHECKSUMS} must list exactly {', '.join(FILES)}")
+    for name in FILES:
+        actual = sha256(directory / name)
+        if actual != checksums[name]:
+            raise ModelError(f"model {directory}: {name} checksum mismatch (file changed or corrupted: "
+                             f"sha256 {actual[:12]}…, expected {str(checksums[name])[:12]}…)")
+
+
+def _checked_weights(directory: Path, model: WarmStartModel) -> dict[str, torch.Tensor]:
+    """The stored tensors: exactly the ones of `model` (built from the config), of its shapes, finite. Raises
+    ModelError naming the first few that are not."""
     try:
         tensors = load_file(str(directory / WEIGHTS), device="cpu")
     except (SafetensorError, OSError, ValueError) as error:
         raise ModelError(f"model {directory}: cannot read {WEIGHTS}: {error}") from error
-    model = build_model(config)
     expected = {k: tuple(v.shape) for k, v in model.state_dict().items()}
     found = {k: tuple(v.shape) for k, v in tensors.items()}
     problems = []
@@ -256,18 +284,7 @@ def load_model(
     bad = [k for k, v in tensors.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
     if bad:
         raise ModelError(f"model {directory}: non-finite weights in {bad[:5]}")
-    model.load_state_dict(tensors, strict=True)
-    model.to(device).eval()
-    return LoadedModel(
-        robot=str(stored.get("robot")),
-        version=str(stored.get("version", directory.name)),
-        model=model,
-        config=config,
-        normalisation=normalisation,
-        metrics=_read_json(directory, METRICS),
-        manifest=_read_json(directory, MANIFEST),
-        directory=directory,
-    )
+    return tensors
 
 
 class ModelWarmStart:
