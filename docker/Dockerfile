@@ -41,6 +41,9 @@ ENV PATH=/opt/venv/bin:$PATH \
 RUN groupadd --system --gid 10001 trajplan \
  && useradd --system --uid 10001 --gid trajplan --home-dir /app --no-create-home --shell /usr/sbin/nologin trajplan
 COPY --from=build /opt/venv /opt/venv
+# The engine's numba kernels compiled into their cache beside the installed sources, as root before the switch to
+# the service's user, so that a worker loads them in tenths of a second instead of compiling them (seconds).
+RUN python -c "from trajplan.core.sqp import SqpSolver; SqpSolver().warm_up()"
 WORKDIR /app
 USER 10001:10001
 EXPOSE 8000 50051

@@ -163,8 +163,11 @@ class _Scaling:
 def _single_threaded_blas() -> None:
     """Limit every BLAS/LAPACK in this process (numpy's and scipy's OpenBLAS) to one thread, once. The engine's
     matrices have a few hundred rows at most and a process plans one problem at a time: a thread pool there only
-    synchronises (measured: 48-waypoint plans 4.5× slower with OpenBLAS's default threads on 2 busy cores). It is
-    process-wide, so the solver sets it when it is made: what constructs an SqpSolver plans in this process."""
+    synchronises (measured in one process, `bench/core_solve.py`-like 48-waypoint tool paths with the other core
+    busy: median 203–223 ms with OpenBLAS's default two threads, 46–48 ms with one). The service's workers get
+    one thread from their environment already (`runtime.workers`); this covers planning in any other process
+    (the CLI, the benchmarks, the dataset generator, a program that uses the core). Process-wide, so it is set
+    when a solver is made: what makes an SqpSolver plans in this process."""
     global _BLAS_LIMITED
     if not _BLAS_LIMITED:
         threadpool_limits(limits=1, user_api="blas")
@@ -174,6 +177,19 @@ def _single_threaded_blas() -> None:
 _BLAS_LIMITED = False
 
 
+def _warm_up_cases() -> list[tuple[PlanProblem, int, int]]:
+    """Problems that reach every compiled kernel: (problem, knots per interval, condense_below)."""
+    from trajplan.core.end_states import EndStates
+    from trajplan.core.robot import JointLimits
+
+    ones = np.ones(2)
+    limits = JointLimits(-3 * ones, 3 * ones, ones, 2 * ones, 10 * ones)
+    waypoints = np.array([[0.0, 0.0], [0.5, -0.3], [1.0, 0.2], [0.4, 0.6]])
+    moving = EndStates(0.1 * ones, 0.0 * ones, -0.1 * ones, 0.0 * ones)
+    at_rest = PlanProblem("warm-up", waypoints, limits, 0.5)
+    return [(at_rest, 1, 64), (PlanProblem("warm-up", waypoints, limits, 0.5, moving), 2, 64), (at_rest, 2, 0)]
+
+
 class SqpSolver:
     """Refines a start by SQP. Holds no per-shape state, so one instance serves every path length and is cheap
     to make; not thread-safe (use one per thread)."""
@@ -181,6 +197,19 @@ class SqpSolver:
     def __init__(self, settings: SolverSettings | None = None) -> None:
         self.settings = settings or SolverSettings()
         _single_threaded_blas()
+
+    def warm_up(self) -> float:
+        """Compile the engine's kernels (numba), or load them from their on-disk cache, by solving two small
+        problems (condensed and sparse, at rest and moving), so that no request pays for it. Returns the time
+        it took [s]: seconds on a fresh install, tenths of a second from the cache."""
+        began = time.perf_counter()
+        for problem, knots_per_interval, condense_below in _warm_up_cases():
+            solver = SqpSolver(SolverSettings(max_iterations=3, condense_below=condense_below))
+            n_spans = knots_per_interval * (problem.n_waypoints - 1)
+            positions = np.repeat(problem.waypoints, knots_per_interval, axis=0)[: n_spans + 1]
+            spans = np.full(n_spans, 1.0 / knots_per_interval)
+            solver.solve(problem, spans, positions, knots_per_interval)
+        return time.perf_counter() - began
 
     def solve(
         self,

@@ -1,7 +1,8 @@
 """The SQP worker pool: planning runs in separate processes so it neither blocks the event loop nor shares a GIL.
 
-Each worker (started with the spawn method) loads the robot profiles and reports ready; the SQP engine builds
-nothing per path length, so no request waits for a solver build. Each worker plans one problem at a time; the
+Each worker (started with the spawn method) loads the engine's compiled kernels (numba's disk cache; compiled
+once on a fresh install) and the robot profiles, then reports ready; the engine builds nothing per path length,
+so no request waits for a solver build. Each worker plans one problem at a time; the
 parent keeps a bounded queue of pending jobs and hands the next one to whichever worker is idle.
 
 Failures: a worker that dies (crash, kill -9) is seen at once through its pipe's end-of-file and replaced; the job
@@ -72,6 +73,7 @@ def _worker_main(conn: Connection, robots: Sequence[str]) -> None:
     from trajplan.core.sqp import SqpSolver
 
     solver = SqpSolver()  # holds no per-shape state: nothing is built for any path length
+    solver.warm_up()  # the compiled kernels, from their disk cache (or compiled once): before ready, not per request
     for robot in robots:
         load_profile(robot)  # parse the profiles (URDF) before saying ready
     conn.send(("ready", 0.0))

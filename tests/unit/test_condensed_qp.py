@@ -1,0 +1,79 @@
+"""The engine's compiled pieces against independent references: the C⁴ projection against scipy's interpolating
+spline, and the condensed QP's sensitivities, gradient and hull rows against finite differences of the projection
+itself (which they linearise)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.interpolate import make_interp_spline
+from trajplan.core import span_kernel as kernel
+from trajplan.core import sqp
+from trajplan.core.paths import random_walk
+from trajplan.core.problem import PlanProblem
+from trajplan.core.robot import load_profile
+from trajplan.core.spline import times_from_intervals
+
+
+@pytest.mark.parametrize("n_spans", [1, 2, 5, 40, 300])
+def test_knot_derivatives_are_those_of_the_interpolating_spline(n_spans: int) -> None:
+    rng = np.random.default_rng(n_spans)
+    spans = rng.uniform(0.05, 2.0, n_spans)
+    positions = np.cumsum(rng.normal(size=(n_spans + 1, 3)), axis=0)
+    ends_v, ends_a = rng.normal(size=(2, 3)), rng.normal(size=(2, 3))
+    times = times_from_intervals(spans)
+    reference = make_interp_spline(
+        times, positions, k=5, bc_type=([(1, ends_v[0]), (2, ends_a[0])], [(1, ends_v[1]), (2, ends_a[1])])
+    )
+    velocities, accelerations = kernel.knot_derivatives(spans, positions, ends_v, ends_a)
+    assert np.allclose(velocities, reference(times, 1), rtol=1e-9, atol=1e-9 * np.abs(velocities).max())
+    assert np.allclose(accelerations, reference(times, 2), rtol=1e-9, atol=1e-9 * np.abs(accelerations).max())
+
+
+def _condensed(n_waypoints: int, seed: int, knots_per_interval: int = 1):  # type: ignore[no-untyped-def]
+    profile = load_profile("kinova_gen3_6dof")
+    rng = np.random.default_rng(seed)
+    problem = PlanProblem.create(profile, random_walk(profile, n_waypoints, rng), 0.6)
+    n_spans = knots_per_interval * (n_waypoints - 1)
+    spans = rng.uniform(0.4, 1.2, n_spans)
+    positions = np.repeat(problem.waypoints, knots_per_interval, axis=0)[: n_spans + 1].copy()
+    free = np.arange(n_spans + 1) % knots_per_interval != 0
+    positions[free] += 0.05 * rng.normal(size=(int(free.sum()), problem.dof))
+    scaling = sqp._Scaling(problem)
+    layout = sqp._Layout.create(n_spans, problem.dof, knots_per_interval)
+    current = sqp._project(scaling, spans, positions)
+    return scaling, layout, current, sqp._CondensedSystem.create(scaling, layout, current, None)
+
+
+def _moved(scaling, layout, current, u: np.ndarray):  # type: ignore[no-untyped-def]
+    """The projected iterate at the independent step u (spans × (1 + u_s), free positions + u)."""
+    n_spans = layout.n_spans
+    positions = current.positions.copy()
+    positions[layout.free_knots] += u[n_spans:].reshape(-1, layout.dof)
+    return sqp._project(scaling, current.spans * (1 + u[:n_spans]), positions)
+
+
+@pytest.mark.parametrize(("n_waypoints", "knots_per_interval"), [(2, 1), (6, 1), (12, 1), (5, 2)])
+def test_condensed_linearisation_matches_finite_differences(n_waypoints: int, knots_per_interval: int) -> None:
+    scaling, layout, current, system = _condensed(n_waypoints, n_waypoints, knots_per_interval)
+    n_u = system.u_columns.size
+    step = 1e-6
+    for column in range(n_u):
+        u = np.zeros(n_u)
+        u[column] = step
+        ahead, behind = _moved(scaling, layout, current, u), _moved(scaling, layout, current, -u)
+        objective = (ahead.objective - behind.objective) / (2 * step)
+        assert system.gradient[column] == pytest.approx(objective, rel=1e-5, abs=1e-7)
+        if layout.n_spans > 1:
+            velocity = (ahead.velocities[1:-1] - behind.velocities[1:-1]) / (2 * step)  # (S − 1, K)
+            assert np.allclose(system.sensitivity[:, 0::2, column].T, velocity, rtol=1e-5, atol=1e-6)
+        hull = (ahead.hull - behind.hull) / (2 * step)
+        # every row but those the iterate sets to 0 (an inner knot's jerk, held by its left span)
+        screen = sqp._Screen.create(scaling, current, None, sqp.SolverSettings(screen_threshold=1e-12), None)
+        derivatives = sqp._row_derivatives(scaling, current, screen)
+        rows, _ = sqp.condensed_qp.hull_rows(
+            current.spans, system.sensitivity, system.offset, system.free_slot, screen.s_idx, screen.k_idx,
+            derivatives,
+        )
+        expected = screen.sign * hull[screen.s_idx, screen.k_idx, screen.r_idx]
+        assert np.allclose(rows[:, column], expected, rtol=1e-5, atol=1e-6)
