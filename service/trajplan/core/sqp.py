@@ -687,10 +687,16 @@ def _sparse_solution(
     solver.settings.eps_abs = solver.settings.eps_rel = 1e-6  # the SQP stops at 1e-6 of the objective
     solver.settings.reg_lower_limit = 1e-8  # below it the KKT factorisation lost the dual on long paths
     solver.setup(hessian, cost, a_eq, data.b_eq, g_matrix, np.full(m, -np.inf), data.g_upper, lower, upper)
-    if solver.solve() != piqp.PIQP_SOLVED:
-        return None
+    status = solver.solve()
     result = solver.result
+    # At its iteration cap with the constraints met, PIQP's point is a usable step whose dual has not converged (a
+    # degenerate set of near-active rows, seen on 200-waypoint paths with free knots): the line search judges it.
+    usable = status == piqp.PIQP_MAX_ITER_REACHED and result.info.primal_res <= solver.settings.eps_abs
+    if status != piqp.PIQP_SOLVED and not usable:
+        return None
     x = np.asarray(result.x)
+    if not np.all(np.isfinite(x)):
+        return None
     change = float(cost[:n] @ x[:n] + x @ (hessian @ x) - 0.5 * hessian.diagonal() @ x**2)
     return x[:n], np.asarray(result.z_u), np.asarray(result.y), change
 
