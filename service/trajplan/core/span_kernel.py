@@ -298,3 +298,45 @@ def solve_band(band: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     if info != 0:
         raise np.linalg.LinAlgError(f"the continuity system is singular (gbsv info {info})")
     return solution
+
+
+_HULL_KINDS = ROW_LIMIT[HULL_ROWS].astype(np.int64)
+_FIRST_JERK_HULL_ROW = int(np.flatnonzero(_HULL_KINDS == 3)[0])
+
+
+@njit(cache=True)
+def span_hull(
+    spans: np.ndarray, states: np.ndarray, centre: np.ndarray, row_scale: np.ndarray, row_exists: np.ndarray,
+    bound: float,
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """What a trial point needs, without derivatives: the hull rows (S, K, R_hull) relative to their limits
+    (position from the range's `centre` (K,); `row_scale` (K, R_hull) the inverse limits; rows that do not exist
+    and an inner knot's first jerk row, held by its left span already, are 0), each span's jerk energy (S, K)
+    [rad²/s⁵] and the l1 excess of the rows over `bound`. states (S, K, 6) as for `span_terms`."""
+    n_spans, dof = spans.size, states.shape[1]
+    n_hull = HULL_ROWS.size
+    hull = np.zeros((n_spans, dof, n_hull))
+    energy = np.zeros((n_spans, dof))
+    excess = 0.0
+    for s in range(n_spans):
+        powers = _powers(spans[s])
+        for k in range(dof):
+            z = states[s, k]
+            for i in range(n_hull):
+                if not row_exists[k, i] or (s > 0 and i == _FIRST_JERK_HULL_ROW):
+                    continue
+                r = HULL_ROWS[i]
+                value = 0.0
+                for j in range(6):
+                    value += COEFFICIENTS[r, j] * powers[_INT_EXPONENTS[r, j] + 5] * z[j]
+                if _HULL_KINDS[i] == 0:
+                    value -= centre[k]
+                value *= row_scale[k, i]
+                hull[s, k, i] = value
+                excess += max(abs(value) - bound, 0.0)
+            total = 0.0
+            for i in range(6):
+                for j in range(6):
+                    total += ENERGY_MATRIX[i, j] * powers[_INT_ENERGY_EXPONENTS[i, j] + 5] * z[i] * z[j]
+            energy[s, k] = max(total, 0.0)
+    return hull, energy, excess

@@ -26,6 +26,7 @@ position range.
 """
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 from enum import StrEnum
@@ -49,7 +50,6 @@ MAX_POSITION_STEP = 0.5  # rad, per iteration, for a knot position that is no wa
 ELASTIC_PRICE = 1e4
 # Rows are imposed on [−(1 − δ), 1 − δ]: a solution accepted at the primal tolerance still keeps every limit.
 _BOUND = 1.0 - 2e-6
-_FIRST_JERK_ROW = int(np.flatnonzero(kernel.ROW_LIMIT[kernel.HULL_ROWS] == 3)[0])
 _CONDENSE_AT_MOST = 600  # the dense fallback when the sparse QP fails, up to this many independent variables
 _STALL_ITERATIONS = 3  # stop when the merit has gained less than the optimality tolerance over this many steps
 _SQRT_EPS = 1e-10  # J = Σ sqrt(E_k/T + ε) keeps the gradient finite for a joint that does not move
@@ -121,17 +121,23 @@ class _Layout:
 
 @dataclass(frozen=True)
 class _Iterate:
-    """A point on the interpolation manifold with its kernel terms, objective and violation."""
+    """A point on the interpolation manifold with its hull rows, span energies, objective and violation; the
+    kernel's derivatives (`terms`) are evaluated when a QP is built around it, not for every trial point."""
 
     spans: np.ndarray
     positions: np.ndarray
     velocities: np.ndarray
     accelerations: np.ndarray
-    terms: kernel.SpanTerms
+    states: np.ndarray  # (S, K, 6) each span's end states (p0, v0, a0, p1, v1, a1)
     hull: np.ndarray  # (S, K, R_hull) hull rows, limit-relative (position: from the range's centre)
+    energy: np.ndarray  # (S, K) each span's jerk energy [rad²/s⁵]
     objective: float
     jerk_rms: np.ndarray  # (K,) sqrt(E_k / T + ε)
     violation: float  # l1 sum of every hull row and knot state beyond its bound
+
+    @functools.cached_property
+    def terms(self) -> kernel.SpanTerms:
+        return kernel.span_terms(self.spans, self.states)
 
 
 class _Scaling:
@@ -149,7 +155,7 @@ class _Scaling:
         )  # (4, K)
         kinds = kernel.ROW_LIMIT[kernel.HULL_ROWS]
         self.row_scale = inverse[kinds].T  # (K, R_hull)
-        self.row_exists = np.broadcast_to((kinds != 0)[None, :] | bounded[:, None], self.row_scale.shape)
+        self.row_exists = np.ascontiguousarray(np.broadcast_to((kinds != 0)[None, :] | bounded[:, None], self.row_scale.shape))
         self.velocity, self.acceleration, self.jerk = limits.velocity, limits.acceleration, limits.jerk
         self.bounded = bounded
         self.lower, self.upper = limits.position_lower, limits.position_upper
@@ -323,27 +329,23 @@ def _time_scaled(scaling: _Scaling, iterate: _Iterate, factor: float) -> _Iterat
 def _iterate(
     scaling: _Scaling, spans: np.ndarray, positions: np.ndarray, velocities: np.ndarray, accelerations: np.ndarray
 ) -> _Iterate:
-    """Kernel terms, hull rows, objective and violation of the knot states (S + 1, K) on `spans` (S,)."""
+    """Hull rows, span energies, objective and violation of the knot states (S + 1, K) on `spans` (S,)."""
     duration = float(spans.sum())
     states = np.stack(
         [positions[:-1], velocities[:-1], accelerations[:-1], positions[1:], velocities[1:], accelerations[1:]],
         axis=-1,
     )
-    terms = kernel.span_terms(spans, states)
-    hull = terms.rows[:, :, kernel.HULL_ROWS].copy()
-    position_rows = kernel.ROW_LIMIT[kernel.HULL_ROWS] == 0
-    hull[:, :, position_rows] -= scaling.centre[None, :, None]
-    hull *= scaling.row_scale[None]
-    hull[:, ~scaling.row_exists] = 0.0
-    hull[1:, :, _FIRST_JERK_ROW] = 0.0  # the jerk at an inner knot is its left span's last jerk row already
-    excess = np.maximum(np.abs(hull) - _BOUND, 0.0).sum()
+    hull, energy, excess = kernel.span_hull(
+        spans, states, scaling.centre, scaling.row_scale, scaling.row_exists, _BOUND
+    )
     excess += np.maximum(np.abs(velocities) / scaling.velocity - _BOUND, 0.0).sum()
     excess += np.maximum(np.abs(accelerations) / scaling.acceleration - _BOUND, 0.0).sum()
-    energy = terms.energy.sum(axis=0)
-    jerk_rms = np.sqrt(energy / duration + _SQRT_EPS)
+    jerk_rms = np.sqrt(energy.sum(axis=0) / duration + _SQRT_EPS)
     lam = scaling.jerk_weight
     objective = float(lam * jerk_rms.sum() + (1 - lam) * duration)
-    return _Iterate(spans, positions, velocities, accelerations, terms, hull, objective, jerk_rms, float(excess))
+    return _Iterate(
+        spans, positions, velocities, accelerations, states, hull, energy, objective, jerk_rms, float(excess)
+    )
 
 
 @dataclass(frozen=True)
@@ -378,7 +380,7 @@ def _objective_weights(scaling: _Scaling, current: _Iterate) -> tuple[np.ndarray
     lam = scaling.jerk_weight
     duration = float(current.spans.sum())
     energy_weight = lam / (2 * duration * current.jerk_rms)
-    ratio = current.terms.energy.sum(axis=0) / duration
+    ratio = current.energy.sum(axis=0) / duration
     through_duration = (1 - lam) - lam * float(np.sum(ratio / (2 * duration * current.jerk_rms)))
     return energy_weight, through_duration
 
@@ -398,7 +400,7 @@ def _gradient(scaling: _Scaling, layout: _Layout, current: _Iterate) -> np.ndarr
 def _row_weights(scaling: _Scaling, multipliers: np.ndarray | None, current: _Iterate) -> np.ndarray:
     """Multipliers (S, K, R) mapped to the unscaled kernel rows (hull rows carry their limit scale)."""
     if multipliers is None:
-        return np.zeros_like(current.terms.rows)
+        return np.zeros((*current.energy.shape, kernel.N_ROWS))
     weights = multipliers.copy()
     weights[:, :, kernel.HULL_ROWS] *= scaling.row_scale[None]
     return weights
@@ -456,7 +458,7 @@ def _jerk_curvature(scaling: _Scaling, current: _Iterate) -> np.ndarray:
     k = scaling.velocity.size
     lam = scaling.jerk_weight
     duration = float(current.spans.sum())
-    energy = current.terms.energy.sum(axis=0)
+    energy = current.energy.sum(axis=0)
     rms = current.jerk_rms
     hessian = np.zeros((k + 1, k + 1))
     hessian[0, 0] = lam * float(np.sum(energy / (duration**3 * rms) - energy**2 / (4 * duration**4 * rms**3)))
@@ -654,7 +656,7 @@ def _sparse_step(
     if solved is None:
         return None
     x, hull_multiplier, equality_multiplier, change = solved
-    step_multipliers = np.zeros_like(current.terms.rows)
+    step_multipliers = np.zeros((layout.n_spans, layout.dof, kernel.N_ROWS))
     step_multipliers[data.s_idx, data.k_idx, data.hull_rows] = hull_multiplier * data.sign
     count = data.knots.size
     for block, (factor, end_row, start_row) in enumerate(data.equation_rows):
@@ -741,7 +743,7 @@ def _condensed_step(
     step_u = np.asarray(x_u)[:-1]
     dual = np.asarray(info["lam"])
     hull_multiplier = np.maximum(dual[n_u + 1 : n_u + 1 + m], 0.0)
-    step_multipliers = np.zeros_like(current.terms.rows)
+    step_multipliers = np.zeros((layout.n_spans, layout.dof, kernel.N_ROWS))
     step_multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] = hull_multiplier * screen.sign
     if n_spans > 1:
         system.add_continuity_multipliers(
