@@ -9,7 +9,14 @@ from scipy.interpolate import BSpline
 
 from trajplan.core.feasibility import limit_ratios
 from trajplan.core.problem import PlanProblem
-from trajplan.core.spline import interpolate, jerk_metric, span_ordinates, times_from_intervals
+from trajplan.core.spline import (
+    hull_ordinates,
+    interpolate,
+    jerk_from_ordinates,
+    span_ordinates,
+    spline_spans,
+    times_from_intervals,
+)
 from trajplan.core.time_scaling import MovingEndsScaling
 
 
@@ -52,9 +59,10 @@ def evaluate_knots(
     knot_times = np.asarray(knot_times, dtype=float)
     spline = interpolate(knot_times, np.asarray(knot_positions, dtype=float), problem.end_states)
     times = knot_times[::knots_per_interval]
-    ratio = hull_limit_ratios(problem, spline, knot_times)
+    ordinates = spline_spans(spline, knot_times)  # once, for the hull ratios and for J
+    ratio = limit_ratios(problem.limits, *(np.stack(x) for x in hull_ordinates(*ordinates)))
     duration = float(knot_times[-1])
-    jerk = jerk_metric(spline, knot_times)
+    jerk = jerk_from_ordinates(np.diff(knot_times), ordinates[3], duration)
     lam = problem.jerk_weight
     objective = lam * jerk + (1 - lam) * duration
     return Evaluation(np.diff(times), times, knot_times, spline, ratio, duration, jerk, objective)

@@ -129,9 +129,13 @@ def span_ordinates(spline: BSpline, times: np.ndarray) -> tuple[np.ndarray, ...]
 
 def jerk_metric(spline: BSpline, times: np.ndarray) -> float:
     """J = Σ_k sqrt(∫₀ᵀ q⃛_k² dt / T), exact from the jerk Bézier ordinates of every span [rad/s³]."""
-    h = np.diff(times)[:, None]
-    energy = np.sum(span_jerk_energy(h, spline_spans(spline, times)[3]), axis=0)
-    return float(np.sum(np.sqrt(np.maximum(energy, 0.0) / times[-1])))
+    return jerk_from_ordinates(np.diff(times), spline_spans(spline, times)[3], float(times[-1]))
+
+
+def jerk_from_ordinates(spans: np.ndarray, jerk: Sequence[Any], duration: float) -> float:
+    """J [rad/s³] from the 3 jerk Bézier ordinates (S, K) of every span (`spline_spans`), spans (S,) [s]."""
+    energy = np.sum(span_jerk_energy(spans[:, None], jerk), axis=0)
+    return float(np.sum(np.sqrt(np.maximum(energy, 0.0) / duration)))
 
 
 def jerk_gram_rows(f: Sequence[Any]) -> list[Any]:

@@ -155,7 +155,8 @@ class _Scaling:
         )  # (4, K)
         kinds = kernel.ROW_LIMIT[kernel.HULL_ROWS]
         self.row_scale = inverse[kinds].T  # (K, R_hull)
-        self.row_exists = np.ascontiguousarray(np.broadcast_to((kinds != 0)[None, :] | bounded[:, None], self.row_scale.shape))
+        exists = (kinds != 0)[None, :] | bounded[:, None]
+        self.row_exists = np.ascontiguousarray(np.broadcast_to(exists, self.row_scale.shape))
         self.velocity, self.acceleration, self.jerk = limits.velocity, limits.acceleration, limits.jerk
         self.bounded = bounded
         self.lower, self.upper = limits.position_lower, limits.position_upper
