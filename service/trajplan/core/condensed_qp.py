@@ -99,29 +99,139 @@ def local_map(
 
 
 @njit(cache=True)
+def local_terms(
+    weights: np.ndarray, dd_h: np.ndarray, dd_h_state: np.ndarray, energy_dd_h: np.ndarray,
+    energy_dd_h_state: np.ndarray, energy_dd_state: np.ndarray, energy_d_h: np.ndarray, energy_d_state: np.ndarray,
+    energy_weight: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per span and joint, over the local variables (h, p0, v0, a0, p1, v1, a1) in true units: the Lagrangian's
+    Hessian (S, K, 7, 7) (the rows weighted by `weights` (S, K, R), the jerk energies by `energy_weight` (K,)),
+    the objective's gradient (S, K, 7) and the jerk energy's (S, K, 7). The kernel's arrays as in SpanTerms."""
+    n_spans, dof, n_rows = weights.shape
+    blocks = np.zeros((n_spans, dof, 7, 7))
+    gradients = np.zeros((n_spans, dof, 7))
+    energy_gradients = np.zeros((n_spans, dof, 7))
+    for s in range(n_spans):
+        for k in range(dof):
+            ew = energy_weight[k]
+            hh = energy_dd_h[s, k] * ew
+            for r in range(n_rows):
+                hh += weights[s, k, r] * dd_h[s, k, r]
+            blocks[s, k, 0, 0] = hh
+            for j in range(6):
+                hz = energy_dd_h_state[s, k, j] * ew
+                for r in range(n_rows):
+                    hz += weights[s, k, r] * dd_h_state[s, r, j]
+                blocks[s, k, 0, 1 + j] = hz
+                blocks[s, k, 1 + j, 0] = hz
+                for i in range(6):
+                    blocks[s, k, 1 + i, 1 + j] = energy_dd_state[s, i, j] * ew
+                energy_gradients[s, k, 1 + j] = energy_d_state[s, k, j]
+            energy_gradients[s, k, 0] = energy_d_h[s, k]
+            for j in range(7):
+                gradients[s, k, j] = energy_gradients[s, k, j] * ew
+    return blocks, gradients, energy_gradients
+
+
+@njit(cache=True)
 def reduced_objective(
     spans: np.ndarray, sensitivity: np.ndarray, offset: np.ndarray, free_slot: np.ndarray,
     blocks: np.ndarray, local_gradients: np.ndarray, energy_gradients: np.ndarray, through_duration: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The QP's objective in u: Hessian Σ Wᵀ B W (n_u, n_u), linear term Σ Wᵀ (g + B o) (n_u,), and the
-    gradients of T and of each joint's jerk energy E_k in u (n_u, K + 1) for the global curvature.
-    blocks (S, K, 7, 7): the Lagrangian's Hessian per span and joint in its local variables (true units);
-    local_gradients (S, K, 7): the objective's; energy_gradients (S, K, 7): E_k's."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """The QP's objective in u: Hessian Σ Wᵀ B W (n_u, n_u), linear term Σ Wᵀ (g + B o) (n_u,), the gradients
+    of T and of each joint's jerk energy E_k in u (n_u, K + 1) for the global curvature, the objective's gradient
+    in u (n_u,) and its change along the offset, Σ gᵀo. blocks (S, K, 7, 7): the Lagrangian's Hessian per span
+    and joint in its local variables (true units); local_gradients (S, K, 7): the objective's; energy_gradients
+    (S, K, 7): E_k's."""
     n_spans, dof, n_u = spans.size, sensitivity.shape[0], sensitivity.shape[2]
     hessian = np.zeros((n_u, n_u))
     cost = np.zeros(n_u)
+    gradient = np.zeros(n_u)
     gradients = np.zeros((n_u, dof + 1))
+    offset_slope = 0.0
+    bw = np.empty((7, n_u))
     for s in range(n_spans):
-        cost[s] += through_duration * spans[s]
+        gradient[s] += through_duration * spans[s]
         gradients[s, 0] = spans[s]
         for k in range(dof):
             w, o = local_map(s, k, spans, sensitivity, offset, free_slot, n_u)
             block = blocks[s, k]
-            bw = block @ w
-            hessian += w.T @ bw
-            cost += w.T @ (local_gradients[s, k] + block @ o)
-            gradients[:, 1 + k] += w.T @ energy_gradients[s, k]
-    return hessian, cost, gradients
+            # explicit loops: a BLAS call per 7 × n_u product costs more than the product at these sizes
+            for a in range(7):
+                for j in range(n_u):
+                    total = 0.0
+                    for b in range(7):
+                        total += block[a, b] * w[b, j]
+                    bw[a, j] = total
+            for a in range(7):
+                block_offset = 0.0
+                for b in range(7):
+                    block_offset += block[a, b] * o[b]
+                offset_slope += local_gradients[s, k, a] * o[a]
+                for i in range(n_u):
+                    wa = w[a, i]
+                    if wa == 0.0:
+                        continue
+                    cost[i] += wa * block_offset
+                    gradient[i] += wa * local_gradients[s, k, a]
+                    gradients[i, 1 + k] += wa * energy_gradients[s, k, a]
+                    for j in range(n_u):
+                        hessian[i, j] += wa * bw[a, j]
+    return hessian, cost + gradient, gradients, gradient, offset_slope
+
+
+@njit(cache=True)
+def qp_arrays(
+    spans: np.ndarray, sensitivity: np.ndarray, offset: np.ndarray, free_slot: np.ndarray,
+    row_spans: np.ndarray, row_joints: np.ndarray, row_derivatives: np.ndarray, row_values: np.ndarray,
+    velocities: np.ndarray, accelerations: np.ndarray, velocity_limit: np.ndarray, acceleration_limit: np.ndarray,
+    free_positions: np.ndarray, position_lower: np.ndarray, position_upper: np.ndarray, bound: float,
+    min_span: float, max_growth: float, max_position_step: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """DAQP's rows and bounds over (u, σ) (σ ≥ 0 the elastic slack of the hull rows, priced by the caller):
+    rows (M + n_k, n_u + 1), upper and lower (n_u + 1 + M + n_k,) with the n_u + 1 simple bounds first: the
+    spans' trust region (shrink by at most half, grow by `max_growth`), the free positions' step (within the
+    position range and ±`max_position_step`), then the M held hull rows (value `row_values` (M,), signed and
+    limit-relative, with `row_derivatives` (M, 7) in the local variables), then the n_k = 2(S − 1)K inner-knot
+    velocity and acceleration bounds (layout order: every velocity, knot-major, then every acceleration). Each
+    bound allows u = 0. Also returns the knot-state rows (n_k, n_u) and offsets (n_k,) in limit units: the
+    knot states' steps are rows · u + offsets."""
+    n_spans, dof, n_u = spans.size, sensitivity.shape[0], sensitivity.shape[2]
+    m = row_spans.size
+    n_knot = 2 * (n_spans - 1) * dof
+    rows = np.zeros((m + n_knot, n_u + 1))
+    upper = np.empty(n_u + 1 + m + n_knot)
+    lower = np.empty(n_u + 1 + m + n_knot)
+    for s in range(n_spans):
+        lower[s] = min(max(-0.5, (min_span - spans[s]) / spans[s]), 0.0)
+        upper[s] = max_growth
+    for i in range(free_positions.size):
+        k = i % dof
+        lower[n_spans + i] = min(max(position_lower[k] - free_positions[i], -max_position_step), 0.0)
+        upper[n_spans + i] = max(min(position_upper[k] - free_positions[i], max_position_step), 0.0)
+    lower[n_u], upper[n_u] = 0.0, np.inf
+    for i in range(m):
+        w, o = local_map(row_spans[i], row_joints[i], spans, sensitivity, offset, free_slot, n_u)
+        rows[i, :n_u] = row_derivatives[i] @ w
+        rows[i, n_u] = -1.0
+        upper[n_u + 1 + i] = bound - row_values[i] - row_derivatives[i] @ o
+        lower[n_u + 1 + i] = -np.inf
+    knot_rows = np.zeros((n_knot, n_u))
+    knot_offset = np.zeros(n_knot)
+    half = n_knot // 2
+    for knot in range(1, n_spans):
+        for k in range(dof):
+            for c in range(2):
+                index = c * half + (knot - 1) * dof + k
+                z = 2 * (knot - 1) + c
+                limit = velocity_limit[k] if c == 0 else acceleration_limit[k]
+                state = (velocities if c == 0 else accelerations)[knot, k] / limit
+                knot_rows[index] = sensitivity[k, z] / limit
+                knot_offset[index] = offset[k, z] / limit
+                rows[m + index, :n_u] = knot_rows[index]
+                upper[n_u + 1 + m + index] = max(bound - state, 0.0) - knot_offset[index]
+                lower[n_u + 1 + m + index] = min(-bound - state, 0.0) - knot_offset[index]
+    return rows, upper, lower, knot_rows, knot_offset
 
 
 @njit(cache=True)

@@ -40,6 +40,7 @@ from threadpoolctl import threadpool_limits
 from trajplan.core import condensed_qp
 from trajplan.core import span_kernel as kernel
 from trajplan.core.evaluate import best_time_scale
+from trajplan.core.feasibility import LIMIT_KINDS
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import times_from_intervals
 from trajplan.core.time_scaling import MovingEndsScaling
@@ -48,6 +49,7 @@ MIN_SPAN_S = 1e-3
 MAX_STEP_GROWTH = 1.0  # a span may grow by this fraction of itself per iteration, and shrink by half
 MAX_POSITION_STEP = 0.5  # rad, per iteration, for a knot position that is no waypoint
 ELASTIC_PRICE = 1e4
+_HULL_KINDS = kernel.ROW_LIMIT[kernel.HULL_ROWS]
 # Rows are imposed on [−(1 − δ), 1 − δ]: a solution accepted at the primal tolerance still keeps every limit.
 _BOUND = 1.0 - 2e-6
 _CONDENSE_AT_MOST = 600  # the dense fallback when the sparse QP fails, up to this many independent variables
@@ -160,6 +162,10 @@ class _Scaling:
         self.velocity, self.acceleration, self.jerk = limits.velocity, limits.acceleration, limits.jerk
         self.bounded = bounded
         self.lower, self.upper = limits.position_lower, limits.position_upper
+        # the waypoints' own position rows (I, K): limit-relative from the range's centre, 0 for continuous joints
+        self.waypoint_rows = np.where(bounded, (problem.waypoints - self.centre) * inverse[0], 0.0)
+        self.position_lower = np.where(bounded, limits.position_lower, -np.inf)  # (K,) [rad], ±inf: continuous
+        self.position_upper = np.where(bounded, limits.position_upper, np.inf)
         self.jerk_weight = problem.jerk_weight
         self.problem = problem
         states = problem.states
@@ -277,6 +283,30 @@ class SqpSolver:
             return_status=status,
             solve_ms=(time.perf_counter() - start) * 1e3,
         )
+
+
+def kernel_limit_figures(
+    problem: PlanProblem, candidates: list[np.ndarray]
+) -> list[tuple[dict[str, float], float, float]]:
+    """For each candidate `spans` (I − 1,) [s]: the limit ratios per kind (the Bézier-hull bound that
+    `evaluate.hull_limit_ratios` computes from a spline), duration T [s] and J [rad/s³] of the interpolating
+    spline through the problem's waypoints, from the engine's kernel: no spline is built, so candidate time laws
+    are compared at a fraction of the cost of evaluating them."""
+    scaling = _Scaling(problem)
+    waypoint_ratio = float(np.max(np.abs(scaling.waypoint_rows), initial=0.0))
+    figures = []
+    for spans in candidates:
+        iterate = _project(scaling, np.asarray(spans, dtype=float), problem.waypoints)
+        hull = np.abs(iterate.hull)
+        ratios = {kind: float(np.max(hull[:, :, code == _HULL_KINDS], initial=0.0))
+                  for code, kind in enumerate(LIMIT_KINDS)}
+        ratios["position"] = max(ratios["position"], waypoint_ratio)
+        ratios["velocity"] = max(ratios["velocity"], float(np.max(np.abs(iterate.velocities) / scaling.velocity)))
+        ratios["acceleration"] = max(
+            ratios["acceleration"], float(np.max(np.abs(iterate.accelerations) / scaling.acceleration))
+        )
+        figures.append((ratios, float(iterate.spans.sum()), float(iterate.jerk_rms.sum())))
+    return figures
 
 
 def _screened_step(
@@ -719,23 +749,20 @@ def _condensed_step(
     system = _CondensedSystem.create(scaling, layout, current, multipliers)
     screen = _Screen.create(scaling, current, multipliers, settings, extra_rows)
     row_derivatives = _row_derivatives(scaling, current, screen)
-    args = (current.spans, system.sensitivity, system.offset, system.free_slot)
-    g_matrix, shift = condensed_qp.hull_rows(*args, screen.s_idx, screen.k_idx, row_derivatives)
-    g_upper = _BOUND - screen.sign * current.hull[screen.s_idx, screen.k_idx, screen.r_idx] - shift
-    z_rows, z_offset, z_limit = system.knot_state_rows(scaling)
-    lower, upper = _variable_bounds(scaling, layout, current)
-    n_spans, u_cols = layout.n_spans, system.u_columns
-    m, n_u = g_upper.size, u_cols.size
-    z_cols = np.arange(n_spans, n_spans + z_offset.size)
+    rows, upper, lower, knot_rows, knot_offset = condensed_qp.qp_arrays(
+        current.spans, system.sensitivity, system.offset, system.free_slot, screen.s_idx, screen.k_idx,
+        row_derivatives, screen.sign * current.hull[screen.s_idx, screen.k_idx, screen.r_idx],
+        current.velocities, current.accelerations, scaling.velocity, scaling.acceleration,
+        current.positions[layout.free_knots].ravel(), scaling.position_lower, scaling.position_upper, _BOUND,
+        MIN_SPAN_S, MAX_STEP_GROWTH, MAX_POSITION_STEP,
+    )
+    n_u, m = system.hessian.shape[0], screen.s_idx.size
     qp_hessian = np.zeros((n_u + 1, n_u + 1))
     qp_hessian[:-1, :-1] = system.hessian
     qp_hessian[-1, -1] = 1e-8
-    rows = np.vstack([np.hstack([g_matrix, -np.ones((m, 1))]), np.hstack([z_rows, np.zeros((z_rows.shape[0], 1))])])
-    qp_upper = np.concatenate([upper[u_cols], [np.inf], g_upper, upper[z_cols] - z_offset])
-    qp_lower = np.concatenate([lower[u_cols], [0.0], np.full(m, -np.inf), lower[z_cols] - z_offset])
-    sense = np.zeros(qp_upper.size, np.int32)  # DAQP's working set starts empty: starting it from the last QP's
+    sense = np.zeros(upper.size, np.int32)  # DAQP's working set starts empty: starting it from the last QP's
     # active rows (sense bit 1) was no faster (median 1.03× the time, 6 tool paths of 48 waypoints)
-    arguments = (qp_hessian, np.append(system.cost, ELASTIC_PRICE), rows, qp_upper, qp_lower, sense)
+    arguments = (qp_hessian, np.append(system.cost, ELASTIC_PRICE), rows, upper, lower, sense)
     x_u, _, exitflag, info = daqp.solve(*arguments)
     if exitflag < 0:  # a degenerate active set cycles: proximal iterations resolve it (measured on 48 waypoints)
         x_u, _, exitflag, info = daqp.solve(*arguments, eps_prox=1e-6)
@@ -746,13 +773,15 @@ def _condensed_step(
     hull_multiplier = np.maximum(dual[n_u + 1 : n_u + 1 + m], 0.0)
     step_multipliers = np.zeros((layout.n_spans, layout.dof, kernel.N_ROWS))
     step_multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] = hull_multiplier * screen.sign
-    if n_spans > 1:
+    if layout.n_spans > 1:
+        knot_limit = np.concatenate([np.tile(scaling.velocity, layout.n_spans - 1),
+                                     np.tile(scaling.acceleration, layout.n_spans - 1)])
         system.add_continuity_multipliers(
-            step_multipliers, step_u, screen, row_derivatives, hull_multiplier, dual[n_u + 1 + m :] / z_limit
+            step_multipliers, step_u, screen, row_derivatives, hull_multiplier, dual[n_u + 1 + m :] / knot_limit
         )
     x = np.zeros(layout.n_vars)
-    x[u_cols] = step_u
-    x[z_cols] = z_rows @ step_u + z_offset
+    x[system.u_columns] = step_u
+    x[layout.n_spans : layout.n_spans + knot_offset.size] = knot_rows @ step_u + knot_offset
     change = float(system.cost @ step_u + 0.5 * step_u @ system.hessian @ step_u)
     slope = float(system.gradient @ step_u) + system.offset_slope
     largest = float(np.max(np.abs(hull_multiplier), initial=0.0))
@@ -800,9 +829,10 @@ class _CondensedSystem:
         free_slot[layout.free_knots] = np.arange(layout.free_knots.size)
         n_u = n_spans + layout.free_knots.size * k
         energy_weight, through_duration = _objective_weights(scaling, current)
-        blocks = _local_hessian(scaling, current, _row_weights(scaling, multipliers, current), energy_weight)
-        energy_gradients = np.concatenate([terms.energy_d_h[:, :, None], terms.energy_d_state], axis=2)
-        local_gradients = energy_gradients * energy_weight[None, :, None]
+        blocks, local_gradients, energy_gradients = condensed_qp.local_terms(
+            _row_weights(scaling, multipliers, current), terms.dd_h, terms.dd_h_state, terms.energy_dd_h,
+            terms.energy_dd_h_state, terms.energy_dd_state, terms.energy_d_h, terms.energy_d_state, energy_weight,
+        )
         factor, row_scale = None, np.zeros(0)
         sensitivity, offset = np.zeros((k, 0, n_u)), np.zeros((k, 0))
         if n_spans > 1:
@@ -813,13 +843,10 @@ class _CondensedSystem:
             )
             solved = factor.solve(rhs).reshape(2 * (n_spans - 1), k, n_u + 1).transpose(1, 0, 2)
             sensitivity, offset = np.ascontiguousarray(solved[:, :, :n_u]), np.ascontiguousarray(solved[:, :, n_u])
-        args = (current.spans, sensitivity, offset, free_slot)
-        hessian, cost, gradients = condensed_qp.reduced_objective(
-            *args, blocks, local_gradients, energy_gradients, through_duration
+        hessian, cost, gradients, gradient, offset_slope = condensed_qp.reduced_objective(
+            current.spans, sensitivity, offset, free_slot, blocks, local_gradients, energy_gradients,
+            through_duration,
         )
-        gradient = gradients[:, 1:] @ energy_weight
-        gradient[:n_spans] += through_duration * current.spans
-        offset_slope = float(np.sum(local_gradients[:, :, 2:] * _local_offsets(offset, n_spans)))
         reduced = hessian + gradients @ _jerk_curvature(scaling, current) @ gradients.T
         values, vectors = np.linalg.eigh(reduced)
         values = np.maximum(values, 1e-8 * max(float(np.abs(values).max()), 1e-12))
@@ -830,18 +857,6 @@ class _CondensedSystem:
             current.spans, sensitivity, offset, free_slot, u_columns, (vectors * values) @ vectors.T, cost, gradient,
             offset_slope, blocks, local_gradients, factor, row_scale,
         )
-
-    def knot_state_rows(self, scaling: _Scaling) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The inner knots' velocity then acceleration steps in limit units, in the layout's order (knot-major,
-        then joint): rows (2(S − 1)K, n_u), offsets and the limit each row was divided by."""
-        k, n_u = self.sensitivity.shape[0], self.sensitivity.shape[2]
-        velocity = self.sensitivity[:, 0::2].transpose(1, 0, 2).reshape(-1, n_u)
-        acceleration = self.sensitivity[:, 1::2].transpose(1, 0, 2).reshape(-1, n_u)
-        inner = velocity.shape[0] // max(k, 1)
-        limit = np.concatenate([np.tile(scaling.velocity, inner), np.tile(scaling.acceleration, inner)])
-        rows = np.vstack([velocity, acceleration]) / limit[:, None]
-        offset = np.concatenate([self.offset[:, 0::2].T.ravel(), self.offset[:, 1::2].T.ravel()]) / limit
-        return rows, offset, limit
 
     def add_continuity_multipliers(
         self, out: np.ndarray, step: np.ndarray, screen: _Screen, row_derivatives: np.ndarray,
@@ -864,30 +879,6 @@ class _CondensedSystem:
         for q, (end_row, start_row) in enumerate(pairs):
             out[:-1, :, end_row] += equality[q::2]
             out[1:, :, start_row] -= equality[q::2]
-
-
-def _local_offsets(offset: np.ndarray, n_spans: int) -> np.ndarray:
-    """(S, K, 5) the offsets of each span's local (p0, v0, a0, p1, v1, a1) but p0: zero for positions."""
-    k = offset.shape[0]
-    knot = np.zeros((n_spans + 1, k, 2))
-    knot[1:-1] = offset.reshape(k, -1, 2).transpose(1, 0, 2)
-    out = np.zeros((n_spans, k, 5))
-    out[:, :, 0:2] = knot[:-1]
-    out[:, :, 3:5] = knot[1:]
-    return out
-
-
-def _local_hessian(scaling: _Scaling, current: _Iterate, weights: np.ndarray, energy_weight: np.ndarray) -> np.ndarray:
-    """(S, K, 7, 7): the Lagrangian's Hessian per span and joint over (h, p0, v0, a0, p1, v1, a1), true units."""
-    terms = current.terms
-    n_spans, k = terms.energy.shape
-    blocks = np.empty((n_spans, k, 7, 7))
-    hz = np.einsum("skr,srj->skj", weights, terms.dd_h_state) + terms.energy_dd_h_state * energy_weight[None, :, None]
-    blocks[:, :, 0, 0] = np.einsum("skr,skr->sk", weights, terms.dd_h) + terms.energy_dd_h * energy_weight[None]
-    blocks[:, :, 0, 1:] = hz
-    blocks[:, :, 1:, 0] = hz
-    blocks[:, :, 1:, 1:] = terms.energy_dd_state[:, None] * energy_weight[None, :, None, None]
-    return blocks
 
 
 def _variable_bounds(scaling: _Scaling, layout: _Layout, current: _Iterate) -> tuple[np.ndarray, np.ndarray]:

@@ -8,8 +8,9 @@ from typing import Protocol
 
 import numpy as np
 
-from trajplan.core.evaluate import Evaluation, scaled
+from trajplan.core.evaluate import Evaluation, best_time_scale, scaled
 from trajplan.core.problem import PlanProblem
+from trajplan.core.sqp import kernel_limit_figures
 
 
 def minimum_time_shape(
@@ -42,9 +43,34 @@ def candidate_shapes(problem: PlanProblem) -> list[np.ndarray]:
 def heuristic_start(problem: PlanProblem) -> Evaluation:
     """The best of the candidate shapes, each optimally time-scaled: at rest feasible in velocity, acceleration
     and jerk by construction; the lowest objective among those inside every limit (or the least violating: the
-    smallest sum of the excess ratios)."""
-    evaluations = [scaled(problem, shape) for shape in candidate_shapes(problem)]
-    return min(evaluations, key=lambda e: (sum(max(r - 1.0, 0.0) for r in e.hull_ratio.values()), e.objective))
+    smallest sum of the excess ratios). At rest the candidates are compared on the engine's kernel
+    (`kernel_limit_figures`, the scale in closed form) and only the best is built as a spline; with moving ends
+    each is evaluated and its scale searched."""
+    shapes = candidate_shapes(problem)
+    if not problem.at_rest:
+        evaluations = [scaled(problem, shape) for shape in shapes]
+        return min(evaluations, key=lambda e: (_excess(e.hull_ratio), e.objective))
+    ranks = [_scaled_rank(problem.jerk_weight, *figures) for figures in kernel_limit_figures(problem, shapes)]
+    return scaled(problem, shapes[min(range(len(shapes)), key=ranks.__getitem__)])
+
+
+def _scaled_rank(lam: float, ratios: dict[str, float], duration: float, jerk: float) -> tuple[float, float]:
+    """(excess over the limits, objective) of a shape with these figures at its best uniform time scale, at
+    rest: scaling by s divides velocity by s, acceleration by s², jerk and J by s³ and multiplies T by s (no
+    scale, as `evaluate.rescaled`, when the path does not move)."""
+    feasible = max(ratios["velocity"], np.sqrt(ratios["acceleration"]), np.cbrt(ratios["jerk"]))
+    factor = max(feasible, best_time_scale(jerk, duration, lam)) or 1.0
+    scaled_ratios = {
+        "position": ratios["position"], "velocity": ratios["velocity"] / factor,
+        "acceleration": ratios["acceleration"] / factor**2, "jerk": ratios["jerk"] / factor**3,
+    }
+    return _excess(scaled_ratios), lam * jerk / factor**3 + (1 - lam) * duration * factor
+
+
+def _excess(ratios: dict[str, float]) -> float:
+    """The sum of the ratios' excess over 1 beyond `Evaluation.within_limits`' tolerance: a limit met to the last
+    bit (a ratio of 1 + 2e-16 after scaling) ranks as met, so rounding does not pick the worse shape."""
+    return sum(max(r - 1.0 - 1e-9, 0.0) for r in ratios.values())
 
 
 class IntervalPredictor(Protocol):
