@@ -77,3 +77,38 @@ def test_condensed_linearisation_matches_finite_differences(n_waypoints: int, kn
         )
         expected = screen.sign * hull[screen.s_idx, screen.k_idx, screen.r_idx]
         assert np.allclose(rows[:, column], expected, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize(("n_waypoints", "knots_per_interval"), [(2, 1), (7, 1), (5, 2), (4, 3)])
+def test_reduced_objective_is_the_sum_over_spans_of_its_local_maps(n_waypoints: int, knots_per_interval: int) -> None:
+    """The grouped assembly (X_kᵀ C_k X_k per joint) against the definition: Σ over spans and joints of Wᵀ B W,
+    Wᵀ (g + B o), Wᵀ g_E, with each span's local map W built on its own, for random symmetric blocks."""
+    scaling, layout, current, system = _condensed(n_waypoints, 3 * n_waypoints, knots_per_interval)
+    rng = np.random.default_rng(n_waypoints)
+    n_spans, dof = layout.n_spans, layout.dof
+    blocks = rng.normal(size=(n_spans, dof, 7, 7))
+    blocks = blocks + blocks.transpose(0, 1, 3, 2)
+    gradients, energy = rng.normal(size=(2, n_spans, dof, 7))
+    offset = rng.normal(size=system.offset.shape)  # a linearisation point off the manifold
+    args = (current.spans, system.sensitivity, offset, system.free_slot)
+    hessian, cost, energy_u, gradient, slope = sqp.condensed_qp.reduced_objective(
+        *args, blocks, gradients, energy, 0.7
+    )
+    n_u = system.u_columns.size
+    want_h, want_c, want_g, want_slope = np.zeros((n_u, n_u)), np.zeros(n_u), np.zeros(n_u), 0.0
+    want_e = np.zeros((n_u, dof + 1))
+    for s in range(n_spans):
+        want_g[s] += 0.7 * current.spans[s]
+        want_e[s, 0] = current.spans[s]
+        for k in range(dof):
+            w, o = sqp.condensed_qp.local_map(s, k, *args, n_u)
+            want_h += w.T @ blocks[s, k] @ w
+            want_c += w.T @ (blocks[s, k] @ o)
+            want_g += w.T @ gradients[s, k]
+            want_e[:, 1 + k] += w.T @ energy[s, k]
+            want_slope += gradients[s, k] @ o
+    assert np.allclose(hessian, want_h, rtol=1e-10, atol=1e-10 * np.abs(want_h).max())
+    assert np.allclose(gradient, want_g, rtol=1e-10, atol=1e-12)
+    assert np.allclose(cost, want_c + want_g, rtol=1e-10, atol=1e-12)
+    assert np.allclose(energy_u, want_e, rtol=1e-10, atol=1e-12)
+    assert slope == pytest.approx(want_slope, rel=1e-10, abs=1e-12)

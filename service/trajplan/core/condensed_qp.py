@@ -142,41 +142,79 @@ def reduced_objective(
     of T and of each joint's jerk energy E_k in u (n_u, K + 1) for the global curvature, the objective's gradient
     in u (n_u,) and its change along the offset, Σ gᵀo. blocks (S, K, 7, 7): the Lagrangian's Hessian per span
     and joint in its local variables (true units); local_gradients (S, K, 7): the objective's; energy_gradients
-    (S, K, 7): E_k's."""
+    (S, K, 7): E_k's.
+
+    Per joint, the local rows of W that are knot states are rows of X_k, so their part of the sum is X_kᵀ C_k X_k
+    with C_k (n_z, n_z) banded, gathered from the blocks: one matrix product per joint, not one per span; the
+    span and free-position rows are unit vectors (scaled), added where they are."""
     n_spans, dof, n_u = spans.size, sensitivity.shape[0], sensitivity.shape[2]
+    n_z = sensitivity.shape[1]
     hessian = np.zeros((n_u, n_u))
     cost = np.zeros(n_u)
     gradient = np.zeros(n_u)
     gradients = np.zeros((n_u, dof + 1))
     offset_slope = 0.0
-    bw = np.empty((7, n_u))
+    z_index = np.empty(7, dtype=np.int64)  # each local variable's knot-state index, −1 if it is none
+    u_index = np.empty(7, dtype=np.int64)  # its u index where it is a span or a free position, else −1
+    u_scale = np.empty(7)
+    local_offset = np.empty(7)
     for s in range(n_spans):
         gradient[s] += through_duration * spans[s]
         gradients[s, 0] = spans[s]
-        for k in range(dof):
-            w, o = local_map(s, k, spans, sensitivity, offset, free_slot, n_u)
+    for k in range(dof):
+        coupling = np.zeros((n_z, n_z))
+        linear = np.zeros(n_z)  # Σ (B o + g) over the knot-state rows
+        slope_rows = np.zeros(n_z)
+        energy_rows = np.zeros(n_z)
+        for s in range(n_spans):
+            z_index[:] = -1
+            u_index[:] = -1
+            u_scale[:] = 0.0
+            local_offset[:] = 0.0
+            u_index[0], u_scale[0] = s, spans[s]
+            for end in range(2):
+                knot = s + end
+                slot = free_slot[knot]
+                if slot >= 0:
+                    u_index[1 + 3 * end], u_scale[1 + 3 * end] = n_spans + slot * dof + k, 1.0
+                if 1 <= knot <= n_spans - 1:
+                    for c in range(2):
+                        z_index[2 + 3 * end + c] = 2 * (knot - 1) + c
+                        local_offset[2 + 3 * end + c] = offset[k, 2 * (knot - 1) + c]
             block = blocks[s, k]
-            # explicit loops: a BLAS call per 7 × n_u product costs more than the product at these sizes
-            for a in range(7):
-                for j in range(n_u):
-                    total = 0.0
-                    for b in range(7):
-                        total += block[a, b] * w[b, j]
-                    bw[a, j] = total
             for a in range(7):
                 block_offset = 0.0
                 for b in range(7):
-                    block_offset += block[a, b] * o[b]
-                offset_slope += local_gradients[s, k, a] * o[a]
-                for i in range(n_u):
-                    wa = w[a, i]
-                    if wa == 0.0:
-                        continue
-                    cost[i] += wa * block_offset
-                    gradient[i] += wa * local_gradients[s, k, a]
-                    gradients[i, 1 + k] += wa * energy_gradients[s, k, a]
-                    for j in range(n_u):
-                        hessian[i, j] += wa * bw[a, j]
+                    block_offset += block[a, b] * local_offset[b]
+                g = local_gradients[s, k, a]
+                offset_slope += g * local_offset[a]
+                if z_index[a] >= 0:
+                    za = z_index[a]
+                    linear[za] += block_offset
+                    slope_rows[za] += g
+                    energy_rows[za] += energy_gradients[s, k, a]
+                    for b in range(7):
+                        if z_index[b] >= 0:
+                            coupling[za, z_index[b]] += block[a, b]
+                elif u_index[a] >= 0:
+                    ua, wa = u_index[a], u_scale[a]
+                    cost[ua] += wa * block_offset
+                    gradient[ua] += wa * g
+                    gradients[ua, 1 + k] += wa * energy_gradients[s, k, a]
+                    for b in range(7):
+                        if u_index[b] >= 0:
+                            hessian[ua, u_index[b]] += wa * block[a, b] * u_scale[b]
+                        elif z_index[b] >= 0:  # a span or position row against a knot-state row, both ways
+                            row = sensitivity[k, z_index[b]]
+                            for j in range(n_u):
+                                value = wa * block[a, b] * row[j]
+                                hessian[ua, j] += value
+                                hessian[j, ua] += value
+        x = np.ascontiguousarray(sensitivity[k])
+        hessian += x.T @ (coupling @ x)
+        cost += x.T @ linear
+        gradient += x.T @ slope_rows
+        gradients[:, 1 + k] += x.T @ energy_rows
     return hessian, cost + gradient, gradients, gradient, offset_slope
 
 
