@@ -134,6 +134,30 @@ def local_terms(
 
 
 @njit(cache=True)
+def _local_indices(
+    s: int, k: int, spans: np.ndarray, offset: np.ndarray, free_slot: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where span s's local variables (h, p0, v0, a0, p1, v1, a1) of joint k sit: each one's knot-state index
+    (−1 if none), its u index with its scale (a span: h_s; a free position: 1; else −1 and 0), its offset."""
+    n_spans, dof = spans.size, offset.shape[0]
+    z_index = np.full(7, -1, dtype=np.int64)
+    u_index = np.full(7, -1, dtype=np.int64)
+    u_scale = np.zeros(7)
+    local_offset = np.zeros(7)
+    u_index[0], u_scale[0] = s, spans[s]
+    for end in range(2):
+        knot = s + end
+        slot = free_slot[knot]
+        if slot >= 0:
+            u_index[1 + 3 * end], u_scale[1 + 3 * end] = n_spans + slot * dof + k, 1.0
+        if 1 <= knot <= n_spans - 1:
+            for c in range(2):
+                z_index[2 + 3 * end + c] = 2 * (knot - 1) + c
+                local_offset[2 + 3 * end + c] = offset[k, 2 * (knot - 1) + c]
+    return z_index, u_index, u_scale, local_offset
+
+
+@njit(cache=True)
 def reduced_objective(
     spans: np.ndarray, sensitivity: np.ndarray, offset: np.ndarray, free_slot: np.ndarray,
     blocks: np.ndarray, local_gradients: np.ndarray, energy_gradients: np.ndarray, through_duration: float,
@@ -154,33 +178,16 @@ def reduced_objective(
     gradient = np.zeros(n_u)
     gradients = np.zeros((n_u, dof + 1))
     offset_slope = 0.0
-    z_index = np.empty(7, dtype=np.int64)  # each local variable's knot-state index, −1 if it is none
-    u_index = np.empty(7, dtype=np.int64)  # its u index where it is a span or a free position, else −1
-    u_scale = np.empty(7)
-    local_offset = np.empty(7)
     for s in range(n_spans):
         gradient[s] += through_duration * spans[s]
         gradients[s, 0] = spans[s]
     for k in range(dof):
         coupling = np.zeros((n_z, n_z))
-        linear = np.zeros(n_z)  # Σ (B o + g) over the knot-state rows
+        linear = np.zeros(n_z)  # Σ B o over the knot-state rows
         slope_rows = np.zeros(n_z)
         energy_rows = np.zeros(n_z)
         for s in range(n_spans):
-            z_index[:] = -1
-            u_index[:] = -1
-            u_scale[:] = 0.0
-            local_offset[:] = 0.0
-            u_index[0], u_scale[0] = s, spans[s]
-            for end in range(2):
-                knot = s + end
-                slot = free_slot[knot]
-                if slot >= 0:
-                    u_index[1 + 3 * end], u_scale[1 + 3 * end] = n_spans + slot * dof + k, 1.0
-                if 1 <= knot <= n_spans - 1:
-                    for c in range(2):
-                        z_index[2 + 3 * end + c] = 2 * (knot - 1) + c
-                        local_offset[2 + 3 * end + c] = offset[k, 2 * (knot - 1) + c]
+            z_index, u_index, u_scale, local_offset = _local_indices(s, k, spans, offset, free_slot)
             block = blocks[s, k]
             for a in range(7):
                 block_offset = 0.0
