@@ -314,17 +314,23 @@ def _screened_step(
 ) -> tuple[_Step, _Iterate] | None:
     """The QP step with rows screened by activity; rows that the full step drives outside their limit (while left
     out of the QP) are added and the QP solved again, at most three times."""
-    extra: np.ndarray | None = None
+    extra: tuple[np.ndarray, np.ndarray] | None = None
     for attempt in range(4):
         step = _solve_qp(scaling, layout, current, multipliers, settings, extra)
         if step is None:
             return None
         trial = _project(scaling, *_stepped(layout, current, step, 1.0))
         missed = (np.abs(trial.hull) > 1.0) & ~step.screened
-        if attempt == 3 or not missed.any():
+        missed_knots = (np.abs(_knot_states(scaling, trial)) > 1.0) & ~step.knots_screened
+        if attempt == 3 or not (missed.any() or missed_knots.any()):
             return step, trial
-        extra = missed if extra is None else extra | missed
+        extra = (missed, missed_knots) if extra is None else (extra[0] | missed, extra[1] | missed_knots)
     raise AssertionError("unreachable")
+
+
+def _knot_states(scaling: _Scaling, iterate: _Iterate) -> np.ndarray:
+    """(S + 1, K, 2): every knot's velocity and acceleration over its limit (the end knots' are given)."""
+    return np.stack([iterate.velocities / scaling.velocity, iterate.accelerations / scaling.acceleration], axis=-1)
 
 
 def _stepped(layout: _Layout, current: _Iterate, step: _Step, alpha: float) -> tuple[np.ndarray, np.ndarray]:
@@ -390,6 +396,7 @@ class _Step:
     multipliers: np.ndarray  # (S, K, R) signed multipliers of the kernel rows (hull and continuity)
     largest_multiplier: float
     screened: np.ndarray  # (S, K, R_hull) the hull rows this QP held
+    knots_screened: np.ndarray  # (S + 1, K, 2) the knot velocity and acceleration bounds it held
 
 
 def _variable_scale(scaling: _Scaling, layout: _Layout, current: _Iterate) -> np.ndarray:
@@ -562,21 +569,25 @@ class _Screen:
     r_idx: np.ndarray
     hull_rows: np.ndarray
     sign: np.ndarray
+    knots: np.ndarray  # (S + 1, K, 2) the inner knots' velocity and acceleration bounds held (the condensed QP's)
 
     @classmethod
     def create(
         cls, scaling: _Scaling, current: _Iterate, multipliers: np.ndarray | None, settings: SolverSettings,
-        extra: np.ndarray | None,
+        extra: tuple[np.ndarray, np.ndarray] | None,
     ) -> _Screen:
         active = np.abs(current.hull) >= settings.screen_threshold
+        knots = np.abs(_knot_states(scaling, current)) >= settings.screen_threshold
         if multipliers is not None:
             active |= np.abs(multipliers[:, :, kernel.HULL_ROWS]) > 0
         if extra is not None:
-            active |= extra
+            active |= extra[0]
+            knots |= extra[1]
         active &= scaling.row_exists[None]
+        knots[[0, -1]] = False  # the end knots' states are given, not variables
         s_idx, k_idx, r_idx = np.nonzero(active)
         sign = np.where(current.hull[s_idx, k_idx, r_idx] >= 0, 1.0, -1.0)
-        return cls(active, s_idx, k_idx, r_idx, kernel.HULL_ROWS[r_idx], sign)
+        return cls(active, s_idx, k_idx, r_idx, kernel.HULL_ROWS[r_idx], sign, knots)
 
 
 @dataclass(frozen=True)
@@ -614,7 +625,7 @@ def _qp_data(
     current: _Iterate,
     multipliers: np.ndarray | None,
     settings: SolverSettings,
-    extra_rows: np.ndarray | None,
+    extra_rows: tuple[np.ndarray, np.ndarray] | None,
 ) -> _QpData:
     n = layout.n_vars
     scale = _variable_scale(scaling, layout, current)
@@ -659,7 +670,7 @@ def _solve_qp(
     current: _Iterate,
     multipliers: np.ndarray | None,
     settings: SolverSettings,
-    extra_rows: np.ndarray | None = None,
+    extra_rows: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> _Step | None:
     """One QP around `current`, condensed onto the spans and free positions (dense, DAQP) for short paths and
     sparse (PIQP) for long ones; None when the QP solver fails."""
@@ -680,7 +691,7 @@ def _sparse_step(
     current: _Iterate,
     multipliers: np.ndarray | None,
     settings: SolverSettings,
-    extra_rows: np.ndarray | None,
+    extra_rows: tuple[np.ndarray, np.ndarray] | None,
 ) -> _Step | None:
     data = _qp_data(scaling, layout, current, multipliers, settings, extra_rows)
     solved = _sparse_solution(layout, data, elastic=current.violation > 0.0)
@@ -695,7 +706,8 @@ def _sparse_step(
         np.add.at(step_multipliers, (data.knots - 1, data.joints, np.full_like(data.knots, end_row)), part)
         np.add.at(step_multipliers, (data.knots, data.joints, np.full_like(data.knots, start_row)), -part)
     largest = float(np.max(np.abs(hull_multiplier), initial=0.0))
-    return _Step(x, data.scale, float(data.gradient @ x), change, step_multipliers, largest, data.active)
+    every_knot = np.ones((layout.n_spans + 1, layout.dof, 2), dtype=bool)  # the knot states are the box's
+    return _Step(x, data.scale, float(data.gradient @ x), change, step_multipliers, largest, data.active, every_knot)
 
 
 def _sparse_solution(
@@ -740,7 +752,7 @@ def _condensed_step(
     current: _Iterate,
     multipliers: np.ndarray | None,
     settings: SolverSettings,
-    extra_rows: np.ndarray | None,
+    extra_rows: tuple[np.ndarray, np.ndarray] | None,
 ) -> _Step | None:
     """The QP condensed onto the independent variables u (`condensed_qp`): the knot velocities and
     accelerations follow from the continuity equations. The reduced Hessian WᵀHW (exact, with the jerk term's
@@ -757,6 +769,9 @@ def _condensed_step(
         MIN_SPAN_S, MAX_STEP_GROWTH, MAX_POSITION_STEP,
     )
     n_u, m = system.hessian.shape[0], screen.s_idx.size
+    held = np.concatenate([screen.knots[1:-1, :, 0].ravel(), screen.knots[1:-1, :, 1].ravel()])
+    keep = np.concatenate([np.ones(n_u + 1 + m, dtype=bool), held])
+    rows, upper, lower = rows[np.concatenate([np.ones(m, dtype=bool), held])], upper[keep], lower[keep]
     qp_hessian = np.zeros((n_u + 1, n_u + 1))
     qp_hessian[:-1, :-1] = system.hessian
     qp_hessian[-1, -1] = 1e-8
@@ -776,8 +791,10 @@ def _condensed_step(
     if layout.n_spans > 1:
         knot_limit = np.concatenate([np.tile(scaling.velocity, layout.n_spans - 1),
                                      np.tile(scaling.acceleration, layout.n_spans - 1)])
+        knot_multiplier = np.zeros(held.size)
+        knot_multiplier[held] = dual[n_u + 1 + m :]
         system.add_continuity_multipliers(
-            step_multipliers, step_u, screen, row_derivatives, hull_multiplier, dual[n_u + 1 + m :] / knot_limit
+            step_multipliers, step_u, screen, row_derivatives, hull_multiplier, knot_multiplier / knot_limit
         )
     x = np.zeros(layout.n_vars)
     x[system.u_columns] = step_u
@@ -785,7 +802,10 @@ def _condensed_step(
     change = float(system.cost @ step_u + 0.5 * step_u @ system.hessian @ step_u)
     slope = float(system.gradient @ step_u) + system.offset_slope
     largest = float(np.max(np.abs(hull_multiplier), initial=0.0))
-    return _Step(x, _variable_scale(scaling, layout, current), slope, change, step_multipliers, largest, screen.active)
+    return _Step(
+        x, _variable_scale(scaling, layout, current), slope, change, step_multipliers, largest, screen.active,
+        screen.knots,
+    )
 
 
 def _row_derivatives(scaling: _Scaling, current: _Iterate, screen: _Screen) -> np.ndarray:
