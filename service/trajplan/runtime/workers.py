@@ -37,7 +37,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from trajplan.errors import DeadlineExceeded, Overloaded, TrajplanError, Unavailable
 
@@ -116,7 +116,45 @@ def worker_rss_bytes() -> int:
     return int(peak) if sys.platform == "darwin" else int(peak) * 1024  # macOS: bytes; Linux, BSD: KiB
 
 
+def start_worker_process(index: int, robots: Sequence[str]) -> tuple[BaseProcess, Connection]:
+    """Start worker `index` (spawned, one BLAS thread, running `_worker_main`): its process and the parent's end
+    of its duplex pipe. The pool's default `start_worker`."""
+    context = multiprocessing.get_context("spawn")
+    parent_conn, child_conn = context.Pipe(duplex=True)
+    process = context.Process(
+        target=_worker_main,
+        args=(child_conn, tuple(robots)),
+        name=f"trajplan-sqp-{index}",
+        daemon=True,
+    )
+    with _thread_environment():
+        process.start()
+    child_conn.close()
+    return process, parent_conn
+
+
 # ---------------------------------------------------------------------------------------------- parent side
+
+
+class WorkerProcess(Protocol):
+    """What the pool uses of a worker's process: a multiprocessing process, or a stand-in in tests."""
+
+    @property
+    def pid(self) -> int | None: ...
+
+    @property
+    def exitcode(self) -> int | None: ...
+
+    def kill(self) -> None: ...
+
+    def join(self, timeout: float | None = None) -> None: ...
+
+    def is_alive(self) -> bool: ...
+
+
+# start_worker(index, robots) → (a started worker's process, the parent's end of its duplex pipe). The worker
+# sends ("ready", ms) once, then one reply per job it receives, and exits on None or at the pipe's end-of-file.
+WorkerStarter = Callable[[int, Sequence[str]], tuple[WorkerProcess, Connection]]
 
 
 @dataclass(eq=False)
@@ -136,7 +174,7 @@ class _Job:
 @dataclass(eq=False)
 class _Worker:
     index: int
-    process: BaseProcess
+    process: WorkerProcess
     conn: Connection
     started: float
     ready: bool = False
@@ -155,6 +193,8 @@ class WorkerPool:
 
     max_rss_bytes: a worker whose RSS after a job exceeds it is recycled (None: never). long_waypoints: jobs whose
     problem (its `n_waypoints`) has more waypoints are long; at most `long_slots` = max(1, size - 1) run at once.
+
+    start_worker: starts one worker (default `start_worker_process`, a spawned process); tests pass a stand-in.
     """
 
     def __init__(
@@ -170,6 +210,7 @@ class WorkerPool:
         on_restart: Callable[[str], None] | None = None,
         on_depth: Callable[[int], None] | None = None,
         on_ready: Callable[[int], None] | None = None,
+        start_worker: WorkerStarter = start_worker_process,
     ) -> None:
         if size < 1:
             raise ValueError(f"a pool needs at least one worker, got {size}")
@@ -186,7 +227,7 @@ class WorkerPool:
         self._on_restart = on_restart
         self._on_depth = on_depth
         self._on_ready = on_ready
-        self._context = multiprocessing.get_context("spawn")
+        self._start_worker = start_worker
         self._workers: list[_Worker] = []
         self._pending: deque[_Job] = deque()
         self._ids = itertools.count()
@@ -361,16 +402,7 @@ class WorkerPool:
 
     def _spawn(self, index: int) -> _Worker:
         assert self._loop is not None
-        parent_conn, child_conn = self._context.Pipe(duplex=True)
-        process = self._context.Process(
-            target=_worker_main,
-            args=(child_conn, self.robots),
-            name=f"trajplan-sqp-{index}",
-            daemon=True,
-        )
-        with _thread_environment():
-            process.start()
-        child_conn.close()
+        process, parent_conn = self._start_worker(index, self.robots)
         worker = _Worker(index, process, parent_conn, time.monotonic(), ready_future=self._loop.create_future())
         self._loop.add_reader(parent_conn.fileno(), self._readable, worker)
         return worker
