@@ -472,6 +472,7 @@ class WorkerPool:
             if job.attempts < 2 and not expired and not self._closing:
                 self._pending.appendleft(job)  # retried once on the replacement or another worker
                 self._depth_changed()
+                self._dispatch()  # now, where another worker is idle (else when one frees up or says ready)
             else:
                 self._fail(job, Unavailable("the SQP worker planning this request died"))
         self._ready_changed()
