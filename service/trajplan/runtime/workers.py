@@ -350,6 +350,9 @@ class WorkerPool:
         finally:
             for timer in job.timers:
                 timer.cancel()
+            if job in self._pending:  # failed at its deadline, or its caller left, while queued: no longer waiting
+                self._pending.remove(job)
+                self._depth_changed()
 
     def _is_long(self, problem: PlanProblem) -> bool:
         return self.long_waypoints is not None and problem.n_waypoints > self.long_waypoints
