@@ -71,7 +71,7 @@ class FakeWorker:
         """The next job the pool sends this worker: (job id, problem, options)."""
         message = await within(self.inbox.get())
         assert message is not None, f"worker {self.index} was asked to exit, not sent a job"
-        return message  # type: ignore[no-any-return]
+        return message
 
     def reply(self, job_id: int, result: Any, rss_bytes: int = 1 << 20) -> None:
         self.conn.send((job_id, True, result, rss_bytes))
