@@ -499,23 +499,20 @@ def test_a_pool_not_started_refuses_with_unavailable() -> None:
 
 def test_stop_fails_running_and_pending_jobs_with_unavailable_and_refuses_new_ones() -> None:
     async def body() -> None:
-        fakes = FakeWorkers()
-        pool = WorkerPool(2, robots=["test_robot"], queue_size=4, start_worker=fakes)
-        await within(pool.start())
-        first, second = fakes.started
-        running = [submit(pool, "a"), submit(pool, "b")]
-        await first.job()
-        await second.job()
-        pending = submit(pool, "pending")
-        await asyncio.sleep(0)
-        assert pool.depth == 1
-        await within(pool.stop(timeout_s=WAIT_S))
-        for job in [*running, pending]:
-            with pytest.raises(Unavailable, match="shutting down"):
-                await within(job)
-        assert first.asked_to_exit and second.asked_to_exit
-        assert not pool.ready and pool.depth == 0 and pool.pids() == []
-        with pytest.raises(Unavailable, match="not running"):
-            await pool.submit(problem("late"), OPTIONS)
+        async with running_pool(2, queue_size=4) as (pool, (first, second), _):  # its exit stops it again: a no-op
+            running = [submit(pool, "a"), submit(pool, "b")]
+            await first.job()
+            await second.job()
+            pending = submit(pool, "pending")
+            await asyncio.sleep(0)
+            assert pool.depth == 1
+            await within(pool.stop(timeout_s=WAIT_S))
+            for job in [*running, pending]:
+                with pytest.raises(Unavailable, match="shutting down"):
+                    await within(job)
+            assert first.asked_to_exit and second.asked_to_exit  # each sent None, the worker's exit message
+            assert not pool.ready and pool.depth == 0 and pool.pids() == []
+            with pytest.raises(Unavailable, match="not running"):
+                await pool.submit(problem("late"), OPTIONS)
 
     run(body)
