@@ -112,3 +112,19 @@ def test_reduced_objective_is_the_sum_over_spans_of_its_local_maps(n_waypoints: 
     assert np.allclose(cost, want_c + want_g, rtol=1e-10, atol=1e-12)
     assert np.allclose(energy_u, want_e, rtol=1e-10, atol=1e-12)
     assert slope == pytest.approx(want_slope, rel=1e-10, abs=1e-12)
+
+
+@pytest.mark.parametrize("n_spans", [2, 3, 12, 200])
+def test_the_continuity_factor_solves_the_system_and_its_transpose(n_spans: int) -> None:
+    rng = np.random.default_rng(n_spans)
+    value, _, _ = kernel.span_powers(rng.uniform(0.05, 2.0, n_spans))
+    band, _ = kernel.continuity_band(value)
+    n = band.shape[1]
+    dense = np.zeros((n, n))  # the matrix of the band (LAPACK gbsv storage: A[i, j] = band[2b + i − j, j])
+    for j in range(n):
+        for i in range(max(0, j - 3), min(n, j + 4)):
+            dense[i, j] = band[6 + i - j, j]
+    factor = sqp.condensed_qp.ContinuityFactor(band.copy())
+    rhs = rng.normal(size=(n, 5))
+    assert np.allclose(dense @ factor.solve(rhs), rhs, atol=1e-9)
+    assert np.allclose(dense.T @ factor.solve(rhs, transposed=True), rhs, atol=1e-9)
