@@ -77,7 +77,7 @@ class SolverSettings:
     tolerance: float = 1e-6  # primal: constraint violation, in units of the limits
     optimality_tolerance: float = 1e-6  # the QP's predicted decrease, relative to the objective
     screen_threshold: float = 0.5  # rows at or above this fraction of their limit enter the QP
-    condense_below: int = 64  # QPs with at most this many independent variables are condensed (dense)
+    condense_below: int = 100  # QPs with at most this many independent variables are condensed (dense)
 
 
 @dataclass(frozen=True)
@@ -200,7 +200,7 @@ def _warm_up_cases() -> list[tuple[PlanProblem, int, int]]:
     waypoints = np.array([[0.0, 0.0], [0.5, -0.3], [1.0, 0.2], [0.4, 0.6]])
     moving = EndStates(0.1 * ones, 0.0 * ones, -0.1 * ones, 0.0 * ones)
     at_rest = PlanProblem("warm-up", waypoints, limits, 0.5)
-    return [(at_rest, 1, 64), (PlanProblem("warm-up", waypoints, limits, 0.5, moving), 2, 64), (at_rest, 2, 0)]
+    return [(at_rest, 1, 100), (PlanProblem("warm-up", waypoints, limits, 0.5, moving), 2, 100), (at_rest, 2, 0)]
 
 
 class SqpSolver:
