@@ -41,9 +41,13 @@ ENV PATH=/opt/venv/bin:$PATH \
 RUN groupadd --system --gid 10001 trajplan \
  && useradd --system --uid 10001 --gid trajplan --home-dir /app --no-create-home --shell /usr/sbin/nologin trajplan
 COPY --from=build /opt/venv /opt/venv
-# The engine's numba kernels compiled into their cache beside the installed sources, as root before the switch to
-# the service's user, so that a worker loads them in tenths of a second instead of compiling them (seconds).
-RUN python -c "from trajplan.core.sqp import SqpSolver; SqpSolver().warm_up()"
+# The engine's numba kernels compiled at build into a cache the service's user owns: numba only uses a cache
+# directory it can write to (the installed sources' __pycache__ is root's), and a worker then loads the kernels
+# in tenths of a second instead of compiling them (seconds) before it says ready.
+ENV NUMBA_CACHE_DIR=/var/cache/trajplan/numba
+RUN mkdir -p "$NUMBA_CACHE_DIR" \
+ && python -c "from trajplan.core.sqp import SqpSolver; SqpSolver().warm_up()" \
+ && chown -R 10001:10001 /var/cache/trajplan
 WORKDIR /app
 USER 10001:10001
 EXPOSE 8000 50051
