@@ -128,3 +128,27 @@ def test_the_continuity_factor_solves_the_system_and_its_transpose(n_spans: int)
     rhs = rng.normal(size=(n, 5))
     assert np.allclose(dense @ factor.solve(rhs), rhs, atol=1e-9)
     assert np.allclose(dense.T @ factor.solve(rhs, transposed=True), rhs, atol=1e-9)
+
+
+def test_the_span_kernel_matches_the_bezier_maths_and_its_own_derivatives() -> None:
+    """span_terms' rows against spline.span_bezier / hull_ordinates on the same end states, its h-derivatives
+    against central differences, its jerk energy against spline.span_jerk_energy."""
+    from trajplan.core.spline import hull_ordinates, span_bezier, span_jerk_energy
+
+    rng = np.random.default_rng(5)
+    spans, states = rng.uniform(0.2, 1.5, 7), rng.normal(size=(7, 3, 6))
+    terms = kernel.span_terms(spans, states)
+    for s in range(7):
+        b, d, e, f = span_bezier(spans[s], *states[s].T)
+        hull = np.concatenate([np.stack(x) for x in hull_ordinates(b, d, e, f)])  # (R_all, K)
+        limits = np.concatenate([np.full(len(x), kind) for kind, x in enumerate(hull_ordinates(b, d, e, f))])
+        for kind in range(4):  # every kernel row of a kind is one of the spline's ordinates of that kind
+            rows = terms.rows[s][:, kernel.ROW_LIMIT == kind]
+            reference = hull[limits == kind]
+            assert all(np.isclose(reference, row[None, :], rtol=1e-9, atol=1e-9).all(axis=1).any() for row in rows.T)
+        assert np.allclose(terms.energy[s], span_jerk_energy(spans[s], f), rtol=1e-9)
+    step = 1e-6
+    ahead, behind = kernel.span_terms(spans + step, states), kernel.span_terms(spans - step, states)
+    assert np.allclose(terms.d_h, (ahead.rows - behind.rows) / (2 * step), rtol=1e-5, atol=1e-5)
+    assert np.allclose(terms.dd_h, (ahead.d_h - behind.d_h) / (2 * step), rtol=1e-5, atol=1e-4)
+    assert np.allclose(terms.energy_d_h, (ahead.energy - behind.energy) / (2 * step), rtol=1e-5, atol=1e-5)

@@ -129,39 +129,36 @@ def _powers(h: float) -> np.ndarray:
 @njit(cache=True)
 def span_powers(spans: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """C_rj h^E_rj (S, R, 6) and its first and second derivatives in h: the rows' linear maps of the end states."""
-    n_spans, n_rows = spans.size, COEFFICIENTS.shape[0]
-    value = np.empty((n_spans, n_rows, 6))
-    first = np.empty((n_spans, n_rows, 6))
-    second = np.empty((n_spans, n_rows, 6))
-    for s in range(n_spans):
-        h = spans[s]
-        powers = _powers(h)
-        for r in range(n_rows):
-            for j in range(6):
-                exponent = EXPONENTS[r, j]
-                v = COEFFICIENTS[r, j] * powers[_INT_EXPONENTS[r, j] + 5]
-                value[s, r, j] = v
-                first[s, r, j] = v * exponent / h
-                second[s, r, j] = v * exponent * (exponent - 1) / (h * h)
-    return value, first, second
+    return _scaled_powers(spans, COEFFICIENTS, EXPONENTS, _INT_EXPONENTS)
 
 
 @njit(cache=True)
 def _energy_powers(spans: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    n_spans = spans.size
-    value = np.empty((n_spans, 6, 6))
-    first = np.empty((n_spans, 6, 6))
-    second = np.empty((n_spans, 6, 6))
+    """M_ij h^(d_i + d_j − 5) (S, 6, 6) and its first and second derivatives in h: the jerk energy's quadratic
+    form in the end states."""
+    return _scaled_powers(spans, ENERGY_MATRIX, ENERGY_EXPONENTS, _INT_ENERGY_EXPONENTS)
+
+
+@njit(cache=True)
+def _scaled_powers(
+    spans: np.ndarray, coefficients: np.ndarray, exponents: np.ndarray, int_exponents: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """coefficients (A, B) × h^exponents for every span h, with the first and second derivatives in h: (S, A, B)
+    each. int_exponents: the same exponents as integers in −5 .. 2 (the powers come from `_powers`)."""
+    n_spans, n_a, n_b = spans.size, coefficients.shape[0], coefficients.shape[1]
+    value = np.empty((n_spans, n_a, n_b))
+    first = np.empty((n_spans, n_a, n_b))
+    second = np.empty((n_spans, n_a, n_b))
     for s in range(n_spans):
         h = spans[s]
         powers = _powers(h)
-        for i in range(6):
-            for j in range(6):
-                exponent = ENERGY_EXPONENTS[i, j]
-                v = ENERGY_MATRIX[i, j] * powers[_INT_ENERGY_EXPONENTS[i, j] + 5]
-                value[s, i, j] = v
-                first[s, i, j] = v * exponent / h
-                second[s, i, j] = v * exponent * (exponent - 1) / (h * h)
+        for a in range(n_a):
+            for b in range(n_b):
+                exponent = exponents[a, b]
+                v = coefficients[a, b] * powers[int_exponents[a, b] + 5]
+                value[s, a, b] = v
+                first[s, a, b] = v * exponent / h
+                second[s, a, b] = v * exponent * (exponent - 1) / (h * h)
     return value, first, second
 
 

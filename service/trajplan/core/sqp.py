@@ -620,12 +620,7 @@ class _QpData:
 
 
 def _qp_data(
-    scaling: _Scaling,
-    layout: _Layout,
-    current: _Iterate,
-    multipliers: np.ndarray | None,
-    settings: SolverSettings,
-    extra_rows: tuple[np.ndarray, np.ndarray] | None,
+    scaling: _Scaling, layout: _Layout, current: _Iterate, multipliers: np.ndarray | None, screen: _Screen
 ) -> _QpData:
     n = layout.n_vars
     scale = _variable_scale(scaling, layout, current)
@@ -646,7 +641,6 @@ def _qp_data(
         (np.concatenate(eq_vals), (np.concatenate(eq_rows), np.concatenate(eq_cols))), shape=(2 * knots.size, n)
     )
 
-    screen = _Screen.create(scaling, current, multipliers, settings, extra_rows)
     active, s_idx, k_idx, r_idx, hull_rows, sign = (
         screen.active, screen.s_idx, screen.k_idx, screen.r_idx, screen.hull_rows, screen.sign
     )
@@ -672,28 +666,24 @@ def _solve_qp(
     settings: SolverSettings,
     extra_rows: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> _Step | None:
-    """One QP around `current`, condensed onto the spans and free positions (dense, DAQP) for short paths and
-    sparse (PIQP) for long ones; None when the QP solver fails."""
+    """One QP around `current` over the rows `_Screen` holds, condensed onto the spans and free positions (dense,
+    DAQP) for short paths and sparse (PIQP) for long ones; None when the QP solver fails."""
+    screen = _Screen.create(scaling, current, multipliers, settings, extra_rows)
     independent = layout.n_spans + layout.free_knots.size * layout.dof
     if independent <= settings.condense_below:
-        step = _condensed_step(scaling, layout, current, multipliers, settings, extra_rows)
+        step = _condensed_step(scaling, layout, current, multipliers, screen)
         if step is not None:
             return step
-    step = _sparse_step(scaling, layout, current, multipliers, settings, extra_rows)
+    step = _sparse_step(scaling, layout, current, multipliers, screen)
     if step is None and settings.condense_below < independent <= _CONDENSE_AT_MOST:
-        step = _condensed_step(scaling, layout, current, multipliers, settings, extra_rows)  # PIQP stalls on some
+        step = _condensed_step(scaling, layout, current, multipliers, screen)  # PIQP stalls on some
     return step
 
 
 def _sparse_step(
-    scaling: _Scaling,
-    layout: _Layout,
-    current: _Iterate,
-    multipliers: np.ndarray | None,
-    settings: SolverSettings,
-    extra_rows: tuple[np.ndarray, np.ndarray] | None,
+    scaling: _Scaling, layout: _Layout, current: _Iterate, multipliers: np.ndarray | None, screen: _Screen
 ) -> _Step | None:
-    data = _qp_data(scaling, layout, current, multipliers, settings, extra_rows)
+    data = _qp_data(scaling, layout, current, multipliers, screen)
     solved = _sparse_solution(layout, data, elastic=current.violation > 0.0)
     if solved is None:
         return None
@@ -747,19 +737,13 @@ def _sparse_solution(
 
 
 def _condensed_step(
-    scaling: _Scaling,
-    layout: _Layout,
-    current: _Iterate,
-    multipliers: np.ndarray | None,
-    settings: SolverSettings,
-    extra_rows: tuple[np.ndarray, np.ndarray] | None,
+    scaling: _Scaling, layout: _Layout, current: _Iterate, multipliers: np.ndarray | None, screen: _Screen
 ) -> _Step | None:
     """The QP condensed onto the independent variables u (`condensed_qp`): the knot velocities and
     accelerations follow from the continuity equations. The reduced Hessian WᵀHW (exact, with the jerk term's
     global part) is eigen-clipped as a whole, so the step is Newton's where the problem is convex; DAQP (dual
     active set) solves the dense QP. None when DAQP fails (the caller falls back to the sparse QP)."""
     system = _CondensedSystem.create(scaling, layout, current, multipliers)
-    screen = _Screen.create(scaling, current, multipliers, settings, extra_rows)
     row_derivatives = _row_derivatives(scaling, current, screen)
     rows, upper, lower, knot_rows, knot_offset = condensed_qp.qp_arrays(
         current.spans, system.sensitivity, system.offset, system.free_slot, screen.s_idx, screen.k_idx,
