@@ -718,7 +718,7 @@ def _sparse_solution(
         cost, lower, upper = np.append(cost, ELASTIC_PRICE), np.append(lower, 0.0), np.append(upper, np.inf)
     solver = piqp.SparseSolver()
     solver.settings.verbose = False
-    solver.settings.max_iter = 200
+    solver.settings.max_iter = 60  # a QP that needs more is degenerate: its primal-feasible point is taken
     solver.settings.eps_abs = solver.settings.eps_rel = 1e-6  # the SQP stops at 1e-6 of the objective
     solver.settings.reg_lower_limit = 1e-8  # below it the KKT factorisation lost the dual on long paths
     solver.setup(hessian, cost, a_eq, data.b_eq, g_matrix, np.full(m, -np.inf), data.g_upper, lower, upper)
