@@ -143,7 +143,7 @@ def test_the_span_kernel_matches_the_bezier_maths_and_its_own_derivatives() -> N
         hull = np.concatenate([np.stack(x) for x in hull_ordinates(b, d, e, f)])  # (R_all, K)
         limits = np.concatenate([np.full(len(x), kind) for kind, x in enumerate(hull_ordinates(b, d, e, f))])
         for kind in range(4):  # every kernel row of a kind is one of the spline's ordinates of that kind
-            rows = terms.rows[s][:, kernel.ROW_LIMIT == kind]
+            rows = terms.rows[s][:, kind == kernel.ROW_LIMIT]
             reference = hull[limits == kind]
             assert all(np.isclose(reference, row[None, :], rtol=1e-9, atol=1e-9).all(axis=1).any() for row in rows.T)
         assert np.allclose(terms.energy[s], span_jerk_energy(spans[s], f), rtol=1e-9)

@@ -78,6 +78,9 @@ class SolverSettings:
     optimality_tolerance: float = 1e-6  # the QP's predicted decrease, relative to the objective
     screen_threshold: float = 0.5  # rows at or above this fraction of their limit enter the QP
     condense_below: int = 100  # QPs with at most this many independent variables are condensed (dense)
+    # ... and at most this many where knot positions are variables too (more knots per interval): condensed,
+    # those QPs left a 12-waypoint path 1e-4 outside its position range that the sparse QP planned (loadtest seed 0)
+    condense_free_below: int = 64
 
 
 @dataclass(frozen=True)
@@ -200,7 +203,7 @@ def _warm_up_cases() -> list[tuple[PlanProblem, int, int]]:
     waypoints = np.array([[0.0, 0.0], [0.5, -0.3], [1.0, 0.2], [0.4, 0.6]])
     moving = EndStates(0.1 * ones, 0.0 * ones, -0.1 * ones, 0.0 * ones)
     at_rest = PlanProblem("warm-up", waypoints, limits, 0.5)
-    return [(at_rest, 1, 100), (PlanProblem("warm-up", waypoints, limits, 0.5, moving), 2, 100), (at_rest, 2, 0)]
+    return [(at_rest, 1, 64), (PlanProblem("warm-up", waypoints, limits, 0.5, moving), 2, 64), (at_rest, 2, 0)]
 
 
 class SqpSolver:
@@ -217,7 +220,8 @@ class SqpSolver:
         it took [s]: seconds on a fresh install, tenths of a second from the cache."""
         began = time.perf_counter()
         for problem, knots_per_interval, condense_below in _warm_up_cases():
-            solver = SqpSolver(SolverSettings(max_iterations=3, condense_below=condense_below))
+            settings = SolverSettings(max_iterations=3, condense_below=condense_below, condense_free_below=condense_below)
+            solver = SqpSolver(settings)
             n_spans = knots_per_interval * (problem.n_waypoints - 1)
             positions = np.repeat(problem.waypoints, knots_per_interval, axis=0)[: n_spans + 1]
             spans = np.full(n_spans, 1.0 / knots_per_interval)
@@ -670,12 +674,13 @@ def _solve_qp(
     DAQP) for short paths and sparse (PIQP) for long ones; None when the QP solver fails."""
     screen = _Screen.create(scaling, current, multipliers, settings, extra_rows)
     independent = layout.n_spans + layout.free_knots.size * layout.dof
-    if independent <= settings.condense_below:
+    condense_below = settings.condense_free_below if layout.free_knots.size else settings.condense_below
+    if independent <= condense_below:
         step = _condensed_step(scaling, layout, current, multipliers, screen)
         if step is not None:
             return step
     step = _sparse_step(scaling, layout, current, multipliers, screen)
-    if step is None and settings.condense_below < independent <= _CONDENSE_AT_MOST:
+    if step is None and condense_below < independent <= _CONDENSE_AT_MOST:
         step = _condensed_step(scaling, layout, current, multipliers, screen)  # PIQP stalls on some
     return step
 
