@@ -219,9 +219,8 @@ class SqpSolver:
         problems (condensed and sparse, at rest and moving), so that no request pays for it. Returns the time
         it took [s]: seconds on a fresh install, tenths of a second from the cache."""
         began = time.perf_counter()
-        for problem, knots_per_interval, condense_below in _warm_up_cases():
-            settings = SolverSettings(max_iterations=3, condense_below=condense_below, condense_free_below=condense_below)
-            solver = SqpSolver(settings)
+        for problem, knots_per_interval, below in _warm_up_cases():
+            solver = SqpSolver(SolverSettings(max_iterations=3, condense_below=below, condense_free_below=below))
             n_spans = knots_per_interval * (problem.n_waypoints - 1)
             positions = np.repeat(problem.waypoints, knots_per_interval, axis=0)[: n_spans + 1]
             spans = np.full(n_spans, 1.0 / knots_per_interval)
