@@ -43,7 +43,8 @@ RUN groupadd --system --gid 10001 trajplan \
 COPY --from=build /opt/venv /opt/venv
 # The engine's numba kernels compiled at build into a cache the service's user owns: numba only uses a cache
 # directory it can write to (the installed sources' __pycache__ is root's), and a worker then loads the kernels
-# in tenths of a second instead of compiling them (seconds) before it says ready.
+# in tenths of a second instead of compiling them (seconds) before it says ready. The cache is per CPU model: on
+# a host with another CPU the first workers compile again (within the start period) and keep the result there.
 ENV NUMBA_CACHE_DIR=/var/cache/trajplan/numba
 RUN mkdir -p "$NUMBA_CACHE_DIR" \
  && python -c "from trajplan.core.sqp import SqpSolver; SqpSolver().warm_up()" \
