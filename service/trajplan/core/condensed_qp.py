@@ -281,31 +281,23 @@ def reduced_objective(
 def qp_arrays(
     spans: np.ndarray, sensitivity: np.ndarray, offset: np.ndarray, free_slot: np.ndarray,
     row_spans: np.ndarray, row_joints: np.ndarray, row_derivatives: np.ndarray, row_values: np.ndarray,
-    velocities: np.ndarray, accelerations: np.ndarray, velocity_limit: np.ndarray, acceleration_limit: np.ndarray,
-    free_positions: np.ndarray, position_lower: np.ndarray, position_upper: np.ndarray, bound: float,
-    min_span: float, max_growth: float, max_position_step: float,
+    velocity_limit: np.ndarray, acceleration_limit: np.ndarray, u_lower: np.ndarray, u_upper: np.ndarray,
+    knot_lower: np.ndarray, knot_upper: np.ndarray, bound: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """DAQP's rows and bounds over (u, σ) (σ ≥ 0 the elastic slack of the hull rows, priced by the caller):
-    rows (M + n_k, n_u + 1), upper and lower (n_u + 1 + M + n_k,) with the n_u + 1 simple bounds first: the
-    spans' trust region (shrink by at most half, grow by `max_growth`), the free positions' step (within the
-    position range and ±`max_position_step`), then the M held hull rows (value `row_values` (M,), signed and
-    limit-relative, with `row_derivatives` (M, 7) in the local variables), then the n_k = 2(S − 1)K inner-knot
-    velocity and acceleration bounds (layout order: every velocity, knot-major, then every acceleration). Each
-    bound allows u = 0. Also returns the knot-state rows (n_k, n_u) and offsets (n_k,) in limit units: the
-    knot states' steps are rows · u + offsets."""
+    rows (M + n_k, n_u + 1), upper and lower (n_u + 1 + M + n_k,) with the n_u + 1 simple bounds first (u's box
+    `u_lower`/`u_upper`, then σ's), then the M held hull rows (value `row_values` (M,), signed and limit-relative,
+    with `row_derivatives` (M, 7) in the local variables), then the n_k = 2(S − 1)K inner-knot velocity and
+    acceleration bounds (layout order: every velocity, knot-major, then every acceleration; `knot_lower`/
+    `knot_upper` their box in limit units, as the full-space QP has it). Also returns the knot-state rows
+    (n_k, n_u) and offsets (n_k,) in limit units: the knot states' steps are rows · u + offsets."""
     n_spans, dof, n_u = spans.size, sensitivity.shape[0], sensitivity.shape[2]
     m = row_spans.size
     n_knot = 2 * (n_spans - 1) * dof
     rows = np.zeros((m + n_knot, n_u + 1))
     upper = np.empty(n_u + 1 + m + n_knot)
     lower = np.empty(n_u + 1 + m + n_knot)
-    for s in range(n_spans):
-        lower[s] = min(max(-0.5, (min_span - spans[s]) / spans[s]), 0.0)
-        upper[s] = max_growth
-    for i in range(free_positions.size):
-        k = i % dof
-        lower[n_spans + i] = min(max(position_lower[k] - free_positions[i], -max_position_step), 0.0)
-        upper[n_spans + i] = max(min(position_upper[k] - free_positions[i], max_position_step), 0.0)
+    lower[:n_u], upper[:n_u] = u_lower, u_upper
     lower[n_u], upper[n_u] = 0.0, np.inf
     for i in range(m):
         w, o = local_map(row_spans[i], row_joints[i], spans, sensitivity, offset, free_slot, n_u)
@@ -322,31 +314,12 @@ def qp_arrays(
                 index = c * half + (knot - 1) * dof + k
                 z = 2 * (knot - 1) + c
                 limit = velocity_limit[k] if c == 0 else acceleration_limit[k]
-                state = (velocities if c == 0 else accelerations)[knot, k] / limit
                 knot_rows[index] = sensitivity[k, z] / limit
                 knot_offset[index] = offset[k, z] / limit
                 rows[m + index, :n_u] = knot_rows[index]
-                upper[n_u + 1 + m + index] = max(bound - state, 0.0) - knot_offset[index]
-                lower[n_u + 1 + m + index] = min(-bound - state, 0.0) - knot_offset[index]
+                upper[n_u + 1 + m + index] = knot_upper[index] - knot_offset[index]
+                lower[n_u + 1 + m + index] = knot_lower[index] - knot_offset[index]
     return rows, upper, lower, knot_rows, knot_offset
-
-
-@njit(cache=True)
-def hull_rows(
-    spans: np.ndarray, sensitivity: np.ndarray, offset: np.ndarray, free_slot: np.ndarray,
-    row_spans: np.ndarray, row_joints: np.ndarray, row_derivatives: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The screened hull rows in u: matrix (M, n_u) and each row's change at u = 0 (M,) from the offset.
-    row_derivatives (M, 7): each row's factor × its gradient in the local variables of (row_spans, row_joints)."""
-    n_u = sensitivity.shape[2]
-    m = row_spans.size
-    matrix = np.zeros((m, n_u))
-    shift = np.zeros(m)
-    for i in range(m):
-        w, o = local_map(row_spans[i], row_joints[i], spans, sensitivity, offset, free_slot, n_u)
-        matrix[i] = row_derivatives[i] @ w
-        shift[i] = row_derivatives[i] @ o
-    return matrix, shift
 
 
 @njit(cache=True)

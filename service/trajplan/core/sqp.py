@@ -167,8 +167,6 @@ class _Scaling:
         self.lower, self.upper = limits.position_lower, limits.position_upper
         # the waypoints' own position rows (I, K): limit-relative from the range's centre, 0 for continuous joints
         self.waypoint_rows = np.where(bounded, (problem.waypoints - self.centre) * inverse[0], 0.0)
-        self.position_lower = np.where(bounded, limits.position_lower, -np.inf)  # (K,) [rad], ±inf: continuous
-        self.position_upper = np.where(bounded, limits.position_upper, np.inf)
         self.jerk_weight = problem.jerk_weight
         self.problem = problem
         states = problem.states
@@ -477,14 +475,12 @@ def _clipped(blocks: np.ndarray) -> np.ndarray:
     return np.einsum("...ij,...j,...kj->...ik", vectors, values, vectors)
 
 
-def _assembled(blocks: np.ndarray, index: np.ndarray, n: int, upper_only: bool) -> sp.csc_matrix:
-    """The (n, n) sparse sum of the blocks at their indices (upper triangle only, or whole), plus a proximal
-    1e-9 on the diagonal."""
+def _assembled(blocks: np.ndarray, index: np.ndarray, n: int) -> sp.csc_matrix:
+    """The upper triangle of the (n, n) sparse sum of the blocks at their indices (PIQP reads only that), plus a
+    proximal 1e-9 on the diagonal."""
     rows = np.broadcast_to(index[..., :, None], blocks.shape)
     cols = np.broadcast_to(index[..., None, :], blocks.shape)
-    keep = (rows >= 0) & (cols >= 0)
-    if upper_only:
-        keep &= rows <= cols
+    keep = (rows >= 0) & (cols >= 0) & (rows <= cols)
     diagonal = np.arange(n)
     values = np.concatenate([blocks[keep], np.full(n, 1e-9)])
     return sp.csc_matrix(
@@ -712,7 +708,7 @@ def _sparse_solution(
     ELASTIC_PRICE) relaxes every hull row; without, the iterate is inside every row, so x = 0 is feasible."""
     n = layout.n_vars
     extra = 1 if elastic else 0
-    hessian = _assembled(_clipped(data.blocks), data.index, n + extra, upper_only=True)
+    hessian = _assembled(_clipped(data.blocks), data.index, n + extra)
     m = data.g_upper.size
     g_matrix, a_eq = data.g_matrix, data.a_eq
     cost, lower, upper = data.gradient, data.lower, data.upper
@@ -749,12 +745,13 @@ def _condensed_step(
     active set) solves the dense QP. None when DAQP fails (the caller falls back to the sparse QP)."""
     system = _CondensedSystem.create(scaling, layout, current, multipliers)
     row_derivatives = _row_derivatives(scaling, current, screen)
+    box_lower, box_upper = _variable_bounds(scaling, layout, current)
+    knots = slice(layout.n_spans, layout.n_spans + 2 * (layout.n_spans - 1) * layout.dof)
     rows, upper, lower, knot_rows, knot_offset = condensed_qp.qp_arrays(
         current.spans, system.sensitivity, system.offset, system.free_slot, screen.s_idx, screen.k_idx,
         row_derivatives, screen.sign * current.hull[screen.s_idx, screen.k_idx, screen.r_idx],
-        current.velocities, current.accelerations, scaling.velocity, scaling.acceleration,
-        current.positions[layout.free_knots].ravel(), scaling.position_lower, scaling.position_upper, _BOUND,
-        MIN_SPAN_S, MAX_STEP_GROWTH, MAX_POSITION_STEP,
+        scaling.velocity, scaling.acceleration, box_lower[system.u_columns], box_upper[system.u_columns],
+        box_lower[knots], box_upper[knots], _BOUND,
     )
     n_u, m = system.hessian.shape[0], screen.s_idx.size
     held = np.concatenate([screen.knots[1:-1, :, 0].ravel(), screen.knots[1:-1, :, 1].ravel()])
