@@ -71,12 +71,17 @@ def test_condensed_linearisation_matches_finite_differences(n_waypoints: int, kn
         # every row but those the iterate sets to 0 (an inner knot's jerk, held by its left span)
         screen = sqp._Screen.create(scaling, current, None, sqp.SolverSettings(screen_threshold=1e-12), None)
         derivatives = sqp._row_derivatives(scaling, current, screen)
-        rows, _ = sqp.condensed_qp.hull_rows(
+        n_knot = 2 * (layout.n_spans - 1) * layout.dof
+        rows, _, _, knot_rows, _ = sqp.condensed_qp.qp_arrays(
             current.spans, system.sensitivity, system.offset, system.free_slot, screen.s_idx, screen.k_idx,
-            derivatives,
-        )
+            derivatives, np.zeros(screen.s_idx.size), scaling.velocity, scaling.acceleration, np.zeros(n_u),
+            np.zeros(n_u), np.zeros(n_knot), np.zeros(n_knot), 1.0,
+        )  # the rows DAQP gets: the held hull rows first, then the knot states (in limit units)
         expected = screen.sign * hull[screen.s_idx, screen.k_idx, screen.r_idx]
-        assert np.allclose(rows[:, column], expected, rtol=1e-5, atol=1e-6)
+        assert np.allclose(rows[: screen.s_idx.size, column], expected, rtol=1e-5, atol=1e-6)
+        if layout.n_spans > 1:
+            knot_velocity = velocity / scaling.velocity  # (S − 1, K), knot-major as the layout orders them
+            assert np.allclose(knot_rows[: n_knot // 2, column], knot_velocity.ravel(), rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.parametrize(("n_waypoints", "knots_per_interval"), [(2, 1), (7, 1), (5, 2), (4, 3)])
