@@ -21,10 +21,9 @@ import numpy as np
 from numba import njit
 from scipy.linalg import get_lapack_funcs
 
-from trajplan.core.span_kernel import BANDWIDTH, JERK_END, JERK_START, SNAP_END, SNAP_START, continuity_coefficients
+from trajplan.core.span_kernel import BANDWIDTH, EQUATION_ROWS, continuity_coefficients
 
 (_GBTRF,) = get_lapack_funcs(("gbtrf",), (np.zeros(1),))
-_EQUATION_ROWS = np.array([[JERK_END, JERK_START], [SNAP_END, SNAP_START]])
 
 
 class ContinuityFactor:
@@ -110,7 +109,7 @@ def sensitivity_rhs(
     for knot in range(1, n_spans):
         for q in range(2):
             row = 2 * (knot - 1) + q
-            end_row, start_row = _EQUATION_ROWS[q, 0], _EQUATION_ROWS[q, 1]
+            end_row, start_row = EQUATION_ROWS[q, 0], EQUATION_ROWS[q, 1]
             scale = row_scale[row]
             coefficients = continuity_coefficients(value, knot, q)
             for k in range(dof):

@@ -1,5 +1,6 @@
 """The per-span kernel of the engine: every constrained quantity of one knot span, with its exact first and second
-derivatives, evaluated for all spans and joints at once (numpy, no code generation, no build per path length).
+derivatives, evaluated for all spans and joints at once in loops compiled once (numba, cached on disk; nothing
+built per path length), and the C⁴ conditions between spans as one banded system.
 
 On a span of length h a joint's quintic is fixed by its end states z = (p0, v0, a0, p1, v1, a1). Every Bézier
 ordinate the optimiser bounds (`spline.hull_ordinates`), the jerk and snap at both ends (for C⁴ continuity) and
@@ -202,7 +203,7 @@ def _contract(value, first, second, e_value, e_first, e_second, states):
 # 2(i − 1) + q at inner knot i (q = 0 jerk, 1 snap). Each equation touches knots i − 1, i, i + 1: bandwidth 3
 # both sides, stored as LAPACK's gbsv wants it (3 extra rows for the pivoting's fill).
 BANDWIDTH = 3
-_EQUATION_ROWS = np.array([[JERK_END, JERK_START], [SNAP_END, SNAP_START]])
+EQUATION_ROWS = np.array([[JERK_END, JERK_START], [SNAP_END, SNAP_START]])  # (end row, start row) per q
 (_GBSV,) = get_lapack_funcs(("gbsv",), (np.zeros(1),))
 
 
@@ -210,7 +211,7 @@ _EQUATION_ROWS = np.array([[JERK_END, JERK_START], [SNAP_END, SNAP_START]])
 def continuity_coefficients(value: np.ndarray, knot: int, q: int) -> np.ndarray:
     """(3, 3): the coefficient of (p, v, a) of knots knot − 1, knot, knot + 1 in equation q at inner `knot`,
     from `span_powers`' value (S, R, 6). The equation reads row_end(span knot − 1) − row_start(span knot) = 0."""
-    end_row, start_row = _EQUATION_ROWS[q, 0], _EQUATION_ROWS[q, 1]
+    end_row, start_row = EQUATION_ROWS[q, 0], EQUATION_ROWS[q, 1]
     out = np.empty((3, 3))
     for c in range(3):
         out[0, c] = value[knot - 1, end_row, c]

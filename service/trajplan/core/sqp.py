@@ -4,20 +4,22 @@ Variables: the span lengths h (S,) [s] and, at the S − 1 inner knots, each joi
 with `knots_per_interval` m > 1 also the position at every knot that is not a waypoint. Each span's quintic
 follows from its end states, so every hull row (`span_kernel`) touches one span and its two knots, and C⁴
 continuity (jerk and snap equal on both sides of an inner knot) is an equality on two neighbouring spans: the
-QP is banded, and its cost is linear in the path length. No solver is built per path length: the kernel is
-closed-form numpy.
+full-space QP is banded, its cost linear in the path length. No solver is built per path length: the kernel is
+closed form, in loops compiled once (numba, `span_kernel`, `condensed_qp`) and cached on disk.
 
 Each iteration:
 1. the iterate is projected onto the interpolation conditions: the knot velocities and accelerations are those
-   of the interpolating spline through the knot positions (`spline.interpolate`), so every iterate passes every
-   waypoint exactly and is C⁴;
-2. the QP takes the rows near activity (|row| ≥ `screen_threshold` of its limit, or active in the last QP); a
-   step that leaves a row outside is re-solved with that row added, so nothing is dropped unseen;
+   of the C⁴ spline through the knot positions (`span_kernel.knot_derivatives`, one banded LU for all joints),
+   so every iterate passes every waypoint exactly;
+2. the QP takes the rows near activity (|row| ≥ `screen_threshold` of its limit, or active in the last QP; the
+   condensed QP screens the knot-state bounds the same way); a step that leaves a row outside is re-solved with
+   that row added, so nothing is dropped unseen;
 3. its Hessian is the exact Hessian of the Lagrangian (the kernel's second derivatives weighted by the last
-   QP's multipliers, plus the jerk term's curvature). Short paths (≤ `condense_below` independent variables)
-   are condensed onto the spans and free positions, the reduced Hessian eigen-clipped as a whole and the dense
-   QP solved by DAQP; long ones stay in the sparse full space, the Hessian eigen-clipped per span and joint, and
-   go to PIQP (a proximal interior-point method on the sparse KKT system);
+   QP's multipliers, plus the jerk term's curvature). Short paths (≤ `condense_below` independent variables,
+   `condense_free_below` with free knot positions) are condensed onto the spans and free positions,
+   the reduced Hessian eigen-clipped as a whole and the dense QP solved by DAQP; long ones stay in the sparse
+   full space, the Hessian eigen-clipped per span and joint, and go to PIQP (a proximal interior-point method on
+   the sparse KKT system);
 4. the step is scaled uniformly in time to its best feasible scale (closed form at rest; with moving ends searched
    on the trajectory's three parts, `time_scaling`, and kept only where it lowers the merit), and a backtracking
    line search on the l1 merit f + ρ·(violation) accepts it.
