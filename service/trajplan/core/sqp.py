@@ -78,6 +78,10 @@ class SolverSettings:
     max_iterations: int = 60
     tolerance: float = 1e-6  # primal: constraint violation, in units of the limits
     optimality_tolerance: float = 1e-6  # the QP's predicted decrease, relative to the objective
+    # A full step predicted to gain at most this (relative), that gained what it predicted (within
+    # `_MODEL_AGREEMENT`) and left every limit kept, ends the solve: the next QP would confirm convergence at
+    # another QP's cost (see `_final_step`).
+    final_step_tolerance: float = 1e-4
     screen_threshold: float = 0.5  # rows at or above this fraction of their limit enter the QP
     condense_below: int = 100  # QPs with at most this many independent variables are condensed (dense)
     # ... and at most this many where knot positions are variables too (more knots per interval): condensed,
@@ -246,7 +250,7 @@ class SqpSolver:
         penalty = 1.0
         history: list[float] = []
         status, converged, iteration = SolverStatus.MAX_ITERATIONS, False, 0
-        last_duration = 0.0
+        last_duration, last_predicted = 0.0, np.inf
         for iteration in range(1, self.settings.max_iterations + 1):
             began = time.monotonic()
             if deadline is not None and began + last_duration > deadline:
@@ -265,13 +269,18 @@ class SqpSolver:
             ):
                 status, converged = SolverStatus.CONVERGED, True
                 break
-            accepted = _line_search(scaling, layout, current, step, full_step, penalty)
-            if accepted is None:
+            searched = _line_search(scaling, layout, current, step, full_step, penalty)
+            if searched is None:
                 status = SolverStatus.LINE_SEARCH_FAILED
                 converged = current.violation <= self.settings.tolerance and predicted <= 1e-4 * abs(current.objective)
                 break
+            accepted, alpha = searched
             history.append(accepted.objective + penalty * accepted.violation)
-            current = accepted
+            final = alpha == 1.0 and _final_step(current, accepted, predicted, last_predicted, self.settings)
+            current, last_predicted = accepted, predicted
+            if final:
+                status, converged = SolverStatus.CONVERGED, True
+                break
             last_duration = time.monotonic() - began
             if len(history) > _STALL_ITERATIONS and history[-_STALL_ITERATIONS - 1] - history[-1] <= (
                 self.settings.optimality_tolerance * (1.0 + abs(history[-1]))
@@ -286,6 +295,29 @@ class SqpSolver:
             return_status=status,
             solve_ms=(time.perf_counter() - start) * 1e3,
         )
+
+
+_MODEL_AGREEMENT = 0.1  # |achieved − predicted| decrease, relative to the prediction
+_FAST_CONTRACTION = 0.1  # predicted decrease over the previous step's
+
+
+def _final_step(
+    current: _Iterate, accepted: _Iterate, predicted: float, previous: float, settings: SolverSettings
+) -> bool:
+    """Whether the full step from `current` to `accepted` ends the solve: it kept every limit, its QP predicted a
+    decrease of at most `final_step_tolerance` (relative to the objective) and at most `_FAST_CONTRACTION` of the
+    `previous` step's, and the objective fell by the prediction within `_MODEL_AGREEMENT`. The iteration is then
+    in its fast phase with a model exact to first order (measured on 6–48-waypoint paths: each predicted decrease
+    0.01–0.05× the last one's there), so the next step could gain about 1e-5 of the objective at most and its QP
+    is not built. A slow phase (a near time-optimal path creeping along a limit, each step ≈ the last) does not
+    stop here."""
+    scale = 1.0 + abs(current.objective)
+    achieved = current.objective - accepted.objective
+    return (
+        accepted.violation <= settings.tolerance
+        and predicted <= min(settings.final_step_tolerance * scale, _FAST_CONTRACTION * previous)
+        and abs(achieved - predicted) <= _MODEL_AGREEMENT * max(predicted, settings.optimality_tolerance * scale)
+    )
 
 
 def kernel_limit_figures(
@@ -908,8 +940,9 @@ def _variable_bounds(scaling: _Scaling, layout: _Layout, current: _Iterate) -> t
 
 def _line_search(
     scaling: _Scaling, layout: _Layout, current: _Iterate, step: _Step, full_step: _Iterate, penalty: float
-) -> _Iterate | None:
-    """Backtrack on the l1 merit f + ρ·violation from the full step; None when no step of ≥ 2⁻¹² decreases it.
+) -> tuple[_Iterate, float] | None:
+    """Backtrack on the l1 merit f + ρ·violation from the full step: the accepted iterate and its step fraction;
+    None when no step of ≥ 2⁻¹² decreases it.
 
     Each trial is first scaled uniformly in time to the best scale that keeps the velocity, acceleration and jerk
     limits (exact for those three): iterates stay feasible but for position, a full step is not refused for the
@@ -921,7 +954,7 @@ def _line_search(
     while alpha >= 2.0**-12:
         trial = _trial(scaling, layout, current, step, alpha, full_step if alpha == 1.0 else None, penalty)
         if trial.objective + penalty * trial.violation <= merit + 1e-4 * alpha * min(slope, 0.0):
-            return trial
+            return trial, alpha
         alpha *= 0.5
     return None
 

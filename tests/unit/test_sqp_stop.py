@@ -1,0 +1,50 @@
+"""The SQP's early stop (`SolverSettings.final_step_tolerance`): a full step in the fast phase ends the solve at the
+iterate where the next QP would have confirmed convergence, so it saves that QP and changes no plan; a slow phase
+(each step gaining about what the last one did) is not mistaken for it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from trajplan.core.paths import random_walk
+from trajplan.core.planner import plan
+from trajplan.core.problem import PlanProblem
+from trajplan.core.robot import RobotProfile
+from trajplan.core.sqp import SolverSettings, SqpSolver
+
+NEVER_EARLY = SqpSolver(SolverSettings(final_step_tolerance=0.0))
+DEFAULT = SqpSolver()
+
+
+def _walks(profile: RobotProfile, n_waypoints: int, count: int, seed: int) -> list[PlanProblem]:
+    rng = np.random.default_rng(seed)
+    problems = []
+    for _ in range(count):
+        waypoints = random_walk(profile, n_waypoints, rng)
+        problems.append(PlanProblem.create(profile, waypoints, float(rng.uniform(0, 0.95))))
+    return problems
+
+
+@pytest.mark.parametrize("n_waypoints", [6, 12, 24])
+def test_the_early_stop_ends_where_the_next_qp_would_have(gen3: RobotProfile, n_waypoints: int) -> None:
+    saved = 0
+    for problem in _walks(gen3, n_waypoints, 10, seed=n_waypoints + 7):
+        confirmed = plan(problem, NEVER_EARLY, include_samples=False)
+        early = plan(problem, DEFAULT, include_samples=False)
+        assert early.objective == pytest.approx(confirmed.objective, rel=1e-5)
+        assert early.solver_status == confirmed.solver_status
+        assert early.iterations <= confirmed.iterations
+        saved += confirmed.iterations - early.iterations
+    assert saved >= 5  # about one QP per plan (measured: the median iterations fall by one at 6–48 waypoints)
+
+
+def test_a_slow_phase_is_not_stopped_early(gen3: RobotProfile) -> None:
+    # a near time-optimal 24-waypoint walk (λ = 0.033) that plans with 2 knots per interval and then creeps along
+    # its limits, each step predicted ~1e-4 of the objective and gaining that: stopped at the first such step
+    # (no contraction test), it ended 0.23 % above the optimum
+    problem = _walks(gen3, 24, 11, seed=31)[10]
+    assert problem.jerk_weight == pytest.approx(0.0328, abs=1e-4)
+    confirmed = plan(problem, NEVER_EARLY, include_samples=False)
+    early = plan(problem, DEFAULT, include_samples=False)
+    assert confirmed.iterations > 30
+    assert early.objective == pytest.approx(confirmed.objective, rel=1e-5)
