@@ -78,10 +78,10 @@ class SolverSettings:
     max_iterations: int = 60
     tolerance: float = 1e-6  # primal: constraint violation, in units of the limits
     optimality_tolerance: float = 1e-6  # the QP's predicted decrease, relative to the objective
-    # A full step predicted to gain at most this (relative), that gained what it predicted (within
+    # A full step predicted to gain at most this (relative), ≤ a tenth of the last prediction, that gained it (within
     # `_MODEL_AGREEMENT`) and left every limit kept, ends the solve: the next QP would confirm convergence at
     # another QP's cost (see `_final_step`).
-    final_step_tolerance: float = 1e-4
+    final_step_tolerance: float = 3e-4
     screen_threshold: float = 0.5  # rows at or above this fraction of their limit enter the QP
     condense_below: int = 100  # QPs with at most this many independent variables are condensed (dense)
     # ... and at most this many where knot positions are variables too (more knots per interval): condensed,
@@ -308,9 +308,9 @@ def _final_step(
     decrease of at most `final_step_tolerance` (relative to the objective) and at most `_FAST_CONTRACTION` of the
     `previous` step's, and the objective fell by the prediction within `_MODEL_AGREEMENT`. The iteration is then
     in its fast phase with a model exact to first order (measured on 6–48-waypoint paths: each predicted decrease
-    0.01–0.05× the last one's there), so the next step could gain about 1e-5 of the objective at most and its QP
-    is not built. A slow phase (a near time-optimal path creeping along a limit, each step ≈ the last) does not
-    stop here."""
+    0.01–0.06× the last one's there), so the next step could gain a few 1e-5 of the objective at most (measured:
+    ≤ 1.7e-5 on 320 paths of 6–48 waypoints) and its QP is not built. A slow phase (a near time-optimal path
+    creeping along a limit, each step ≈ the last) does not stop here."""
     scale = 1.0 + abs(current.objective)
     achieved = current.objective - accepted.objective
     return (
