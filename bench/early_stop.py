@@ -1,0 +1,70 @@
+"""What the SQP's early stop saves: `python bench/early_stop.py [--cases N] [--lengths 6,12,24,48] [--seed S]`.
+
+Plans every seeded case twice in this process, with the default `SolverSettings` and with
+`final_step_tolerance=0` (the solve then ends only at a QP that predicts less than `optimality_tolerance`, as before
+the early stop), alternating which goes first. Prints, per path kind and length, the median iterations, the median
+SQP and plan times [ms] of both, and the relative objective difference (early − full) / full. Cases are the
+benchmark's (`bench/core_solve.py`): `walk` paths (`trajplan.core.paths.random_walk`) and `tool` paths (the
+dataset's Cartesian tool paths), λ uniform in [0, 0.95]; a case either run answers `infeasible` is skipped. Process
+time, so another process on the machine slows both runs alike.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from trajplan.core.paths import random_walk
+from trajplan.core.planner import PlanResult, plan
+from trajplan.core.problem import PlanProblem
+from trajplan.core.robot import load_profile
+from trajplan.core.sqp import SolverSettings, SqpSolver
+from trajplan.errors import InfeasibleProblem
+from trajplan.learn.dataset import tool_path
+
+
+def _timed(problem: PlanProblem, solver: SqpSolver) -> tuple[PlanResult, float]:
+    began = time.process_time()
+    result = plan(problem, solver, include_samples=False)
+    return result, (time.process_time() - began) * 1e3
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--cases", type=int, default=40)
+    parser.add_argument("--lengths", default="6,12,24,48")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    profile = load_profile("kinova_gen3_6dof")
+    solvers = {"full": SqpSolver(SolverSettings(final_step_tolerance=0.0)), "early": SqpSolver()}
+    solvers["early"].warm_up()
+    print(f"# {args.cases} cases per kind and length, seed {args.seed}; process time")
+    print("| paths | I | iterations median, full → early | SQP median ms | plan median ms "
+          "| objective (early − full) / full: median, max |")
+    print("|---|---|---|---|---|---|")
+    for kind in ("walk", "tool"):
+        for n_waypoints in (int(x) for x in args.lengths.split(",")):
+            rng = np.random.default_rng(args.seed * 1000 + n_waypoints)
+            figures: dict[str, list[tuple[int, float, float, float]]] = {"full": [], "early": []}
+            for case in range(args.cases):
+                waypoints = random_walk(profile, n_waypoints, rng) if kind == "walk" else tool_path(
+                    profile, rng, n_waypoints)[0]
+                problem = PlanProblem.create(profile, waypoints, float(rng.uniform(0, 0.95)))
+                order = ("full", "early") if case % 2 else ("early", "full")
+                try:
+                    runs = {name: _timed(problem, solvers[name]) for name in order}
+                except InfeasibleProblem:
+                    continue
+                for name, (result, plan_ms) in runs.items():
+                    figures[name].append((result.iterations, result.timings_ms["sqp"], plan_ms, result.objective))
+            full, early = (np.array(figures[name]) for name in ("full", "early"))
+            gap = (early[:, 3] - full[:, 3]) / full[:, 3]
+            medians = [(np.median(full[:, i]), np.median(early[:, i])) for i in range(3)]
+            print(f"| {kind} | {n_waypoints} | {medians[0][0]:g} → {medians[0][1]:g} | "
+                  f"{medians[1][0]:.2f} → {medians[1][1]:.2f} | {medians[2][0]:.2f} → {medians[2][1]:.2f} | "
+                  f"{np.median(gap):.1e}, {gap.max():.1e} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
