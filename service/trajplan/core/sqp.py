@@ -309,8 +309,8 @@ def _final_step(
     `previous` step's, and the objective fell by the prediction within `_MODEL_AGREEMENT`. The iteration is then
     in its fast phase with a model exact to first order (measured on 6–48-waypoint paths: each predicted decrease
     0.01–0.06× the last one's there), so the next step could gain a few 1e-5 of the objective at most (measured,
-    `bench/early_stop.py`: ≤ 2.0e-5 on 320 paths of 6–48 waypoints) and its QP is not built. A slow phase (a near time-optimal path
-    creeping along a limit, each step ≈ the last) does not stop here."""
+    `bench/early_stop.py`: ≤ 2.0e-5 on 320 paths of 6–48 waypoints) and its QP is not built. A slow phase (a
+    near time-optimal path creeping along a limit, each step ≈ the last) does not stop here."""
     scale = 1.0 + abs(current.objective)
     achieved = current.objective - accepted.objective
     return (
