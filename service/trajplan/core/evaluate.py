@@ -77,6 +77,8 @@ def refined_knots(
     fractions = np.arange(knots_per_interval) / knots_per_interval
     inner = (times[:-1, None] + np.diff(times)[:, None] * fractions[None, :]).ravel()
     knot_times = np.append(inner, times[-1])
+    if knots_per_interval == 1:
+        return knot_times, np.array(waypoints, dtype=float)
     positions = evaluation.spline(knot_times)
     positions[::knots_per_interval] = waypoints  # exactly, not the spline's rounding of them
     return knot_times, positions

@@ -52,6 +52,7 @@ MAX_STEP_GROWTH = 1.0  # a span may grow by this fraction of itself per iteratio
 MAX_POSITION_STEP = 0.5  # rad, per iteration, for a knot position that is no waypoint
 ELASTIC_PRICE = 1e4
 _HULL_KINDS = kernel.ROW_LIMIT[kernel.HULL_ROWS]
+_KIND_ROWS = [np.flatnonzero(code == _HULL_KINDS) for code in range(len(LIMIT_KINDS))]
 # Rows are imposed on [−(1 − δ), 1 − δ]: a solution accepted at the primal tolerance still keeps every limit.
 _BOUND = 1.0 - 2e-6
 _CONDENSE_AT_MOST = 600  # the dense fallback when the sparse QP fails, up to this many independent variables
@@ -178,6 +179,14 @@ class _Scaling:
         states = problem.states
         self.end_velocities = np.stack([states.start_velocity, states.end_velocity])  # (2, K) [rad/s]
         self.end_accelerations = np.stack([states.start_acceleration, states.end_acceleration])  # (2, K)
+        self._inner_limits: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def inner_knot_limits(self, n_inner: int) -> tuple[np.ndarray, np.ndarray]:
+        """The velocity and acceleration limits over `n_inner` inner knots, (n_inner·K,) each in the QP's
+        knot-state order (knot-major), made once per path length."""
+        if n_inner not in self._inner_limits:
+            self._inner_limits[n_inner] = (np.tile(self.velocity, n_inner), np.tile(self.acceleration, n_inner))
+        return self._inner_limits[n_inner]
 
 
 def _single_threaded_blas() -> None:
@@ -332,9 +341,7 @@ def kernel_limit_figures(
     figures = []
     for spans in candidates:
         iterate = _project(scaling, np.asarray(spans, dtype=float), problem.waypoints)
-        hull = np.abs(iterate.hull)
-        ratios = {kind: float(np.max(hull[:, :, code == _HULL_KINDS], initial=0.0))
-                  for code, kind in enumerate(LIMIT_KINDS)}
+        ratios = dict(zip(LIMIT_KINDS, _kind_maxima(iterate.hull), strict=True))
         ratios["position"] = max(ratios["position"], waypoint_ratio)
         ratios["velocity"] = max(ratios["velocity"], float(np.max(np.abs(iterate.velocities) / scaling.velocity)))
         ratios["acceleration"] = max(
@@ -342,6 +349,12 @@ def kernel_limit_figures(
         )
         figures.append((ratios, float(iterate.spans.sum()), float(iterate.jerk_rms.sum())))
     return figures
+
+
+def _kind_maxima(hull: np.ndarray) -> list[float]:
+    """The largest |row| of each limit kind (position, velocity, acceleration, jerk) in hull rows (S, K, R_hull)."""
+    row_maxima = np.abs(hull).max(axis=(0, 1))
+    return [float(row_maxima[rows].max(initial=0.0)) for rows in _KIND_ROWS]
 
 
 def _screened_step(
@@ -436,16 +449,8 @@ class _Step:
 
 def _variable_scale(scaling: _Scaling, layout: _Layout, current: _Iterate) -> np.ndarray:
     """The unit of each variable in the QP: the span itself, the joint's velocity / acceleration limit, 1 rad."""
-    k = layout.dof
-    inner = layout.n_spans - 1
-    return np.concatenate(
-        [
-            current.spans,
-            np.tile(scaling.velocity, inner),
-            np.tile(scaling.acceleration, inner),
-            np.ones(layout.free_knots.size * k),
-        ]
-    )
+    velocity, acceleration = scaling.inner_knot_limits(layout.n_spans - 1)
+    return np.concatenate([current.spans, velocity, acceleration, np.ones(layout.free_knots.size * layout.dof)])
 
 
 def _objective_weights(scaling: _Scaling, current: _Iterate) -> tuple[np.ndarray, float]:
@@ -808,8 +813,7 @@ def _condensed_step(
     step_multipliers = np.zeros((layout.n_spans, layout.dof, kernel.N_ROWS))
     step_multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] = hull_multiplier * screen.sign
     if layout.n_spans > 1:
-        knot_limit = np.concatenate([np.tile(scaling.velocity, layout.n_spans - 1),
-                                     np.tile(scaling.acceleration, layout.n_spans - 1)])
+        knot_limit = np.concatenate(scaling.inner_knot_limits(layout.n_spans - 1))
         knot_multiplier = np.zeros(held.size)
         knot_multiplier[held] = dual[n_u + 1 + m :]
         system.add_continuity_multipliers(
@@ -925,8 +929,9 @@ def _variable_bounds(scaling: _Scaling, layout: _Layout, current: _Iterate) -> t
     n_spans = layout.n_spans
     span_lower = np.maximum(-0.5, (MIN_SPAN_S - current.spans) / current.spans)
     span_upper = np.full(n_spans, MAX_STEP_GROWTH)
-    velocity = current.velocities[1:-1].ravel() / np.tile(scaling.velocity, n_spans - 1)
-    acceleration = current.accelerations[1:-1].ravel() / np.tile(scaling.acceleration, n_spans - 1)
+    velocity_limit, acceleration_limit = scaling.inner_knot_limits(n_spans - 1)
+    velocity = current.velocities[1:-1].ravel() / velocity_limit
+    acceleration = current.accelerations[1:-1].ravel() / acceleration_limit
     knots = layout.free_knots
     positions = current.positions[knots]
     joint_lower = np.where(scaling.bounded, scaling.lower, -np.inf)
@@ -985,8 +990,7 @@ def _time_scale(scaling: _Scaling, iterate: _Iterate) -> float:
     """The uniform time scale s that minimises the objective along the one direction the per-span Hessian
     models worst (every span × s): λ·J/s³ + (1 − λ)·T·s is least at s = (3λJ / ((1 − λ)T))^¼, and s may not go
     below the smallest scale that keeps every velocity, acceleration and jerk row inside."""
-    kinds = kernel.ROW_LIMIT[kernel.HULL_ROWS]
-    ratios = [np.max(np.abs(iterate.hull[:, :, kinds == kind]), initial=0.0) for kind in (1, 2, 3)]
+    ratios = _kind_maxima(iterate.hull)[1:]
     ratios[0] = max(ratios[0], float(np.max(np.abs(iterate.velocities) / scaling.velocity)))
     ratios[1] = max(ratios[1], float(np.max(np.abs(iterate.accelerations) / scaling.acceleration)))
     feasible = max(ratios[0] / _BOUND, np.sqrt(ratios[1] / _BOUND), np.cbrt(ratios[2] / _BOUND)) * (1 + 1e-12)
