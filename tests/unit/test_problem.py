@@ -74,3 +74,32 @@ def test_request_must_be_an_object() -> None:
 def test_integers_are_numbers() -> None:
     problem = parse_request({"waypoints": [[0, 0, 0, 0, 0, 0], [1, 1, 1, 1, 1, 1]], "jerk_weight": 0}).to_problem()
     assert problem.waypoints.dtype == float and problem.jerk_weight == 0.0
+
+
+@pytest.mark.parametrize(
+    ("waypoints", "field", "words"),
+    [
+        ([[0.0, 1], [2, True]], "waypoints[1][1]", "got bool"),
+        ([[0.0, 1], [2, "3"]], "waypoints[1][1]", "got str"),
+        ([[0.0, math.inf], [2, 3]], "waypoints[0][1]", "finite"),
+        ([[0.0, 1], [10**400, 3]], "waypoints[1][0]", "beyond the float range"),
+    ],
+)
+def test_core_waypoint_values_name_the_field(waypoints: list, field: str, words: str) -> None:
+    # the core's own parsing (a program using trajplan.core, not the REST or gRPC schema): one conversion for plain
+    # numbers, value by value otherwise, so a bad value is named
+    from trajplan.core.problem import _waypoint_array
+
+    with pytest.raises(InvalidRequest) as info:
+        _waypoint_array(waypoints, 2, 10)
+    assert info.value.field == field and words in str(info.value)
+
+
+def test_core_waypoints_of_any_number_type_parse_alike() -> None:
+    import numpy as np
+    from trajplan.core.problem import _waypoint_array
+
+    plain = _waypoint_array([[0, 1.5], [2, -3.25]], 2, 10)
+    typed = _waypoint_array([[np.int64(0), np.float32(1.5)], [np.float64(2), -3.25]], 2, 10)
+    assert plain.dtype == typed.dtype == np.float64 and np.array_equal(plain, typed)
+    assert np.array_equal(plain, [[0.0, 1.5], [2.0, -3.25]])

@@ -14,12 +14,13 @@ from trajplan.runtime.service import PlanningService
 OUTCOME_KEY = "trajplan_outcome"  # in the ASGI scope's state: "ok" or an error kind
 
 
-def get_service(request: Request) -> PlanningService:
+# async: FastAPI runs a plain `def` dependency in its thread pool, a thread hand-off per request for an attribute
+async def get_service(request: Request) -> PlanningService:
     service: PlanningService = request.app.state.service
     return service
 
 
-def get_metrics(request: Request) -> Metrics:
+async def get_metrics(request: Request) -> Metrics:
     metrics: Metrics = request.app.state.metrics
     return metrics
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -149,12 +150,20 @@ def _waypoint_array(
         raise InvalidRequest("waypoints", f"needs at least 2 waypoints, got {len(rows)}")
     if len(rows) > max_waypoints:
         raise InvalidRequest("waypoints", f"at most {max_waypoints} waypoints, got {len(rows)}")
-    array = np.empty((len(rows), dof))
     for i, row in enumerate(rows):
         if not isinstance(row, (list, tuple, np.ndarray)):
             raise InvalidRequest(f"waypoints[{i}]", "must be a list of joint values")
         if len(row) != dof:
             raise InvalidRequest(f"waypoints[{i}]", f"has {len(row)} joint values, the robot has {dof} joints")
+    # The common case, plain finite floats and ints, in one conversion; anything else value by value, so that the
+    # error names the first bad value's field.
+    if all(type(value) is float or type(value) is int for row in rows for value in row):
+        with contextlib.suppress(OverflowError):
+            array = np.array(rows, dtype=float)
+            if np.all(np.isfinite(array)):
+                return array
+    array = np.empty((len(rows), dof))
+    for i, row in enumerate(rows):
         for k, value in enumerate(row):
             array[i, k] = finite_number(value, f"waypoints[{i}][{k}]")
     return array
