@@ -30,6 +30,7 @@ from trajplan.api.rest import create_app
 from trajplan.config import Settings, setting_errors
 from trajplan.metrics import Metrics
 from trajplan.runtime.service import PlanningService
+from trajplan.runtime.workers import freeze_startup_objects
 
 if TYPE_CHECKING:
     import uvicorn
@@ -93,6 +94,7 @@ class Application:
             settings.host, self.http_port, settings.host, self.grpc.port, settings.workers,
             self.service.model_version or "none, heuristic warm start",
         )
+        freeze_startup_objects()  # no full garbage collection scans start-up's objects again (a 120–190 ms stall)
         self.ready.set()
         try:
             yield

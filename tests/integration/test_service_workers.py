@@ -5,6 +5,7 @@ health reports NOT_SERVING while the only worker is being replaced, as /readyz d
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import signal
 from collections.abc import Iterator
@@ -31,6 +32,12 @@ def plan(server: RunningServer, request: dict = REQUEST) -> httpx.Response:
 def restarts(server: RunningServer, reason: str) -> float:
     text = httpx.get(f"{server.rest_url}/metrics").text
     return metric_value(text, "trajplan_worker_restarts_total", {"reason": reason})
+
+
+def test_the_servers_startup_objects_are_frozen(server: RunningServer) -> None:
+    # the server runs in this process: its start froze what was alive (no full collection scans it again)
+    assert gc.get_freeze_count() > 10_000
+    assert plan(server).status_code == 200
 
 
 def test_killed_idle_worker_is_replaced_and_later_requests_succeed(server: RunningServer) -> None:

@@ -516,3 +516,26 @@ def test_stop_fails_running_and_pending_jobs_with_unavailable_and_refuses_new_on
                 await pool.submit(problem("late"), OPTIONS)
 
     run(body)
+
+
+def test_startup_objects_are_frozen_and_startup_garbage_collected() -> None:
+    import gc
+    import weakref
+
+    from trajplan.runtime.workers import freeze_startup_objects
+
+    class Node:
+        pass
+
+    garbage = Node()
+    garbage.cycle = garbage  # type: ignore[attr-defined]  # only the cyclic collector frees it
+    alive = [Node() for _ in range(100)]
+    gone = weakref.ref(garbage)
+    del garbage
+    try:
+        frozen = freeze_startup_objects()
+        assert gone() is None  # collected first, not frozen forever
+        assert frozen == gc.get_freeze_count() >= len(alive)
+        assert not any(node is obj for obj in gc.get_objects() for node in alive[:1])  # out of the generations
+    finally:
+        gc.unfreeze()

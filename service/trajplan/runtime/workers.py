@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import itertools
 import logging
 import multiprocessing
@@ -58,6 +59,19 @@ THREAD_VARIABLES = (
 _RESTART_BACKOFF_S = 1.0  # delay before replacing a worker that died before it was ever ready
 
 
+def freeze_startup_objects() -> int:
+    """Collect the garbage of start-up, then move every object alive now into the garbage collector's permanent
+    generation (`gc.freeze`), so that its collections no longer scan them. Call it once a process is ready to
+    serve: the main process holds about 270,000 objects then (torch, FastAPI, grpc, the model), and each full
+    collection over them stopped its event loop for 120–190 ms, a latency spike of that size on whatever request
+    was in flight (measured: two per 150 sequential requests in a fresh server's first 3 s; none with the
+    objects frozen). What start-up made lives as long as the process, so freezing it loses nothing. Returns how
+    many objects are frozen."""
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()
+
+
 # ---------------------------------------------------------------------------------------------- worker process
 
 
@@ -76,6 +90,7 @@ def _worker_main(conn: Connection, robots: Sequence[str]) -> None:
     solver.warm_up()  # the compiled kernels, from their disk cache (or compiled once): before ready, not per request
     for robot in robots:
         load_profile(robot)  # parse the profiles (URDF) before saying ready
+    freeze_startup_objects()  # ~130,000 objects: numba's, scipy's, pinocchio's
     conn.send(("ready", 0.0))
     while True:
         try:
