@@ -536,6 +536,6 @@ def test_startup_objects_are_frozen_and_startup_garbage_collected() -> None:
         frozen = freeze_startup_objects()
         assert gone() is None  # collected first, not frozen forever
         assert frozen == gc.get_freeze_count() >= len(alive)
-        assert not any(node is obj for obj in gc.get_objects() for node in alive[:1])  # out of the generations
+        assert all(obj is not alive[0] for obj in gc.get_objects())  # out of the collected generations
     finally:
         gc.unfreeze()

@@ -14,7 +14,8 @@ from trajplan.runtime.service import PlanningService
 OUTCOME_KEY = "trajplan_outcome"  # in the ASGI scope's state: "ok" or an error kind
 
 
-# async: FastAPI runs a plain `def` dependency in its thread pool, a thread hand-off per request for an attribute
+# Both are `async def`: FastAPI runs a plain `def` dependency in its thread pool, a thread hand-off per request
+# to read an attribute.
 async def get_service(request: Request) -> PlanningService:
     service: PlanningService = request.app.state.service
     return service

@@ -79,9 +79,9 @@ class SolverSettings:
     max_iterations: int = 60
     tolerance: float = 1e-6  # primal: constraint violation, in units of the limits
     optimality_tolerance: float = 1e-6  # the QP's predicted decrease, relative to the objective
-    # A full step predicted to gain at most this (relative), ≤ a tenth of the last prediction, that gained it (within
-    # `_MODEL_AGREEMENT`) and left every limit kept, ends the solve: the next QP would confirm convergence at
-    # another QP's cost (see `_final_step`).
+    # A full step that keeps every limit, was predicted to gain at most this (relative) and at most a tenth of the
+    # last prediction, and gained what was predicted, ends the solve: the next QP would only confirm convergence
+    # (`_final_step`).
     final_step_tolerance: float = 3e-4
     screen_threshold: float = 0.5  # rows at or above this fraction of their limit enter the QP
     condense_below: int = 100  # QPs with at most this many independent variables are condensed (dense)
