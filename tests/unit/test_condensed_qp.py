@@ -40,7 +40,7 @@ def _condensed(n_waypoints: int, seed: int, knots_per_interval: int = 1):  # typ
     free = np.arange(n_spans + 1) % knots_per_interval != 0
     positions[free] += 0.05 * rng.normal(size=(int(free.sum()), problem.dof))
     scaling = sqp._Scaling(problem)
-    layout = sqp._Layout.create(n_spans, problem.dof, knots_per_interval)
+    layout = sqp._Layout.create(problem.dof, np.full(problem.n_waypoints - 1, knots_per_interval))
     current = sqp._project(scaling, spans, positions)
     return scaling, layout, current, sqp._CondensedSystem.create(scaling, layout, current, None)
 

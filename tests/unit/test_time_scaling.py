@@ -24,7 +24,7 @@ def test_three_parts_match_a_fresh_interpolation(seed: int, scale: float) -> Non
     problem = PlanProblem.create(profile, waypoints, 0.4, start_state=state, end_state=state)
     knot_times = times_from_intervals(rng.uniform(0.3, 1.0, 5))
     derived = MovingEndsScaling(problem, knot_times, waypoints)
-    fresh = evaluate_knots(problem, knot_times * scale, waypoints, 1)
+    fresh = evaluate_knots(problem, knot_times * scale, waypoints, np.ones(len(waypoints) - 1, dtype=int))
     for kind, ratio in derived.ratios(scale).items():
         assert ratio == pytest.approx(fresh.hull_ratio[kind], rel=1e-9), kind
     assert derived.objective(scale) == pytest.approx(fresh.objective, rel=1e-9)

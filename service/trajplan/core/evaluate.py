@@ -16,6 +16,7 @@ from trajplan.core.spline import (
     span_ordinates,
     spline_spans,
     times_from_intervals,
+    waypoint_knots,
 )
 from trajplan.core.time_scaling import MovingEndsScaling
 
@@ -25,7 +26,8 @@ class Evaluation:
     """A time law's trajectory and its figures.
 
     intervals: (I − 1,) [s] between waypoints; times: (I,) [s] waypoint times; knot_times: (S + 1,) [s], every
-    knot of the spline (S = m·(I − 1) spans for m knots per interval; waypoint i at knot i·m);
+    knot of the spline; spans_per_interval: (I − 1,) its knot spans in each waypoint interval (S in all, the
+    waypoints at `spline.waypoint_knots` of them);
     hull_ratio: per limit kind, the largest Bézier-hull |value| / limit over all joints
     and instants (an upper bound of the true ratio, exact at the knots; position measured from the middle of the
     range over half the range); duration T [s]; jerk J [rad/s³]; objective λ·J + (1 − λ)·T.
@@ -39,6 +41,7 @@ class Evaluation:
     duration: float
     jerk: float
     objective: float
+    spans_per_interval: np.ndarray
 
     @property
     def within_limits(self) -> bool:
@@ -48,40 +51,61 @@ class Evaluation:
 def evaluate(problem: PlanProblem, intervals: np.ndarray) -> Evaluation:
     """Build and measure the interpolating quintic with knots at the waypoints, `intervals` (I − 1,) [s] apart."""
     times = times_from_intervals(np.asarray(intervals, dtype=float))
-    return evaluate_knots(problem, times, problem.waypoints, 1)
+    return evaluate_knots(problem, times, problem.waypoints, np.ones(problem.n_waypoints - 1, dtype=np.int64))
 
 
 def evaluate_knots(
-    problem: PlanProblem, knot_times: np.ndarray, knot_positions: np.ndarray, knots_per_interval: int
+    problem: PlanProblem, knot_times: np.ndarray, knot_positions: np.ndarray, spans_per_interval: np.ndarray
 ) -> Evaluation:
     """Build and measure the quintic through `knot_positions` (S + 1, K) [rad] at `knot_times` (S + 1,) [s], in
-    the problem's end states; knot i·m must be waypoint i (m = `knots_per_interval`)."""
+    the problem's end states, with `spans_per_interval` (I − 1,) spans in each waypoint interval (the waypoints
+    must be the knot positions at `waypoint_knots(spans_per_interval)`)."""
     knot_times = np.asarray(knot_times, dtype=float)
     spline = interpolate(knot_times, np.asarray(knot_positions, dtype=float), problem.end_states)
-    times = knot_times[::knots_per_interval]
+    times = knot_times[waypoint_knots(spans_per_interval)]
     ordinates = spline_spans(spline, knot_times)  # once, for the hull ratios and for J
     ratio = limit_ratios(problem.limits, *(np.stack(x) for x in hull_ordinates(*ordinates)))
     duration = float(knot_times[-1])
     jerk = jerk_from_ordinates(np.diff(knot_times), ordinates[3], duration)
     lam = problem.jerk_weight
     objective = lam * jerk + (1 - lam) * duration
-    return Evaluation(np.diff(times), times, knot_times, spline, ratio, duration, jerk, objective)
+    return Evaluation(
+        np.diff(times), times, knot_times, spline, ratio, duration, jerk, objective,
+        np.asarray(spans_per_interval, dtype=np.int64),
+    )
 
 
 def refined_knots(
-    evaluation: Evaluation, waypoints: np.ndarray, knots_per_interval: int
+    evaluation: Evaluation, waypoints: np.ndarray, spans_per_interval: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The same trajectory written on m = `knots_per_interval` equal spans per waypoint interval: knot times
-    (m·(I − 1) + 1,) [s] and the spline's positions there (the refined spline through them is the same curve)."""
+    """The same trajectory written on `spans_per_interval` (I − 1,) equal spans in each waypoint interval: knot
+    times (S + 1,) [s] and the spline's positions there, the waypoints exactly (a spline through them that is
+    refined from `evaluation`'s knots is the same curve)."""
+    counts = np.asarray(spans_per_interval, dtype=np.int64)
     times = evaluation.times
-    fractions = np.arange(knots_per_interval) / knots_per_interval
-    inner = (times[:-1, None] + np.diff(times)[:, None] * fractions[None, :]).ravel()
-    knot_times = np.append(inner, times[-1])
-    if knots_per_interval == 1:
+    interval = np.repeat(np.arange(counts.size), counts)  # each new span's waypoint interval
+    first = waypoint_knots(counts)[:-1]
+    fraction = (np.arange(interval.size) - first[interval]) / counts[interval]
+    knot_times = np.append(times[:-1][interval] + np.diff(times)[interval] * fraction, times[-1])
+    if np.all(counts == 1):
         return knot_times, np.array(waypoints, dtype=float)
     positions = evaluation.spline(knot_times)
-    positions[::knots_per_interval] = waypoints  # exactly, not the spline's rounding of them
+    positions[waypoint_knots(counts)] = waypoints  # exactly, not the spline's rounding of them
     return knot_times, positions
+
+
+def interval_position_ratios(problem: PlanProblem, evaluation: Evaluation) -> np.ndarray:
+    """(I − 1,) the largest Bézier-hull position |q − centre| / half range over the bounded joints on each
+    waypoint interval's spans (0 where no joint is bounded): which intervals leave a position range."""
+    limits = problem.limits
+    bounded = limits.bounded
+    if not bounded.any():
+        return np.zeros(problem.n_waypoints - 1)
+    position = np.stack(spline_spans(evaluation.spline, evaluation.knot_times)[0])[..., bounded]  # (6, S, B)
+    centre = (limits.position_upper[bounded] + limits.position_lower[bounded]) / 2
+    half = (limits.position_upper[bounded] - limits.position_lower[bounded]) / 2
+    per_span = np.max(np.abs(position - centre) / half, axis=(0, 2))
+    return np.maximum.reduceat(per_span, waypoint_knots(evaluation.spans_per_interval)[:-1])
 
 
 def hull_limit_ratios(problem: PlanProblem, spline: BSpline, knot_times: np.ndarray) -> dict[str, float]:
@@ -124,9 +148,9 @@ def rescaled(problem: PlanProblem, evaluation: Evaluation) -> Evaluation:
     if problem.at_rest:
         factor = scale_factor(evaluation, problem.jerk_weight)
         return evaluation if factor == 0.0 else time_scaled(evaluation, factor, problem.jerk_weight)
-    scaling, positions, knots_per_interval = _moving_ends(problem, evaluation)
+    scaling, positions = _moving_ends(problem, evaluation)
     factor = scaling.best_scale()
-    return evaluate_knots(problem, evaluation.knot_times * factor, positions, knots_per_interval)
+    return evaluate_knots(problem, evaluation.knot_times * factor, positions, evaluation.spans_per_interval)
 
 
 def repaired(problem: PlanProblem, evaluation: Evaluation) -> Evaluation | None:
@@ -135,11 +159,11 @@ def repaired(problem: PlanProblem, evaluation: Evaluation) -> Evaluation | None:
     if problem.at_rest:
         factor = scale_factor(evaluation, problem.jerk_weight, optimal=False) * (1 + 1e-12)
         return time_scaled(evaluation, factor, problem.jerk_weight)
-    scaling, positions, knots_per_interval = _moving_ends(problem, evaluation)
+    scaling, positions = _moving_ends(problem, evaluation)
     nearest = scaling.nearest_feasible_scale()
     if nearest is None:
         return None
-    return evaluate_knots(problem, evaluation.knot_times * nearest, positions, knots_per_interval)
+    return evaluate_knots(problem, evaluation.knot_times * nearest, positions, evaluation.spans_per_interval)
 
 
 def on_sample_grid(problem: PlanProblem, evaluation: Evaluation, rate_hz: float) -> Evaluation:
@@ -155,29 +179,28 @@ def on_sample_grid(problem: PlanProblem, evaluation: Evaluation, rate_hz: float)
         return time_scaled(evaluation, factor, problem.jerk_weight)
     # Moving ends: a stretch may break a limit the optimum touches (a start acceleration held longer); the whole
     # number of periods just below is tried too.
-    positions, knots_per_interval = _knot_positions(problem, evaluation)
+    positions = _knot_positions(problem, evaluation)
     for count in (periods, periods - 1):
         if count < 1:
             continue
         factor = float(count / (evaluation.duration * rate_hz))
-        stretched = evaluate_knots(problem, evaluation.knot_times * factor, positions, knots_per_interval)
+        stretched = evaluate_knots(problem, evaluation.knot_times * factor, positions, evaluation.spans_per_interval)
         if stretched.within_limits:
             return stretched
     return evaluation
 
 
-def _moving_ends(problem: PlanProblem, evaluation: Evaluation) -> tuple[MovingEndsScaling, np.ndarray, int]:
-    """The scaling search of `evaluation`'s trajectory, its knot positions (S + 1, K) and knots per interval."""
-    positions, knots_per_interval = _knot_positions(problem, evaluation)
-    return MovingEndsScaling(problem, evaluation.knot_times, positions), positions, knots_per_interval
+def _moving_ends(problem: PlanProblem, evaluation: Evaluation) -> tuple[MovingEndsScaling, np.ndarray]:
+    """The scaling search of `evaluation`'s trajectory and its knot positions (S + 1, K)."""
+    positions = _knot_positions(problem, evaluation)
+    return MovingEndsScaling(problem, evaluation.knot_times, positions), positions
 
 
-def _knot_positions(problem: PlanProblem, evaluation: Evaluation) -> tuple[np.ndarray, int]:
-    """`evaluation`'s positions at its knots (S + 1, K) [rad], the waypoints exactly, and its knots per interval."""
-    knots_per_interval = (len(evaluation.knot_times) - 1) // (len(evaluation.times) - 1)
+def _knot_positions(problem: PlanProblem, evaluation: Evaluation) -> np.ndarray:
+    """`evaluation`'s positions at its knots (S + 1, K) [rad], the waypoints exactly."""
     positions = evaluation.spline(evaluation.knot_times)
-    positions[::knots_per_interval] = problem.waypoints
-    return positions, knots_per_interval
+    positions[waypoint_knots(evaluation.spans_per_interval)] = problem.waypoints
+    return positions
 
 
 def time_scaled(evaluation: Evaluation, factor: float, jerk_weight: float) -> Evaluation:
@@ -201,4 +224,5 @@ def time_scaled(evaluation: Evaluation, factor: float, jerk_weight: float) -> Ev
         duration=duration,
         jerk=jerk,
         objective=jerk_weight * jerk + (1 - jerk_weight) * duration,
+        spans_per_interval=evaluation.spans_per_interval,
     )

@@ -14,6 +14,7 @@ from trajplan.core.evaluate import (
     Evaluation,
     evaluate_knots,
     hull_limit_ratios,
+    interval_position_ratios,
     on_sample_grid,
     refined_knots,
     repaired,
@@ -21,7 +22,7 @@ from trajplan.core.evaluate import (
 )
 from trajplan.core.feasibility import LIMIT_KINDS, dense_limit_ratios, sample
 from trajplan.core.problem import PlanProblem
-from trajplan.core.spline import DEGREE, times_from_intervals
+from trajplan.core.spline import DEGREE, times_from_intervals, waypoint_knots
 from trajplan.core.sqp import SolverStatus, SqpSolver
 from trajplan.core.warm_start import heuristic_start
 from trajplan.errors import DeadlineExceeded, InfeasibleProblem, InvalidRequest, TrajplanError
@@ -112,8 +113,9 @@ class PlanOptions:
 
 
 DEFAULT_KNOTS_PER_INTERVAL = 1
-# Omitted, knots_per_interval is 1 (the fastest), then 2 where one knot per interval cannot keep the position
-# limits (measured: tool paths whose spline must stop near a limit between waypoints).
+# Omitted, knots_per_interval is 1 (the fastest), then 2 in the intervals where one knot per interval left a
+# position range (and their neighbours), then 2 everywhere (measured: tool paths whose spline must stop near a
+# limit between waypoints; `_next_spans_per_interval`).
 AUTO_KNOTS_PER_INTERVAL = (DEFAULT_KNOTS_PER_INTERVAL, 2)
 MAX_KNOTS_PER_INTERVAL = 16
 MAX_SPANS = 8000  # knots_per_interval × (I − 1): bounds one plan's time and memory
@@ -141,7 +143,8 @@ def plan(
     intervals that are not finite and positive, use the heuristic (and say so in the result's `warm_start`).
     With `refine` False the (time-scaled, hence feasible) start itself is returned. knots_per_interval: spans of
     the spline per waypoint interval (1 to MAX_KNOTS_PER_INTERVAL); None chooses: DEFAULT_KNOTS_PER_INTERVAL,
-    then AUTO_KNOTS_PER_INTERVAL when that cannot keep the position limits. deadline: time.monotonic() [s] after
+    then AUTO_KNOTS_PER_INTERVAL's 2 where that cannot keep the position limits (first in the intervals that left
+    a range, `_next_spans_per_interval`). deadline: time.monotonic() [s] after
     which the SQP stops and its best feasible iterate is returned. sample_rate_hz: the rate [Hz] the trajectory
     will be sampled at: its duration is scaled to a whole number of sample periods (`on_sample_grid`: at rest
     the next one; with moving ends the next or the one below, or none when both would break a limit), so that
@@ -150,12 +153,11 @@ def plan(
     trajectory fails the final check (never returned).
     """
     start = time.perf_counter()
-    choices = [knots_per_interval] if knots_per_interval is not None else list(AUTO_KNOTS_PER_INTERVAL)
-    for count in choices:
+    for count in [knots_per_interval] if knots_per_interval is not None else AUTO_KNOTS_PER_INTERVAL:
         _check_knots(problem, count)
     warm_start, model_version, initial = _start(problem, initial_intervals, warm_start, model_version, not refine)
     heuristic_ms = (time.perf_counter() - start) * 1e3
-    refined = _refine(problem, solver, initial, choices if refine else [], deadline)
+    refined = _refine(problem, solver, initial, knots_per_interval if refine else 0, deadline)
     checked = time.perf_counter()
     final = on_sample_grid(problem, refined.best, sample_rate_hz) if sample_rate_hz else refined.best
     ratios = final_check(problem, final)
@@ -194,31 +196,40 @@ class _Refinement:
 
 
 def _refine(
-    problem: PlanProblem, solver: SqpSolver, initial: Evaluation, choices: list[int], deadline: float | None
+    problem: PlanProblem, solver: SqpSolver, initial: Evaluation, knots_per_interval: int | None,
+    deadline: float | None,
 ) -> _Refinement:
-    """The SQP from `initial`, once per knots-per-interval count of `choices` until a trajectory keeps every limit
-    (none: `initial` itself, refine false); a retry starts with its inner knots pulled inside the position ranges.
-    A solve replaces the best when it converged, is no worse, or the best breaks a limit.
+    """The SQP from `initial` with `knots_per_interval` spans in every interval (0: no SQP, `initial` itself:
+    refine false); None: with one, then, until a trajectory keeps every limit, with the spans
+    `_next_spans_per_interval` adds. A retry starts with its inner
+    knots pulled inside the position ranges. A solve replaces the best when it converged, is no worse, or the
+    best breaks a limit.
     Raises DeadlineExceeded (the deadline stopped it first) or InfeasibleProblem when none keeps the limits."""
     iterations, sqp_ms = 0, 0.0
     status, solver_status = PlanStatus.FEASIBLE, SolverStatus.NOT_REFINED
     best = initial
-    for attempt, count in enumerate(choices):
-        if attempt and best.within_limits:
-            break
-        knot_times, positions = refined_knots(initial, problem.waypoints, count)
+    counts: np.ndarray | None = None
+    if knots_per_interval != 0:
+        counts = np.full(problem.n_waypoints - 1, knots_per_interval or DEFAULT_KNOTS_PER_INTERVAL)
+    attempt = 0
+    while counts is not None:
+        knot_times, positions = refined_knots(initial, problem.waypoints, counts)
         if attempt:
-            positions = _inside_ranges(problem, positions, count)
-        outcome = solver.solve(problem, np.diff(knot_times), positions, count, deadline)
+            positions = _inside_ranges(problem, positions, counts)
+        outcome = solver.solve(problem, np.diff(knot_times), positions, counts, deadline)
         iterations, sqp_ms = iterations + outcome.iterations, sqp_ms + outcome.solve_ms
         solver_status = outcome.return_status
-        reached = evaluate_knots(problem, times_from_intervals(outcome.spans), outcome.knot_positions, count)
+        reached = evaluate_knots(problem, times_from_intervals(outcome.spans), outcome.knot_positions, counts)
         candidate = _repaired(problem, reached)
         if candidate is not None and (
             outcome.converged or candidate.objective <= best.objective or not best.within_limits
         ):
             best = candidate
             status = PlanStatus.OPTIMAL if outcome.converged else PlanStatus.FEASIBLE
+        attempt += 1
+        if best.within_limits or knots_per_interval is not None:
+            break
+        counts = _next_spans_per_interval(problem, reached, counts)
     if not best.within_limits and solver_status == SolverStatus.DEADLINE:
         raise DeadlineExceeded("the deadline passed before a trajectory inside the limits was found")
     if not best.within_limits:
@@ -226,7 +237,26 @@ def _refine(
     return _Refinement(best, status, solver_status, iterations, sqp_ms)
 
 
-def _inside_ranges(problem: PlanProblem, positions: np.ndarray, knots_per_interval: int) -> np.ndarray:
+_SPLIT_NEIGHBOURS = 1  # intervals on each side of one that left a position range, split with it
+
+
+def _next_spans_per_interval(problem: PlanProblem, reached: Evaluation, counts: np.ndarray) -> np.ndarray | None:
+    """The spans per interval (I − 1,) of the next attempt after `reached`, planned on `counts`, left a limit.
+    After one span everywhere: 2 in each interval whose spans left a position range and in `_SPLIT_NEIGHBOURS`
+    on each side (splitting only where the curve must bend back inside keeps the added variables few; measured
+    in bench/RESULTS.md, session 7). Otherwise, or when that splits none: 2 in every interval. None when every
+    interval has 2 already (AUTO_KNOTS_PER_INTERVAL's last)."""
+    most = AUTO_KNOTS_PER_INTERVAL[-1]
+    everywhere = np.maximum(counts, most)
+    if np.all(counts == DEFAULT_KNOTS_PER_INTERVAL):
+        outside = interval_position_ratios(problem, reached) > 1.0 + _POSITION_TOLERANCE
+        near = np.convolve(outside, np.ones(2 * _SPLIT_NEIGHBOURS + 1), mode="same") > 0
+        if near.any():
+            return np.where(near, everywhere, counts)
+    return None if np.array_equal(everywhere, counts) else everywhere
+
+
+def _inside_ranges(problem: PlanProblem, positions: np.ndarray, spans_per_interval: np.ndarray) -> np.ndarray:
     """Knot positions (S + 1, K) [rad] with those between waypoints pulled 1 % of the range inside every position
     range: the start of a retry with more knots, after the curve through the waypoints alone left a range."""
     limits = problem.limits
@@ -235,7 +265,7 @@ def _inside_ranges(problem: PlanProblem, positions: np.ndarray, knots_per_interv
     lower = np.where(bounded, limits.position_lower + margin, -np.inf)
     upper = np.where(bounded, limits.position_upper - margin, np.inf)
     inner = np.ones(len(positions), dtype=bool)
-    inner[::knots_per_interval] = False
+    inner[waypoint_knots(spans_per_interval)] = False
     out = positions.copy()
     out[inner] = np.clip(positions[inner], lower, upper)
     return out

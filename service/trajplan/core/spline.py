@@ -36,6 +36,12 @@ def knot_vector(times: np.ndarray) -> np.ndarray:
     return np.concatenate([np.repeat(times[0], DEGREE + 1), times[1:-1], np.repeat(times[-1], DEGREE + 1)])
 
 
+def waypoint_knots(spans_per_interval: np.ndarray) -> np.ndarray:
+    """(I,) the knot index of each waypoint of a spline with `spans_per_interval` (I − 1,) knot spans in each
+    waypoint interval: waypoint 0 at knot 0, waypoint i + 1 that many knots after waypoint i."""
+    return np.concatenate([[0], np.cumsum(np.asarray(spans_per_interval, dtype=np.int64))])
+
+
 def times_from_intervals(intervals: np.ndarray) -> np.ndarray:
     """Waypoint intervals (I − 1,) [s] → waypoint times (I,) [s], first 0."""
     return np.concatenate([[0.0], np.cumsum(np.asarray(intervals, dtype=float))])

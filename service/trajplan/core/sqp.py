@@ -1,10 +1,10 @@
 """The engine: an SQP over the knot spans, with every constraint local to one span.
 
 Variables: the span lengths h (S,) [s] and, at the S − 1 inner knots, each joint's velocity and acceleration;
-with `knots_per_interval` m > 1 also the position at every knot that is not a waypoint. Each span's quintic
-follows from its end states, so every hull row (`span_kernel`) touches one span and its two knots, and C⁴
-continuity (jerk and snap equal on both sides of an inner knot) is an equality on two neighbouring spans: the
-full-space QP is banded, its cost linear in the path length. No solver is built per path length: the kernel is
+where a waypoint interval has more than one span, also the position at every knot that is not a waypoint. Each
+span's quintic follows from its end states, so every hull row (`span_kernel`) touches one span and its two knots,
+and C⁴ continuity (jerk and snap equal on both sides of an inner knot) is an equality on two neighbouring spans:
+the full-space QP is banded, its cost linear in the path length. No solver is built per path length: the kernel is
 closed form, in loops compiled once (numba, `span_kernel`, `condensed_qp`) and cached on disk.
 
 Each iteration:
@@ -44,7 +44,7 @@ from trajplan.core import span_kernel as kernel
 from trajplan.core.evaluate import best_time_scale
 from trajplan.core.feasibility import LIMIT_KINDS
 from trajplan.core.problem import PlanProblem
-from trajplan.core.spline import times_from_intervals
+from trajplan.core.spline import times_from_intervals, waypoint_knots
 from trajplan.core.time_scaling import MovingEndsScaling
 
 MIN_SPAN_S = 1e-3
@@ -117,10 +117,13 @@ class _Layout:
     n_vars: int
 
     @classmethod
-    def create(cls, n_spans: int, dof: int, knots_per_interval: int) -> _Layout:
+    def create(cls, dof: int, spans_per_interval: np.ndarray) -> _Layout:
+        """The layout of a spline with `spans_per_interval` (I − 1,) knot spans in each waypoint interval."""
+        at_waypoint = waypoint_knots(spans_per_interval)
+        n_spans = int(at_waypoint[-1])
         knots = np.arange(n_spans + 1)
         inner = (knots > 0) & (knots < n_spans)
-        free = knots[knots % knots_per_interval != 0]
+        free = np.setdiff1d(knots, at_waypoint)
         velocity = np.full((n_spans + 1, dof), -1)
         velocity[inner] = n_spans + np.arange((n_spans - 1) * dof).reshape(-1, dof)
         acceleration = np.where(velocity >= 0, velocity + (n_spans - 1) * dof, -1)
@@ -237,7 +240,7 @@ class SqpSolver:
             n_spans = knots_per_interval * (problem.n_waypoints - 1)
             positions = np.repeat(problem.waypoints, knots_per_interval, axis=0)[: n_spans + 1]
             spans = np.full(n_spans, 1.0 / knots_per_interval)
-            solver.solve(problem, spans, positions, knots_per_interval)
+            solver.solve(problem, spans, positions, np.full(problem.n_waypoints - 1, knots_per_interval))
         return time.perf_counter() - began
 
     def solve(
@@ -245,15 +248,18 @@ class SqpSolver:
         problem: PlanProblem,
         spans: np.ndarray,
         knot_positions: np.ndarray,
-        knots_per_interval: int,
+        spans_per_interval: np.ndarray,
         deadline: float | None = None,
     ) -> SqpOutcome:
-        """Refine the trajectory through `knot_positions` (S + 1, K) [rad] at `spans` (S,) [s]: knot i·m is
-        waypoint i, m = `knots_per_interval`. deadline: time.monotonic() [s] after which the best iterate so far
-        is returned (status "deadline")."""
+        """Refine the trajectory through `knot_positions` (S + 1, K) [rad] at `spans` (S,) [s], with
+        `spans_per_interval` (I − 1,) of the spans in each waypoint interval (the waypoints are the positions at
+        `spline.waypoint_knots` of it). deadline: time.monotonic() [s] after which the best iterate so far is
+        returned (status "deadline")."""
         start = time.perf_counter()
         scaling = _Scaling(problem)
-        layout = _Layout.create(len(spans), problem.dof, knots_per_interval)
+        layout = _Layout.create(problem.dof, np.asarray(spans_per_interval))
+        if layout.n_spans != len(spans):
+            raise ValueError(f"{len(spans)} spans for {layout.n_spans} spans per interval in all")
         current = _project(scaling, np.maximum(np.asarray(spans, float), MIN_SPAN_S), np.asarray(knot_positions, float))
         multipliers: np.ndarray | None = None
         penalty = 1.0

@@ -1,0 +1,130 @@
+"""Spans per waypoint interval that differ between intervals: the knot bookkeeping (`spline.waypoint_knots`,
+`evaluate.refined_knots`, `evaluate.interval_position_ratios`), the SQP on such a layout, and the planner's retry
+that splits only the intervals where one span per interval left a position range."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from trajplan.core import planner
+from trajplan.core.evaluate import evaluate, evaluate_knots, interval_position_ratios, refined_knots
+from trajplan.core.paths import random_walk
+from trajplan.core.planner import plan
+from trajplan.core.problem import PlanProblem
+from trajplan.core.robot import RobotProfile
+from trajplan.core.spline import times_from_intervals, waypoint_knots
+from trajplan.core.sqp import SqpSolver
+from trajplan.core.warm_start import heuristic_start
+from trajplan.learn.dataset import tool_path
+
+from tests.evaluator import check_response
+
+
+@pytest.fixture(scope="module")
+def solver() -> SqpSolver:
+    return SqpSolver()
+
+
+def test_waypoint_knots_count_the_spans_before_each_waypoint() -> None:
+    assert waypoint_knots(np.array([1, 2, 1, 3])).tolist() == [0, 1, 3, 4, 7]
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.integers(1, 4), min_size=1, max_size=6), st.integers(0, 2**16))
+def test_refined_knots_write_the_same_curve(gen3: RobotProfile, counts: list[int], seed: int) -> None:
+    """Any spans per interval: the spline through the refined knots is the original curve, every waypoint at its
+    knot and its time."""
+    rng = np.random.default_rng(seed)
+    waypoints = random_walk(gen3, len(counts) + 1, rng)
+    problem = PlanProblem.create(gen3, waypoints, 0.5)
+    coarse = evaluate(problem, rng.uniform(0.3, 1.5, len(counts)))
+    spans_per_interval = np.array(counts)
+    knot_times, positions = refined_knots(coarse, waypoints, spans_per_interval)
+    assert knot_times.shape == (sum(counts) + 1,) and np.all(np.diff(knot_times) > 0)
+    at_waypoint = waypoint_knots(spans_per_interval)
+    assert np.array_equal(knot_times[at_waypoint], coarse.times)
+    assert np.array_equal(positions[at_waypoint], waypoints)
+    fine = evaluate_knots(problem, knot_times, positions, spans_per_interval)
+    grid = np.linspace(0.0, coarse.duration, 400)
+    assert np.max(np.abs(fine.spline(grid) - coarse.spline(grid))) <= 1e-8
+    assert np.array_equal(fine.times, coarse.times)
+    assert fine.objective == pytest.approx(coarse.objective, rel=1e-8)
+
+
+def test_interval_position_ratios_locate_the_hull_maximum(gen3: RobotProfile) -> None:
+    """Per interval, the raw Bézier hull of position over the interval's spans; their maximum is the evaluation's
+    position ratio."""
+    waypoints = random_walk(gen3, 9, np.random.default_rng(4))
+    problem = PlanProblem.create(gen3, waypoints, 0.3)
+    coarse = heuristic_start(problem)
+    counts = np.array([1, 3, 1, 2, 1, 1, 2, 1])
+    fine = evaluate_knots(problem, *refined_knots(coarse, waypoints, counts), counts)
+    ratios = interval_position_ratios(problem, fine)
+    assert ratios.shape == (8,)
+    assert float(ratios.max()) == pytest.approx(fine.hull_ratio["position"], rel=1e-12)
+    bounded = gen3.limits.bounded
+    lower, upper = gen3.limits.position_lower[bounded], gen3.limits.position_upper[bounded]
+    for interval in range(8):  # the curve itself never exceeds its hull
+        times = np.linspace(fine.times[interval], fine.times[interval + 1], 200)
+        on_curve = np.abs(fine.spline(times)[:, bounded] - (upper + lower) / 2) / ((upper - lower) / 2)
+        assert on_curve.max() <= ratios[interval] + 1e-12
+
+
+def test_next_spans_split_where_the_range_was_left_then_everywhere(gen3: RobotProfile) -> None:
+    """After one span everywhere: 2 spans in each interval whose hull left a range and one neighbour on each
+    side; after that, 2 everywhere; then no further attempt. A trajectory inside every range: 2 everywhere."""
+    waypoints = random_walk(gen3, 9, np.random.default_rng(4))
+    problem = PlanProblem.create(gen3, waypoints, 0.3)
+    reached = heuristic_start(problem)
+    ones = np.ones(8, dtype=np.int64)
+    assert reached.hull_ratio["position"] <= 1.0
+    assert planner._next_spans_per_interval(problem, reached, ones).tolist() == [2] * 8
+    # joint 1's upper limit between its curve's highest and second-highest interval: that interval leaves it
+    joint = 1
+    peaks = np.array([
+        reached.spline(np.linspace(reached.times[i], reached.times[i + 1], 400))[:, joint].max() for i in range(8)
+    ])
+    top, second = np.sort(peaks)[-1], np.sort(peaks)[-2]
+    upper = gen3.limits.position_upper.copy()
+    upper[joint] = (top + second) / 2
+    limits = dataclasses.replace(gen3.limits, position_upper=upper)
+    tight = PlanProblem(problem.robot, waypoints, limits, 0.3)
+    outside = interval_position_ratios(tight, reached) > 1.0 + 1e-9
+    assert outside[int(np.argmax(peaks))]
+    split = planner._next_spans_per_interval(tight, reached, ones)
+    assert split is not None
+    near = np.zeros(8, dtype=bool)
+    for interval in np.flatnonzero(outside):
+        near[max(interval - 1, 0) : interval + 2] = True
+    assert np.array_equal(split, np.where(near, 2, 1))
+    assert planner._next_spans_per_interval(tight, reached, split).tolist() == [2] * 8
+    assert planner._next_spans_per_interval(tight, reached, np.full(8, 2)) is None
+
+
+def test_retry_splits_only_the_intervals_that_left_a_range(gen3: RobotProfile, solver: SqpSolver) -> None:
+    """A 12-waypoint tool path whose one-span curve leaves a position range (found in a seeded sweep): the plan
+    has 2 spans in some intervals and 1 in the others, passes the independent evaluator, and is no worse than
+    the plan with 2 spans everywhere beyond 1 %."""
+    rng = np.random.default_rng(19)
+    for _ in range(2):
+        waypoints = tool_path(gen3, rng, 12)[0]
+        jerk_weight = float(rng.uniform(0, 0.95))
+    problem = PlanProblem.create(gen3, waypoints, jerk_weight)
+    single = solver.solve(problem, *_single_span_start(problem), np.ones(11, dtype=np.int64))
+    reached = evaluate_knots(problem, times_from_intervals(single.spans), single.knot_positions, np.ones(11))
+    assert reached.hull_ratio["position"] > 1.0 + 1e-9  # one span per interval cannot keep this path inside
+    result = plan(problem, solver)
+    spans = len(result.knots) - 11
+    assert 11 < spans < 22  # split in some intervals only
+    check_response(result.to_dict(), waypoints, gen3, jerk_weight)
+    everywhere = plan(problem, solver, knots_per_interval=2)
+    assert result.objective <= everywhere.objective * 1.01
+
+
+def _single_span_start(problem: PlanProblem) -> tuple[np.ndarray, np.ndarray]:
+    start = heuristic_start(problem)
+    return start.intervals, problem.waypoints
