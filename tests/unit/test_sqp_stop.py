@@ -40,7 +40,7 @@ def test_the_early_stop_ends_next_to_where_the_next_qp_would_have(gen3: RobotPro
 
 
 def test_a_slow_phase_is_not_stopped_early(gen3: RobotProfile) -> None:
-    # a near time-optimal 24-waypoint walk (λ = 0.033) that plans with 2 knots per interval and then creeps along
+    # a near time-optimal 24-waypoint walk (λ = 0.033) that plans with a 2-knot retry and then creeps along
     # its limits, each step predicted ~1e-4 of the objective and gaining that: stopped at the first such step
     # (no contraction test), it ended 0.23 % above the optimum
     problem = _walks(gen3, 24, 11, seed=31)[10]

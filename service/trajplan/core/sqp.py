@@ -22,7 +22,9 @@ Each iteration:
    the sparse KKT system);
 4. the step is scaled uniformly in time to its best feasible scale (closed form at rest; with moving ends searched
    on the trajectory's three parts, `time_scaling`, and kept only where it lowers the merit), and a backtracking
-   line search on the l1 merit f + ρ·(violation) accepts it.
+   line search on the l1 merit f + ρ·(violation) accepts it; where the exact Hessian says the minimum along the
+   step lies well beyond it (the clipped one overstates the curvature there), a longer step replaces the full
+   one when it lowers the merit further (`_longer_step`).
 One elastic variable (priced `ELASTIC_PRICE` per unit of limit) keeps a QP feasible from an iterate outside a
 position range.
 """
@@ -88,6 +90,9 @@ class SolverSettings:
     # ... and at most this many where knot positions are variables too (more knots per interval): condensed,
     # those QPs left a 12-waypoint path 1e-4 outside its position range that the sparse QP planned (loadtest seed 0)
     condense_free_below: int = 64
+    # The line search may extend a full step up to this multiple, where the exact Hessian puts the minimum along the
+    # step beyond it (`_longer_step`; 1: never)
+    longest_step: float = 4.0
 
 
 @dataclass(frozen=True)
@@ -284,7 +289,7 @@ class SqpSolver:
             ):
                 status, converged = SolverStatus.CONVERGED, True
                 break
-            searched = _line_search(scaling, layout, current, step, full_step, penalty)
+            searched = _line_search(scaling, layout, current, step, full_step, penalty, self.settings.longest_step)
             if searched is None:
                 status = SolverStatus.LINE_SEARCH_FAILED
                 converged = current.violation <= self.settings.tolerance and predicted <= 1e-4 * abs(current.objective)
@@ -451,6 +456,7 @@ class _Step:
     largest_multiplier: float
     screened: np.ndarray  # (S, K, R_hull) the hull rows this QP held
     knots_screened: np.ndarray  # (S + 1, K, 2) the knot velocity and acceleration bounds it held
+    curvature: float = 0.0  # xᵀ H x with the exact (not convexified) Hessian of the Lagrangian
 
 
 def _variable_scale(scaling: _Scaling, layout: _Layout, current: _Iterate) -> np.ndarray:
@@ -513,11 +519,12 @@ def _hessian_blocks(
 
 
 def _clipped(blocks: np.ndarray) -> np.ndarray:
-    """Each block with its negative eigenvalues set to (almost) zero: the sum of the blocks is then convex."""
+    """Each symmetric block (..., n, n) with its negative eigenvalues set to (almost) zero: the sum of the blocks
+    is then convex."""
     values, vectors = np.linalg.eigh(blocks)
     top = np.maximum(np.abs(values).max(axis=-1, keepdims=True), 1e-12)
     values = np.maximum(values, 1e-8 * top)
-    return np.einsum("...ij,...j,...kj->...ik", vectors, values, vectors)
+    return (vectors * values[..., None, :]) @ np.swapaxes(vectors, -1, -2)
 
 
 def _assembled(blocks: np.ndarray, index: np.ndarray, n: int) -> sp.csc_matrix:
@@ -742,7 +749,11 @@ def _sparse_step(
         np.add.at(step_multipliers, (data.knots, data.joints, np.full_like(data.knots, start_row)), -part)
     largest = float(np.max(np.abs(hull_multiplier), initial=0.0))
     every_knot = np.ones((layout.n_spans + 1, layout.dof, 2), dtype=bool)  # the knot states are the box's
-    return _Step(x, data.scale, float(data.gradient @ x), change, step_multipliers, largest, data.active, every_knot)
+    local = np.where(data.index >= 0, np.append(x, 0.0)[data.index], 0.0)
+    curvature = float(np.einsum("skij,ski,skj->", data.blocks, local, local))
+    return _Step(
+        x, data.scale, float(data.gradient @ x), change, step_multipliers, largest, data.active, every_knot, curvature
+    )
 
 
 def _sparse_solution(
@@ -800,10 +811,11 @@ def _condensed_step(
     )
     n_u, m = system.hessian.shape[0], screen.s_idx.size
     held = np.concatenate([screen.knots[1:-1, :, 0].ravel(), screen.knots[1:-1, :, 1].ravel()])
+    hessian_u = _clipped(system.hessian)
     keep = np.concatenate([np.ones(n_u + 1 + m, dtype=bool), held])
     rows, upper, lower = rows[np.concatenate([np.ones(m, dtype=bool), held])], upper[keep], lower[keep]
     qp_hessian = np.zeros((n_u + 1, n_u + 1))
-    qp_hessian[:-1, :-1] = system.hessian
+    qp_hessian[:-1, :-1] = hessian_u
     qp_hessian[-1, -1] = 1e-8
     sense = np.zeros(upper.size, np.int32)  # DAQP's working set starts empty: starting it from the last QP's
     # active rows (sense bit 1) was no faster (median 1.03× the time, 6 tool paths of 48 waypoints)
@@ -828,12 +840,12 @@ def _condensed_step(
     x = np.zeros(layout.n_vars)
     x[system.u_columns] = step_u
     x[layout.n_spans : layout.n_spans + knot_offset.size] = knot_rows @ step_u + knot_offset
-    change = float(system.cost @ step_u + 0.5 * step_u @ system.hessian @ step_u)
+    change = float(system.cost @ step_u + 0.5 * step_u @ hessian_u @ step_u)
     slope = float(system.gradient @ step_u) + system.offset_slope
     largest = float(np.max(np.abs(hull_multiplier), initial=0.0))
     return _Step(
         x, _variable_scale(scaling, layout, current), slope, change, step_multipliers, largest, screen.active,
-        screen.knots,
+        screen.knots, float(step_u @ system.hessian @ step_u),
     )
 
 
@@ -850,7 +862,7 @@ def _row_derivatives(scaling: _Scaling, current: _Iterate, screen: _Screen) -> n
 @dataclass(frozen=True)
 class _CondensedSystem:
     """The condensed QP's objective around an iterate (`condensed_qp`): the sensitivity X (K, n_z, n_u) and
-    offset o (K, n_z) of the knot states, the eigen-clipped reduced Hessian (n_u, n_u), the linear term `cost`
+    offset o (K, n_z) of the knot states, the exact reduced Hessian (n_u, n_u; the QP clips it), the linear term `cost`
     (n_u,), the objective's gradient in u (n_u,) and its change along the offset, and the pieces the KKT
     multipliers are recovered from."""
 
@@ -897,13 +909,11 @@ class _CondensedSystem:
             through_duration,
         )
         reduced = hessian + gradients @ _jerk_curvature(scaling, current) @ gradients.T
-        values, vectors = np.linalg.eigh(reduced)
-        values = np.maximum(values, 1e-8 * max(float(np.abs(values).max()), 1e-12))
         u_columns = np.concatenate(
             [np.arange(n_spans), np.arange(n_spans + 2 * (n_spans - 1) * k, layout.n_vars)]
         )
         return cls(
-            current.spans, sensitivity, offset, free_slot, u_columns, (vectors * values) @ vectors.T, cost, gradient,
+            current.spans, sensitivity, offset, free_slot, u_columns, reduced, cost, gradient,
             offset_slope, blocks, local_gradients, factor, row_scale,
         )
 
@@ -950,7 +960,8 @@ def _variable_bounds(scaling: _Scaling, layout: _Layout, current: _Iterate) -> t
 
 
 def _line_search(
-    scaling: _Scaling, layout: _Layout, current: _Iterate, step: _Step, full_step: _Iterate, penalty: float
+    scaling: _Scaling, layout: _Layout, current: _Iterate, step: _Step, full_step: _Iterate, penalty: float,
+    longest: float,
 ) -> tuple[_Iterate, float] | None:
     """Backtrack on the l1 merit f + ρ·violation from the full step: the accepted iterate and its step fraction;
     None when no step of ≥ 2⁻¹² decreases it.
@@ -964,10 +975,33 @@ def _line_search(
     alpha = 1.0
     while alpha >= 2.0**-12:
         trial = _trial(scaling, layout, current, step, alpha, full_step if alpha == 1.0 else None, penalty)
-        if trial.objective + penalty * trial.violation <= merit + 1e-4 * alpha * min(slope, 0.0):
+        trial_merit = trial.objective + penalty * trial.violation
+        if trial_merit <= merit + 1e-4 * alpha * min(slope, 0.0):
+            longer = _longer_step(step, longest) if alpha == 1.0 else None
+            if longer is not None:
+                extended = _trial(scaling, layout, current, step, longer, None, penalty)
+                if extended.objective + penalty * extended.violation < trial_merit:
+                    return extended, longer
             return trial, alpha
         alpha *= 0.5
     return None
+
+
+_LONGER_FROM = 1.5  # an extension is tried where the exact model's step along the QP's is at least this long
+
+
+def _longer_step(step: _Step, longest: float) -> float | None:
+    """The step fraction beyond the full step that minimises the exact (not convexified) quadratic model along
+    the QP's direction, −slope / xᵀHx, at most `longest`; None where that is below `_LONGER_FROM` (or `longest`
+    is) or the exact curvature is not positive. The QP's Hessian has its negative eigenvalues clipped, which can
+    overstate the curvature along the step many times (measured on a 200-waypoint path: xᵀHx 2.7e-4 exact,
+    matching the objective's second difference, against 3.5e-3 clipped): its full step then falls short of the
+    minimum along its own direction and the iteration converges linearly, each step gaining about twice its
+    prediction. The line search tries the longer step once and keeps it only where it lowers the merit."""
+    if step.curvature <= 0.0 or longest < _LONGER_FROM:
+        return None
+    fraction = -step.slope / step.curvature
+    return min(fraction, longest) if fraction >= _LONGER_FROM else None
 
 
 def _trial(
