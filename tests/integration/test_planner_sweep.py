@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from trajplan.core.paths import random_walk
 from trajplan.core.planner import plan
@@ -195,6 +195,8 @@ def test_start_outside_a_position_range_falls_back_to_the_heuristic(gen3: RobotP
     seed=st.integers(0, 2**31),
     spread=st.sampled_from([0.0, 0.01, 0.3, 1.0, 3.0]),
 )
+# two intervals, one of which leaves a position range: the retry's neighbours of an interval stay inside the path
+@example(robot="franka_fr3", n_waypoints=3, jerk_weight=0.0, seed=0, spread=0.3)
 def test_any_request_inside_the_limits_plans_or_says_infeasible(
     robot: str, n_waypoints: int, jerk_weight: float, seed: int, spread: float
 ) -> None:

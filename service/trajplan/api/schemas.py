@@ -120,7 +120,8 @@ class PlanRequestModel(BaseModel):
         default=None, ge=1, le=MAX_KNOTS_PER_INTERVAL, strict=True,
         description=f"B-spline spans per waypoint interval: more gives the spline the freedom to approach the "
         f"jerk-limited time optimum, at a cost linear in the spans. Omitted: {DEFAULT_KNOTS_PER_INTERVAL}, or "
-        f"{AUTO_KNOTS_PER_INTERVAL[-1]} where {DEFAULT_KNOTS_PER_INTERVAL} cannot keep the position limits",
+        f"{AUTO_KNOTS_PER_INTERVAL[-1]} in the intervals where {DEFAULT_KNOTS_PER_INTERVAL} cannot keep the position "
+        "limits (and their neighbours), then everywhere",
     )
 
     start_state: JointStateModel | None = Field(

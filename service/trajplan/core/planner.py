@@ -250,7 +250,10 @@ def _next_spans_per_interval(problem: PlanProblem, reached: Evaluation, counts: 
     everywhere = np.maximum(counts, most)
     if np.all(counts == DEFAULT_KNOTS_PER_INTERVAL):
         outside = interval_position_ratios(problem, reached) > 1.0 + _POSITION_TOLERANCE
-        near = np.convolve(outside, np.ones(2 * _SPLIT_NEIGHBOURS + 1), mode="same") > 0
+        near = outside.copy()
+        for shift in range(1, _SPLIT_NEIGHBOURS + 1):
+            near[shift:] |= outside[:-shift]
+            near[:-shift] |= outside[shift:]
         if near.any():
             return np.where(near, everywhere, counts)
     return None if np.array_equal(everywhere, counts) else everywhere
