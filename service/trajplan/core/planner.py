@@ -157,7 +157,10 @@ def plan(
         _check_knots(problem, count)
     warm_start, model_version, initial = _start(problem, initial_intervals, warm_start, model_version, not refine)
     heuristic_ms = (time.perf_counter() - start) * 1e3
-    refined = _refine(problem, solver, initial, knots_per_interval if refine else 0, deadline)
+    if refine:
+        refined = _refine(problem, solver, initial, knots_per_interval, deadline)
+    else:
+        refined = _unrefined(problem, initial)
     checked = time.perf_counter()
     final = on_sample_grid(problem, refined.best, sample_rate_hz) if sample_rate_hz else refined.best
     ratios = final_check(problem, final)
@@ -199,18 +202,15 @@ def _refine(
     problem: PlanProblem, solver: SqpSolver, initial: Evaluation, knots_per_interval: int | None,
     deadline: float | None,
 ) -> _Refinement:
-    """The SQP from `initial` with `knots_per_interval` spans in every interval (0: no SQP, `initial` itself:
-    refine false); None: with one, then, until a trajectory keeps every limit, with the spans
-    `_next_spans_per_interval` adds. A retry starts with its inner
+    """The SQP from `initial` with `knots_per_interval` spans in every interval; None: with one, then, until a
+    trajectory keeps every limit, with the spans `_next_spans_per_interval` adds. A retry starts with its inner
     knots pulled inside the position ranges. A solve replaces the best when it converged, is no worse, or the
     best breaks a limit.
     Raises DeadlineExceeded (the deadline stopped it first) or InfeasibleProblem when none keeps the limits."""
     iterations, sqp_ms = 0, 0.0
     status, solver_status = PlanStatus.FEASIBLE, SolverStatus.NOT_REFINED
     best = initial
-    counts: np.ndarray | None = None
-    if knots_per_interval != 0:
-        counts = np.full(problem.n_waypoints - 1, knots_per_interval or DEFAULT_KNOTS_PER_INTERVAL)
+    counts: np.ndarray | None = np.full(problem.n_waypoints - 1, knots_per_interval or DEFAULT_KNOTS_PER_INTERVAL)
     attempt = 0
     while counts is not None:
         knot_times, positions = refined_knots(initial, problem.waypoints, counts)
@@ -235,6 +235,14 @@ def _refine(
     if not best.within_limits:
         raise InfeasibleProblem(_infeasible_message(problem, best))
     return _Refinement(best, status, solver_status, iterations, sqp_ms)
+
+
+def _unrefined(problem: PlanProblem, initial: Evaluation) -> _Refinement:
+    """refine false: the start itself, time-scaled into the velocity, acceleration and jerk limits.
+    Raises InfeasibleProblem when it leaves a position range (or, with moving ends, another limit)."""
+    if not initial.within_limits:
+        raise InfeasibleProblem(_infeasible_message(problem, initial))
+    return _Refinement(initial, PlanStatus.FEASIBLE, SolverStatus.NOT_REFINED, 0, 0.0)
 
 
 _SPLIT_NEIGHBOURS = 1  # intervals on each side of one that left a position range, split with it
