@@ -42,7 +42,7 @@ def main() -> None:
     profile = load_profile("kinova_gen3_6dof")
     solver = SqpSolver()
     print(f"# {platform.machine()}, {args.paths} paths, {args.cases} cases per length, seed {args.seed}, "
-          f"knots per interval: {args.knots_per_interval or 'auto (1, else 2)'}")
+          f"knots per interval: {args.knots_per_interval or 'auto (1, then 2 where it leaves a range)'}")
     print("| I | SQP median ms | SQP p90 ms | plan median ms | plan p90 ms | iterations median | converged"
           " | objective gain over start (median) |")
     print("|---|---|---|---|---|---|---|---|")
