@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from trajplan.core import planner
+from trajplan.core import planner, sqp
 from trajplan.core.evaluate import evaluate, evaluate_knots, interval_position_ratios, refined_knots
 from trajplan.core.paths import random_walk
 from trajplan.core.planner import plan
@@ -128,3 +128,20 @@ def test_retry_splits_only_the_intervals_that_left_a_range(gen3: RobotProfile, s
 def _single_span_start(problem: PlanProblem) -> tuple[np.ndarray, np.ndarray]:
     start = heuristic_start(problem)
     return start.intervals, problem.waypoints
+
+
+def test_the_layout_frees_every_knot_that_is_no_waypoint() -> None:
+    layout = sqp._Layout.create(2, np.array([1, 3, 2]))
+    assert layout.n_spans == 6 and layout.free_knots.tolist() == [2, 3, 5]
+    # spans, inner-knot velocities and accelerations (5 knots × 2 joints each), then the free positions
+    assert layout.n_vars == 6 + 2 * 5 * 2 + 3 * 2
+    positions = layout.local[:, :, [0, 3]]  # each span's p0 and p1 variable, −1 where a waypoint fixes it
+    assert (positions[:, 0, 0] >= 0).tolist() == [False, False, True, True, False, True]
+    assert (positions[:, 0, 1] >= 0).tolist() == [False, True, True, False, True, False]
+
+
+def test_the_solver_refuses_spans_that_do_not_match_the_counts(gen3: RobotProfile, solver: SqpSolver) -> None:
+    waypoints = random_walk(gen3, 3, np.random.default_rng(0))
+    problem = PlanProblem.create(gen3, waypoints, 0.5)
+    with pytest.raises(ValueError, match="3 spans for 4"):
+        solver.solve(problem, np.ones(3), np.zeros((4, 6)), np.array([1, 3]))
