@@ -36,7 +36,7 @@ cases:
   objective_at_most: 12.3632
 - name: tool_path_24_seed28
   why: 'large tool path (learn.dataset.tool_path, seed 28): one knot per interval cannot keep the position limits: planned
-    again with 2'
+    again with 2 where it left a range'
   request:
     waypoints:
     - [-3.762117358425, -1.395935027283, 0.889640190841, 2.907107241061, 0.321875807316, 1.791527168777]
@@ -67,7 +67,7 @@ cases:
   objective_at_most: 16.9288
 - name: tool_path_24_seed34
   why: 'fine tool path (learn.dataset.tool_path, seed 34): one knot per interval cannot keep the position limits: planned
-    again with 2'
+    again with 2 where it left a range'
   request:
     waypoints:
     - [2.752601999358, -0.677710853005, 2.55, 0.670002720771, -2.07, 0.973432699036]
