@@ -456,7 +456,7 @@ class _Step:
     largest_multiplier: float
     screened: np.ndarray  # (S, K, R_hull) the hull rows this QP held
     knots_screened: np.ndarray  # (S + 1, K, 2) the knot velocity and acceleration bounds it held
-    curvature: float = 0.0  # xᵀ H x with the exact (not convexified) Hessian of the Lagrangian
+    curvature: float  # xᵀ H x with the exact (not convexified) Hessian of the Lagrangian (sparse: its span terms)
 
 
 def _variable_scale(scaling: _Scaling, layout: _Layout, current: _Iterate) -> np.ndarray:
@@ -749,7 +749,7 @@ def _sparse_step(
         np.add.at(step_multipliers, (data.knots, data.joints, np.full_like(data.knots, start_row)), -part)
     largest = float(np.max(np.abs(hull_multiplier), initial=0.0))
     every_knot = np.ones((layout.n_spans + 1, layout.dof, 2), dtype=bool)  # the knot states are the box's
-    local = np.where(data.index >= 0, np.append(x, 0.0)[data.index], 0.0)
+    local = np.append(x, 0.0)[data.index]  # each block's variables, 0 where fixed (index −1)
     curvature = float(np.einsum("skij,ski,skj->", data.blocks, local, local))
     return _Step(
         x, data.scale, float(data.gradient @ x), change, step_multipliers, largest, data.active, every_knot, curvature
