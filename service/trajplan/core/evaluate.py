@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import BSpline
 
-from trajplan.core.feasibility import limit_ratios
+from trajplan.core.feasibility import limit_ratios, position_ratios
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import (
     hull_ordinates,
@@ -97,14 +97,10 @@ def refined_knots(
 def interval_position_ratios(problem: PlanProblem, evaluation: Evaluation) -> np.ndarray:
     """(I − 1,) the largest Bézier-hull position |q − centre| / half range over the bounded joints on each
     waypoint interval's spans (0 where no joint is bounded): which intervals leave a position range."""
-    limits = problem.limits
-    bounded = limits.bounded
-    if not bounded.any():
+    if not problem.limits.bounded.any():
         return np.zeros(problem.n_waypoints - 1)
-    position = np.stack(spline_spans(evaluation.spline, evaluation.knot_times)[0])[..., bounded]  # (6, S, B)
-    centre = (limits.position_upper[bounded] + limits.position_lower[bounded]) / 2
-    half = (limits.position_upper[bounded] - limits.position_lower[bounded]) / 2
-    per_span = np.max(np.abs(position - centre) / half, axis=(0, 2))
+    ordinates = np.stack(spline_spans(evaluation.spline, evaluation.knot_times)[0])  # (6, S, K)
+    per_span = np.max(position_ratios(problem.limits, ordinates), axis=(0, 2))
     return np.maximum.reduceat(per_span, waypoint_knots(evaluation.spans_per_interval)[:-1])
 
 

@@ -40,12 +40,17 @@ def limit_ratios(
         "acceleration": float(np.max(np.abs(acceleration) / limits.acceleration)),
         "jerk": float(np.max(np.abs(jerk) / limits.jerk)),
     }
-    bounded = limits.bounded
-    if bounded.any():
-        centre = (limits.position_upper[bounded] + limits.position_lower[bounded]) / 2
-        half = (limits.position_upper[bounded] - limits.position_lower[bounded]) / 2
-        ratios["position"] = float(np.max(np.abs(position[..., bounded] - centre) / half))
+    if limits.bounded.any():
+        ratios["position"] = float(np.max(position_ratios(limits, position)))
     return ratios
+
+
+def position_ratios(limits: JointLimits, position: np.ndarray) -> np.ndarray:
+    """|q − centre| / half range of `position` (..., K) [rad] on the bounded joints only: (..., B)."""
+    bounded = limits.bounded
+    centre = (limits.position_upper[bounded] + limits.position_lower[bounded]) / 2
+    half = (limits.position_upper[bounded] - limits.position_lower[bounded]) / 2
+    return np.abs(position[..., bounded] - centre) / half
 
 
 def dense_limit_ratios(problem: PlanProblem, spline: BSpline, times: np.ndarray) -> dict[str, float]:
