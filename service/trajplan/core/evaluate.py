@@ -83,14 +83,14 @@ def refined_knots(
     refined from `evaluation`'s knots is the same curve)."""
     counts = np.asarray(spans_per_interval, dtype=np.int64)
     times = evaluation.times
+    at_waypoint = waypoint_knots(counts)
     interval = np.repeat(np.arange(counts.size), counts)  # each new span's waypoint interval
-    first = waypoint_knots(counts)[:-1]
-    fraction = (np.arange(interval.size) - first[interval]) / counts[interval]
+    fraction = (np.arange(interval.size) - at_waypoint[interval]) / counts[interval]
     knot_times = np.append(times[:-1][interval] + np.diff(times)[interval] * fraction, times[-1])
     if np.all(counts == 1):
         return knot_times, np.array(waypoints, dtype=float)
     positions = evaluation.spline(knot_times)
-    positions[waypoint_knots(counts)] = waypoints  # exactly, not the spline's rounding of them
+    positions[at_waypoint] = waypoints  # exactly, not the spline's rounding of them
     return knot_times, positions
 
 
