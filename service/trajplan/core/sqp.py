@@ -53,6 +53,11 @@ MIN_SPAN_S = 1e-3
 MAX_STEP_GROWTH = 1.0  # a span may grow by this fraction of itself per iteration, and shrink by half
 MAX_POSITION_STEP = 0.5  # rad, per iteration, for a knot position that is no waypoint
 ELASTIC_PRICE = 1e4
+# The elastic variable's curvature in the dense QP, relative to the largest diagonal entry of the clipped Hessian.
+# An absolute 1e-8 there (the Hessian's diagonal reaches 1e8 in the scaled variables) left DAQP's QPs so badly
+# conditioned that 60 % of them cycled at 48 waypoints and were solved again with proximal iterations (measured,
+# 30 tool paths each, `bench/RESULTS.md` session 8): 1e-6 relative made every one solve at the first try.
+_ELASTIC_CURVATURE = 1e-6
 _HULL_KINDS = kernel.ROW_LIMIT[kernel.HULL_ROWS]
 _KIND_ROWS = [np.flatnonzero(code == _HULL_KINDS) for code in range(len(LIMIT_KINDS))]
 # Rows are imposed on [−(1 − δ), 1 − δ]: a solution accepted at the primal tolerance still keeps every limit.
@@ -816,7 +821,7 @@ def _condensed_step(
     rows, upper, lower = rows[np.concatenate([np.ones(m, dtype=bool), held])], upper[keep], lower[keep]
     qp_hessian = np.zeros((n_u + 1, n_u + 1))
     qp_hessian[:-1, :-1] = hessian_u
-    qp_hessian[-1, -1] = 1e-8
+    qp_hessian[-1, -1] = max(_ELASTIC_CURVATURE * float(np.abs(np.diagonal(hessian_u)).max(initial=0.0)), 1e-8)
     sense = np.zeros(upper.size, np.int32)  # DAQP's working set starts empty: starting it from the last QP's
     # active rows (sense bit 1) was no faster (median 1.03× the time, 6 tool paths of 48 waypoints)
     arguments = (qp_hessian, np.append(system.cost, ELASTIC_PRICE), rows, upper, lower, sense)
