@@ -12,6 +12,7 @@ from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import RobotProfile
 from trajplan.core.sqp import SolverSettings, SqpSolver
+from trajplan.learn.dataset import tool_path
 
 NEVER_EARLY = SqpSolver(SolverSettings(final_step_tolerance=0.0))
 DEFAULT = SqpSolver()
@@ -40,11 +41,14 @@ def test_the_early_stop_ends_next_to_where_the_next_qp_would_have(gen3: RobotPro
 
 
 def test_a_slow_phase_is_not_stopped_early(gen3: RobotProfile) -> None:
-    # a near time-optimal 24-waypoint walk (λ = 0.033) that plans with a 2-knot retry and then creeps along
-    # its limits, each step predicted ~1e-4 of the objective and gaining that: stopped at the first such step
-    # (no contraction test), it ended 0.23 % above the optimum
-    problem = _walks(gen3, 24, 11, seed=31)[10]
-    assert problem.jerk_weight == pytest.approx(0.0328, abs=1e-4)
+    # a 24-waypoint tool path (λ = 0.60) that converges slowly, along its limits (60 iterations, measured at
+    # session 8; the walk that showed it before, seed 31, converges in 8 since the dense QP stopped cycling)
+    rng = np.random.default_rng(224)
+    for _ in range(9):
+        waypoints = tool_path(gen3, rng, 24)[0]
+        jerk_weight = float(rng.uniform(0, 0.95))
+    problem = PlanProblem.create(gen3, waypoints, jerk_weight)
+    assert problem.jerk_weight == pytest.approx(0.6033, abs=1e-4)
     confirmed = plan(problem, NEVER_EARLY, include_samples=False)
     early = plan(problem, DEFAULT, include_samples=False)
     assert confirmed.iterations > 30
