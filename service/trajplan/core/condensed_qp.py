@@ -150,6 +150,54 @@ def local_map(
 
 
 @njit(cache=True)
+def _local_step(
+    s: int, k: int, spans: np.ndarray, sensitivity: np.ndarray, offset: np.ndarray, free_slot: np.ndarray,
+    u: np.ndarray, out: np.ndarray,
+) -> None:
+    """out (7,) = W u + offset of span s and joint k (`local_map`), without forming W."""
+    n_spans, dof, n_u = spans.size, sensitivity.shape[0], sensitivity.shape[2]
+    out[:] = 0.0
+    out[0] = spans[s] * u[s]
+    for end in range(2):
+        knot = s + end
+        slot = free_slot[knot]
+        if slot >= 0:
+            out[1 + 3 * end] = u[n_spans + slot * dof + k]
+        if 1 <= knot <= n_spans - 1:
+            for c in range(2):
+                z = 2 * (knot - 1) + c
+                total = 0.0
+                for j in range(n_u):
+                    total += sensitivity[k, z, j] * u[j]
+                out[2 + 3 * end + c] = total + offset[k, z]
+
+
+@njit(cache=True)
+def _add_mapped_row(
+    s: int, k: int, spans: np.ndarray, sensitivity: np.ndarray, offset: np.ndarray, free_slot: np.ndarray,
+    derivative: np.ndarray, out: np.ndarray,
+) -> float:
+    """Add derivativeᵀ W (n_u,) of span s and joint k (`local_map`) to `out` and return derivativeᵀ offset: a
+    row with local gradient `derivative` (7,) in u, without forming W."""
+    n_spans, dof, n_u = spans.size, sensitivity.shape[0], sensitivity.shape[2]
+    out[s] += derivative[0] * spans[s]
+    along_offset = 0.0
+    for end in range(2):
+        knot = s + end
+        slot = free_slot[knot]
+        if slot >= 0:
+            out[n_spans + slot * dof + k] += derivative[1 + 3 * end]
+        if 1 <= knot <= n_spans - 1:
+            for c in range(2):
+                z = 2 * (knot - 1) + c
+                d = derivative[2 + 3 * end + c]
+                for j in range(n_u):
+                    out[j] += d * sensitivity[k, z, j]
+                along_offset += d * offset[k, z]
+    return along_offset
+
+
+@njit(cache=True)
 def local_terms(
     weights: np.ndarray, dd_h: np.ndarray, dd_h_state: np.ndarray, energy_dd_h: np.ndarray,
     energy_dd_h_state: np.ndarray, energy_dd_state: np.ndarray, energy_d_h: np.ndarray, energy_d_state: np.ndarray,
@@ -299,10 +347,11 @@ def qp_arrays(
     lower[:n_u], upper[:n_u] = u_lower, u_upper
     lower[n_u], upper[n_u] = 0.0, np.inf
     for i in range(m):
-        w, o = local_map(row_spans[i], row_joints[i], spans, sensitivity, offset, free_slot, n_u)
-        rows[i, :n_u] = row_derivatives[i] @ w
+        along_offset = _add_mapped_row(
+            row_spans[i], row_joints[i], spans, sensitivity, offset, free_slot, row_derivatives[i], rows[i]
+        )
         rows[i, n_u] = -1.0
-        upper[n_u + 1 + i] = bound - row_values[i] - row_derivatives[i] @ o
+        upper[n_u + 1 + i] = bound - row_values[i] - along_offset
         lower[n_u + 1 + i] = -np.inf
     knot_rows = np.zeros((n_knot, n_u))
     knot_offset = np.zeros(n_knot)
@@ -329,13 +378,18 @@ def knot_state_residual(
 ) -> np.ndarray:
     """(n_z, K): the KKT residual g + B Δ + Σ μ ∇row over the knot velocities and accelerations at the QP's
     solution `step` (n_u,) (without the knot-state bounds): what the continuity multipliers must cancel."""
-    n_spans, dof, n_u = spans.size, sensitivity.shape[0], sensitivity.shape[2]
+    n_spans, dof = spans.size, sensitivity.shape[0]
     residual = np.zeros((2 * (n_spans - 1), dof))
     local = np.zeros((n_spans, dof, 7))
+    delta = np.empty(7)
     for s in range(n_spans):
         for k in range(dof):
-            w, o = local_map(s, k, spans, sensitivity, offset, free_slot, n_u)
-            local[s, k] = local_gradients[s, k] + blocks[s, k] @ (w @ step + o)
+            _local_step(s, k, spans, sensitivity, offset, free_slot, step, delta)
+            for a in range(7):
+                total = local_gradients[s, k, a]
+                for b in range(7):
+                    total += blocks[s, k, a, b] * delta[b]
+                local[s, k, a] = total
     for i in range(row_spans.size):
         local[row_spans[i], row_joints[i]] += row_multipliers[i] * row_derivatives[i]
     for s in range(n_spans):

@@ -304,15 +304,19 @@ _FIRST_JERK_HULL_ROW = int(np.flatnonzero(_HULL_KINDS == 3)[0])
 
 @njit(cache=True)
 def span_hull(
-    spans: np.ndarray, states: np.ndarray, centre: np.ndarray, row_scale: np.ndarray, row_exists: np.ndarray,
-    bound: float,
-) -> tuple[np.ndarray, np.ndarray, float]:
-    """What a trial point needs, without derivatives: the hull rows (S, K, R_hull) relative to their limits
-    (position from the range's `centre` (K,); `row_scale` (K, R_hull) the inverse limits; rows that do not exist
-    and an inner knot's first jerk row, held by its left span already, are 0), each span's jerk energy (S, K)
-    [rad²/s⁵] and the l1 excess of the rows over `bound`. states (S, K, 6) as for `span_terms`."""
-    n_spans, dof = spans.size, states.shape[1]
+    spans: np.ndarray, positions: np.ndarray, velocities: np.ndarray, accelerations: np.ndarray,
+    centre: np.ndarray, row_scale: np.ndarray, row_exists: np.ndarray, velocity_limit: np.ndarray,
+    acceleration_limit: np.ndarray, bound: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """What a trial point needs, without derivatives, from its knot states (S + 1, K) on `spans` (S,) [s]: each
+    span's end states (S, K, 6) (p0, v0, a0, p1, v1, a1, as `span_terms` takes them), the hull rows (S, K, R_hull)
+    relative to their limits (position from the range's `centre` (K,); `row_scale` (K, R_hull) the inverse
+    limits; rows that do not exist and an inner knot's first jerk row, held by its left span already, are 0),
+    each span's jerk energy (S, K) [rad²/s⁵], and the l1 excess over `bound` of the hull rows and of every knot's
+    velocity and acceleration over its limit (K,)."""
+    n_spans, dof = spans.size, positions.shape[1]
     n_hull = HULL_ROWS.size
+    states = np.empty((n_spans, dof, 6))
     hull = np.zeros((n_spans, dof, n_hull))
     energy = np.zeros((n_spans, dof))
     excess = 0.0
@@ -320,6 +324,8 @@ def span_hull(
         powers = _powers(spans[s])
         for k in range(dof):
             z = states[s, k]
+            z[0], z[1], z[2] = positions[s, k], velocities[s, k], accelerations[s, k]
+            z[3], z[4], z[5] = positions[s + 1, k], velocities[s + 1, k], accelerations[s + 1, k]
             for i in range(n_hull):
                 if not row_exists[k, i] or (s > 0 and i == _FIRST_JERK_HULL_ROW):
                     continue
@@ -337,4 +343,9 @@ def span_hull(
                 for j in range(6):
                     total += ENERGY_MATRIX[i, j] * powers[_INT_ENERGY_EXPONENTS[i, j] + 5] * z[i] * z[j]
             energy[s, k] = max(total, 0.0)
-    return hull, energy, excess
+    for k in range(dof):
+        for knot in range(n_spans + 1):
+            excess += max(abs(velocities[knot, k]) / velocity_limit[k] - bound, 0.0)
+        for knot in range(n_spans + 1):
+            excess += max(abs(accelerations[knot, k]) / acceleration_limit[k] - bound, 0.0)
+    return states, hull, energy, excess

@@ -432,15 +432,10 @@ def _iterate(
 ) -> _Iterate:
     """Hull rows, span energies, objective and violation of the knot states (S + 1, K) on `spans` (S,)."""
     duration = float(spans.sum())
-    states = np.stack(
-        [positions[:-1], velocities[:-1], accelerations[:-1], positions[1:], velocities[1:], accelerations[1:]],
-        axis=-1,
+    states, hull, energy, excess = kernel.span_hull(
+        spans, positions, velocities, accelerations, scaling.centre, scaling.row_scale, scaling.row_exists,
+        scaling.velocity, scaling.acceleration, _BOUND,
     )
-    hull, energy, excess = kernel.span_hull(
-        spans, states, scaling.centre, scaling.row_scale, scaling.row_exists, _BOUND
-    )
-    excess += np.maximum(np.abs(velocities) / scaling.velocity - _BOUND, 0.0).sum()
-    excess += np.maximum(np.abs(accelerations) / scaling.acceleration - _BOUND, 0.0).sum()
     jerk_rms = np.sqrt(energy.sum(axis=0) / duration + _SQRT_EPS)
     lam = scaling.jerk_weight
     objective = float(lam * jerk_rms.sum() + (1 - lam) * duration)
