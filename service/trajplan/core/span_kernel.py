@@ -134,6 +134,19 @@ def span_powers(spans: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 @njit(cache=True)
+def _row_values(spans: np.ndarray) -> np.ndarray:
+    """C_rj h^E_rj (S, R, 6) alone: `span_powers` without its derivatives in h."""
+    n_spans, n_rows = spans.size, COEFFICIENTS.shape[0]
+    value = np.empty((n_spans, n_rows, 6))
+    for s in range(n_spans):
+        powers = _powers(spans[s])
+        for r in range(n_rows):
+            for j in range(6):
+                value[s, r, j] = COEFFICIENTS[r, j] * powers[_INT_EXPONENTS[r, j] + 5]
+    return value
+
+
+@njit(cache=True)
 def _energy_powers(spans: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """M_ij h^(d_i + d_j − 5) (S, 6, 6) and its first and second derivatives in h: the jerk energy's quadratic
     form in the end states."""
@@ -278,11 +291,12 @@ def knot_derivatives(
     """Velocities and accelerations (S + 1, K) at every knot of the quintic spline through `positions` (S + 1, K)
     [rad] on `spans` (S,) [s] that is C⁴ at every inner knot and has the given end derivatives (2, K) (first
     row: start): the interpolating spline's knot states, from one banded solve for all joints."""
-    value, _, _ = span_powers(np.ascontiguousarray(spans, dtype=float))
     velocities = np.empty_like(positions)
     accelerations = np.empty_like(positions)
-    velocities[[0, -1]], accelerations[[0, -1]] = end_velocities, end_accelerations
+    velocities[0], velocities[-1] = end_velocities
+    accelerations[0], accelerations[-1] = end_accelerations
     if len(spans) > 1:
+        value = _row_values(np.ascontiguousarray(spans, dtype=float))
         band, row_scale = continuity_band(value)
         rhs = continuity_rhs(value, row_scale, np.ascontiguousarray(positions), end_velocities, end_accelerations)
         unknowns = solve_band(band, rhs)
@@ -307,18 +321,20 @@ def span_hull(
     spans: np.ndarray, positions: np.ndarray, velocities: np.ndarray, accelerations: np.ndarray,
     centre: np.ndarray, row_scale: np.ndarray, row_exists: np.ndarray, velocity_limit: np.ndarray,
     acceleration_limit: np.ndarray, bound: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """What a trial point needs, without derivatives, from its knot states (S + 1, K) on `spans` (S,) [s]: each
     span's end states (S, K, 6) (p0, v0, a0, p1, v1, a1, as `span_terms` takes them), the hull rows (S, K, R_hull)
     relative to their limits (position from the range's `centre` (K,); `row_scale` (K, R_hull) the inverse
     limits; rows that do not exist and an inner knot's first jerk row, held by its left span already, are 0),
-    each span's jerk energy (S, K) [rad²/s⁵], and the l1 excess over `bound` of the hull rows and of every knot's
-    velocity and acceleration over its limit (K,)."""
+    each span's jerk energy (S, K) [rad²/s⁵], the largest |row| (6,) of each limit kind (position, velocity,
+    acceleration, jerk) on the hull and then of the knots' velocities and accelerations over their limits (K,),
+    and the l1 excess over `bound` of all of those rows."""
     n_spans, dof = spans.size, positions.shape[1]
     n_hull = HULL_ROWS.size
     states = np.empty((n_spans, dof, 6))
     hull = np.zeros((n_spans, dof, n_hull))
     energy = np.zeros((n_spans, dof))
+    maxima = np.zeros(6)
     excess = 0.0
     for s in range(n_spans):
         powers = _powers(spans[s])
@@ -337,6 +353,8 @@ def span_hull(
                     value -= centre[k]
                 value *= row_scale[k, i]
                 hull[s, k, i] = value
+                kind = _HULL_KINDS[i]
+                maxima[kind] = max(maxima[kind], abs(value))
                 excess += max(abs(value) - bound, 0.0)
             total = 0.0
             for i in range(6):
@@ -345,7 +363,11 @@ def span_hull(
             energy[s, k] = max(total, 0.0)
     for k in range(dof):
         for knot in range(n_spans + 1):
-            excess += max(abs(velocities[knot, k]) / velocity_limit[k] - bound, 0.0)
+            ratio = abs(velocities[knot, k]) / velocity_limit[k]
+            maxima[4] = max(maxima[4], ratio)
+            excess += max(ratio - bound, 0.0)
         for knot in range(n_spans + 1):
-            excess += max(abs(accelerations[knot, k]) / acceleration_limit[k] - bound, 0.0)
-    return states, hull, energy, excess
+            ratio = abs(accelerations[knot, k]) / acceleration_limit[k]
+            maxima[5] = max(maxima[5], ratio)
+            excess += max(ratio - bound, 0.0)
+    return states, hull, energy, maxima, excess

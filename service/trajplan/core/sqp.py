@@ -58,8 +58,6 @@ ELASTIC_PRICE = 1e4
 # conditioned that 60 % of them cycled at 48 waypoints and were solved again with proximal iterations (measured,
 # 30 tool paths each, `bench/RESULTS.md` session 8): 1e-6 relative made every one solve at the first try.
 _ELASTIC_CURVATURE = 1e-6
-_HULL_KINDS = kernel.ROW_LIMIT[kernel.HULL_ROWS]
-_KIND_ROWS = [np.flatnonzero(code == _HULL_KINDS) for code in range(len(LIMIT_KINDS))]
 # Rows are imposed on [−(1 − δ), 1 − δ]: a solution accepted at the primal tolerance still keeps every limit.
 _BOUND = 1.0 - 2e-6
 _CONDENSE_AT_MOST = 600  # the dense fallback when the sparse QP fails, up to this many independent variables
@@ -159,6 +157,9 @@ class _Iterate:
     objective: float
     jerk_rms: np.ndarray  # (K,) sqrt(E_k / T + ε)
     violation: float  # l1 sum of every hull row and knot state beyond its bound
+    # (6,) the largest |hull row| per limit kind (position, velocity, acceleration, jerk), then the largest knot
+    # velocity and acceleration, each over its limit
+    maxima: np.ndarray
 
     @functools.cached_property
     def terms(self) -> kernel.SpanTerms:
@@ -357,20 +358,17 @@ def kernel_limit_figures(
     figures = []
     for spans in candidates:
         iterate = _project(scaling, np.asarray(spans, dtype=float), problem.waypoints)
-        ratios = dict(zip(LIMIT_KINDS, _kind_maxima(iterate.hull), strict=True))
-        ratios["position"] = max(ratios["position"], waypoint_ratio)
-        ratios["velocity"] = max(ratios["velocity"], float(np.max(np.abs(iterate.velocities) / scaling.velocity)))
-        ratios["acceleration"] = max(
-            ratios["acceleration"], float(np.max(np.abs(iterate.accelerations) / scaling.acceleration))
-        )
+        position, *moving = _limit_maxima(iterate)
+        ratios = dict(zip(LIMIT_KINDS, [max(position, waypoint_ratio), *moving], strict=True))
         figures.append((ratios, float(iterate.spans.sum()), float(iterate.jerk_rms.sum())))
     return figures
 
 
-def _kind_maxima(hull: np.ndarray) -> list[float]:
-    """The largest |row| of each limit kind (position, velocity, acceleration, jerk) in hull rows (S, K, R_hull)."""
-    row_maxima = np.abs(hull).max(axis=(0, 1))
-    return [float(row_maxima[rows].max(initial=0.0)) for rows in _KIND_ROWS]
+def _limit_maxima(iterate: _Iterate) -> list[float]:
+    """The largest ratio to its limit of each kind (position, velocity, acceleration, jerk) over the hull rows
+    and the knot states (position: the hull alone)."""
+    m = iterate.maxima
+    return [float(m[0]), float(max(m[1], m[4])), float(max(m[2], m[5])), float(m[3])]
 
 
 def _screened_step(
@@ -432,7 +430,7 @@ def _iterate(
 ) -> _Iterate:
     """Hull rows, span energies, objective and violation of the knot states (S + 1, K) on `spans` (S,)."""
     duration = float(spans.sum())
-    states, hull, energy, excess = kernel.span_hull(
+    states, hull, energy, maxima, excess = kernel.span_hull(
         spans, positions, velocities, accelerations, scaling.centre, scaling.row_scale, scaling.row_exists,
         scaling.velocity, scaling.acceleration, _BOUND,
     )
@@ -440,7 +438,8 @@ def _iterate(
     lam = scaling.jerk_weight
     objective = float(lam * jerk_rms.sum() + (1 - lam) * duration)
     return _Iterate(
-        spans, positions, velocities, accelerations, states, hull, energy, objective, jerk_rms, float(excess)
+        spans, positions, velocities, accelerations, states, hull, energy, objective, jerk_rms, float(excess),
+        maxima,
     )
 
 
@@ -1030,9 +1029,7 @@ def _time_scale(scaling: _Scaling, iterate: _Iterate) -> float:
     """The uniform time scale s that minimises the objective along the one direction the per-span Hessian
     models worst (every span × s): λ·J/s³ + (1 − λ)·T·s is least at s = (3λJ / ((1 − λ)T))^¼, and s may not go
     below the smallest scale that keeps every velocity, acceleration and jerk row inside."""
-    ratios = _kind_maxima(iterate.hull)[1:]
-    ratios[0] = max(ratios[0], float(np.max(np.abs(iterate.velocities) / scaling.velocity)))
-    ratios[1] = max(ratios[1], float(np.max(np.abs(iterate.accelerations) / scaling.acceleration)))
+    ratios = _limit_maxima(iterate)[1:]
     feasible = max(ratios[0] / _BOUND, np.sqrt(ratios[1] / _BOUND), np.cbrt(ratios[2] / _BOUND)) * (1 + 1e-12)
     best = best_time_scale(float(iterate.jerk_rms.sum()), float(iterate.spans.sum()), scaling.jerk_weight)
     shortest = MIN_SPAN_S / float(iterate.spans.min())  # no span below the minimum (a path that does not move)
