@@ -400,3 +400,18 @@ def knot_state_residual(
                     for k in range(dof):
                         residual[2 * (knot - 1) + c, k] += local[s, k, 2 + 3 * end + c]
     return residual
+
+
+@njit(cache=True)
+def jerk_curvature(jerk_weight: float, duration: float, energy: np.ndarray, rms: np.ndarray) -> np.ndarray:
+    """φ's exact Hessian (K + 1, K + 1) in (T, E_1..E_K) for φ = λ Σ sqrt(E_k/T + ε) + (1 − λ) T, at the duration
+    T [s], the joints' jerk energies E (K,) and rms = sqrt(E/T + ε) (K,)."""
+    dof = energy.size
+    hessian = np.zeros((dof + 1, dof + 1))
+    for k in range(dof):
+        e, r = energy[k], rms[k]
+        hessian[0, 0] += jerk_weight * (e / (duration**3 * r) - e * e / (4 * duration**4 * r**3))
+        cross = jerk_weight * (-1 / (2 * duration**2 * r) + e / (4 * duration**3 * r**3))
+        hessian[0, 1 + k] = hessian[1 + k, 0] = cross
+        hessian[1 + k, 1 + k] = -jerk_weight / (4 * duration**2 * r**3)
+    return hessian

@@ -382,9 +382,11 @@ def _screened_step(
         if step is None:
             return None
         trial = _project(scaling, *_stepped(layout, current, step, 1.0))
+        if attempt == 3 or trial.maxima.max() <= 1.0:  # every row inside its limit: none was missed
+            return step, trial
         missed = (np.abs(trial.hull) > 1.0) & ~step.screened
         missed_knots = (np.abs(_knot_states(scaling, trial)) > 1.0) & ~step.knots_screened
-        if attempt == 3 or not (missed.any() or missed_knots.any()):
+        if not (missed.any() or missed_knots.any()):
             return step, trial
         extra = (missed, missed_knots) if extra is None else (extra[0] | missed, extra[1] | missed_knots)
     raise AssertionError("unreachable")
@@ -543,17 +545,9 @@ def _jerk_curvature(scaling: _Scaling, current: _Iterate) -> np.ndarray:
     """The part of the objective's Hessian that couples every span: f = φ(T, E_1..E_K) with
     φ = λ Σ sqrt(E_k/T + ε) + (1 − λ) T. Returns Φ (K + 1, K + 1), φ's exact Hessian in (T, E_1..E_K), so that
     this part is D Φ Dᵀ with D the gradients of T and each E_k."""
-    k = scaling.velocity.size
-    lam = scaling.jerk_weight
-    duration = float(current.spans.sum())
-    energy = current.energy.sum(axis=0)
-    rms = current.jerk_rms
-    hessian = np.zeros((k + 1, k + 1))
-    hessian[0, 0] = lam * float(np.sum(energy / (duration**3 * rms) - energy**2 / (4 * duration**4 * rms**3)))
-    cross = lam * (-1 / (2 * duration**2 * rms) + energy / (4 * duration**3 * rms**3))
-    hessian[0, 1:] = hessian[1:, 0] = cross
-    hessian[1:, 1:] = np.diag(-lam / (4 * duration**2 * rms**3))
-    return hessian
+    return condensed_qp.jerk_curvature(
+        scaling.jerk_weight, float(current.spans.sum()), current.energy.sum(axis=0), current.jerk_rms
+    )
 
 
 def _jacobian_entries(
