@@ -93,7 +93,7 @@ def span_terms(spans: np.ndarray, states: np.ndarray) -> SpanTerms:
     """Evaluate the kernel. spans (S,) [s] > 0; states (S, K, 6): (p0, v0, a0, p1, v1, a1) per span and joint."""
     value, first, second = span_powers(np.ascontiguousarray(spans, dtype=float))
     e_value, e_first, e_second = _energy_powers(np.ascontiguousarray(spans, dtype=float))
-    rows, d_h, dd_h, mz, energy, first_z, energy_d_h, energy_dd_h = _contract(
+    rows, d_h, dd_h, energy_d_state, energy, energy_dd_h_state, energy_d_h, energy_dd_h, energy_dd_state = _contract(
         value, first, second, e_value, e_first, e_second, np.ascontiguousarray(states, dtype=float)
     )
     return SpanTerms(
@@ -102,11 +102,11 @@ def span_terms(spans: np.ndarray, states: np.ndarray) -> SpanTerms:
         d_h=d_h,
         dd_h_state=first,
         dd_h=dd_h,
-        energy=np.maximum(energy, 0.0),
-        energy_d_state=2 * mz,
+        energy=energy,
+        energy_d_state=energy_d_state,
         energy_d_h=energy_d_h,
-        energy_dd_state=2 * e_value,
-        energy_dd_h_state=2 * first_z,
+        energy_dd_state=energy_dd_state,
+        energy_dd_h_state=energy_dd_h_state,
         energy_dd_h=energy_dd_h,
     )
 
@@ -178,7 +178,8 @@ def _scaled_powers(
 
 @njit(cache=True)
 def _contract(value, first, second, e_value, e_first, e_second, states):
-    """The kernel's contractions with the end states: what `span_terms` returns, before packing."""
+    """The kernel's contractions with the end states: what `span_terms` returns (the energy's derivatives in the
+    states are 2·M z, 2·M' z and 2·M; the energy is clipped at 0 against rounding)."""
     n_spans, n_rows, dof = value.shape[0], value.shape[1], states.shape[1]
     rows = np.zeros((n_spans, dof, n_rows))
     d_h = np.zeros((n_spans, dof, n_rows))
@@ -204,11 +205,12 @@ def _contract(value, first, second, e_value, e_first, e_second, states):
                     a += e_value[s, i, j] * z[j]
                     b += e_first[s, i, j] * z[j]
                     c += e_second[s, i, j] * z[j]
-                mz[s, k, i], first_z[s, k, i] = a, b
+                mz[s, k, i], first_z[s, k, i] = 2 * a, 2 * b
                 energy[s, k] += z[i] * a
                 energy_d_h[s, k] += z[i] * b
                 energy_dd_h[s, k] += z[i] * c
-    return rows, d_h, dd_h, mz, energy, first_z, energy_d_h, energy_dd_h
+            energy[s, k] = max(energy[s, k], 0.0)
+    return rows, d_h, dd_h, mz, energy, first_z, energy_d_h, energy_dd_h, 2 * e_value
 
 
 # The C⁴ conditions at the S − 1 inner knots (jerk and snap equal on both sides) as a banded linear system in the

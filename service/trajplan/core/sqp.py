@@ -185,7 +185,8 @@ class _Scaling:
         self.row_exists = np.ascontiguousarray(np.broadcast_to(exists, self.row_scale.shape))
         self.velocity, self.acceleration, self.jerk = limits.velocity, limits.acceleration, limits.jerk
         self.bounded = bounded
-        self.lower, self.upper = limits.position_lower, limits.position_upper
+        self.joint_lower = np.where(bounded, limits.position_lower, -np.inf)  # (K,) [rad], −∞ for continuous joints
+        self.joint_upper = np.where(bounded, limits.position_upper, np.inf)
         # the waypoints' own position rows (I, K): limit-relative from the range's centre, 0 for continuous joints
         self.waypoint_rows = np.where(bounded, (problem.waypoints - self.centre) * inverse[0], 0.0)
         self.jerk_weight = problem.jerk_weight
@@ -938,18 +939,14 @@ def _variable_bounds(scaling: _Scaling, layout: _Layout, current: _Iterate) -> t
     n_spans = layout.n_spans
     span_lower = np.maximum(-0.5, (MIN_SPAN_S - current.spans) / current.spans)
     span_upper = np.full(n_spans, MAX_STEP_GROWTH)
-    velocity_limit, acceleration_limit = scaling.inner_knot_limits(n_spans - 1)
-    velocity = current.velocities[1:-1].ravel() / velocity_limit
-    acceleration = current.accelerations[1:-1].ravel() / acceleration_limit
-    knots = layout.free_knots
-    positions = current.positions[knots]
-    joint_lower = np.where(scaling.bounded, scaling.lower, -np.inf)
-    joint_upper = np.where(scaling.bounded, scaling.upper, np.inf)
-    position_lower = np.maximum(joint_lower[None] - positions, -MAX_POSITION_STEP).ravel()
-    position_upper = np.minimum(joint_upper[None] - positions, MAX_POSITION_STEP).ravel()
+    velocity = (current.velocities[1:-1] / scaling.velocity).ravel()
+    acceleration = (current.accelerations[1:-1] / scaling.acceleration).ravel()
+    positions = current.positions[layout.free_knots]
+    position_lower = np.maximum(scaling.joint_lower - positions, -MAX_POSITION_STEP).ravel()
+    position_upper = np.minimum(scaling.joint_upper - positions, MAX_POSITION_STEP).ravel()
     lower = np.concatenate([span_lower, -_BOUND - velocity, -_BOUND - acceleration, position_lower])
     upper = np.concatenate([span_upper, _BOUND - velocity, _BOUND - acceleration, position_upper])
-    return np.minimum(lower, 0.0), np.maximum(upper, 0.0)
+    return np.minimum(lower, 0.0, out=lower), np.maximum(upper, 0.0, out=upper)
 
 
 def _line_search(
