@@ -131,7 +131,9 @@ class _Layout:
         n_spans = int(at_waypoint[-1])
         knots = np.arange(n_spans + 1)
         inner = (knots > 0) & (knots < n_spans)
-        free = np.setdiff1d(knots, at_waypoint)
+        is_free = np.ones(n_spans + 1, dtype=bool)
+        is_free[at_waypoint] = False
+        free = np.flatnonzero(is_free)
         velocity = np.full((n_spans + 1, dof), -1)
         velocity[inner] = n_spans + np.arange((n_spans - 1) * dof).reshape(-1, dof)
         acceleration = np.where(velocity >= 0, velocity + (n_spans - 1) * dof, -1)
@@ -520,12 +522,15 @@ def _hessian_blocks(
     return blocks, index
 
 
+_CLIP_FLOOR = 1e-8  # a clipped eigenvalue's floor, relative to the largest |eigenvalue| of its matrix
+
+
 def _clipped(blocks: np.ndarray) -> np.ndarray:
     """Each symmetric block (..., n, n) with its negative eigenvalues set to (almost) zero: the sum of the blocks
     is then convex."""
     values, vectors = np.linalg.eigh(blocks)
     top = np.maximum(np.abs(values).max(axis=-1, keepdims=True), 1e-12)
-    values = np.maximum(values, 1e-8 * top)
+    values = np.maximum(values, _CLIP_FLOOR * top)
     return (vectors * values[..., None, :]) @ np.swapaxes(vectors, -1, -2)
 
 
@@ -805,7 +810,7 @@ def _condensed_step(
     )
     n_u, m = system.hessian.shape[0], screen.s_idx.size
     held = np.concatenate([screen.knots[1:-1, :, 0].ravel(), screen.knots[1:-1, :, 1].ravel()])
-    hessian_u = _clipped(system.hessian)
+    hessian_u = condensed_qp.clipped(system.hessian, _CLIP_FLOOR)
     keep = np.concatenate([np.ones(n_u + 1 + m, dtype=bool), held])
     rows, upper, lower = rows[np.concatenate([np.ones(m, dtype=bool), held])], upper[keep], lower[keep]
     qp_hessian = np.zeros((n_u + 1, n_u + 1))
