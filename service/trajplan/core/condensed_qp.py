@@ -19,79 +19,23 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from scipy.linalg import get_lapack_funcs
 
-from trajplan.core.span_kernel import BANDWIDTH, EQUATION_ROWS, continuity_coefficients
-
-(_GBTRF,) = get_lapack_funcs(("gbtrf",), (np.zeros(1),))
+from trajplan.core.span_kernel import EQUATION_ROWS, band_factor, band_solve, continuity_coefficients
 
 
 class ContinuityFactor:
-    """The LU factors of a `continuity_band` matrix (LAPACK's banded LU with partial pivoting), for solves with
-    it and its transpose."""
+    """The LU factors of a `continuity_band` matrix (`span_kernel.band_factor`: LAPACK's banded LU with partial
+    pivoting), for solves with it and its transpose."""
 
     def __init__(self, band: np.ndarray) -> None:
-        lu, pivots, info = _GBTRF(band, BANDWIDTH, BANDWIDTH)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"the continuity system is singular (gbtrf info {info})")
-        self.lu, self.pivots = np.ascontiguousarray(lu), np.ascontiguousarray(pivots, dtype=np.int64)
+        self.lu = np.array(band, dtype=float, order="C")
+        self.pivots, singular = band_factor(self.lu)
+        if singular:
+            raise np.linalg.LinAlgError(f"the continuity system is singular (pivot {singular} is 0)")
 
     def solve(self, rhs: np.ndarray, transposed: bool = False) -> np.ndarray:
         """The solution (n, m) for every column of `rhs` (n, m) at once."""
-        return _band_solve(self.lu, self.pivots, np.array(rhs, dtype=float, order="C"), transposed)
-
-
-@njit(cache=True)
-def _band_solve(lu: np.ndarray, pivots: np.ndarray, b: np.ndarray, transposed: bool) -> np.ndarray:
-    """LAPACK's gbtrs on the factors of gbtrf (kl = ku = BANDWIDTH; L's multipliers below the diagonal row kd,
-    U in rows 0..kd), in place on b (n, m), every right-hand side in one sweep of contiguous rows: gbtrs itself
-    solves one column at a time, 10× slower here for the hundreds of columns of the sensitivities."""
-    n, m = b.shape
-    kl = BANDWIDTH
-    kd = 2 * BANDWIDTH
-    if not transposed:
-        for j in range(n - 1):  # L⁻¹ P
-            lm = min(kl, n - j - 1)
-            pivot = pivots[j]
-            if pivot != j:
-                for c in range(m):
-                    b[j, c], b[pivot, c] = b[pivot, c], b[j, c]
-            for i in range(1, lm + 1):
-                factor = lu[kd + i, j]
-                if factor != 0.0:
-                    for c in range(m):
-                        b[j + i, c] -= factor * b[j, c]
-        for j in range(n - 1, -1, -1):  # U⁻¹
-            diagonal = lu[kd, j]
-            for c in range(m):
-                b[j, c] /= diagonal
-            for i in range(max(0, j - kd), j):
-                factor = lu[kd + i - j, j]
-                if factor != 0.0:
-                    for c in range(m):
-                        b[i, c] -= factor * b[j, c]
-        return b
-    for j in range(n):  # U⁻ᵀ
-        for i in range(max(0, j - kd), j):
-            factor = lu[kd + i - j, j]
-            if factor != 0.0:
-                for c in range(m):
-                    b[j, c] -= factor * b[i, c]
-        diagonal = lu[kd, j]
-        for c in range(m):
-            b[j, c] /= diagonal
-    for j in range(n - 2, -1, -1):  # Pᵀ L⁻ᵀ
-        lm = min(kl, n - j - 1)
-        for i in range(1, lm + 1):
-            factor = lu[kd + i, j]
-            if factor != 0.0:
-                for c in range(m):
-                    b[j, c] -= factor * b[j + i, c]
-        pivot = pivots[j]
-        if pivot != j:
-            for c in range(m):
-                b[j, c], b[pivot, c] = b[pivot, c], b[j, c]
-    return b
+        return band_solve(self.lu, self.pivots, np.array(rhs, dtype=float, order="C"), transposed)
 
 
 @njit(cache=True)

@@ -19,7 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy.linalg import get_lapack_funcs
 
 from trajplan.core.spline import JERK_GRAM, hull_ordinates, span_bezier
 
@@ -219,7 +218,6 @@ def _contract(value, first, second, e_value, e_first, e_second, states):
 # both sides, stored as LAPACK's gbsv wants it (3 extra rows for the pivoting's fill).
 BANDWIDTH = 3
 EQUATION_ROWS = np.array([[JERK_END, JERK_START], [SNAP_END, SNAP_START]])  # (end row, start row) per q
-(_GBSV,) = get_lapack_funcs(("gbsv",), (np.zeros(1),))
 
 
 @njit(cache=True)
@@ -292,26 +290,134 @@ def knot_derivatives(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Velocities and accelerations (S + 1, K) at every knot of the quintic spline through `positions` (S + 1, K)
     [rad] on `spans` (S,) [s] that is C⁴ at every inner knot and has the given end derivatives (2, K) (first
-    row: start): the interpolating spline's knot states, from one banded solve for all joints."""
-    velocities = np.empty_like(positions)
-    accelerations = np.empty_like(positions)
-    velocities[0], velocities[-1] = end_velocities
-    accelerations[0], accelerations[-1] = end_accelerations
-    if len(spans) > 1:
-        value = _row_values(np.ascontiguousarray(spans, dtype=float))
-        band, row_scale = continuity_band(value)
-        rhs = continuity_rhs(value, row_scale, np.ascontiguousarray(positions), end_velocities, end_accelerations)
-        unknowns = solve_band(band, rhs)
-        velocities[1:-1], accelerations[1:-1] = unknowns[0::2], unknowns[1::2]
+    row: start): the interpolating spline's knot states, from one banded solve for all joints.
+    Raises np.linalg.LinAlgError when the continuity system is singular."""
+    velocities, accelerations, singular = _knot_derivatives(
+        np.ascontiguousarray(spans, dtype=float), np.ascontiguousarray(positions, dtype=float),
+        np.ascontiguousarray(end_velocities, dtype=float), np.ascontiguousarray(end_accelerations, dtype=float),
+    )
+    if singular:
+        raise np.linalg.LinAlgError(f"the continuity system is singular (pivot {singular} is 0)")
     return velocities, accelerations
 
 
-def solve_band(band: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """band⁻¹ rhs for a `continuity_band` matrix, by LAPACK's banded LU with partial pivoting."""
-    _, _, solution, info = _GBSV(BANDWIDTH, BANDWIDTH, band, rhs, overwrite_ab=True)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"the continuity system is singular (gbsv info {info})")
-    return solution
+@njit(cache=True)
+def _knot_derivatives(
+    spans: np.ndarray, positions: np.ndarray, end_velocities: np.ndarray, end_accelerations: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """`knot_derivatives` in one compiled call (it runs for every trial point); the last value is the LU's
+    first zero pivot (1-based), 0 when the system is regular."""
+    n_spans = spans.size
+    velocities = np.empty_like(positions)
+    accelerations = np.empty_like(positions)
+    velocities[0], velocities[n_spans] = end_velocities[0], end_velocities[1]
+    accelerations[0], accelerations[n_spans] = end_accelerations[0], end_accelerations[1]
+    if n_spans == 1:
+        return velocities, accelerations, 0
+    value = _row_values(spans)
+    band, row_scale = continuity_band(value)
+    rhs = continuity_rhs(value, row_scale, positions, end_velocities, end_accelerations)
+    pivots, singular = band_factor(band)
+    if singular:
+        return velocities, accelerations, singular
+    unknowns = band_solve(band, pivots, rhs, False)
+    for m in range(n_spans - 1):
+        velocities[m + 1] = unknowns[2 * m]
+        accelerations[m + 1] = unknowns[2 * m + 1]
+    return velocities, accelerations, 0
+
+
+@njit(cache=True)
+def band_solve(lu: np.ndarray, pivots: np.ndarray, b: np.ndarray, transposed: bool) -> np.ndarray:
+    """LAPACK's gbtrs on the factors of `band_factor` (kl = ku = BANDWIDTH; L's multipliers below the diagonal row kd,
+    U in rows 0..kd), in place on b (n, m), every right-hand side in one sweep of contiguous rows: gbtrs itself
+    solves one column at a time, 10× slower here for the hundreds of columns of the sensitivities."""
+    n, m = b.shape
+    kl = BANDWIDTH
+    kd = 2 * BANDWIDTH
+    if not transposed:
+        for j in range(n - 1):  # L⁻¹ P
+            lm = min(kl, n - j - 1)
+            pivot = pivots[j]
+            if pivot != j:
+                for c in range(m):
+                    b[j, c], b[pivot, c] = b[pivot, c], b[j, c]
+            for i in range(1, lm + 1):
+                factor = lu[kd + i, j]
+                if factor != 0.0:
+                    for c in range(m):
+                        b[j + i, c] -= factor * b[j, c]
+        for j in range(n - 1, -1, -1):  # U⁻¹
+            diagonal = lu[kd, j]
+            for c in range(m):
+                b[j, c] /= diagonal
+            for i in range(max(0, j - kd), j):
+                factor = lu[kd + i - j, j]
+                if factor != 0.0:
+                    for c in range(m):
+                        b[i, c] -= factor * b[j, c]
+        return b
+    for j in range(n):  # U⁻ᵀ
+        for i in range(max(0, j - kd), j):
+            factor = lu[kd + i - j, j]
+            if factor != 0.0:
+                for c in range(m):
+                    b[j, c] -= factor * b[i, c]
+        diagonal = lu[kd, j]
+        for c in range(m):
+            b[j, c] /= diagonal
+    for j in range(n - 2, -1, -1):  # Pᵀ L⁻ᵀ
+        lm = min(kl, n - j - 1)
+        for i in range(1, lm + 1):
+            factor = lu[kd + i, j]
+            if factor != 0.0:
+                for c in range(m):
+                    b[j, c] -= factor * b[j + i, c]
+        pivot = pivots[j]
+        if pivot != j:
+            for c in range(m):
+                b[j, c], b[pivot, c] = b[pivot, c], b[j, c]
+    return b
+
+
+@njit(cache=True)
+def band_factor(band: np.ndarray) -> tuple[np.ndarray, int]:
+    """LAPACK's gbtf2 (the unblocked banded LU with partial pivoting that gbtrf runs at this bandwidth) in place on
+    a `continuity_band` matrix (kl = ku = BANDWIDTH): the pivots (n,) and the first zero pivot (1-based), 0 when
+    none. Compiled, so that a trial point's knot states are one call (LAPACK's own agreed to 2e-15 and the same
+    pivots on 11–199 spans)."""
+    n = band.shape[1]
+    kl = ku = BANDWIDTH
+    kv = ku + kl
+    pivots = np.empty(n, dtype=np.int64)
+    last_column, singular = 0, 0
+    for j in range(n):
+        below = min(kl, n - j - 1)
+        pivot, largest = 0, abs(band[kv, j])
+        for i in range(1, below + 1):
+            if abs(band[kv + i, j]) > largest:
+                pivot, largest = i, abs(band[kv + i, j])
+        pivots[j] = j + pivot
+        if band[kv + pivot, j] == 0.0:
+            if singular == 0:
+                singular = j + 1
+            continue
+        last_column = max(last_column, min(j + ku + pivot, n - 1))
+        if pivot != 0:  # swap rows j and j + pivot over columns j .. last_column
+            for c in range(j, last_column + 1):
+                upper, lower = band[kv + j - c, c], band[kv + j + pivot - c, c]
+                band[kv + j - c, c], band[kv + j + pivot - c, c] = lower, upper
+        inverse = 1.0 / band[kv, j]
+        for i in range(1, below + 1):
+            band[kv + i, j] *= inverse
+        for c in range(j + 1, last_column + 1):
+            factor = band[kv + j - c, c]
+            if factor != 0.0:
+                for i in range(1, below + 1):
+                    band[kv + j + i - c, c] -= band[kv + i, j] * factor
+    return pivots, singular
+
+
 
 
 _HULL_KINDS = ROW_LIMIT[HULL_ROWS].astype(np.int64)
