@@ -90,11 +90,10 @@ class SpanTerms:
 
 def span_terms(spans: np.ndarray, states: np.ndarray) -> SpanTerms:
     """Evaluate the kernel. spans (S,) [s] > 0; states (S, K, 6): (p0, v0, a0, p1, v1, a1) per span and joint."""
-    value, first, second = span_powers(np.ascontiguousarray(spans, dtype=float))
-    e_value, e_first, e_second = _energy_powers(np.ascontiguousarray(spans, dtype=float))
-    rows, d_h, dd_h, energy_d_state, energy, energy_dd_h_state, energy_d_h, energy_dd_h, energy_dd_state = _contract(
-        value, first, second, e_value, e_first, e_second, np.ascontiguousarray(states, dtype=float)
-    )
+    (
+        value, first, second, rows, d_h, dd_h, energy_d_state, energy, energy_dd_h_state, energy_d_h, energy_dd_h,
+        energy_dd_state,
+    ) = _span_terms(np.ascontiguousarray(spans, dtype=float), np.ascontiguousarray(states, dtype=float))
     return SpanTerms(
         rows=rows,
         d_state=value,
@@ -108,6 +107,15 @@ def span_terms(spans: np.ndarray, states: np.ndarray) -> SpanTerms:
         energy_dd_h_state=energy_dd_h_state,
         energy_dd_h=energy_dd_h,
     )
+
+
+@njit(cache=True)
+def _span_terms(spans: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The powers and their contractions with the end states in one compiled call (the twelve arrays in the
+    order `span_terms` unpacks them)."""
+    value, first, second = span_powers(spans)
+    e_value, e_first, e_second = _energy_powers(spans)
+    return (value, first, second, *_contract(value, first, second, e_value, e_first, e_second, states))
 
 
 _INT_EXPONENTS = EXPONENTS.astype(np.int64)
@@ -429,14 +437,14 @@ def span_hull(
     spans: np.ndarray, positions: np.ndarray, velocities: np.ndarray, accelerations: np.ndarray,
     centre: np.ndarray, row_scale: np.ndarray, row_exists: np.ndarray, velocity_limit: np.ndarray,
     acceleration_limit: np.ndarray, bound: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """What a trial point needs, without derivatives, from its knot states (S + 1, K) on `spans` (S,) [s]: each
     span's end states (S, K, 6) (p0, v0, a0, p1, v1, a1, as `span_terms` takes them), the hull rows (S, K, R_hull)
     relative to their limits (position from the range's `centre` (K,); `row_scale` (K, R_hull) the inverse
     limits; rows that do not exist and an inner knot's first jerk row, held by its left span already, are 0),
-    each span's jerk energy (S, K) [rad²/s⁵], the largest |row| (6,) of each limit kind (position, velocity,
-    acceleration, jerk) on the hull and then of the knots' velocities and accelerations over their limits (K,),
-    and the l1 excess over `bound` of all of those rows."""
+    each span's jerk energy (S, K) [rad²/s⁵], every knot's velocity and acceleration over its limit (K,)
+    (S + 1, K, 2), the largest |row| (6,) of each limit kind (position, velocity, acceleration, jerk) on the
+    hull and then of the knot velocities and accelerations, and the l1 excess over `bound` of all of those."""
     n_spans, dof = spans.size, positions.shape[1]
     n_hull = HULL_ROWS.size
     states = np.empty((n_spans, dof, 6))
@@ -469,13 +477,16 @@ def span_hull(
                 for j in range(6):
                     total += ENERGY_MATRIX[i, j] * powers[_INT_ENERGY_EXPONENTS[i, j] + 5] * z[i] * z[j]
             energy[s, k] = max(total, 0.0)
+    knot_ratios = np.empty((n_spans + 1, dof, 2))
     for k in range(dof):
         for knot in range(n_spans + 1):
-            ratio = abs(velocities[knot, k]) / velocity_limit[k]
-            maxima[4] = max(maxima[4], ratio)
-            excess += max(ratio - bound, 0.0)
+            ratio = velocities[knot, k] / velocity_limit[k]
+            knot_ratios[knot, k, 0] = ratio
+            maxima[4] = max(maxima[4], abs(ratio))
+            excess += max(abs(ratio) - bound, 0.0)
         for knot in range(n_spans + 1):
-            ratio = abs(accelerations[knot, k]) / acceleration_limit[k]
-            maxima[5] = max(maxima[5], ratio)
-            excess += max(ratio - bound, 0.0)
-    return states, hull, energy, maxima, excess
+            ratio = accelerations[knot, k] / acceleration_limit[k]
+            knot_ratios[knot, k, 1] = ratio
+            maxima[5] = max(maxima[5], abs(ratio))
+            excess += max(abs(ratio) - bound, 0.0)
+    return states, hull, energy, knot_ratios, maxima, excess

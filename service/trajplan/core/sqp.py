@@ -159,6 +159,7 @@ class _Iterate:
     objective: float
     jerk_rms: np.ndarray  # (K,) sqrt(E_k / T + ε)
     violation: float  # l1 sum of every hull row and knot state beyond its bound
+    knot_ratios: np.ndarray  # (S + 1, K, 2) every knot's velocity and acceleration over its limit
     # (6,) the largest |hull row| per limit kind (position, velocity, acceleration, jerk), then the largest knot
     # velocity and acceleration, each over its limit
     maxima: np.ndarray
@@ -388,16 +389,11 @@ def _screened_step(
         if attempt == 3 or trial.maxima.max() <= 1.0:  # every row inside its limit: none was missed
             return step, trial
         missed = (np.abs(trial.hull) > 1.0) & ~step.screened
-        missed_knots = (np.abs(_knot_states(scaling, trial)) > 1.0) & ~step.knots_screened
+        missed_knots = (np.abs(trial.knot_ratios) > 1.0) & ~step.knots_screened
         if not (missed.any() or missed_knots.any()):
             return step, trial
         extra = (missed, missed_knots) if extra is None else (extra[0] | missed, extra[1] | missed_knots)
     raise AssertionError("unreachable")
-
-
-def _knot_states(scaling: _Scaling, iterate: _Iterate) -> np.ndarray:
-    """(S + 1, K, 2): every knot's velocity and acceleration over its limit (the end knots' are given)."""
-    return np.stack([iterate.velocities / scaling.velocity, iterate.accelerations / scaling.acceleration], axis=-1)
 
 
 def _stepped(layout: _Layout, current: _Iterate, step: _Step, alpha: float) -> tuple[np.ndarray, np.ndarray]:
@@ -435,7 +431,7 @@ def _iterate(
 ) -> _Iterate:
     """Hull rows, span energies, objective and violation of the knot states (S + 1, K) on `spans` (S,)."""
     duration = float(spans.sum())
-    states, hull, energy, maxima, excess = kernel.span_hull(
+    states, hull, energy, knot_ratios, maxima, excess = kernel.span_hull(
         spans, positions, velocities, accelerations, scaling.centre, scaling.row_scale, scaling.row_exists,
         scaling.velocity, scaling.acceleration, _BOUND,
     )
@@ -444,7 +440,7 @@ def _iterate(
     objective = float(lam * jerk_rms.sum() + (1 - lam) * duration)
     return _Iterate(
         spans, positions, velocities, accelerations, states, hull, energy, objective, jerk_rms, float(excess),
-        maxima,
+        knot_ratios, maxima,
     )
 
 
@@ -627,7 +623,7 @@ class _Screen:
         extra: tuple[np.ndarray, np.ndarray] | None,
     ) -> _Screen:
         active = np.abs(current.hull) >= settings.screen_threshold
-        knots = np.abs(_knot_states(scaling, current)) >= settings.screen_threshold
+        knots = np.abs(current.knot_ratios) >= settings.screen_threshold
         if multipliers is not None:
             active |= np.abs(multipliers[:, :, kernel.HULL_ROWS]) > 0
         if extra is not None:
@@ -944,8 +940,8 @@ def _variable_bounds(scaling: _Scaling, layout: _Layout, current: _Iterate) -> t
     n_spans = layout.n_spans
     span_lower = np.maximum(-0.5, (MIN_SPAN_S - current.spans) / current.spans)
     span_upper = np.full(n_spans, MAX_STEP_GROWTH)
-    velocity = (current.velocities[1:-1] / scaling.velocity).ravel()
-    acceleration = (current.accelerations[1:-1] / scaling.acceleration).ravel()
+    velocity = current.knot_ratios[1:-1, :, 0].ravel()
+    acceleration = current.knot_ratios[1:-1, :, 1].ravel()
     positions = current.positions[layout.free_knots]
     position_lower = np.maximum(scaling.joint_lower - positions, -MAX_POSITION_STEP).ravel()
     position_upper = np.minimum(scaling.joint_upper - positions, MAX_POSITION_STEP).ravel()
