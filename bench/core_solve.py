@@ -67,7 +67,7 @@ def main() -> None:
             print(f"| {n_waypoints} | – | – | – | – | – | 0/{args.cases} ({failed} infeasible) | – |", flush=True)
             continue
         print(
-            f"| {n_waypoints} | {np.median(sqp_ms):.1f} | {np.percentile(sqp_ms, 90):.1f} | "
+            f"| {n_waypoints} | {np.median(sqp_ms):.2f} | {np.percentile(sqp_ms, 90):.1f} | "
             f"{np.median(plan_ms):.1f} | {np.percentile(plan_ms, 90):.1f} | {np.median(iterations):.0f} | "
             f"{converged}/{args.cases} ({failed} infeasible) | {100 * np.median(gains):.1f} % |",
             flush=True,
