@@ -269,13 +269,15 @@ class SqpSolver:
         """Refine the trajectory through `knot_positions` (S + 1, K) [rad] at `spans` (S,) [s], with
         `spans_per_interval` (I − 1,) of the spans in each waypoint interval (the waypoints are the positions at
         `spline.waypoint_knots` of it). deadline: time.monotonic() [s] after which the best iterate so far is
-        returned (status "deadline")."""
+        returned (status "deadline"). A solve that stops unconverged outside a limit returns the best iterate that
+        was inside every limit, where there was one."""
         start = time.perf_counter()
         scaling = _Scaling(problem)
         layout = _Layout.create(problem.dof, np.asarray(spans_per_interval))
         if layout.n_spans != len(spans):
             raise ValueError(f"{len(spans)} spans for {layout.n_spans} spans per interval in all")
         current = _project(scaling, np.maximum(np.asarray(spans, float), MIN_SPAN_S), np.asarray(knot_positions, float))
+        inside = current if _inside(current) else None  # the best iterate inside every limit so far
         multipliers: np.ndarray | None = None
         penalty = 1.0
         history: list[float] = []
@@ -308,6 +310,8 @@ class SqpSolver:
             history.append(accepted.objective + penalty * accepted.violation)
             final = alpha == 1.0 and _final_step(current, accepted, predicted, last_predicted, self.settings)
             current, last_predicted = accepted, predicted
+            if _inside(current) and (inside is None or current.objective < inside.objective):
+                inside = current
             if final:
                 status, converged = SolverStatus.CONVERGED, True
                 break
@@ -317,6 +321,11 @@ class SqpSolver:
             ):
                 status = SolverStatus.STALLED
                 break
+        if not converged and not _inside(current) and inside is not None:
+            # stopped (iteration cap, deadline, stall) just outside a limit: the best iterate inside them all is the
+            # answer (measured: a 1,000-waypoint path ended its 60 iterations 1e-6 of a range outside, and its
+            # retry with more spans took 253 s instead of 68)
+            current = inside
         return SqpOutcome(
             spans=current.spans,
             knot_positions=current.positions,
@@ -325,6 +334,15 @@ class SqpSolver:
             return_status=status,
             solve_ms=(time.perf_counter() - start) * 1e3,
         )
+
+
+_INSIDE_TOLERANCE = 1e-9  # a row at its limit up to rounding (a time-scaled start touches its limits) is inside
+
+
+def _inside(iterate: _Iterate) -> bool:
+    """Whether every hull row and knot state of `iterate` keeps its limit (not the tightened bound the QPs
+    impose)."""
+    return bool(iterate.maxima.max() <= 1.0 + _INSIDE_TOLERANCE)
 
 
 _MODEL_AGREEMENT = 0.1  # |achieved − predicted| decrease, relative to the prediction
