@@ -323,8 +323,8 @@ class SqpSolver:
                 break
         if not converged and not _inside(current) and inside is not None:
             # stopped (iteration cap, deadline, stall) just outside a limit: the best iterate inside them all is the
-            # answer (measured: a 1,000-waypoint path ended its 60 iterations 1e-6 of a range outside, and its
-            # retry with more spans took 253 s instead of 68)
+            # answer (measured: a 1,000-waypoint path ended its 60 iterations 1e-6 of a range outside and was
+            # planned again with more spans, 253 s in all; its one-span solve took 50 s)
             current = inside
         return SqpOutcome(
             spans=current.spans,
