@@ -40,7 +40,7 @@ def test_the_longer_step_is_the_exact_models_minimum_along_the_step(
 
 def test_longer_steps_cut_the_linear_tail_of_a_long_path(gen3: RobotProfile) -> None:
     """A 96-waypoint tool path (seeded) in the sparse QP, whose Hessian is clipped span by span: the same optimum
-    in fewer iterations (measured at session 8: 16 → 10; the dense QP, clipped as a whole, takes 7 either way)."""
+    in fewer iterations (measured at session 8: 16 → 10; the dense QP, clipped as a whole, takes 8 either way)."""
     rng = np.random.default_rng(96)
     for _ in range(2):
         waypoints = tool_path(gen3, rng, 96)[0]
