@@ -157,3 +157,40 @@ def test_the_span_kernel_matches_the_bezier_maths_and_its_own_derivatives() -> N
     assert np.allclose(terms.d_h, (ahead.rows - behind.rows) / (2 * step), rtol=1e-5, atol=1e-5)
     assert np.allclose(terms.dd_h, (ahead.d_h - behind.d_h) / (2 * step), rtol=1e-5, atol=1e-4)
     assert np.allclose(terms.energy_d_h, (ahead.energy - behind.energy) / (2 * step), rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize(("n_waypoints", "knots_per_interval"), [(2, 1), (7, 1), (5, 2), (4, 3)])
+def test_the_local_steps_and_rows_are_those_of_the_local_maps(n_waypoints: int, knots_per_interval: int) -> None:
+    """W u + o and dᵀW, dᵀo, accumulated without forming W (`_local_step`, `_add_mapped_row`), against the
+    local map W itself, for random steps and row gradients."""
+    _, layout, current, system = _condensed(n_waypoints, 5 * n_waypoints, knots_per_interval)
+    rng = np.random.default_rng(n_waypoints)
+    args = (current.spans, system.sensitivity, system.offset, system.free_slot)
+    n_u = system.u_columns.size
+    u, derivative = rng.normal(size=n_u), rng.normal(size=7)
+    for s in range(layout.n_spans):
+        for k in range(layout.dof):
+            w, o = sqp.condensed_qp.local_map(s, k, *args, n_u)
+            step = np.empty(7)
+            sqp.condensed_qp._local_step(s, k, *args, u, step)
+            assert np.allclose(step, w @ u + o, rtol=1e-12, atol=1e-12)
+            row = np.zeros(n_u)
+            along_offset = sqp.condensed_qp._add_mapped_row(s, k, *args, derivative, row)
+            assert np.allclose(row, derivative @ w, rtol=1e-12, atol=1e-12)
+            assert along_offset == pytest.approx(derivative @ o, rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("n_spans", [2, 3, 12, 200])
+def test_the_band_factor_is_lapacks(n_spans: int) -> None:
+    """`span_kernel.band_factor` (gbtf2 compiled) against LAPACK's gbtrf on the same continuity matrix."""
+    from scipy.linalg import get_lapack_funcs
+
+    (gbtrf,) = get_lapack_funcs(("gbtrf",), (np.zeros(1),))
+    value, _, _ = kernel.span_powers(np.random.default_rng(n_spans).uniform(0.05, 2.0, n_spans))
+    band, _ = kernel.continuity_band(value)
+    lu, pivots, info = gbtrf(band.copy(), kernel.BANDWIDTH, kernel.BANDWIDTH)
+    ours = band.copy()
+    our_pivots, singular = kernel.band_factor(ours)
+    assert info == 0 and singular == 0
+    assert np.array_equal(our_pivots, pivots)
+    assert np.allclose(ours, lu, rtol=1e-12, atol=1e-12 * np.abs(lu).max())

@@ -55,7 +55,7 @@ MAX_POSITION_STEP = 0.5  # rad, per iteration, for a knot position that is no wa
 ELASTIC_PRICE = 1e4
 # The elastic variable's curvature in the dense QP, relative to the largest diagonal entry of the clipped Hessian.
 # An absolute 1e-8 there (the Hessian's diagonal reaches 1e8 in the scaled variables) left DAQP's QPs so badly
-# conditioned that 60 % of them cycled at 48 waypoints and were solved again with proximal iterations (measured,
+# conditioned that 55–60 % of them cycled at 48 waypoints and were solved again with proximal iterations (measured,
 # 30 tool paths each, `bench/RESULTS.md` session 8): 1e-6 relative made every one solve at the first try.
 _ELASTIC_CURVATURE = 1e-6
 # Rows are imposed on [−(1 − δ), 1 − δ]: a solution accepted at the primal tolerance still keeps every limit.
