@@ -223,7 +223,7 @@ def _contract(value, first, second, e_value, e_first, e_second, states):
 # The C⁴ conditions at the S − 1 inner knots (jerk and snap equal on both sides) as a banded linear system in the
 # inner knots' velocities and accelerations, unknown 2(m − 1) + c − 1 for knot m and order c ∈ {1, 2}, equation
 # 2(i − 1) + q at inner knot i (q = 0 jerk, 1 snap). Each equation touches knots i − 1, i, i + 1: bandwidth 3
-# both sides, stored as LAPACK's gbsv wants it (3 extra rows for the pivoting's fill).
+# both sides, stored as LAPACK's banded LU stores it (3 extra rows for the pivoting's fill; `band_factor`).
 BANDWIDTH = 3
 EQUATION_ROWS = np.array([[JERK_END, JERK_START], [SNAP_END, SNAP_START]])  # (end row, start row) per q
 
