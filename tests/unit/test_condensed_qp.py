@@ -15,6 +15,23 @@ from trajplan.core.robot import load_profile
 from trajplan.core.spline import times_from_intervals
 
 
+def _local_map(s: int, k: int, spans, sensitivity, offset, free_slot, n_u: int):  # type: ignore[no-untyped-def]
+    """The definition: W (7, n_u) and the local offset (7,) of span s and joint k, its local step W u + offset
+    (`condensed_qp`'s module docstring), built on its own."""
+    n_spans, dof = spans.size, sensitivity.shape[0]
+    w, o = np.zeros((7, n_u)), np.zeros(7)
+    w[0, s] = spans[s]
+    for end in range(2):
+        knot = s + end
+        if free_slot[knot] >= 0:
+            w[1 + 3 * end, n_spans + free_slot[knot] * dof + k] = 1.0
+        if 1 <= knot <= n_spans - 1:
+            for c in range(2):
+                z = 2 * (knot - 1) + c
+                w[2 + 3 * end + c], o[2 + 3 * end + c] = sensitivity[k, z], offset[k, z]
+    return w, o
+
+
 @pytest.mark.parametrize("n_spans", [1, 2, 5, 40, 300])
 def test_knot_derivatives_are_those_of_the_interpolating_spline(n_spans: int) -> None:
     rng = np.random.default_rng(n_spans)
@@ -106,7 +123,7 @@ def test_reduced_objective_is_the_sum_over_spans_of_its_local_maps(n_waypoints: 
         want_g[s] += 0.7 * current.spans[s]
         want_e[s, 0] = current.spans[s]
         for k in range(dof):
-            w, o = sqp.condensed_qp.local_map(s, k, *args, n_u)
+            w, o = _local_map(s, k, *args, n_u)
             want_h += w.T @ blocks[s, k] @ w
             want_c += w.T @ (blocks[s, k] @ o)
             want_g += w.T @ gradients[s, k]
@@ -170,7 +187,7 @@ def test_the_local_steps_and_rows_are_those_of_the_local_maps(n_waypoints: int, 
     u, derivative = rng.normal(size=n_u), rng.normal(size=7)
     for s in range(layout.n_spans):
         for k in range(layout.dof):
-            w, o = sqp.condensed_qp.local_map(s, k, *args, n_u)
+            w, o = _local_map(s, k, *args, n_u)
             step = np.empty(7)
             sqp.condensed_qp._local_step(s, k, *args, u, step)
             assert np.allclose(step, w @ u + o, rtol=1e-12, atol=1e-12)

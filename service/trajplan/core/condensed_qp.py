@@ -70,35 +70,11 @@ def sensitivity_rhs(
 
 
 @njit(cache=True)
-def local_map(
-    s: int, k: int, spans: np.ndarray, sensitivity: np.ndarray, offset: np.ndarray, free_slot: np.ndarray,
-    n_u: int,
-) -> tuple[np.ndarray, np.ndarray]:
-    """W (7, n_u) and the local offset (7,) of span s and joint k: its local step is W u + offset.
-    sensitivity (K, n_z, n_u) and offset (K, n_z): the X_k and o_k of the module docstring."""
-    n_spans, dof = spans.size, sensitivity.shape[0]
-    w = np.zeros((7, n_u))
-    o = np.zeros(7)
-    w[0, s] = spans[s]
-    for end in range(2):
-        knot = s + end
-        slot = free_slot[knot]
-        if slot >= 0:
-            w[1 + 3 * end, n_spans + slot * dof + k] = 1.0
-        if 1 <= knot <= n_spans - 1:
-            for c in range(2):
-                z = 2 * (knot - 1) + c
-                w[2 + 3 * end + c] = sensitivity[k, z]
-                o[2 + 3 * end + c] = offset[k, z]
-    return w, o
-
-
-@njit(cache=True)
 def _local_step(
     s: int, k: int, spans: np.ndarray, sensitivity: np.ndarray, offset: np.ndarray, free_slot: np.ndarray,
     u: np.ndarray, out: np.ndarray,
 ) -> None:
-    """out (7,) = W u + offset of span s and joint k (`local_map`), without forming W."""
+    """out (7,) = W u + offset of span s and joint k (the local map of the module docstring), without forming W."""
     n_spans, dof, n_u = spans.size, sensitivity.shape[0], sensitivity.shape[2]
     out[:] = 0.0
     out[0] = spans[s] * u[s]
@@ -121,7 +97,7 @@ def _add_mapped_row(
     s: int, k: int, spans: np.ndarray, sensitivity: np.ndarray, offset: np.ndarray, free_slot: np.ndarray,
     derivative: np.ndarray, out: np.ndarray,
 ) -> float:
-    """Add derivativeᵀ W (n_u,) of span s and joint k (`local_map`) to `out` and return derivativeᵀ offset: a
+    """Add derivativeᵀ W (n_u,) of span s and joint k (its local map) to `out` and return derivativeᵀ offset: a
     row with local gradient `derivative` (7,) in u, without forming W."""
     n_spans, dof, n_u = spans.size, sensitivity.shape[0], sensitivity.shape[2]
     out[s] += derivative[0] * spans[s]

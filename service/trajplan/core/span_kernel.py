@@ -142,15 +142,9 @@ def span_powers(spans: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 @njit(cache=True)
 def _row_values(spans: np.ndarray) -> np.ndarray:
-    """C_rj h^E_rj (S, R, 6) alone: `span_powers` without its derivatives in h."""
-    n_spans, n_rows = spans.size, COEFFICIENTS.shape[0]
-    value = np.empty((n_spans, n_rows, 6))
-    for s in range(n_spans):
-        powers = _powers(spans[s])
-        for r in range(n_rows):
-            for j in range(6):
-                value[s, r, j] = COEFFICIENTS[r, j] * powers[_INT_EXPONENTS[r, j] + 5]
-    return value
+    """C_rj h^E_rj (S, R, 6) alone: `span_powers` without its derivatives in h (a trial point's projection
+    needs no more; 5–12× faster than `span_powers` at 11–999 spans)."""
+    return _scaled_values(spans, COEFFICIENTS, _INT_EXPONENTS)
 
 
 @njit(cache=True)
@@ -161,23 +155,33 @@ def _energy_powers(spans: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
 
 @njit(cache=True)
+def _scaled_values(spans: np.ndarray, coefficients: np.ndarray, int_exponents: np.ndarray) -> np.ndarray:
+    """coefficients (A, B) × h^exponents for every span h: (S, A, B). int_exponents: the exponents as integers in
+    −5 .. 2 (the powers come from `_powers`)."""
+    n_spans, n_a, n_b = spans.size, coefficients.shape[0], coefficients.shape[1]
+    value = np.empty((n_spans, n_a, n_b))
+    for s in range(n_spans):
+        powers = _powers(spans[s])
+        for a in range(n_a):
+            for b in range(n_b):
+                value[s, a, b] = coefficients[a, b] * powers[int_exponents[a, b] + 5]
+    return value
+
+
+@njit(cache=True)
 def _scaled_powers(
     spans: np.ndarray, coefficients: np.ndarray, exponents: np.ndarray, int_exponents: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """coefficients (A, B) × h^exponents for every span h, with the first and second derivatives in h: (S, A, B)
-    each. int_exponents: the same exponents as integers in −5 .. 2 (the powers come from `_powers`)."""
-    n_spans, n_a, n_b = spans.size, coefficients.shape[0], coefficients.shape[1]
-    value = np.empty((n_spans, n_a, n_b))
-    first = np.empty((n_spans, n_a, n_b))
-    second = np.empty((n_spans, n_a, n_b))
-    for s in range(n_spans):
+    """`_scaled_values` with its first and second derivatives in h: (S, A, B) each."""
+    value = _scaled_values(spans, coefficients, int_exponents)
+    first = np.empty_like(value)
+    second = np.empty_like(value)
+    for s in range(spans.size):
         h = spans[s]
-        powers = _powers(h)
-        for a in range(n_a):
-            for b in range(n_b):
+        for a in range(value.shape[1]):
+            for b in range(value.shape[2]):
                 exponent = exponents[a, b]
-                v = coefficients[a, b] * powers[int_exponents[a, b] + 5]
-                value[s, a, b] = v
+                v = value[s, a, b]
                 first[s, a, b] = v * exponent / h
                 second[s, a, b] = v * exponent * (exponent - 1) / (h * h)
     return value, first, second

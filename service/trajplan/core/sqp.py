@@ -447,7 +447,8 @@ def _time_scaled(scaling: _Scaling, iterate: _Iterate, factor: float) -> _Iterat
 def _iterate(
     scaling: _Scaling, spans: np.ndarray, positions: np.ndarray, velocities: np.ndarray, accelerations: np.ndarray
 ) -> _Iterate:
-    """Hull rows, span energies, objective and violation of the knot states (S + 1, K) on `spans` (S,)."""
+    """Hull rows, span energies, knot-state ratios, objective and violation of the knot states (S + 1, K) on
+    `spans` (S,)."""
     duration = float(spans.sum())
     states, hull, energy, knot_ratios, maxima, excess = kernel.span_hull(
         spans, positions, velocities, accelerations, scaling.centre, scaling.row_scale, scaling.row_exists,
