@@ -1,5 +1,5 @@
 """The shipped model's start against the heuristic start: `python bench/model_start.py [--cases 15]
-[--lengths 12,24,48]`.
+[--lengths 12,24,48] [--model DIR]`.
 
 In one process, per seeded tool path: plan from the heuristic start, then from the model's prediction (batch-1
 inference timed and included). Prints median total times, the speed-up, iterations and the objective difference.
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 from trajplan.core.planner import plan
@@ -24,9 +25,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--cases", type=int, default=15)
     parser.add_argument("--lengths", default="12,24,48")
+    parser.add_argument("--model", type=Path, default=SHIPPED_STORE,
+                        help="a model folder or a store (default: the shipped store's DEFAULT version)")
     args = parser.parse_args()
     profile = load_profile("kinova_gen3_6dof")
-    predictor = load_predictor(SHIPPED_STORE)
+    predictor = load_predictor(args.model)
     solver = SqpSolver()
     print(f"# model {predictor.version}")
     print("| I | heuristic total ms | model total ms (inference included) | speed-up | iterations h / m "

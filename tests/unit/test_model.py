@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 import torch
 from trajplan.core.model import (
+    N_TIMING_FEATURES,
+    N_TOKEN_FEATURES,
     DualEncoderTransformer,
     ModelConfig,
     Normalisation,
@@ -36,10 +38,10 @@ def _paths(lengths: list[int], seed: int = 0) -> list[np.ndarray]:
 
 
 def _batch(paths: list[np.ndarray], norm: Normalisation, weights: list[float] | None = None,
-           with_prior: bool = False):
+           with_prior: bool = False, timing: bool = False):
     limits = load_profile("kinova_gen3_6dof").limits
     lims = [(limits.velocity, limits.acceleration, limits.jerk)] * len(paths)
-    return featurize(paths, weights or [0.5] * len(paths), lims, norm, with_prior=with_prior)
+    return featurize(paths, weights or [0.5] * len(paths), lims, norm, with_prior=with_prior, timing=timing)
 
 
 @pytest.mark.parametrize("context", [True, False], ids=["dual", "source_only"])
@@ -67,16 +69,18 @@ def test_forward_shapes(context: bool, norm: Normalisation) -> None:
 
 @pytest.mark.parametrize(
     "config",
-    [ModelConfig(), ModelConfig(context_encoder=False), ModelConfig(architecture="lstm")],
-    ids=["dual", "source_only", "lstm"],
+    [ModelConfig(), ModelConfig(context_encoder=False), ModelConfig(architecture="lstm"),
+     ModelConfig(n_context_layers=1, n_source_layers=1, n_heads=4, time_law_prior=True, timing_features=True)],
+    ids=["dual", "source_only", "lstm", "small_timing"],
 )
 def test_padding_does_not_change_real_tokens(config: ModelConfig, norm: Normalisation) -> None:
     torch.manual_seed(1)
     model = build_model(config).eval()
     short, long = _paths([7, 30], seed=3)
+    extras = {"with_prior": config.time_law_prior, "timing": config.timing_features}
     with torch.no_grad():
-        alone = model(_batch([short], norm, [0.2]))
-        padded = model(_batch([short, long], norm, [0.2, 0.9]))
+        alone = model(_batch([short], norm, [0.2], **extras))
+        padded = model(_batch([short, long], norm, [0.2, 0.9], **extras))
     for key in ("coef", "share_logits"):
         torch.testing.assert_close(padded[key][0, :, :7], alone[key][0], atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(padded["log_duration"][0], alone["log_duration"][0], atol=1e-5, rtol=1e-5)
@@ -138,6 +142,34 @@ def test_featurize_steps(norm: Normalisation) -> None:
     assert float(batch.tokens[0, :, 0, 1].abs().max()) == 0.0
 
 
+def test_timing_features_by_hand(norm: Normalisation) -> None:
+    """Each timing feature against its definition, computed here waypoint by waypoint and joint by joint."""
+    path = _paths([5], seed=3)[0]
+    limits = load_profile("kinova_gen3_6dof").limits
+    v, a, j = limits.velocity, limits.acceleration, limits.jerk
+    tokens = _batch([path], norm, timing=True).tokens[0].numpy()  # (K, I, 3 + 6)
+    assert tokens.shape == (K, 5, N_TOKEN_FEATURES + N_TIMING_FEATURES)
+    times = {}
+    for i in range(4):
+        for k in range(K):
+            step = abs(path[i + 1, k] - path[i, k])
+            times[i, k] = (step / v[k], (step / a[k]) ** 0.5, (step / j[k]) ** (1 / 3))
+    interval = [max(max(times[i, k]) for k in range(K)) for i in range(4)]
+    floor = 1e-3 * max(interval)
+    mean = np.mean([np.log(t + floor) for t in interval])
+    for i in range(4):
+        for k in range(K):
+            row = tokens[k, i, N_TOKEN_FEATURES:]
+            log_t = np.log(interval[i] + floor)
+            by_limit = [np.log(max(times[i, m][kind] for m in range(K)) + floor) - log_t for kind in range(3)]
+            expected = [log_t - mean, *by_limit, np.log(max(times[i, k]) + floor) - log_t]
+            np.testing.assert_allclose(row[:5], expected, rtol=1e-5, atol=1e-6)
+    for i in (1, 2, 3):
+        bend = max(((abs(path[i + 1, m] - 2 * path[i, m] + path[i - 1, m])) / a[m]) ** 0.5 for m in range(K))
+        np.testing.assert_allclose(tokens[:, i, -1], np.log(bend + floor) - mean, rtol=1e-5, atol=1e-6)
+    assert not tokens[:, 4, N_TOKEN_FEATURES:-1].any() and not tokens[:, [0, 4], -1].any()
+
+
 def test_control_points_rest_to_rest(norm: Normalisation) -> None:
     path = _paths([6])[0]
     coef = np.zeros((K, 6))
@@ -159,6 +191,9 @@ def test_config_parsing() -> None:
         ModelConfig.from_dict({**config.to_dict(), "d_model": "32"})
     with pytest.raises(ValueError, match="divisible"):
         ModelConfig.from_dict({**config.to_dict(), "d_model": 30})
+    # a config stored before `timing_features` existed reads as a model without them
+    stored = {k: v for k, v in ModelConfig(timing_features=True).to_dict().items() if k != "timing_features"}
+    assert ModelConfig.from_dict(stored).timing_features is False
 
 
 @pytest.mark.parametrize("architecture", ["transformer", "lstm"])

@@ -61,6 +61,7 @@ from torch import nn
 from trajplan.core.warm_start import minimum_time_shape
 
 N_TOKEN_FEATURES = 3
+N_TIMING_FEATURES = 6
 # Shorter sequences are padded (and masked) to this many tokens inside the transformer: torch's CPU softmax,
 # which every attention runs over its key rows, is about 10x slower per row for rows shorter than 16 (measured
 # with AVX-512, torch 2.13: 3.9 ms for 18,432 rows of 12, 0.41 ms for rows of 16, 0.72 ms for rows of 18).
@@ -87,6 +88,9 @@ class ModelConfig:
     # add log(minimum-time shares) (`core.warm_start.minimum_time_shape`) to the interval logits, so the time law
     # is learned as a correction to that heuristic shape instead of from nothing
     time_law_prior: bool = False
+    # add `N_TIMING_FEATURES` timing features to every token (`timing_features`): what each limit alone makes of
+    # the interval ahead, which joint and limit set its minimum time, and how sharply the path turns there
+    timing_features: bool = False
     context_encoder: bool = True
     architecture: str = "transformer"  # or "lstm": the LSTM baseline (`LSTMWarmStart`)
     lstm_layers: int = 2
@@ -95,6 +99,10 @@ class ModelConfig:
     def n_condition(self) -> int:
         return 1 + 3 * self.dof
 
+    @property
+    def n_token_features(self) -> int:
+        return N_TOKEN_FEATURES + (N_TIMING_FEATURES if self.timing_features else 0)
+
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
@@ -102,6 +110,7 @@ class ModelConfig:
     def from_dict(cls, data: dict[str, Any]) -> ModelConfig:
         """Build from a dict; raises ValueError on unknown or missing keys or wrong types."""
         names = {f.name: f for f in fields(cls)}
+        data = {**_ADDED_FIELDS, **data}
         unknown = set(data) - set(names)
         if unknown:
             raise ValueError(f"unknown model config keys: {sorted(unknown)}")
@@ -124,6 +133,10 @@ class ModelConfig:
         if config.dof < 2 or config.max_waypoints < 2:
             raise ValueError("model config needs dof ≥ 2 and max_waypoints ≥ 2")
         return config
+
+
+# ModelConfig fields added after the first stored models, with the value that keeps those models' behaviour
+_ADDED_FIELDS: dict[str, Any] = {"timing_features": False}
 
 
 @dataclass(frozen=True)
@@ -214,14 +227,17 @@ def featurize(
     limits: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]],
     norm: Normalisation,
     with_prior: bool = False,
+    timing: bool = False,
 ) -> Batch:
     """Build a batch. waypoints: per path (I_b, K) [rad]; jerk_weights: λ per path; limits: per path
     (velocity, acceleration, jerk), each (K,). Pads to the longest path in the batch. `with_prior`: also the
-    time-law prior (for a model with `time_law_prior`)."""
+    time-law prior (for a model with `time_law_prior`); `timing`: the `timing_features` too (for a model with
+    `timing_features`)."""
     count = len(waypoints)
     dof = norm.value_mean.shape[0]
     longest = max(int(w.shape[0]) for w in waypoints)
-    tokens = np.zeros((count, dof, longest, N_TOKEN_FEATURES), dtype=np.float32)
+    n_features = N_TOKEN_FEATURES + (N_TIMING_FEATURES if timing else 0)
+    tokens = np.zeros((count, dof, longest, n_features), dtype=np.float32)
     condition = np.zeros((count, 1 + 3 * dof), dtype=np.float32)
     prior = np.zeros((count, longest), dtype=np.float32)
     lengths = np.zeros(count, dtype=np.int64)
@@ -237,11 +253,45 @@ def featurize(
         condition[b, 1 : 1 + dof] = np.log(np.asarray(vel) / norm.default_velocity)
         condition[b, 1 + dof : 1 + 2 * dof] = np.log(np.asarray(acc) / norm.default_acceleration)
         condition[b, 1 + 2 * dof :] = np.log(np.asarray(jerk) / norm.default_jerk)
+        if timing and n > 1:
+            tokens[b, :, :n, N_TOKEN_FEATURES:] = timing_features(way, np.asarray(vel), np.asarray(acc),
+                                                                   np.asarray(jerk)).transpose(1, 0, 2)
         if with_prior and n > 1:
             shape = minimum_time_shape(way, np.asarray(vel), np.asarray(acc), np.asarray(jerk))
             prior[b, : n - 1] = np.log(shape / shape.sum())
     return Batch(torch.from_numpy(tokens), torch.from_numpy(lengths), torch.from_numpy(condition),
                  torch.from_numpy(prior) if with_prior else None)
+
+
+def timing_features(
+    waypoints: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, jerk: np.ndarray
+) -> np.ndarray:
+    """(I, K, N_TIMING_FEATURES) per waypoint i and joint k, all logs of times [log s], about the interval
+    i → i + 1 (zero at the last waypoint): the interval's minimum time t_i (`warm_start.minimum_time_shape`'s
+    slowest joint and limit) less the path's mean log t; what the velocity, acceleration and jerk limit alone make
+    of it (each over t_i, ≤ 0: which limit sets it); joint k's own time over t_i (≤ 0: which joint sets it); the
+    turn at waypoint i, sqrt(max_k |Δ²q_k| / a_k) less the mean log t (0 at the ends). The time law depends on
+    these through max, sqrt and cbrt of the steps, which a small network would otherwise have to learn.
+    waypoints (I, K) [rad]; limits (K,)."""
+    step = np.abs(np.diff(waypoints, axis=0))  # (I − 1, K)
+    by_limit = np.stack([step / velocity, np.sqrt(step / acceleration), np.cbrt(step / jerk)])  # (3, I − 1, K)
+    per_joint = by_limit.max(axis=0)  # (I − 1, K)
+    interval = per_joint.max(axis=1)  # (I − 1,)
+    floor = 1e-3 * max(float(interval.max()), 1e-9)
+    log_interval = np.log(interval + floor)
+    mean = log_interval.mean()
+    turn = np.zeros(len(waypoints))
+    if len(waypoints) > 2:
+        bend = np.abs(waypoints[2:] - 2 * waypoints[1:-1] + waypoints[:-2])
+        turn[1:-1] = np.log(np.sqrt(bend / acceleration).max(axis=1) + floor) - mean
+    n, dof = waypoints.shape
+    features = np.zeros((n, dof, N_TIMING_FEATURES))
+    features[:-1, :, 0] = (log_interval - mean)[:, None]
+    for kind in range(3):
+        features[:-1, :, 1 + kind] = (np.log(by_limit[kind].max(axis=1) + floor) - log_interval)[:, None]
+    features[:-1, :, 4] = np.log(per_joint + floor) - log_interval[:, None]
+    features[:, :, 5] = turn[:, None]
+    return features
 
 
 def _padded(length: int) -> int:
@@ -277,8 +327,8 @@ class DualEncoderTransformer(nn.Module):
         super().__init__()
         self.config = config
         d = config.d_model
-        self.embed = nn.Linear(N_TOKEN_FEATURES, d)
-        self.context_embed = nn.Linear(N_TOKEN_FEATURES * (config.dof - 1), d)
+        self.embed = nn.Linear(config.n_token_features, d)
+        self.context_embed = nn.Linear(config.n_token_features * (config.dof - 1), d)
         self.joint_embed = nn.Embedding(config.dof, d)
         self.condition_embed = nn.Linear(config.n_condition, d)
         self.register_buffer("positional", sinusoidal_encoding(_padded(config.max_waypoints), d), persistent=False)
@@ -384,7 +434,7 @@ class LSTMWarmStart(nn.Module):
         super().__init__()
         self.config = config
         d = config.d_model
-        self.embed = nn.Linear(N_TOKEN_FEATURES * config.dof, d)
+        self.embed = nn.Linear(config.n_token_features * config.dof, d)
         self.condition_embed = nn.Linear(config.n_condition, d)
         self.lstm = nn.LSTM(
             d, d, num_layers=config.lstm_layers, batch_first=True, bidirectional=True,

@@ -18,13 +18,12 @@ from trajplan.core.evaluate import (
     on_sample_grid,
     refined_knots,
     repaired,
-    scaled,
 )
 from trajplan.core.feasibility import LIMIT_KINDS, dense_limit_ratios, sample
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import DEGREE, times_from_intervals, waypoint_knots
 from trajplan.core.sqp import SolverStatus, SqpSolver
-from trajplan.core.warm_start import heuristic_start
+from trajplan.core.warm_start import TimeScaledStart, heuristic_time_law, time_scaled_starts
 from trajplan.errors import DeadlineExceeded, InfeasibleProblem, InvalidRequest, TrajplanError
 
 # A solve whose hull exceeds a limit by at most this much is brought back inside by uniform time scaling
@@ -160,7 +159,7 @@ def plan(
     if refine:
         refined = _refine(problem, solver, initial, knots_per_interval, deadline)
     else:
-        refined = _unrefined(problem, initial)
+        refined = _unrefined(problem, initial.evaluation)
     checked = time.perf_counter()
     final = on_sample_grid(problem, refined.best, sample_rate_hz) if sample_rate_hz else refined.best
     ratios = final_check(problem, final)
@@ -199,21 +198,24 @@ class _Refinement:
 
 
 def _refine(
-    problem: PlanProblem, solver: SqpSolver, initial: Evaluation, knots_per_interval: int | None,
+    problem: PlanProblem, solver: SqpSolver, start: TimeScaledStart, knots_per_interval: int | None,
     deadline: float | None,
 ) -> _Refinement:
-    """The SQP from `initial` with `knots_per_interval` spans in every interval; None: with one, then, until a
+    """The SQP from `start` with `knots_per_interval` spans in every interval; None: with one, then, until a
     trajectory keeps every limit, with the spans `_next_spans_per_interval` adds. A retry starts with its inner
     knots pulled inside the position ranges. A solve replaces the best when it converged, is no worse, or the
-    best breaks a limit.
+    best breaks a limit (the start's trajectory is built only for that comparison).
     Raises DeadlineExceeded (the deadline stopped it first) or InfeasibleProblem when none keeps the limits."""
     iterations, sqp_ms = 0, 0.0
     status, solver_status = PlanStatus.FEASIBLE, SolverStatus.NOT_REFINED
-    best = initial
+    best: Evaluation | None = None  # None: the start
     counts: np.ndarray | None = np.full(problem.n_waypoints - 1, knots_per_interval or DEFAULT_KNOTS_PER_INTERVAL)
     attempt = 0
     while counts is not None:
-        knot_times, positions = refined_knots(initial, problem.waypoints, counts)
+        if np.all(counts == 1):
+            knot_times, positions = times_from_intervals(start.intervals), np.array(problem.waypoints, dtype=float)
+        else:
+            knot_times, positions = refined_knots(start.evaluation, problem.waypoints, counts)
         if attempt:
             positions = _inside_ranges(problem, positions, counts)
         outcome = solver.solve(problem, np.diff(knot_times), positions, counts, deadline)
@@ -221,20 +223,25 @@ def _refine(
         solver_status = outcome.return_status
         reached = evaluate_knots(problem, times_from_intervals(outcome.spans), outcome.knot_positions, counts)
         candidate = _repaired(problem, reached)
-        if candidate is not None and (
-            outcome.converged or candidate.objective <= best.objective or not best.within_limits
-        ):
+        if candidate is not None and (outcome.converged or _no_worse(candidate, best or start.evaluation)):
             best = candidate
             status = PlanStatus.OPTIMAL if outcome.converged else PlanStatus.FEASIBLE
+        best = best or start.evaluation
         attempt += 1
         if best.within_limits or knots_per_interval is not None:
             break
         counts = _next_spans_per_interval(problem, reached, counts)
+    assert best is not None
     if not best.within_limits and solver_status == SolverStatus.DEADLINE:
         raise DeadlineExceeded("the deadline passed before a trajectory inside the limits was found")
     if not best.within_limits:
         raise InfeasibleProblem(_infeasible_message(problem, best))
     return _Refinement(best, status, solver_status, iterations, sqp_ms)
+
+
+def _no_worse(candidate: Evaluation, best: Evaluation) -> bool:
+    """Whether an unconverged solve's `candidate` replaces `best`: no worse, or `best` breaks a limit."""
+    return candidate.objective <= best.objective or not best.within_limits
 
 
 def _unrefined(problem: PlanProblem, initial: Evaluation) -> _Refinement:
@@ -298,21 +305,21 @@ def _check_knots(problem: PlanProblem, knots_per_interval: int) -> None:
 def _start(
     problem: PlanProblem, initial_intervals: np.ndarray | None, warm_start: WarmStartLabel,
     model_version: str | None, best_of_both: bool = False,
-) -> tuple[WarmStartLabel, str | None, Evaluation]:
+) -> tuple[WarmStartLabel, str | None, TimeScaledStart]:
     """The time-scaled start and its label: the given intervals, or the heuristic where they are unusable or
     leave a position range that the heuristic keeps; with `best_of_both` (the start is the answer: refine false)
     whichever of the two keeps the limits with the lower objective."""
     if not usable_intervals(initial_intervals, problem.n_waypoints):
-        return "heuristic", None, heuristic_start(problem)
-    initial = scaled(problem, np.asarray(initial_intervals, dtype=float))
+        return "heuristic", None, heuristic_time_law(problem)
+    (initial,) = time_scaled_starts(problem, [np.asarray(initial_intervals, dtype=float)])
     if best_of_both:
-        fallback = heuristic_start(problem)
+        fallback = heuristic_time_law(problem)
         if (not fallback.within_limits, fallback.objective) < (not initial.within_limits, initial.objective):
             return "heuristic", None, fallback
         return warm_start, model_version, initial
-    if initial.hull_ratio["position"] > 1.0 + _POSITION_TOLERANCE:
-        fallback = heuristic_start(problem)
-        if fallback.hull_ratio["position"] < initial.hull_ratio["position"]:
+    if initial.ratios["position"] > 1.0 + _POSITION_TOLERANCE:
+        fallback = heuristic_time_law(problem)
+        if fallback.ratios["position"] < initial.ratios["position"]:
             return "heuristic", None, fallback
     return warm_start, model_version, initial
 

@@ -382,7 +382,9 @@ def kernel_limit_figures(
         iterate = _project(scaling, np.asarray(spans, dtype=float), problem.waypoints)
         position, *moving = _limit_maxima(iterate)
         ratios = dict(zip(LIMIT_KINDS, [max(position, waypoint_ratio), *moving], strict=True))
-        figures.append((ratios, float(iterate.spans.sum()), float(iterate.jerk_rms.sum())))
+        duration = float(iterate.spans.sum())
+        jerk = float(np.sqrt(iterate.energy.sum(axis=0) / duration).sum())  # J itself, without the solver's ε
+        figures.append((ratios, duration, jerk))
     return figures
 
 

@@ -3,12 +3,13 @@ source of initial intervals (I − 1,) [s] is passed to `trajplan.core.planner.p
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from typing import Protocol
 
 import numpy as np
 
-from trajplan.core.evaluate import Evaluation, best_time_scale, scaled
+from trajplan.core.evaluate import Evaluation, best_time_scale, evaluate, scaled
 from trajplan.core.problem import PlanProblem
 from trajplan.core.sqp import kernel_limit_figures
 
@@ -40,31 +41,68 @@ def candidate_shapes(problem: PlanProblem) -> list[np.ndarray]:
     return [minimum] + [_floored(shape) for shape in (chord, np.sqrt(chord), np.ones(len(step)))]
 
 
-def heuristic_start(problem: PlanProblem) -> Evaluation:
-    """The best of the candidate shapes, each optimally time-scaled: at rest feasible in velocity, acceleration
-    and jerk by construction; the lowest objective among those inside every limit (or the least violating: the
-    smallest sum of the excess ratios). At rest the candidates are compared on the engine's kernel
-    (`kernel_limit_figures`, the scale in closed form) and only the best is built as a spline; with moving ends
-    each is evaluated and its scale searched."""
-    shapes = candidate_shapes(problem)
+class TimeScaledStart:
+    """A start at its best uniform time scale (the one that keeps the velocity, acceleration and jerk limits and
+    minimises the objective): intervals (I − 1,) [s], the hull's limit ratios per kind and the objective; its
+    trajectory (`evaluation`) is built on first use. At rest the scale and figures come from the engine's kernel
+    in closed form (`kernel_limit_figures`), so a plan whose SQP converges never builds the start's spline (about
+    0.36 ms of a 12-waypoint plan's 4.8, measured in session 9); with moving ends the scale is searched on the
+    spline (`evaluate.scaled`), which is built at once."""
+
+    def __init__(
+        self, problem: PlanProblem, intervals: np.ndarray, ratios: dict[str, float], objective: float,
+        evaluation: Evaluation | None = None,
+    ) -> None:
+        self.problem = problem
+        self.intervals = intervals
+        self.ratios = ratios
+        self.objective = objective
+        if evaluation is not None:
+            self.__dict__["evaluation"] = evaluation
+
+    @functools.cached_property
+    def evaluation(self) -> Evaluation:
+        return evaluate(self.problem, self.intervals)
+
+    @property
+    def within_limits(self) -> bool:
+        return _excess(self.ratios) == 0.0
+
+    @property
+    def rank(self) -> tuple[float, float]:
+        """(excess over the limits, objective): the lower, the better start."""
+        return _excess(self.ratios), self.objective
+
+
+def time_scaled_starts(problem: PlanProblem, shapes: Sequence[np.ndarray]) -> list[TimeScaledStart]:
+    """Each interval shape (I − 1,) (any positive multiple of a time law) at its best uniform time scale."""
     if not problem.at_rest:
-        evaluations = [scaled(problem, shape) for shape in shapes]
-        return min(evaluations, key=lambda e: (_excess(e.hull_ratio), e.objective))
-    ranks = [_scaled_rank(problem.jerk_weight, *figures) for figures in kernel_limit_figures(problem, shapes)]
-    return scaled(problem, shapes[min(range(len(shapes)), key=ranks.__getitem__)])
+        evaluations = [scaled(problem, np.asarray(shape, dtype=float)) for shape in shapes]
+        return [TimeScaledStart(problem, e.intervals, e.hull_ratio, e.objective, e) for e in evaluations]
+    lam = problem.jerk_weight
+    starts = []
+    for shape, (ratios, duration, jerk) in zip(shapes, kernel_limit_figures(problem, list(shapes)), strict=True):
+        feasible = max(ratios["velocity"], np.sqrt(ratios["acceleration"]), np.cbrt(ratios["jerk"]))
+        factor = max(feasible, best_time_scale(jerk, duration, lam)) or 1.0
+        scaled_ratios = {
+            "position": ratios["position"], "velocity": ratios["velocity"] / factor,
+            "acceleration": ratios["acceleration"] / factor**2, "jerk": ratios["jerk"] / factor**3,
+        }
+        objective = lam * jerk / factor**3 + (1 - lam) * duration * factor
+        starts.append(TimeScaledStart(problem, np.asarray(shape, dtype=float) * factor, scaled_ratios, objective))
+    return starts
 
 
-def _scaled_rank(lam: float, ratios: dict[str, float], duration: float, jerk: float) -> tuple[float, float]:
-    """(excess over the limits, objective) of a shape with these figures at its best uniform time scale, at
-    rest: scaling by s divides velocity by s, acceleration by s², jerk and J by s³ and multiplies T by s (no
-    scale, as `evaluate.rescaled`, when the path does not move)."""
-    feasible = max(ratios["velocity"], np.sqrt(ratios["acceleration"]), np.cbrt(ratios["jerk"]))
-    factor = max(feasible, best_time_scale(jerk, duration, lam)) or 1.0
-    scaled_ratios = {
-        "position": ratios["position"], "velocity": ratios["velocity"] / factor,
-        "acceleration": ratios["acceleration"] / factor**2, "jerk": ratios["jerk"] / factor**3,
-    }
-    return _excess(scaled_ratios), lam * jerk / factor**3 + (1 - lam) * duration * factor
+def heuristic_time_law(problem: PlanProblem) -> TimeScaledStart:
+    """The best of the candidate shapes (`candidate_shapes`), each at its best time scale: the lowest objective
+    among those inside every limit (or the least violating: the smallest sum of the excess ratios)."""
+    return min(time_scaled_starts(problem, candidate_shapes(problem)), key=lambda start: start.rank)
+
+
+def heuristic_start(problem: PlanProblem) -> Evaluation:
+    """The heuristic start's trajectory (`heuristic_time_law`): at rest feasible in velocity, acceleration and
+    jerk by construction."""
+    return heuristic_time_law(problem).evaluation
 
 
 def _excess(ratios: dict[str, float]) -> float:

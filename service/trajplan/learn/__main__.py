@@ -51,6 +51,12 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--set-default", action="store_true")
     tr.add_argument("--time-law-prior", action="store_true",
                     help="learn the interval shares as a correction to the minimum-time shape (ModelConfig)")
+    tr.add_argument("--timing-features", action="store_true",
+                    help="add the timing features to every token (ModelConfig.timing_features)")
+    tr.add_argument("--context-layers", type=int, help="ModelConfig.n_context_layers (default: the paper's 6)")
+    tr.add_argument("--source-layers", type=int, help="ModelConfig.n_source_layers (default: the paper's 6)")
+    tr.add_argument("--heads", type=int, help="ModelConfig.n_heads (default: the paper's 8)")
+    tr.add_argument("--ffn-dim", type=int, help="ModelConfig.ffn_dim (default: the paper's 128)")
     tr.add_argument("--no-progress", action="store_true")
 
     ev = sub.add_parser("evaluate", help="evaluate a stored model on the test split")
@@ -63,6 +69,16 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--threads", type=int, default=1)
     ev.add_argument("--no-progress", action="store_true")
     return parser
+
+
+def _model_fields(args: argparse.Namespace) -> dict[str, object]:
+    """The ModelConfig fields `train`'s flags set; the rest keep the paper's values."""
+    fields: dict[str, object] = {"time_law_prior": args.time_law_prior, "timing_features": args.timing_features}
+    for flag, name in (("context_layers", "n_context_layers"), ("source_layers", "n_source_layers"),
+                       ("heads", "n_heads"), ("ffn_dim", "ffn_dim")):
+        if getattr(args, flag) is not None:
+            fields[name] = getattr(args, flag)
+    return fields
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -86,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
         summary = run_training(args.data, args.run, variants=args.variants.split(","), settings=train_settings,
                                device=args.device, store=args.store, version=args.version,
                                set_default=args.set_default, threads=args.threads or None,
-                               progress=not args.no_progress, time_law_prior=args.time_law_prior)
+                               progress=not args.no_progress, model_fields=_model_fields(args))
         print(json.dumps({v: {"best_val": s.get("best_val")} for v, s in summary.items() if isinstance(s, dict)}
                          | {"exported": summary.get("exported")}, indent=2))
     else:

@@ -104,14 +104,16 @@ class Targets:
 
 
 def make_batch(
-    trajectories: Sequence[Trajectory], norm: Normalisation, with_prior: bool = False
+    trajectories: Sequence[Trajectory], norm: Normalisation, config: ModelConfig
 ) -> tuple[Batch, Targets]:
+    """The batch of `trajectories` that a model with `config` reads (its prior and features), and its targets."""
     batch = featurize(
         [t.waypoints for t in trajectories],
         [t.jerk_weight for t in trajectories],
         [(t.limits[0], t.limits[1], t.limits[2]) for t in trajectories],
         norm,
-        with_prior=with_prior,
+        with_prior=config.time_law_prior,
+        timing=config.timing_features,
     )
     count, dof, longest = len(trajectories), norm.value_mean.shape[0], batch.tokens.shape[2]
     coef = np.zeros((count, dof, longest), dtype=np.float32)
@@ -201,7 +203,7 @@ def _evaluate_loss(
     count = 0
     with torch.no_grad():
         for group in batches(data, settings.batch_size, None):
-            batch, targets = make_batch(group, norm, model.config.time_law_prior)
+            batch, targets = make_batch(group, norm, model.config)
             batch, targets = batch.to(device), targets.to(device)
             coef, knot = loss_terms(model(batch), batch, targets, settings.knot_loss)
             loss = settings.theta_coef * coef + settings.theta_knot * knot
@@ -288,7 +290,7 @@ def _train_epoch(run: _VariantRun, train: Sequence[Trajectory], norm: Normalisat
     bar = tqdm(groups, desc=bar_label, disable=not progress, leave=False)
     for group in bar:
         tick = time.perf_counter()
-        batch, targets = make_batch(group, norm, run.model.config.time_law_prior)
+        batch, targets = make_batch(group, norm, run.model.config)
         batch, targets = batch.to(device), targets.to(device)
         coef, knot = loss_terms(run.model(batch), batch, targets, settings.knot_loss)
         loss = settings.theta_coef * coef + settings.theta_knot * knot
@@ -386,11 +388,12 @@ def run_training(
     set_default: bool = False,
     threads: int | None = None,
     progress: bool = True,
-    time_law_prior: bool = False,
+    model_fields: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Train the variants on data_dir's train split (validation on val), plot both loss curves into
     run_dir/loss_curves.png and, with `store` and `version`, export the dual model to store/<robot>/<version>
-    (and a trained LSTM baseline to store/<robot>/<version>-lstm, named by the LSTM pointer)."""
+    (and a trained LSTM baseline to store/<robot>/<version>-lstm, named by the LSTM pointer). `model_fields`:
+    ModelConfig fields set over the paper's defaults (e.g. fewer layers, `time_law_prior`)."""
     settings = settings or TrainSettings()
     if threads:
         torch.set_num_threads(threads)
@@ -405,7 +408,7 @@ def run_training(
         raise ValueError(f"{data_dir}: no training trajectories")
     norm = compute_normalisation(train, robot)
     base = model_config or ModelConfig(
-        dof=train[0].waypoints.shape[1], max_waypoints=MAX_LENGTH, time_law_prior=time_law_prior
+        dof=train[0].waypoints.shape[1], max_waypoints=MAX_LENGTH, **(model_fields or {})
     )
     (run_dir / "settings.json").write_text(json.dumps(
         {"train": asdict(settings), "model": base.to_dict(), "data_dir": str(data_dir)}, indent=2))

@@ -337,6 +337,7 @@ class ModelWarmStart:
             [(p.limits.velocity, p.limits.acceleration, p.limits.jerk) for p in problems],
             self.loaded.normalisation,
             with_prior=self.loaded.config.time_law_prior,
+            timing=self.loaded.config.timing_features,
         ).to(self._device)
         with self._lock, torch.inference_mode():
             outputs = self.loaded.model(batch)
