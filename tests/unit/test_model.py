@@ -166,8 +166,18 @@ def test_timing_features_by_hand(norm: Normalisation) -> None:
             np.testing.assert_allclose(row[:5], expected, rtol=1e-5, atol=1e-6)
     for i in (1, 2, 3):
         bend = max(((abs(path[i + 1, m] - 2 * path[i, m] + path[i - 1, m])) / a[m]) ** 0.5 for m in range(K))
-        np.testing.assert_allclose(tokens[:, i, -1], np.log(bend + floor) - mean, rtol=1e-5, atol=1e-6)
-    assert not tokens[:, 4, N_TOKEN_FEATURES:-1].any() and not tokens[:, [0, 4], -1].any()
+        np.testing.assert_allclose(tokens[:, i, N_TOKEN_FEATURES + 5], np.log(bend + floor) - mean, rtol=1e-5,
+                                   atol=1e-6)
+    for i in (1, 2, 3):
+        before, after = (path[i] - path[i - 1]) / v, (path[i + 1] - path[i]) / v
+        cosine = float(before @ after) / (np.linalg.norm(before) * np.linalg.norm(after))
+        np.testing.assert_allclose(tokens[:, i, N_TOKEN_FEATURES + 6], cosine, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(tokens[:, i, N_TOKEN_FEATURES + 5], tokens[0, i, N_TOKEN_FEATURES + 5])
+    np.testing.assert_allclose(tokens[0, :4, N_TOKEN_FEATURES + 7], [1, 1 / 2, 1 / 3, 1 / 4], rtol=1e-6)
+    np.testing.assert_allclose(tokens[0, :4, N_TOKEN_FEATURES + 8], [1 / 4, 1 / 3, 1 / 2, 1], rtol=1e-6)
+    assert not tokens[:, 4, N_TOKEN_FEATURES:N_TOKEN_FEATURES + 5].any()  # no interval after the last waypoint
+    assert not tokens[:, [0, 4], N_TOKEN_FEATURES + 5].any()  # no turn at the ends
+    np.testing.assert_array_equal(tokens[:, [0, 4], N_TOKEN_FEATURES + 6], 1.0)
 
 
 def test_control_points_rest_to_rest(norm: Normalisation) -> None:

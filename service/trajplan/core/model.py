@@ -61,7 +61,7 @@ from torch import nn
 from trajplan.core.warm_start import minimum_time_shape
 
 N_TOKEN_FEATURES = 3
-N_TIMING_FEATURES = 6
+N_TIMING_FEATURES = 9
 # Shorter sequences are padded (and masked) to this many tokens inside the transformer: torch's CPU softmax,
 # which every attention runs over its key rows, is about 10x slower per row for rows shorter than 16 (measured
 # with AVX-512, torch 2.13: 3.9 ms for 18,432 rows of 12, 0.41 ms for rows of 16, 0.72 ms for rows of 18).
@@ -266,13 +266,21 @@ def featurize(
 def timing_features(
     waypoints: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, jerk: np.ndarray
 ) -> np.ndarray:
-    """(I, K, N_TIMING_FEATURES) per waypoint i and joint k, all logs of times [log s], about the interval
-    i → i + 1 (zero at the last waypoint): the interval's minimum time t_i (`warm_start.minimum_time_shape`'s
-    slowest joint and limit) less the path's mean log t; what the velocity, acceleration and jerk limit alone make
-    of it (each over t_i, ≤ 0: which limit sets it); joint k's own time over t_i (≤ 0: which joint sets it); the
-    turn at waypoint i, sqrt(max_k |Δ²q_k| / a_k) less the mean log t (0 at the ends). The time law depends on
-    these through max, sqrt and cbrt of the steps, which a small network would otherwise have to learn.
-    waypoints (I, K) [rad]; limits (K,)."""
+    """(I, K, N_TIMING_FEATURES) per waypoint i and joint k, about the interval i → i + 1 (zero at the last
+    waypoint) unless said otherwise; times are logs [log s]:
+
+    0. the interval's minimum time t_i (`warm_start.minimum_time_shape`'s slowest joint and limit) less the
+       path's mean log t;
+    1–3. what the velocity, acceleration and jerk limit alone make of it, each over t_i (≤ 0: which limit sets it);
+    4. joint k's own time over t_i (≤ 0: which joint sets it);
+    5. the turn at waypoint i, sqrt(max_k |Δ²q_k| / a_k), less the mean log t (0 at the ends);
+    6. the cosine of the angle the path turns by at waypoint i, between the limit-scaled steps before and after it
+       (1 at the ends: straight on);
+    7–8. 1 / (1 + the intervals between interval i and the first, resp. the last one): the rest-to-rest ends,
+       which stretch the intervals next to them.
+
+    The time law depends on these through max, sqrt and cbrt of the steps and on the distance to the ends, which
+    a small network would otherwise have to learn. waypoints (I, K) [rad]; limits (K,)."""
     step = np.abs(np.diff(waypoints, axis=0))  # (I − 1, K)
     by_limit = np.stack([step / velocity, np.sqrt(step / acceleration), np.cbrt(step / jerk)])  # (3, I − 1, K)
     per_joint = by_limit.max(axis=0)  # (I − 1, K)
@@ -280,17 +288,26 @@ def timing_features(
     floor = 1e-3 * max(float(interval.max()), 1e-9)
     log_interval = np.log(interval + floor)
     mean = log_interval.mean()
-    turn = np.zeros(len(waypoints))
-    if len(waypoints) > 2:
+    n, dof = waypoints.shape
+    turn = np.zeros(n)
+    cosine = np.ones(n)
+    if n > 2:
         bend = np.abs(waypoints[2:] - 2 * waypoints[1:-1] + waypoints[:-2])
         turn[1:-1] = np.log(np.sqrt(bend / acceleration).max(axis=1) + floor) - mean
-    n, dof = waypoints.shape
+        scaled_step = np.diff(waypoints, axis=0) / velocity
+        norms = np.linalg.norm(scaled_step, axis=1)
+        dots = np.einsum("ik,ik->i", scaled_step[:-1], scaled_step[1:])
+        cosine[1:-1] = np.where(norms[:-1] * norms[1:] > 0, dots / np.maximum(norms[:-1] * norms[1:], 1e-300), 1.0)
     features = np.zeros((n, dof, N_TIMING_FEATURES))
     features[:-1, :, 0] = (log_interval - mean)[:, None]
     for kind in range(3):
         features[:-1, :, 1 + kind] = (np.log(by_limit[kind].max(axis=1) + floor) - log_interval)[:, None]
     features[:-1, :, 4] = np.log(per_joint + floor) - log_interval[:, None]
     features[:, :, 5] = turn[:, None]
+    features[:, :, 6] = cosine[:, None]
+    index = np.arange(n - 1)
+    features[:-1, :, 7] = (1.0 / (1.0 + index))[:, None]
+    features[:-1, :, 8] = (1.0 / (1.0 + index[::-1]))[:, None]
     return features
 
 
