@@ -1,5 +1,5 @@
 """Fast mode (`refine: false`) against the refined optimum: `python bench/fast_mode.py [--cases 20]
-[--lengths 12,24,48]`.
+[--lengths 12,24,48] [--model DIR]`.
 
 In one process, per seeded tool path: the fast answer (the better of the shipped model's time-scaled start and the
 heuristic's; batch-1 inference timed and included) and the refined plan from the heuristic start. Prints the
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 from trajplan.core.planner import plan
@@ -26,9 +27,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--cases", type=int, default=20)
     parser.add_argument("--lengths", default="12,24,48")
+    parser.add_argument("--model", type=Path, default=SHIPPED_STORE,
+                        help="a model folder or a store (default: the shipped store's DEFAULT version)")
     args = parser.parse_args()
     profile = load_profile("kinova_gen3_6dof")
-    predictor = load_predictor(SHIPPED_STORE)
+    predictor = load_predictor(args.model)
     solver = SqpSolver()
     print(f"# model {predictor.version}")
     print("| I | fast median ms (inference included) | gap median | gap p90 | model start won | answered |")
