@@ -7,7 +7,6 @@ from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
-from trajplan.core.evaluate import scaled
 from trajplan.core.model import ModelConfig
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
@@ -73,8 +72,8 @@ def test_generate_train_store_plan(tmp_path: Path) -> None:
                       model_version=predictor.version)
         if intervals is None:
             assert result.warm_start == "heuristic"
-        elif result.warm_start == "heuristic":  # only where the model's start leaves a position range
-            assert scaled(problem, intervals).hull_ratio["position"] > 1 + 1e-9
+        else:  # a usable start is refined, inside the position ranges or not
+            assert result.warm_start == "model"
         assert result.model_version == ("tiny" if result.warm_start == "model" else None)
         assert all(v <= 1 + 1e-6 for v in result.max_limit_ratio.values())
         if result.warm_start == "model":

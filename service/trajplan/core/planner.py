@@ -139,7 +139,8 @@ def plan(
     """Plan `problem`.
 
     initial_intervals: (I − 1,) [s] from a learned warm start (labelled `warm_start`, e.g. "model"); None, or
-    intervals that are not finite and positive, use the heuristic (and say so in the result's `warm_start`).
+    intervals that are not finite and positive, use the heuristic (and say so in the result's `warm_start`), as
+    does a start from which the SQP found no trajectory inside the limits (planned again from the heuristic).
     With `refine` False the (time-scaled, hence feasible) start itself is returned. knots_per_interval: spans of
     the spline per waypoint interval (1 to MAX_KNOTS_PER_INTERVAL); None chooses: DEFAULT_KNOTS_PER_INTERVAL,
     then AUTO_KNOTS_PER_INTERVAL's 2 where that cannot keep the position limits (first in the intervals that left
@@ -157,7 +158,14 @@ def plan(
     warm_start, model_version, initial = _start(problem, initial_intervals, warm_start, model_version, not refine)
     heuristic_ms = (time.perf_counter() - start) * 1e3
     if refine:
-        refined = _refine(problem, solver, initial, knots_per_interval, deadline)
+        try:
+            refined = _refine(problem, solver, initial, knots_per_interval, deadline)
+        except InfeasibleProblem:
+            if warm_start == "heuristic":
+                raise
+            # the SQP found no trajectory inside the limits from the given start: from the heuristic's it may
+            warm_start, model_version, initial = "heuristic", None, heuristic_time_law(problem)
+            refined = _refine(problem, solver, initial, knots_per_interval, deadline)
     else:
         refined = _unrefined(problem, initial.evaluation)
     checked = time.perf_counter()
@@ -306,20 +314,18 @@ def _start(
     problem: PlanProblem, initial_intervals: np.ndarray | None, warm_start: WarmStartLabel,
     model_version: str | None, best_of_both: bool = False,
 ) -> tuple[WarmStartLabel, str | None, TimeScaledStart]:
-    """The time-scaled start and its label: the given intervals, or the heuristic where they are unusable or
-    leave a position range that the heuristic keeps; with `best_of_both` (the start is the answer: refine false)
-    whichever of the two keeps the limits with the lower objective."""
+    """The time-scaled start and its label: the given intervals, or the heuristic where they are unusable; with
+    `best_of_both` (the start is the answer: refine false) whichever of the two keeps the limits with the lower
+    objective. A given start that leaves a position range is still refined from: the SQP brings it back inside
+    (on tool paths of 12–48 waypoints where a learned start did, 1.3–1.7× faster than from the heuristic start,
+    the same objectives; bench/RESULTS.md, session 9), and `plan` starts again from the heuristic only where it
+    found no trajectory inside the limits."""
     if not usable_intervals(initial_intervals, problem.n_waypoints):
         return "heuristic", None, heuristic_time_law(problem)
     (initial,) = time_scaled_starts(problem, [np.asarray(initial_intervals, dtype=float)])
     if best_of_both:
         fallback = heuristic_time_law(problem)
         if (not fallback.within_limits, fallback.objective) < (not initial.within_limits, initial.objective):
-            return "heuristic", None, fallback
-        return warm_start, model_version, initial
-    if initial.ratios["position"] > 1.0 + _POSITION_TOLERANCE:
-        fallback = heuristic_time_law(problem)
-        if fallback.ratios["position"] < initial.ratios["position"]:
             return "heuristic", None, fallback
     return warm_start, model_version, initial
 

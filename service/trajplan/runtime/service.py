@@ -37,8 +37,8 @@ log = logging.getLogger(__name__)
 
 NO_MODEL_NOTE = "no model is loaded: planned from the heuristic start"
 UNUSABLE_MODEL_NOTE = (
-    "the model's prediction was unusable or left a position range (or, with refine false, the heuristic start "
-    "was better): planned from the heuristic start"
+    "the model's prediction was unusable, or no trajectory inside the limits was found from it (or, with refine "
+    "false, the heuristic start was better): planned from the heuristic start"
 )
 
 
