@@ -328,14 +328,14 @@ def _planned(
     starts it), samples within `max_samples` values; with poses, the joint waypoints inverse kinematics found
     (in `ik_ms` [ms]). Raises TrajplanError."""
     from trajplan.core.planner import plan
-    from trajplan.runtime.service import capped_samples, completed
+    from trajplan.runtime.service import capped_samples, chosen_start, completed
 
     rate, predictor = options.sample_rate_hz, local.predictor
     if rate is not None:
         problem.check_sample_budget(rate, max_samples)
-    intervals, inference_ms, note = (
-        _model_start(predictor, problem) if options.warm_start == "model" else (None, 0.0, None)
-    )
+    # "auto" means the model only where one is loaded: a request that asks for "model" loads it (seconds)
+    choice = chosen_start(options.warm_start, predictor, problem, local.settings.auto_model_min_waypoints)
+    intervals, inference_ms, note = _model_start(predictor, problem) if choice == "model" else (None, 0.0, None)
     result = plan(
         problem, local.solver, initial_intervals=intervals, warm_start="model", inference_ms=inference_ms,
         model_version=predictor.version if predictor is not None and intervals is not None else None,

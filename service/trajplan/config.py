@@ -13,6 +13,9 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry
 
 MIB = 1024 * 1024
+# From how many waypoints "auto" takes the shipped model's start: where it was measured faster than the
+# heuristic's through the service (`python bench/service_warm_start.py`, README "Learned warm start")
+AUTO_MODEL_MIN_WAYPOINTS = 12
 
 
 def default_workers() -> int:
@@ -101,6 +104,11 @@ class Settings(BaseSettings):
 
     warm_start_model: bool = Field(
         default=True, description="load the learned warm start (false: always the heuristic start)"
+    )
+    auto_model_min_waypoints: int = Field(
+        default=AUTO_MODEL_MIN_WAYPOINTS, ge=0, le=1_000_000,
+        description="`warm_start` \"auto\" (or omitted) starts from the loaded model's prediction for paths of at "
+        "least this many waypoints that the model serves, else from the heuristic; 0: always the heuristic",
     )
     model_dir: Path | None = Field(
         default=None,

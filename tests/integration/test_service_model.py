@@ -57,6 +57,29 @@ def test_model_from_the_store_serves_batched_warm_starts(store: Path) -> None:
         server.stop()
 
 
+@pytest.mark.parametrize("min_waypoints", [0, 4])
+def test_auto_takes_the_model_from_its_length(store: Path, min_waypoints: int) -> None:
+    """`warm_start` omitted: the model's start (one forward pass each) for paths of at least
+    `auto_model_min_waypoints` waypoints, the heuristic's (no forward pass, no note) below it or with 0."""
+    server = RunningServer(settings(warm_start_model=True, model_dir=store,
+                                    auto_model_min_waypoints=min_waypoints)).start()
+    try:
+        rng = np.random.default_rng(1)
+        passes = 0
+        for n_waypoints in (3, 4, 8):
+            waypoints = np.cumsum(rng.uniform(-0.2, 0.2, (n_waypoints, 6)), axis=0).round(6).tolist()
+            body = httpx.post(f"{server.rest_url}/plan", json={"waypoints": waypoints}, timeout=60).json()
+            takes_model = min_waypoints > 0 and n_waypoints >= min_waypoints
+            passes += takes_model
+            text = httpx.get(f"{server.rest_url}/metrics").text
+            assert metric_value(text, "trajplan_inference_batch_size_count") == passes, n_waypoints
+            if not takes_model:
+                assert (body["warm_start"], body["warm_start_note"]) == ("heuristic", None)
+            assert max(body["max_limit_ratio"].values()) <= 1 + 1e-9
+    finally:
+        server.stop()
+
+
 def test_tampered_model_stops_the_start(store: Path) -> None:
     weights = store / ROBOT / "tiny-1" / WEIGHTS
     weights.write_bytes(weights.read_bytes()[:-8] + b"\0" * 8)

@@ -87,7 +87,8 @@ class PathSpec:
 class RequestOptions:
     """How to plan a path, the request's fields beside the path and its weight.
 
-    warm_start: "model" (the learned start), "heuristic", or "auto" (the one measured faster: the heuristic).
+    warm_start: "model" (the learned start), "heuristic", or "auto" (the one measured faster for the path's
+    length, `runtime.service.chosen_start`).
     refine: False returns the (time-scaled) warm start itself, no SQP.
     sample_rate_hz: also return samples at this rate [Hz]; None: no samples.
     sample_format: the samples' shape; None: not given (then "arrays"), and given without a rate it is refused.

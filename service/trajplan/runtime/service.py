@@ -23,7 +23,7 @@ from trajplan.core.robot import RobotRegistry, shipped_robots
 from trajplan.errors import DeadlineExceeded, ModelError, Overloaded, TrajplanError, Unavailable
 from trajplan.metrics import Metrics
 from trajplan.runtime.batcher import MicroBatcher
-from trajplan.runtime.requests import FrontCall, PlanCall, RequestOptions
+from trajplan.runtime.requests import FrontCall, PlanCall, RequestOptions, WarmStartChoice
 from trajplan.runtime.workers import WorkerPool
 
 if TYPE_CHECKING:
@@ -56,6 +56,18 @@ def model_refusal(predictor: IntervalPredictor | None, problem: PlanProblem) -> 
     if not problem.at_rest:
         return "the model was trained on paths that start and end at rest: planned from the heuristic start"
     return None
+
+
+def chosen_start(
+    choice: WarmStartChoice, predictor: IntervalPredictor | None, problem: PlanProblem, auto_min_waypoints: int
+) -> WarmStartChoice:
+    """The start a request's `warm_start` choice plans from: "model" or "heuristic" as asked; "auto" the model
+    where one is loaded, serves the path (`model_refusal`) and the path has at least `auto_min_waypoints`
+    waypoints (0: never), else the heuristic."""
+    if choice != "auto":
+        return choice
+    serves = predictor is not None and model_refusal(predictor, problem) is None
+    return "model" if serves and auto_min_waypoints and problem.n_waypoints >= auto_min_waypoints else "heuristic"
 
 
 def load_configured_model(settings: Settings) -> IntervalPredictor | None:
@@ -459,11 +471,10 @@ class PlanningService:
     async def _warm_starts(
         self, options: RequestOptions, problems: list[PlanProblem], deadline: float
     ) -> list[WarmStart]:
-        """The start of each problem (one path's, or one front's for many weights): with `warm_start` "model"
-        all of them from one forward pass, else the heuristic's. "auto" is the heuristic: measured faster than
-        the shipped model's start on engine v2 (0.77-0.92x, inference included; README)."""
+        """The start of each problem (one path's, or one front's for many weights): where the request's choice
+        means the model (`chosen_start`) all of them from one forward pass, else the heuristic's."""
         predictor = self.predictor
-        if options.warm_start != "model":
+        if chosen_start(options.warm_start, predictor, problems[0], self.settings.auto_model_min_waypoints) != "model":
             return [HEURISTIC] * len(problems)
         refusal = model_refusal(predictor, problems[0])  # a front's problems share their path, robot and states
         if refusal is not None:
