@@ -13,9 +13,10 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry
 
 MIB = 1024 * 1024
-# From how many waypoints "auto" takes the shipped model's start: where it was measured faster than the
-# heuristic's through the service (`python bench/service_warm_start.py`, README "Learned warm start")
-AUTO_MODEL_MIN_WAYPOINTS = 12
+# From how many waypoints "auto" takes the shipped model's start: where v2's was measured faster than the
+# heuristic's through the service (`python bench/service_warm_start.py`: 0.95x at 40, 1.03x at 44, 1.30-1.35x at
+# 48 waypoints, inference included; README "Learned warm start")
+AUTO_MODEL_MIN_WAYPOINTS = 44
 
 
 def default_workers() -> int:
@@ -61,7 +62,10 @@ class Settings(BaseSettings):
     max_batch_size: int = Field(
         default=32, ge=1, le=1024, description="plans per model forward pass; also the most weights of one front"
     )
-    max_wait_ms: float = Field(default=3.0, ge=0, le=1000, description="longest wait to fill a batch")
+    # 0: a batch is cut as soon as the model is free, so a lone request does not wait and requests that arrive
+    # during a forward pass form the next batch (through the service, sequential model-start plans 1.1-1.4x
+    # faster than with 3 ms: `bench/service_warm_start.py`, bench/RESULTS.md session 9)
+    max_wait_ms: float = Field(default=0.0, ge=0, le=1000, description="longest wait to fill a batch")
     queue_size: int = Field(default=256, ge=1, le=100_000, description="plans admitted at once (front: 1 per weight)")
     retry_after_s: float = Field(default=1.0, gt=0, le=3600, description="Retry-After of an overload 503")
 

@@ -339,6 +339,7 @@ class DualEncoderTransformer(nn.Module):
     """
 
     positional: torch.Tensor
+    others: torch.Tensor
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
@@ -375,6 +376,11 @@ class DualEncoderTransformer(nn.Module):
                 module.dropout = config.attention_dropout
         self.coef_head = _head(config, 1)
         self.knot_head = _head(config, 2)
+        # item k's context joints, (K, K − 1): every joint but k
+        self.register_buffer(
+            "others", torch.tensor([[j for j in range(config.dof) if j != k] for k in range(config.dof)]),
+            persistent=False,
+        )
 
     def forward(self, batch: Batch) -> dict[str, torch.Tensor]:
         # torch's MHA "fast path" (taken in eval mode) uses a masked-softmax kernel that is 2–5× slower on CPU
@@ -399,28 +405,27 @@ class DualEncoderTransformer(nn.Module):
         if longest > real_longest:
             tokens = nn.functional.pad(tokens, (0, 0, 0, longest - real_longest))
             padding = nn.functional.pad(padding, (0, longest - real_longest), value=True)
-        joint_ids = torch.arange(dof, device=tokens.device)
+        condition = self.condition_embed(batch.condition)[:, None, None]
         # (B, K, I, D): every joint's tokens embedded once, then reused as source and as context.
         embedded = (
             self.embed(tokens)
             + self.positional[:longest][None, None]
-            + self.joint_embed(joint_ids)[None, :, None]
-            + self.condition_embed(batch.condition)[:, None, None]
+            + self.joint_embed.weight[None, :, None]  # joint k's embedding, row k
+            + condition
         )
         source = embedded.reshape(count * dof, longest, -1)
         source_padding = padding[:, None].expand(count, dof, longest).reshape(count * dof, longest)
         if config.context_encoder:
             # Item (b, k)'s context: at each waypoint one token of the joints j ≠ k's features.
-            others = torch.stack([joint_ids[joint_ids != k] for k in range(dof)])  # (K, K − 1)
-            other_tokens = tokens[:, others]  # (B, K, K − 1, I, F)
+            other_tokens = tokens[:, self.others]  # (B, K, K − 1, I, F)
             other_tokens = other_tokens.permute(0, 1, 3, 2, 4).reshape(count, dof, longest, -1)
             context = (
-                self.context_embed(other_tokens)
-                + self.positional[:longest][None, None]
-                + self.condition_embed(batch.condition)[:, None, None]
+                self.context_embed(other_tokens) + self.positional[:longest][None, None] + condition
             ).reshape(count * dof, longest, -1)
             context_padding = source_padding
-            memory = self.context(context, src_key_padding_mask=context_padding)
+            memory = context
+            for encoder in self.context.layers:  # the layers of the TransformerEncoder (no final norm)
+                memory = encoder(memory, src_key_padding_mask=context_padding)
             hidden = source
             for layer in self.source:
                 hidden = layer(
