@@ -169,8 +169,9 @@ def test_unusable_warm_start_falls_back_to_the_heuristic(
     check_response(result.to_dict(), waypoints, gen3, 0.5)
 
 
-def test_start_outside_a_position_range_falls_back_to_the_heuristic(gen3: RobotProfile, cache: SqpSolver) -> None:
-    """Near a limit, badly proportioned intervals overshoot it; refine=False must still return a safe plan."""
+def test_start_outside_a_position_range_is_safe(gen3: RobotProfile, cache: SqpSolver) -> None:
+    """Near a limit, badly proportioned intervals overshoot it: refine=False answers the heuristic's start
+    instead, and the SQP refines from them back inside the range."""
     upper = gen3.limits.position_upper
     waypoints = np.zeros((4, 6))
     waypoints[1, 1] = 0.98 * upper[1]
@@ -180,10 +181,10 @@ def test_start_outside_a_position_range_falls_back_to_the_heuristic(gen3: RobotP
 
     skewed = np.array([0.05, 3.0, 0.05])
     assert scaled(PlanProblem.create(gen3, waypoints, 0.3), skewed).hull_ratio["position"] > 1.0
-    for refine in (False, True):
+    for refine, start in ((False, "heuristic"), (True, "model")):
         result = plan(PlanProblem.create(gen3, waypoints, 0.3), cache, initial_intervals=skewed,
                       warm_start="model", model_version="v", refine=refine)
-        assert result.warm_start == "heuristic"
+        assert result.warm_start == start
         check_response(result.to_dict(), waypoints, gen3, 0.3)
 
 

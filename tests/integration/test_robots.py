@@ -10,6 +10,7 @@ import os
 import subprocess
 import sys
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import grpc
@@ -25,7 +26,7 @@ from trajplan.learn.dataset import tool_path
 
 from tests.evaluator import check_response
 
-SHIPPED_MODEL = "v1"  # model_store/kinova_gen3_6dof/DEFAULT
+SHIPPED_MODEL = (Path(__file__).resolve().parents[2] / "model_store" / DEFAULT_ROBOT / "DEFAULT").read_text().strip()
 
 
 @pytest.fixture(scope="module")
