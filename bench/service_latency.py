@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import os
 import re
@@ -21,6 +22,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import httpx
@@ -86,12 +88,7 @@ def main() -> int:
     args = parser.parse_args()
 
     launched = time.perf_counter()
-    process = subprocess.Popen(
-        [sys.executable, "-m", "trajplan.cli", "serve", "--http-port", "0", "--grpc-port", "0"],
-        stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=os.environ.copy(),
-    )
-    try:
-        url = _announced_url(process)
+    with served() as url:
         if url is None:
             print("server did not start", file=sys.stderr)
             return 1
@@ -110,6 +107,18 @@ def main() -> int:
                           "p90_ms": float(np.percentile(latencies, 90)),
                           "p99_ms": float(np.percentile(latencies, 99))}))
         return 0
+
+
+@contextlib.contextmanager
+def served() -> Iterator[str | None]:
+    """`trajplan serve` on free ports (settings from TRAJPLAN_* variables) for the block: its REST URL, or None
+    when it did not start; stopped with SIGTERM (killed after 60 s) at the end."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", "trajplan.cli", "serve", "--http-port", "0", "--grpc-port", "0"],
+        stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=os.environ.copy(),
+    )
+    try:
+        yield _announced_url(process)
     finally:
         process.send_signal(signal.SIGTERM)
         try:

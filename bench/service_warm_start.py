@@ -16,9 +16,7 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import socket
-import subprocess
 import sys
 import time
 from typing import Any
@@ -29,7 +27,7 @@ from trajplan.core.robot import DEFAULT_ROBOT, load_profile
 from trajplan.learn.dataset import tool_path
 
 sys.path.insert(0, os.path.dirname(__file__))
-from service_latency import NODELAY, _announced_url  # noqa: E402
+from service_latency import NODELAY, served  # noqa: E402
 
 STARTS = ("heuristic", "model", "auto")
 
@@ -64,12 +62,7 @@ def main() -> int:
     parser.add_argument("--rounds", type=int, default=2,
                         help="each case is sent this often per start; the last is timed")
     args = parser.parse_args()
-    process = subprocess.Popen(
-        [sys.executable, "-m", "trajplan.cli", "serve", "--http-port", "0", "--grpc-port", "0"],
-        stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=os.environ.copy(),
-    )
-    try:
-        url = _announced_url(process)
+    with served() as url:
         if url is None:
             print("server did not start", file=sys.stderr)
             return 1
@@ -87,12 +80,6 @@ def main() -> int:
                 _print_row(str(n_waypoints), rows)
             _print_row("all", everything)
         return 0
-    finally:
-        process.send_signal(signal.SIGTERM)
-        try:
-            process.wait(60)
-        except subprocess.TimeoutExpired:
-            process.kill()
 
 
 def _length_rows(client: httpx.Client, bodies: list[dict[str, Any]], rounds: int) -> list[list[float]]:
