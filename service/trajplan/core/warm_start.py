@@ -45,9 +45,9 @@ class TimeScaledStart:
     """A start at its best uniform time scale (the one that keeps the velocity, acceleration and jerk limits and
     minimises the objective): intervals (I − 1,) [s], the hull's limit ratios per kind and the objective; its
     trajectory (`evaluation`) is built on first use. At rest the scale and figures come from the engine's kernel
-    in closed form (`kernel_limit_figures`), so a plan whose SQP converges never builds the start's spline (about
-    0.36 ms of a 12-waypoint plan's 4.8, measured in session 9); with moving ends the scale is searched on the
-    spline (`evaluate.scaled`), which is built at once."""
+    in closed form (`kernel_limit_figures`), so a plan whose SQP converges never builds the start's spline (a
+    12-waypoint plan's warm start 0.71 → 0.28 ms, measured in session 9); with moving ends the scale is searched
+    on the spline (`evaluate.scaled`), which is built at once."""
 
     def __init__(
         self, problem: PlanProblem, intervals: np.ndarray, ratios: dict[str, float], objective: float,
