@@ -25,6 +25,10 @@ Token features (deviation from the paper, which embeds the bare value): the join
 training set's per-joint mean and spread, and the steps to the previous and next waypoint divided by the joint's
 velocity limit (zero at the path ends). The time law depends on the steps, not on the absolute angles, and a
 step over a velocity limit is a time; giving it to the embedding saves the model from learning a difference.
+With `timing_features` (the shipped v2) every token also carries `N_TIMING_FEATURES` more (`timing_features`):
+the interval's minimum time and which limit and joint set it, the turn at the waypoint and the distance to either
+end. A ridge regression on such features alone took the interval shape error from the heuristic's 0.315 to 0.195
+(bench/RESULTS.md, session 9); the paper's three let a small model reach 0.30, these nine 0.14.
 
 Conditioning: c = (λ, log(v_k / v̄_k), log(a_k / ā_k), log(j_k / j̄_k) for k = 1..K), the limits relative to the
 profile's defaults v̄, ā, j̄; a linear layer maps c to D and is added to every token, so one model serves every
