@@ -63,7 +63,7 @@ class Settings(BaseSettings):
         default=32, ge=1, le=1024, description="plans per model forward pass; also the most weights of one front"
     )
     # 0: a batch is cut as soon as the model is free, so a lone request does not wait and requests that arrive
-    # during a forward pass form the next batch (through the service, sequential model-start plans 1.1-1.4x
+    # during a forward pass form the next batch (through the service, sequential model-start plans 1.2-1.4x
     # faster than with 3 ms: `bench/service_warm_start.py`, bench/RESULTS.md session 9)
     max_wait_ms: float = Field(default=0.0, ge=0, le=1000, description="longest wait to fill a batch")
     queue_size: int = Field(default=256, ge=1, le=100_000, description="plans admitted at once (front: 1 per weight)")
