@@ -92,8 +92,8 @@ class ModelConfig:
     # add log(minimum-time shares) (`core.warm_start.minimum_time_shape`) to the interval logits, so the time law
     # is learned as a correction to that heuristic shape instead of from nothing
     time_law_prior: bool = False
-    # add `N_TIMING_FEATURES` timing features to every token (`timing_features`): what each limit alone makes of
-    # the interval ahead, which joint and limit set its minimum time, and how sharply the path turns there
+    # add `N_TIMING_FEATURES` timing features to every token (`timing_features`): the interval's minimum time and
+    # which limit and joint set it, the turn at the waypoint (its size and cosine), the distance to either end
     timing_features: bool = False
     context_encoder: bool = True
     architecture: str = "transformer"  # or "lstm": the LSTM baseline (`LSTMWarmStart`)
@@ -105,7 +105,7 @@ class ModelConfig:
 
     @property
     def n_token_features(self) -> int:
-        return N_TOKEN_FEATURES + (N_TIMING_FEATURES if self.timing_features else 0)
+        return token_feature_count(self.timing_features)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -240,8 +240,7 @@ def featurize(
     count = len(waypoints)
     dof = norm.value_mean.shape[0]
     longest = max(int(w.shape[0]) for w in waypoints)
-    n_features = N_TOKEN_FEATURES + (N_TIMING_FEATURES if timing else 0)
-    tokens = np.zeros((count, dof, longest, n_features), dtype=np.float32)
+    tokens = np.zeros((count, dof, longest, token_feature_count(timing)), dtype=np.float32)
     condition = np.zeros((count, 1 + 3 * dof), dtype=np.float32)
     prior = np.zeros((count, longest), dtype=np.float32)
     lengths = np.zeros(count, dtype=np.int64)
@@ -265,6 +264,11 @@ def featurize(
             prior[b, : n - 1] = np.log(shape / shape.sum())
     return Batch(torch.from_numpy(tokens), torch.from_numpy(lengths), torch.from_numpy(condition),
                  torch.from_numpy(prior) if with_prior else None)
+
+
+def token_feature_count(timing: bool) -> int:
+    """Features per token: the three basic ones, and the timing features with `timing`."""
+    return N_TOKEN_FEATURES + (N_TIMING_FEATURES if timing else 0)
 
 
 def timing_features(
