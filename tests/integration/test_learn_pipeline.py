@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
+import pytest
+import torch
 from trajplan.core.model import ModelConfig
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
@@ -15,7 +17,7 @@ from trajplan.core.sqp import SolverSettings, SqpSolver
 from trajplan.learn.dataset import GenerationSettings, generate, load_dataset, shard_path, verified_feasible
 from trajplan.learn.model_evaluation import run_evaluation
 from trajplan.learn.train import TrainSettings, run_training
-from trajplan.runtime.model_store import ModelWarmStart
+from trajplan.runtime.model_store import ModelWarmStart, load_model
 
 ROBOT = "kinova_gen3_6dof"
 TINY = ModelConfig(max_waypoints=8, n_context_layers=1, n_source_layers=1)
@@ -57,7 +59,7 @@ def test_generate_train_store_plan(tmp_path: Path) -> None:
     predictor = ModelWarmStart.from_store(store, ROBOT, dof=6)
     assert predictor.version == "tiny"
     stored = json.loads((store / ROBOT / "tiny" / "dataset_manifest.json").read_text())
-    assert stored["content_hash"] == manifest["content_hash"]
+    assert [d["content_hash"] for d in stored["datasets"]] == [manifest["content_hash"]]
 
     problems = [t.problem(profile) for t in trajectories]
     rng = np.random.default_rng(0)
@@ -94,3 +96,33 @@ def test_generate_train_store_plan(tmp_path: Path) -> None:
     assert (tmp_path / "eval" / "planning_time.png").stat().st_size > 0
     stored_metrics = json.loads((store / ROBOT / "tiny" / "metrics.json").read_text())
     assert stored_metrics["evaluation"]["joint_error_pct"]["n"] == len(rows)
+
+
+def test_a_stored_model_trained_on_with_a_growing_dataset(tmp_path: Path) -> None:
+    """`init_from` starts from the stored weights and normalisation; a dataset without its manifest (generation
+    still running) is trained on as it stands; the new model serves the longest training path."""
+    first, growing = tmp_path / "first", tmp_path / "growing"
+    generate(first, GenerationSettings(count=4, shard_size=2, lengths=(5, 6), seed=1), workers=1, progress=False)
+    generate(growing, GenerationSettings(count=6, shard_size=2, lengths=(9, 10), seed=2), workers=1, progress=False)
+    (growing / "manifest.json").unlink()
+    shard_path(growing, 2).unlink()
+    store = tmp_path / "store"
+    run_training(first, tmp_path / "run_a", variants=("dual",), settings=TrainSettings(epochs=1, batch_size=2),
+                 model_config=TINY, device="cpu", store=store, version="base", progress=False)
+    base = load_model(store / ROBOT / "base")
+
+    run_training([first, growing], tmp_path / "run_b", variants=("dual",), settings=TrainSettings(epochs=0),
+                 device="cpu", store=store, version="longer", init_from="base", progress=False)
+    longer = load_model(store / ROBOT / "longer")
+    trained_on = [t for d in (first, growing) for t in load_dataset(d, "train")]
+    assert longer.config == replace(base.config, max_waypoints=max(t.n_waypoints for t in trained_on))
+    assert longer.normalisation.to_dict() == base.normalisation.to_dict()
+    for name, weights in base.model.state_dict().items():  # no epoch ran: the starting weights, exported
+        assert torch.equal(weights, longer.model.state_dict()[name]), name
+    datasets = json.loads((store / ROBOT / "longer" / "dataset_manifest.json").read_text())["datasets"]
+    assert [d["complete"] for d in datasets] == [True, False]
+    assert datasets[1]["counts"]["total"] == 4 and datasets[1]["settings"]["count"] == 6
+
+    with pytest.raises(ValueError, match="none of the variants"):
+        run_training(first, tmp_path / "run_c", variants=("source_only",), settings=TrainSettings(epochs=0),
+                     device="cpu", store=store, version="x", init_from="base", progress=False)

@@ -34,7 +34,11 @@ def _parser() -> argparse.ArgumentParser:
     gen.add_argument("--no-progress", action="store_true")
 
     tr = sub.add_parser("train", help="train the dual-encoder model and its ablation")
-    tr.add_argument("--data", type=Path, required=True)
+    tr.add_argument("--data", type=Path, required=True, nargs="+",
+                    help="data dirs: their train splits are trained on together (a dataset still growing too)")
+    tr.add_argument("--init-from", metavar="VERSION",
+                    help="start from this stored version in --store (and VERSION-lstm for the LSTM), with its "
+                         "architecture and normalisation, instead of random weights")
     tr.add_argument("--run", type=Path, required=True, help="run dir (checkpoints, history, loss_curves.png)")
     tr.add_argument("--variants", default="dual,source_only")
     tr.add_argument("--epochs", type=int, default=30)
@@ -102,7 +106,8 @@ def main(argv: list[str] | None = None) -> int:
         summary = run_training(args.data, args.run, variants=args.variants.split(","), settings=train_settings,
                                device=args.device, store=args.store, version=args.version,
                                set_default=args.set_default, threads=args.threads or None,
-                               progress=not args.no_progress, model_fields=_model_fields(args))
+                               progress=not args.no_progress, model_fields=_model_fields(args),
+                               init_from=args.init_from)
         print(json.dumps({v: {"best_val": s.get("best_val")} for v, s in summary.items() if isinstance(s, dict)}
                          | {"exported": summary.get("exported")}, indent=2))
     else:

@@ -496,9 +496,28 @@ def content_hash(data_dir: Path) -> str:
 
 def write_manifest(data_dir: Path, settings: GenerationSettings) -> dict[str, Any]:
     """Counts and provenance of a complete dataset → `<data_dir>/manifest.json`."""
+    manifest = dataset_manifest(data_dir, settings)
+    if not manifest["complete"]:
+        raise RuntimeError(f"{data_dir}: {manifest['counts']['total']} trajectories stored, {settings.count} expected")
+    (data_dir / "manifest.json").write_text(json.dumps(manifest, indent=2))
+    return manifest
+
+
+def stored_manifest(data_dir: Path) -> dict[str, Any]:
+    """The manifest of the dataset in `data_dir`: its manifest.json when generation finished, else the counts and
+    provenance of the shards made so far (`"complete": false`: a dataset still growing, trained on as it is)."""
+    data_dir = Path(data_dir)
+    if (data_dir / "manifest.json").exists():
+        return dict(json.loads((data_dir / "manifest.json").read_text()))
+    settings_file = data_dir / "settings.json"
+    if not settings_file.exists():
+        raise FileNotFoundError(f"{data_dir}: no manifest.json or settings.json: not a dataset")
+    return dataset_manifest(data_dir, GenerationSettings.from_dict(json.loads(settings_file.read_text())))
+
+
+def dataset_manifest(data_dir: Path, settings: GenerationSettings) -> dict[str, Any]:
+    """Counts and provenance of the trajectories stored in `data_dir`, and whether all `settings.count` are."""
     trajectories = load_dataset(data_dir)
-    if len(trajectories) != settings.count:
-        raise RuntimeError(f"{data_dir}: {len(trajectories)} trajectories stored, {settings.count} expected")
     lengths: dict[str, int] = {}
     for t in trajectories:
         lengths[str(t.n_waypoints)] = lengths.get(str(t.n_waypoints), 0) + 1
@@ -506,8 +525,9 @@ def write_manifest(data_dir: Path, settings: GenerationSettings) -> dict[str, An
     log = data_dir / "generation_log.jsonl"
     if log.exists():
         seconds = sum(json.loads(line)["seconds"] for line in log.read_text().splitlines() if line.strip())
-    manifest = {
+    return {
         "format": 1,
+        "complete": len(trajectories) == settings.count,
         "settings": settings.to_dict(),
         "seed": settings.seed,
         "counts": {
@@ -522,5 +542,3 @@ def write_manifest(data_dir: Path, settings: GenerationSettings) -> dict[str, An
         "content_hash": content_hash(data_dir),
         "worker_seconds": seconds,
     }
-    (data_dir / "manifest.json").write_text(json.dumps(manifest, indent=2))
-    return manifest

@@ -17,9 +17,9 @@ import os
 import random
 import time
 from collections.abc import Iterator, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -37,7 +37,10 @@ from trajplan.core.model import (
     parameter_count,
 )
 from trajplan.core.robot import load_profile
-from trajplan.learn.dataset import MAX_LENGTH, Trajectory, load_dataset
+from trajplan.learn.dataset import Trajectory, load_dataset, stored_manifest
+
+if TYPE_CHECKING:
+    from trajplan.runtime.model_store import LoadedModel
 
 # variant → the ModelConfig fields it sets: the paper's model, its ablation, and the LSTM baseline
 VARIANTS: dict[str, dict[str, Any]] = {
@@ -318,11 +321,15 @@ def train_variant(
     settings: TrainSettings,
     device: torch.device,
     progress: bool = True,
+    initial_state: dict[str, torch.Tensor] | None = None,
 ) -> dict[str, Any]:
-    """Train one variant in run_dir/<variant>/, resuming from its checkpoint. Returns the history."""
+    """Train one variant in run_dir/<variant>/ from `initial_state` (weights; random when None), resuming from
+    its checkpoint. Returns the history."""
     folder = run_dir / variant
     folder.mkdir(parents=True, exist_ok=True)
     run = _new_run(variant, model_config, settings, device)
+    if initial_state is not None:
+        run.model.load_state_dict(initial_state)
     checkpoint_path = folder / "checkpoint.pt"
     if checkpoint_path.exists():
         run.resume(checkpoint_path, device)
@@ -376,7 +383,7 @@ def plot_losses(histories: dict[str, dict[str, Any]], path: Path) -> None:
 
 
 def run_training(
-    data_dir: Path,
+    data_dirs: Path | Sequence[Path],
     run_dir: Path,
     *,
     variants: Sequence[str] = ("dual", "source_only"),
@@ -389,44 +396,85 @@ def run_training(
     threads: int | None = None,
     progress: bool = True,
     model_fields: dict[str, Any] | None = None,
+    init_from: str | None = None,
 ) -> dict[str, Any]:
-    """Train the variants on data_dir's train split (validation on val), plot both loss curves into
-    run_dir/loss_curves.png and, with `store` and `version`, export the dual model to store/<robot>/<version>
-    (and a trained LSTM baseline to store/<robot>/<version>-lstm, named by the LSTM pointer). `model_fields`:
-    ModelConfig fields set over the paper's defaults (e.g. fewer layers, `time_law_prior`)."""
+    """Train the variants on the train splits of the datasets in `data_dirs` (validation on their val splits),
+    plot the loss curves into run_dir/loss_curves.png and, with `store` and `version`, export the dual model to
+    store/<robot>/<version> (and a trained LSTM baseline to store/<robot>/<version>-lstm, named by the LSTM
+    pointer). `model_fields`: ModelConfig fields set over the paper's defaults (e.g. fewer layers,
+    `time_law_prior`). The model serves up to the longest training path's waypoint count.
+
+    `init_from`: a version in `store` to start from instead of random weights (the dual variant from it, the LSTM
+    from `<init_from>-lstm`), with its architecture and normalisation, so a model is extended to longer paths by
+    training on for a few epochs."""
     settings = settings or TrainSettings()
     if threads:
         torch.set_num_threads(threads)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    manifest = json.loads((Path(data_dir) / "manifest.json").read_text())
-    robot = manifest["settings"]["robot"]
-    trajectories = load_dataset(Path(data_dir))
+    data_dirs = [Path(data_dirs)] if isinstance(data_dirs, (str, Path)) else [Path(d) for d in data_dirs]
+    manifests = [stored_manifest(d) for d in data_dirs]
+    robots = {m["settings"]["robot"] for m in manifests}
+    if len(robots) != 1:
+        raise ValueError(f"the datasets are of different robots: {sorted(robots)}")
+    robot = robots.pop()
+    trajectories = [t for d in data_dirs for t in load_dataset(d)]
     train = [t for t in trajectories if t.split == "train"]
     val = [t for t in trajectories if t.split == "val"] or train[: max(1, len(train) // 5)]
     if not train:
-        raise ValueError(f"{data_dir}: no training trajectories")
-    norm = compute_normalisation(train, robot)
-    base = model_config or ModelConfig(
-        dof=train[0].waypoints.shape[1], max_waypoints=MAX_LENGTH, **(model_fields or {})
-    )
+        raise ValueError(f"{', '.join(map(str, data_dirs))}: no training trajectories")
+    longest = max(t.n_waypoints for t in train)
+    starts: dict[str, LoadedModel] = {}
+    if init_from is not None:
+        if store is None:
+            raise ValueError("init_from names a version in the store: give the store")
+        starts = _starting_models(Path(store), robot, init_from, variants)
+        norm = starts["dual"].normalisation if "dual" in starts else next(iter(starts.values())).normalisation
+        base = replace(next(iter(starts.values())).config, max_waypoints=longest)
+    else:
+        norm = compute_normalisation(train, robot)
+        base = model_config or ModelConfig(
+            dof=train[0].waypoints.shape[1], max_waypoints=longest, **(model_fields or {})
+        )
     (run_dir / "settings.json").write_text(json.dumps(
-        {"train": asdict(settings), "model": base.to_dict(), "data_dir": str(data_dir)}, indent=2))
+        {"train": asdict(settings), "model": base.to_dict(), "data_dirs": [str(d) for d in data_dirs],
+         "init_from": init_from}, indent=2))
     torch_device = pick_device(device)
     histories = {}
     for variant in variants:
-        config = ModelConfig(**{**base.to_dict(), **VARIANTS[variant]})
+        if variant in starts:
+            config = replace(starts[variant].config, max_waypoints=base.max_waypoints)
+        else:
+            config = ModelConfig(**{**base.to_dict(), **VARIANTS[variant]})
+        initial = starts[variant].model.state_dict() if variant in starts else None
         histories[variant] = train_variant(run_dir, variant, train, val, norm, config, settings, torch_device,
-                                           progress)
+                                           progress, initial)
     plot_losses(histories, run_dir / "loss_curves.png")
     summary: dict[str, Any] = {
         variant: {k: v for k, v in h.items() if k != "model"} for variant, h in histories.items()
     }
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     if store is not None and version is not None:
+        manifest = {"format": 2, "datasets": manifests, "init_from": init_from}
         summary.update(_export(Path(store), robot, version, histories, norm, manifest, settings, torch_device,
                                set_default))
     return summary
+
+
+def _starting_models(store: Path, robot: str, version: str, variants: Sequence[str]) -> dict[str, LoadedModel]:
+    """The stored models `run_training(init_from=version)` starts its variants from: dual ← version, lstm ←
+    version-lstm (the source-only ablation has no stored model and starts from random weights)."""
+    from trajplan.runtime.model_store import load_model
+
+    names = {"dual": version, "lstm": f"{version}-lstm"}
+    starts = {v: load_model(store / robot / names[v], robot=robot) for v in variants if v in names}
+    if not starts:
+        raise ValueError(f"init_from {version}: none of the variants {list(variants)} has a stored model")
+    for variant, loaded in starts.items():
+        expected = VARIANTS[variant]
+        if any(getattr(loaded.config, k) != v for k, v in expected.items()):
+            raise ValueError(f"{loaded.directory} is not a {variant} model")
+    return starts
 
 
 def _export(
