@@ -1,11 +1,12 @@
 """Warm-start model inference per request when batched: `python bench/inference.py [--model DIR] [--batch 32]
-[--lengths 6,12,24,48] [--threads 1] [--repeats 20]`.
+[--lengths 6,12,24,48] [--threads 1] [--repeats 20] [--no-graph]`.
 
 For each path length, `--batch` tool paths of that length (sampled as the dataset samples them) go through the
 model in one batch. Prints the median over `--repeats` runs of the forward pass alone (featurisation included)
 and of `ModelWarmStart.predict` (what the service's batcher calls: forward, time law, the position check of
 every prediction), per batch and per request [ms]. Issue #3's target: ≤ 2 ms per 12-waypoint request at batch 32.
-The model defaults to the store's DEFAULT version.
+The model defaults to the store's DEFAULT version. At batch 1 the model's ONNX graph runs where it has one
+(`--no-graph`: the torch module, to compare).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import argparse
 import platform
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -41,13 +43,18 @@ def main() -> None:
     parser.add_argument("--lengths", default="6,12,24,48")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--no-graph", action="store_true", help="run the torch module even at batch 1")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     directory = args.model or resolve(SHIPPED_STORE, "kinova_gen3_6dof")
-    predictor = ModelWarmStart(load_model(directory), max_batch=args.batch)
+    loaded = load_model(directory)
+    if args.no_graph:
+        loaded = replace(loaded, graph=None)
+    predictor = ModelWarmStart(loaded, max_batch=args.batch, threads=args.threads)
     profile = load_profile(predictor.robot)
-    print(f"model {directory} ({predictor.loaded.config.architecture}), batch {args.batch}, "
-          f"{args.threads} torch thread(s), {platform.machine()} with {torch.get_num_threads()} threads in use")
+    executor = "its ONNX graph" if args.batch == 1 and loaded.graph is not None else "torch"
+    print(f"model {directory} ({predictor.loaded.config.architecture}) run by {executor}, batch {args.batch}, "
+          f"{args.threads} thread(s), {platform.machine()} with {torch.get_num_threads()} torch threads in use")
     print("| I | forward ms / batch | forward ms / request | predict ms / batch | predict ms / request |")
     print("|---|---|---|---|---|")
     rng = np.random.default_rng(7)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -36,12 +37,21 @@ def _norm() -> Normalisation:
     )
 
 
-@pytest.fixture
-def store(tmp_path: Path) -> Path:
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A store with one transformer, saved once (its graph's export takes seconds)."""
+    root = tmp_path_factory.mktemp("saved")
     torch.manual_seed(0)
     model = DualEncoderTransformer(CONFIG)
-    save_model(tmp_path, ROBOT, "v1", model, _norm(), {"training": {"best_val_loss": 0.1}}, {"seed": 0})
-    set_default_version(tmp_path, ROBOT, "v1")
+    save_model(root, ROBOT, "v1", model, _norm(), {"training": {"best_val_loss": 0.1}}, {"seed": 0})
+    set_default_version(root, ROBOT, "v1")
+    return root
+
+
+@pytest.fixture
+def store(saved: Path, tmp_path: Path) -> Path:
+    """A copy of `saved` for one test to change."""
+    shutil.copytree(saved, tmp_path, dirs_exist_ok=True)
     return tmp_path
 
 
@@ -54,7 +64,8 @@ def _problem(n: int, seed: int = 0, robot_profile: str = ROBOT) -> PlanProblem:
 def test_round_trip_and_default(store: Path) -> None:
     directory = resolve(store, ROBOT)
     assert directory == store / ROBOT / "v1"
-    assert sorted(p.name for p in directory.iterdir()) == sorted((*model_store.FILES, model_store.CHECKSUMS))
+    assert sorted(p.name for p in directory.iterdir()) == sorted(
+        (*model_store.FILES, model_store.GRAPH, model_store.CHECKSUMS))
     # every file readable by others: the Docker image runs the service as a user that did not write them
     assert all(p.stat().st_mode & 0o044 == 0o044 for p in directory.iterdir())
     loaded = load_model(directory, robot=ROBOT, dof=6)
@@ -76,12 +87,42 @@ def test_predict_batched_and_fallbacks(store: Path) -> None:
             assert intervals.shape == (problem.n_waypoints - 1,)
             assert np.all(intervals > 0) and np.all(np.isfinite(intervals))
     assert sum(x is not None for x in out) == 3
-    # Batched and one-by-one predictions agree.
+    # Batched (the torch module) and one-by-one (the ONNX graph) predictions agree.
     single = [predictor.predict([p])[0] for p in problems]
     for a, b in zip(out, single, strict=True):
         if a is not None:
             np.testing.assert_allclose(a, b, rtol=1e-5)
     assert predictor.predict([]) == []
+
+
+def test_lone_path_graph_matches_the_module(store: Path) -> None:
+    """A lone path runs through the ONNX graph; every output agrees with the torch module's (GRAPH_TOLERANCE),
+    at every length the model serves."""
+    with_graph = ModelWarmStart.from_store(store, ROBOT)
+    (store / ROBOT / "v1" / model_store.GRAPH).unlink()
+    write_checksums(store / ROBOT / "v1")
+    torch_only = ModelWarmStart.from_store(store, ROBOT)
+    assert with_graph.loaded.graph is not None and torch_only.loaded.graph is None
+    for n in range(2, CONFIG.max_waypoints + 1):
+        problem = _problem(n, seed=n)
+        graph_raw, graph_shares, graph_duration = with_graph.forward([problem])
+        raw, shares, duration = torch_only.forward([problem])
+        for key, value in raw.items():
+            np.testing.assert_allclose(graph_raw[key][..., :n], value[..., :n], rtol=1e-5, atol=1e-5, err_msg=key)
+        np.testing.assert_allclose(graph_shares[:, :n], shares[:, :n], rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(graph_duration, duration, rtol=1e-5)
+
+
+def test_tampered_or_missing_graph_refused(store: Path) -> None:
+    path = store / ROBOT / "v1" / model_store.GRAPH
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(ModelError, match="model.onnx checksum mismatch"):
+        load_model(path.parent)
+    path.unlink()
+    with pytest.raises(ModelError, match="missing model.onnx"):
+        load_model(path.parent)
 
 
 def test_unusable_prediction_is_none(store: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -94,7 +135,7 @@ def test_unusable_prediction_is_none(store: Path, monkeypatch: pytest.MonkeyPatc
         return out
 
     monkeypatch.setattr(predictor.loaded.model, "forward", broken)
-    assert predictor.predict([_problem(6)]) == [None]
+    assert predictor.predict([_problem(6), _problem(7)]) == [None, None]  # a batch: the torch module
 
 
 def test_other_robot_problem_is_none(store: Path) -> None:

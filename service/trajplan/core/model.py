@@ -232,14 +232,15 @@ def featurize(
     norm: Normalisation,
     with_prior: bool = False,
     timing: bool = False,
+    min_length: int = 0,
 ) -> Batch:
     """Build a batch. waypoints: per path (I_b, K) [rad]; jerk_weights: λ per path; limits: per path
-    (velocity, acceleration, jerk), each (K,). Pads to the longest path in the batch. `with_prior`: also the
-    time-law prior (for a model with `time_law_prior`); `timing`: the `timing_features` too (for a model with
-    `timing_features`)."""
+    (velocity, acceleration, jerk), each (K,). Pads to the longest path in the batch, and to at least
+    `min_length` tokens. `with_prior`: also the time-law prior (for a model with `time_law_prior`); `timing`: the
+    `timing_features` too (for a model with `timing_features`)."""
     count = len(waypoints)
     dof = norm.value_mean.shape[0]
-    longest = max(int(w.shape[0]) for w in waypoints)
+    longest = max(min_length, *(int(w.shape[0]) for w in waypoints))
     tokens = np.zeros((count, dof, longest, token_feature_count(timing)), dtype=np.float32)
     condition = np.zeros((count, 1 + 3 * dof), dtype=np.float32)
     prior = np.zeros((count, longest), dtype=np.float32)
@@ -406,8 +407,11 @@ class DualEncoderTransformer(nn.Module):
         count, dof, longest, _ = tokens.shape
         if dof != config.dof:
             raise ValueError(f"batch has {dof} joints, the model {config.dof}")
-        if longest > config.max_waypoints:
-            raise ValueError(f"batch has {longest} waypoints, the model at most {config.max_waypoints}")
+        # A batch padded to MIN_ATTENTION_ROW may hold more tokens than max_waypoints; the paths may not. (The
+        # exporter traces no data-dependent check: the graph's length dimension is bounded instead.)
+        most = config.max_waypoints
+        if longest > _padded(most) or (not torch.compiler.is_exporting() and int(batch.lengths.max()) > most):
+            raise ValueError(f"batch has {int(batch.lengths.max())} waypoints, the model at most {most}")
         padding = batch.padding  # (B, I)
         real_longest, longest = longest, _padded(longest)
         if longest > real_longest:
@@ -509,6 +513,30 @@ def _outputs(config: ModelConfig, batch: Batch, coef: torch.Tensor, knots: torch
 
 
 WarmStartModel = DualEncoderTransformer | LSTMWarmStart
+
+
+class InferenceGraph(nn.Module):
+    """A model and the shared time law as one function of tensors: what a stored ONNX graph of the model
+    computes (`runtime.model_store.export_graph`).
+
+    Inputs: tokens (B, K, I_pad, F), lengths (B,) int64, condition (B, 1 + 3K) and, for a model with
+    `time_law_prior`, prior (B, I_pad); I_pad ≥ MIN_ATTENTION_ROW (`featurize(min_length=MIN_ATTENTION_ROW)`),
+    so the graph holds no padding of its own. Outputs: coef, share_logits (B, K, I_pad), log_duration (B, K)
+    (as the model's dict), then the shared time law's shares (B, I_pad) and duration (B,) [s].
+    """
+
+    def __init__(self, model: WarmStartModel, norm: Normalisation) -> None:
+        super().__init__()
+        self.model = model
+        self.norm = norm
+
+    def forward(
+        self, tokens: torch.Tensor, lengths: torch.Tensor, condition: torch.Tensor, prior: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, ...]:
+        batch = Batch(tokens, lengths, condition, prior)
+        outputs = self.model(batch)
+        shares, duration = shared_time_law(outputs, lengths, self.norm)
+        return outputs["coef"], outputs["share_logits"], outputs["log_duration"], shares, duration
 
 
 def build_model(config: ModelConfig) -> WarmStartModel:

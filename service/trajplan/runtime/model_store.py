@@ -8,12 +8,20 @@ Layout:
         config.json                              {"format", "robot", "version", "model": ModelConfig}
         normalisation.json                       `core.model.Normalisation`
         metrics.json                             training (and, once evaluated, evaluation) metrics
-        dataset_manifest.json                    the manifest of the dataset it was trained on
+        dataset_manifest.json                    the manifests of the datasets it was trained on
+        model.onnx                               transformers only: the inference graph (`InferenceGraph`),
+                                                 exported at save; ONNX Runtime serves it on the CPU
         checksums.json                           sha256 of each file above
 
 `load_model` refuses (ModelError, naming the file and what differs) a missing file, a checksum mismatch, a
 config for another robot or DOF, unknown config keys, tensors missing, extra or of another shape than the
 config's model has, and non-finite weights or statistics.
+
+Inference: the torch module trains and runs batches. A stored transformer also has its exported graph, which
+`save_model` checks against the module (`GRAPH_TOLERANCE`) before writing it; ONNX Runtime runs a lone path
+through it, 1.5× faster than torch at up to 24 waypoints on one core, as fast at 48 (fewer and cheaper operator
+calls), while from 2–8 paths on torch's batched kernels are faster (`bench/RESULTS.md`). A version without a
+graph (an LSTM, or one stored before) runs in torch alone.
 
 Discovery (`model_location`, used by `trajplan serve`, `plan` and `bench` alike): `TRAJPLAN_MODEL_DIR` when set,
 else `SHIPPED_STORE`, the store installed inside the package (`trajplan/model_store`: in a checkout a link to
@@ -42,12 +50,13 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from trajplan.core.model import (
+    MIN_ATTENTION_ROW,
+    InferenceGraph,
     ModelConfig,
     Normalisation,
     WarmStartModel,
     build_model,
     featurize,
-    shared_time_law,
 )
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import DEFAULT_ROBOT
@@ -65,7 +74,13 @@ NORMALISATION = "normalisation.json"
 METRICS = "metrics.json"
 MANIFEST = "dataset_manifest.json"
 CHECKSUMS = "checksums.json"
+GRAPH = "model.onnx"
 FILES = (WEIGHTS, CONFIG, NORMALISATION, METRICS, MANIFEST)
+# The graph's outputs may differ from the module's by this much, relative to max(1, |output|): float32 kernels
+# that sum in another order (measured on v2: 3e-6 at most, up to 128 waypoints)
+GRAPH_TOLERANCE = 1e-5
+GRAPH_INPUTS = ("tokens", "lengths", "condition", "prior")
+GRAPH_OUTPUTS = ("coef", "share_logits", "log_duration", "shares", "duration")
 DEFAULT_POINTER = "DEFAULT"
 LSTM_POINTER = "LSTM"  # the LSTM baseline the benchmark compares with (never loaded by the service)
 # The store installed with the package: <store>/<robot>/DEFAULT names the default version.
@@ -84,8 +99,13 @@ def _write_json(path: Path, data: Any) -> None:
     path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
+def _stored_files(directory: Path) -> tuple[str, ...]:
+    """The files a version's checksums cover: FILES, and the graph where there is one."""
+    return (*FILES, GRAPH) if (directory / GRAPH).is_file() else FILES
+
+
 def write_checksums(directory: Path) -> None:
-    _write_json(directory / CHECKSUMS, {name: sha256(directory / name) for name in FILES})
+    _write_json(directory / CHECKSUMS, {name: sha256(directory / name) for name in _stored_files(directory)})
 
 
 def save_model(
@@ -112,8 +132,71 @@ def save_model(
     _write_json(directory / NORMALISATION, normalisation.to_dict())
     _write_json(directory / METRICS, metrics)
     _write_json(directory / MANIFEST, manifest)
+    (directory / GRAPH).unlink(missing_ok=True)
+    if model.config.architecture == "transformer":
+        export_graph(model, normalisation, directory / GRAPH)
     write_checksums(directory)
     return directory
+
+
+def _sample_batch(config: ModelConfig, norm: Normalisation, lengths: Sequence[int], seed: int) -> tuple[Any, ...]:
+    """Graph inputs (torch tensors, in GRAPH_INPUTS order) for random walks of `lengths` waypoints at the default
+    limits, padded as the graph wants them."""
+    rng = np.random.default_rng(seed)
+    limits = (norm.default_velocity, norm.default_acceleration, norm.default_jerk)
+    batch = featurize([np.cumsum(rng.normal(scale=0.2, size=(n, config.dof)), axis=0) for n in lengths],
+                      list(rng.uniform(0.0, 1.0, len(lengths))), [limits] * len(lengths), norm,
+                      with_prior=config.time_law_prior, timing=config.timing_features, min_length=MIN_ATTENTION_ROW)
+    inputs = (batch.tokens, batch.lengths, batch.condition)
+    return (*inputs, batch.prior) if config.time_law_prior else inputs
+
+
+def export_graph(model: WarmStartModel, norm: Normalisation, path: Path) -> None:
+    """Write `InferenceGraph(model)` as an ONNX graph to `path`, for any batch size and 2..max_waypoints
+    waypoints, after checking its outputs against the module's on mixed-length batches (ModelError where they
+    differ by more than GRAPH_TOLERANCE)."""
+    import warnings
+
+    config = model.config
+    graph = InferenceGraph(model, norm).eval()
+    longest = max(config.max_waypoints, MIN_ATTENTION_ROW)
+    example = _sample_batch(config, norm, [min(config.max_waypoints, 20)] * 2, seed=0)
+    batch_dim = torch.export.Dim("batch", min=1, max=4096)
+    length_dim: Any = torch.export.Dim("length", min=MIN_ATTENTION_ROW, max=longest) \
+        if longest > MIN_ATTENTION_ROW else torch.export.Dim.STATIC  # every batch padded to MIN_ATTENTION_ROW
+    shapes = ({0: batch_dim, 2: length_dim}, {0: batch_dim}, {0: batch_dim}, {0: batch_dim, 1: length_dim})
+    names = GRAPH_INPUTS[: len(example)]
+    with warnings.catch_warnings(), torch.inference_mode(False):
+        warnings.simplefilter("ignore")
+        logging.getLogger("torch.onnx").setLevel(logging.ERROR)
+        program = torch.onnx.export(graph, example, dynamo=True, verbose=False, input_names=list(names),
+                                    output_names=list(GRAPH_OUTPUTS), dynamic_shapes=shapes[: len(example)])
+    if program is None:
+        raise ModelError(f"model {path.parent}: the ONNX export returned no graph")
+    program.save(str(path))
+    session = _graph_session(path, threads=1)
+    for seed, lengths in enumerate(([2, 3, 5], [config.max_waypoints], [config.max_waypoints // 2 + 1, 7, 2])):
+        inputs = _sample_batch(config, norm, [min(n, config.max_waypoints) for n in lengths], seed=seed + 1)
+        with torch.inference_mode():
+            expected = [t.numpy() for t in graph(*inputs)]
+        found = session.run(None, {name: t.numpy() for name, t in zip(names, inputs, strict=True)})
+        for name, want, got in zip(GRAPH_OUTPUTS, expected, found, strict=True):
+            error = float(np.max(np.abs(want - got) / np.maximum(1.0, np.abs(want))))
+            if not error <= GRAPH_TOLERANCE:
+                path.unlink()
+                raise ModelError(f"model {path.parent}: the exported graph's {name} differs from the module's by "
+                                 f"{error:.2e} (at most {GRAPH_TOLERANCE:g})")
+
+
+def _graph_session(path: Path, threads: int) -> Any:
+    """An ONNX Runtime session for the graph at `path`, on `threads` CPU threads."""
+    import onnxruntime
+
+    options = onnxruntime.SessionOptions()
+    options.intra_op_num_threads = threads
+    options.inter_op_num_threads = 1
+    options.log_severity_level = 3  # errors only
+    return onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
 
 
 def update_metrics(directory: Path, section: str, values: dict[str, Any]) -> None:
@@ -202,6 +285,7 @@ class LoadedModel:
     metrics: dict[str, Any]
     manifest: dict[str, Any]
     directory: Path
+    graph: Path | None = None  # the checked ONNX graph, where the version has one and the model is on the CPU
 
 
 def _read_json(directory: Path, name: str) -> Any:
@@ -245,6 +329,7 @@ def load_model(
         metrics=_read_json(directory, METRICS),
         manifest=_read_json(directory, MANIFEST),
         directory=directory,
+        graph=directory / GRAPH if (directory / GRAPH).is_file() and torch.device(device).type == "cpu" else None,
     )
 
 
@@ -254,9 +339,12 @@ def _check_files(directory: Path) -> None:
     if missing:
         raise ModelError(f"model {directory}: missing {', '.join(missing)}")
     checksums = _read_json(directory, CHECKSUMS)
-    if not isinstance(checksums, dict) or set(checksums) != set(FILES):
-        raise ModelError(f"model {directory}: {CHECKSUMS} must list exactly {', '.join(FILES)}")
-    for name in FILES:
+    if isinstance(checksums, dict) and GRAPH in checksums and not (directory / GRAPH).is_file():
+        raise ModelError(f"model {directory}: missing {GRAPH}")
+    stored = _stored_files(directory)
+    if not isinstance(checksums, dict) or set(checksums) != set(stored):
+        raise ModelError(f"model {directory}: {CHECKSUMS} must list exactly {', '.join(stored)}")
+    for name in stored:
         actual = sha256(directory / name)
         if actual != checksums[name]:
             raise ModelError(f"model {directory}: {name} checksum mismatch (file changed or corrupted: "
@@ -313,6 +401,8 @@ class ModelWarmStart:
         self._lock = threading.Lock()
         if threads:
             torch.set_num_threads(threads)
+        self._graph = InferenceGraph(loaded.model, loaded.normalisation).eval()
+        self._session = _graph_session(loaded.graph, threads or 1) if loaded.graph is not None else None
 
     @classmethod
     def from_store(
@@ -330,20 +420,32 @@ class ModelWarmStart:
         )
 
     def forward(self, problems: Sequence[PlanProblem]) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
-        """Raw outputs for usable problems of one batch: (outputs as numpy, shares (B, I_pad), duration (B,))."""
+        """Raw outputs for usable problems of one batch: (outputs as numpy, shares (B, I_pad), duration (B,)). A
+        lone problem goes through the ONNX graph where the version has one, a batch through the torch module."""
+        config = self.loaded.config
+        session = self._session if len(problems) == 1 else None
         batch = featurize(
             [p.waypoints for p in problems],
             [p.jerk_weight for p in problems],
             [(p.limits.velocity, p.limits.acceleration, p.limits.jerk) for p in problems],
             self.loaded.normalisation,
-            with_prior=self.loaded.config.time_law_prior,
-            timing=self.loaded.config.timing_features,
-        ).to(self._device)
-        with self._lock, torch.inference_mode():
-            outputs = self.loaded.model(batch)
-            shares, duration = shared_time_law(outputs, batch.lengths, self.loaded.normalisation)
-        raw = {k: v.float().cpu().numpy() for k, v in outputs.items()}
-        return raw, shares.double().cpu().numpy(), duration.double().cpu().numpy()
+            with_prior=config.time_law_prior,
+            timing=config.timing_features,
+            min_length=MIN_ATTENTION_ROW if session is not None else 0,
+        )
+        inputs = [batch.tokens, batch.lengths, batch.condition]
+        if batch.prior is not None:
+            inputs.append(batch.prior)
+        with self._lock:
+            if session is not None:
+                feeds = {name: t.numpy() for name, t in zip(GRAPH_INPUTS[: len(inputs)], inputs, strict=True)}
+                found = session.run(None, feeds)
+            else:
+                with torch.inference_mode():
+                    found = [t.cpu().numpy() for t in self._graph(*(t.to(self._device) for t in inputs))]
+        coef, share_logits, log_duration, shares, duration = found
+        raw = {"coef": coef, "share_logits": share_logits, "log_duration": log_duration}
+        return raw, shares.astype(np.float64), duration.astype(np.float64)
 
     def predict(self, problems: Sequence[PlanProblem]) -> list[np.ndarray | None]:
         start = time.perf_counter()
