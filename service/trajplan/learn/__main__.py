@@ -43,6 +43,7 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--variants", default="dual,source_only")
     tr.add_argument("--epochs", type=int, default=30)
     tr.add_argument("--batch-size", type=int, default=64)
+    tr.add_argument("--lr", type=float, help="Adam's initial learning rate (default: TrainSettings.lr, 1e-3)")
     tr.add_argument("--knot-loss", default="positions", choices=("positions", "log_intervals"),
                     help="TrainSettings.knot_loss")
     tr.add_argument("--max-steps-per-epoch", type=int, default=0)
@@ -101,7 +102,8 @@ def main(argv: list[str] | None = None) -> int:
     elif args.command == "train":
         from trajplan.learn.train import TrainSettings, run_training
 
-        train_settings = TrainSettings(epochs=args.epochs, batch_size=args.batch_size, seed=args.seed,
+        learning_rate = {"lr": args.lr} if args.lr is not None else {}
+        train_settings = TrainSettings(epochs=args.epochs, batch_size=args.batch_size, seed=args.seed, **learning_rate,
                                        max_steps_per_epoch=args.max_steps_per_epoch, knot_loss=args.knot_loss)
         summary = run_training(args.data, args.run, variants=args.variants.split(","), settings=train_settings,
                                device=args.device, store=args.store, version=args.version,

@@ -41,7 +41,7 @@ from trajplan.errors import TrajplanError
 from trajplan.learn.dataset import Trajectory, load_dataset
 from trajplan.runtime.model_store import ModelWarmStart, load_model, update_metrics
 
-GROUPS = ((6, 11), (12, 23), (24, 35), (36, 48))
+GROUPS = ((2, 5), (6, 11), (12, 23), (24, 35), (36, 48), (49, 64), (65, 96), (97, 128))
 INFERENCE_BATCH = 32
 
 
