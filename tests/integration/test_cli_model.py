@@ -31,7 +31,7 @@ def test_model_start_notes_follow_the_service() -> None:
     requests = [
         {"waypoints": _path(12), "warm_start": "model"},
         {"waypoints": _path(12), "warm_start": "heuristic"},
-        {"waypoints": _path(60), "warm_start": "model"},
+        {"waypoints": _path(130), "warm_start": "model"},
     ]
     env = {k: v for k, v in os.environ.items() if k != "TRAJPLAN_MODEL_DIR"}
     completed = _plan(requests, env)
@@ -43,7 +43,7 @@ def test_model_start_notes_follow_the_service() -> None:
         "heuristic", None, None
     )
     assert too_long["warm_start"] == "heuristic" and too_long["model_version"] is None
-    assert "the model covers at most 48 waypoints" in too_long["warm_start_note"]
+    assert "the model covers at most 128 waypoints" in too_long["warm_start_note"]
 
 
 def test_model_switched_off_keeps_the_note() -> None:

@@ -18,7 +18,7 @@ def test_defaults_are_safe_for_a_two_core_machine(monkeypatch: pytest.MonkeyPatc
     assert settings.workers == default_workers() >= 2 and settings.max_batch_size == 32  # fair share: item 5
     assert settings.worker_max_rss_mb == 2048 and settings.long_plan_waypoints == 32
     assert settings.max_body_bytes == 4 * 1024 * 1024 and settings.model_dir is None
-    assert settings.max_wait_ms == 0.0 and settings.auto_model_min_waypoints == 44
+    assert settings.max_wait_ms == 0.0 and settings.auto_model_min_waypoints == 28
 
 
 def test_environment_then_flags(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -23,7 +23,7 @@ def test_the_shipped_store_serves_its_default_model() -> None:
     assert location == ROOT / "model_store"
     predictor = load_predictor(location)
     assert predictor.version == (ROOT / "model_store" / "kinova_gen3_6dof" / "DEFAULT").read_text().strip()
-    assert predictor.max_waypoints == 48
+    assert predictor.max_waypoints == 128
 
 
 def test_default_pointer_to_a_missing_version_fails_loudly(tmp_path: Path) -> None:

@@ -111,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
                                progress=not args.no_progress, model_fields=_model_fields(args),
                                init_from=args.init_from)
         print(json.dumps({v: {"best_val": s.get("best_val")} for v, s in summary.items() if isinstance(s, dict)}
-                         | {"exported": summary.get("exported")}, indent=2))
+                         | {k: summary[k] for k in ("exported", "exported_lstm") if k in summary}, indent=2))
     else:
         from trajplan.learn.model_evaluation import run_evaluation
 
