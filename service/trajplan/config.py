@@ -14,8 +14,8 @@ from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry
 
 MIB = 1024 * 1024
 # From how many waypoints "auto" takes the shipped model's start: where v3's was measured faster than the
-# heuristic's through the service (`python bench/service_warm_start.py`: 0.89-0.99x at 12-20, 0.97-1.03x at 24,
-# 1.12x at 28, 1.06-1.47x at 32-128 waypoints, inference included; README "Learned warm start")
+# heuristic's through the service (`python bench/service_warm_start.py`: 0.89-0.99x at 12-20, 0.97-1.05x at 24,
+# 1.12-1.15x at 28, 1.06-1.47x at 32-128 waypoints, inference included; README "Learned warm start")
 AUTO_MODEL_MIN_WAYPOINTS = 28
 
 
