@@ -19,9 +19,9 @@ config's model has, and non-finite weights or statistics.
 
 Inference: the torch module trains and runs batches. A stored transformer also has its exported graph, which
 `save_model` checks against the module (`GRAPH_TOLERANCE`) before writing it; ONNX Runtime runs a lone path
-through it, 1.5× faster than torch at up to 24 waypoints on one core, as fast at 48 (fewer and cheaper operator
-calls), while from 2–8 paths on torch's batched kernels are faster (`bench/RESULTS.md`). A version without a
-graph (an LSTM, or one stored before) runs in torch alone.
+through it, 1.6–1.8× faster than torch at up to 24 waypoints on one core and 1.3× at 48 (fewer and cheaper
+operator calls), while from 2–8 paths on torch's batched kernels are faster (`bench/RESULTS.md`, session 10).
+A version without a graph (an LSTM, or one stored before) runs in torch alone.
 
 Discovery (`model_location`, used by `trajplan serve`, `plan` and `bench` alike): `TRAJPLAN_MODEL_DIR` when set,
 else `SHIPPED_STORE`, the store installed inside the package (`trajplan/model_store`: in a checkout a link to
@@ -77,7 +77,7 @@ CHECKSUMS = "checksums.json"
 GRAPH = "model.onnx"
 FILES = (WEIGHTS, CONFIG, NORMALISATION, METRICS, MANIFEST)
 # The graph's outputs may differ from the module's by this much, relative to max(1, |output|): float32 kernels
-# that sum in another order (measured on v2: 3e-6 at most, up to 128 waypoints)
+# that sum in another order (v2's predicted intervals, 160 random walks of 2–48 waypoints: 6.5e-6 at most)
 GRAPH_TOLERANCE = 1e-5
 GRAPH_INPUTS = ("tokens", "lengths", "condition", "prior")
 GRAPH_OUTPUTS = ("coef", "share_logits", "log_duration", "shares", "duration")
@@ -166,11 +166,16 @@ def export_graph(model: WarmStartModel, norm: Normalisation, path: Path) -> None
         if longest > MIN_ATTENTION_ROW else torch.export.Dim.STATIC  # every batch padded to MIN_ATTENTION_ROW
     shapes = ({0: batch_dim, 2: length_dim}, {0: batch_dim}, {0: batch_dim}, {0: batch_dim, 1: length_dim})
     names = GRAPH_INPUTS[: len(example)]
+    exporter_log = logging.getLogger("torch.onnx")
+    level = exporter_log.level
     with warnings.catch_warnings(), torch.inference_mode(False):
-        warnings.simplefilter("ignore")
-        logging.getLogger("torch.onnx").setLevel(logging.ERROR)
-        program = torch.onnx.export(graph, example, dynamo=True, verbose=False, input_names=list(names),
-                                    output_names=list(GRAPH_OUTPUTS), dynamic_shapes=shapes[: len(example)])
+        warnings.simplefilter("ignore")  # the exporter's progress and deprecation notes
+        exporter_log.setLevel(logging.ERROR)
+        try:
+            program = torch.onnx.export(graph, example, dynamo=True, verbose=False, input_names=list(names),
+                                        output_names=list(GRAPH_OUTPUTS), dynamic_shapes=shapes[: len(example)])
+        finally:
+            exporter_log.setLevel(level)
     if program is None:
         raise ModelError(f"model {path.parent}: the ONNX export returned no graph")
     program.save(str(path))
