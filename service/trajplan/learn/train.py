@@ -429,8 +429,8 @@ def run_training(
         if store is None:
             raise ValueError("init_from names a version in the store: give the store")
         starts = _starting_models(Path(store), robot, init_from, variants)
-        norm = starts["dual"].normalisation if "dual" in starts else next(iter(starts.values())).normalisation
-        base = replace(next(iter(starts.values())).config, max_waypoints=longest)
+        first = next(iter(starts.values()))
+        norm, base = first.normalisation, replace(first.config, max_waypoints=longest)
     else:
         norm = compute_normalisation(train, robot)
         base = model_config or ModelConfig(
@@ -474,6 +474,9 @@ def _starting_models(store: Path, robot: str, version: str, variants: Sequence[s
         expected = VARIANTS[variant]
         if any(getattr(loaded.config, k) != v for k, v in expected.items()):
             raise ValueError(f"{loaded.directory} is not a {variant} model")
+    # one run trains every variant on one normalisation
+    if len({json.dumps(loaded.normalisation.to_dict(), sort_keys=True) for loaded in starts.values()}) > 1:
+        raise ValueError(f"init_from {version}: its models were trained on different normalisations")
     return starts
 
 

@@ -147,8 +147,7 @@ def _sample_batch(config: ModelConfig, norm: Normalisation, lengths: Sequence[in
     batch = featurize([np.cumsum(rng.normal(scale=0.2, size=(n, config.dof)), axis=0) for n in lengths],
                       list(rng.uniform(0.0, 1.0, len(lengths))), [limits] * len(lengths), norm,
                       with_prior=config.time_law_prior, timing=config.timing_features, min_length=MIN_ATTENTION_ROW)
-    inputs = (batch.tokens, batch.lengths, batch.condition)
-    return (*inputs, batch.prior) if config.time_law_prior else inputs
+    return batch.graph_inputs()
 
 
 def export_graph(model: WarmStartModel, norm: Normalisation, path: Path) -> None:
@@ -438,9 +437,7 @@ class ModelWarmStart:
             timing=config.timing_features,
             min_length=MIN_ATTENTION_ROW if session is not None else 0,
         )
-        inputs = [batch.tokens, batch.lengths, batch.condition]
-        if batch.prior is not None:
-            inputs.append(batch.prior)
+        inputs = batch.graph_inputs()
         with self._lock:
             if session is not None:
                 feeds = {name: t.numpy() for name, t in zip(GRAPH_INPUTS[: len(inputs)], inputs, strict=True)}
