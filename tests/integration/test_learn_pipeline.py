@@ -123,6 +123,13 @@ def test_a_stored_model_trained_on_with_a_growing_dataset(tmp_path: Path) -> Non
     assert [d["complete"] for d in datasets] == [True, False]
     assert datasets[1]["counts"]["total"] == 4 and datasets[1]["settings"]["count"] == 6
 
+    run_training(first, tmp_path / "run_d", variants=("dual",), settings=TrainSettings(epochs=0), device="cpu",
+                 store=store, version="no_dropout", init_from="base", progress=False,
+                 model_fields={"dropout": 0.0, "d_model": 64})
+    # of the model fields only dropout (no weights) applies to a model trained on; its architecture is kept
+    trained = load_model(store / ROBOT / "no_dropout").config
+    assert replace(trained, max_waypoints=base.config.max_waypoints) == replace(base.config, dropout=0.0)
+
     with pytest.raises(ValueError, match="none of the variants"):
         run_training(first, tmp_path / "run_c", variants=("source_only",), settings=TrainSettings(epochs=0),
                      device="cpu", store=store, version="x", init_from="base", progress=False)

@@ -1,4 +1,5 @@
-"""The training loss: both knot-loss forms vanish at the optimum's time law and grow away from it."""
+"""The training loss: every knot-loss form vanishes at the optimum's time law and grows away from it; the shared
+form judges the joints' mean time law, as the planner gets it."""
 
 from __future__ import annotations
 
@@ -28,7 +29,7 @@ def _batch_and_targets(intervals: list[np.ndarray]) -> tuple[Batch, Targets]:
     return batch, targets
 
 
-@pytest.mark.parametrize("knot_loss", ["positions", "log_intervals"])
+@pytest.mark.parametrize("knot_loss", ["positions", "log_intervals", "shared_log_intervals"])
 def test_knot_loss_is_zero_at_the_optimum_and_positive_elsewhere(knot_loss: str) -> None:
     rng = np.random.default_rng(0)
     intervals = [rng.uniform(0.2, 2.0, size=n) for n in (5, 11, 3)]
@@ -42,3 +43,23 @@ def test_knot_loss_is_zero_at_the_optimum_and_positive_elsewhere(knot_loss: str)
     _, uniform = loss_terms(outputs | {"share_logits": torch.zeros_like(exact)}, batch, targets, knot_loss)
     assert float(at_optimum) < 1e-5
     assert float(uniform) > 1e-2
+
+
+def test_shared_loss_judges_the_joints_mean_time_law() -> None:
+    """Joints whose shares are off in opposite directions, so that their mean is the optimum's, cost nothing in
+    the shared form and do in the per-joint one; a common offset of the duration votes that cancels in their mean
+    costs nothing either."""
+    h = np.array([0.5, 1.0, 2.0, 0.5])
+    batch, targets = _batch_and_targets([h])
+    longest = batch.tokens.shape[2]
+    shares = h / h.sum()
+    delta = np.array([0.05, -0.05, 0.05, -0.05])
+    logits = torch.full((1, K, longest), -30.0)
+    for k in range(K):
+        logits[0, k, : len(h)] = torch.tensor(np.log(shares + (delta if k % 2 else -delta)), dtype=torch.float32)
+    votes = torch.tensor([[0.3, -0.3] * (K // 2)])
+    outputs = {"coef": torch.zeros(1, K, longest), "share_logits": logits, "log_duration": votes}
+    _, shared = loss_terms(outputs, batch, targets, "shared_log_intervals")
+    _, per_joint = loss_terms(outputs, batch, targets, "log_intervals")
+    assert float(shared) < 1e-5
+    assert float(per_joint) > 0.1

@@ -44,7 +44,7 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--epochs", type=int, default=30)
     tr.add_argument("--batch-size", type=int, default=64)
     tr.add_argument("--lr", type=float, help="Adam's initial learning rate (default: TrainSettings.lr, 1e-3)")
-    tr.add_argument("--knot-loss", default="positions", choices=("positions", "log_intervals"),
+    tr.add_argument("--knot-loss", default="positions", choices=("positions", "log_intervals", "shared_log_intervals"),
                     help="TrainSettings.knot_loss")
     tr.add_argument("--max-steps-per-epoch", type=int, default=0)
     tr.add_argument("--seed", type=int, default=0)
@@ -62,6 +62,8 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--source-layers", type=int, help="ModelConfig.n_source_layers (default: the paper's 6)")
     tr.add_argument("--heads", type=int, help="ModelConfig.n_heads (default: the paper's 8)")
     tr.add_argument("--ffn-dim", type=int, help="ModelConfig.ffn_dim (default: the paper's 128)")
+    tr.add_argument("--dropout", type=float,
+                    help="ModelConfig.dropout (default 0.1); with --init-from too, where the architecture is kept")
     tr.add_argument("--no-progress", action="store_true")
 
     ev = sub.add_parser("evaluate", help="evaluate a stored model on the test split")
@@ -80,7 +82,7 @@ def _model_fields(args: argparse.Namespace) -> dict[str, object]:
     """The ModelConfig fields `train`'s flags set; the rest keep the paper's values."""
     fields: dict[str, object] = {"time_law_prior": args.time_law_prior, "timing_features": args.timing_features}
     for flag, name in (("context_layers", "n_context_layers"), ("source_layers", "n_source_layers"),
-                       ("heads", "n_heads"), ("ffn_dim", "ffn_dim")):
+                       ("heads", "n_heads"), ("ffn_dim", "ffn_dim"), ("dropout", "dropout")):
         if getattr(args, flag) is not None:
             fields[name] = getattr(args, flag)
     return fields

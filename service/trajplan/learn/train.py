@@ -50,6 +50,10 @@ VARIANTS: dict[str, dict[str, Any]] = {
 }
 
 
+# ModelConfig fields that hold no weights: a model trained on from a stored one (`init_from`) may change them
+TRAINING_ONLY_FIELDS = ("dropout",)
+
+
 @dataclass(frozen=True)
 class TrainSettings:
     epochs: int = 30
@@ -59,7 +63,9 @@ class TrainSettings:
     theta_coef: float = 1.0
     theta_knot: float = 1.0
     # "positions": L1 on the normalised interior knots (the paper's); "log_intervals": L1 on the log interval
-    # shares, which weighs every interval's share alike instead of the cumulative drift of the knots
+    # shares, which weighs every interval's share alike instead of the cumulative drift of the knots;
+    # "shared_log_intervals": the centred log shares and the duration of the joints' mean time law, the one the
+    # planner gets (`shared_time_law`)
     knot_loss: str = "positions"
     plateau_patience: int = 2
     plateau_factor: float = 0.5
@@ -149,6 +155,8 @@ def loss_terms(
     coef_loss = nn.functional.smooth_l1_loss(outputs["coef"][coef_mask], expected_coef[coef_mask])
     if knot_loss == "log_intervals":
         return coef_loss, 0.5 * (_log_share_loss(outputs, batch, targets) + _duration_loss(outputs, targets))
+    if knot_loss == "shared_log_intervals":
+        return coef_loss, 0.5 * (_shared_shape_loss(outputs, batch, targets) + _shared_duration_loss(outputs, targets))
     shares = joint_shares(outputs, batch.lengths)
     predicted = torch.cumsum(shares, dim=-1)  # (B, K, I): position i holds t_{i+1} / T
     knot_mask = targets.knot_mask[:, None, :].expand(-1, dof, -1)
@@ -163,6 +171,21 @@ def loss_terms(
 def _duration_loss(outputs: dict[str, torch.Tensor], targets: Targets) -> torch.Tensor:
     votes = outputs["log_duration"]
     return nn.functional.l1_loss(votes, targets.log_duration[:, None].expand_as(votes))
+
+
+def _shared_duration_loss(outputs: dict[str, torch.Tensor], targets: Targets) -> torch.Tensor:
+    """L1 between the shared time law's normalised log duration (the joints' mean vote) and the optimum's."""
+    return nn.functional.l1_loss(outputs["log_duration"].mean(dim=1), targets.log_duration)
+
+
+def _shared_shape_loss(outputs: dict[str, torch.Tensor], batch: Batch, targets: Targets) -> torch.Tensor:
+    """L1 of the centred log(p̂_i / p_i) over the real intervals, p̂ the shared time law's shares (the joints'
+    mean, what the planner gets): the interval shape error's own measure, in L1."""
+    shares = joint_shares(outputs, batch.lengths).mean(dim=1)  # (B, I_pad)
+    mask = interval_mask(batch.lengths, shares.shape[-1])
+    log_ratio = (torch.log(shares.clamp_min(1e-30)) - targets.log_shares).masked_fill(~mask, 0.0)
+    centred = log_ratio - log_ratio.sum(-1, keepdim=True) / mask.sum(-1, keepdim=True).clamp_min(1)
+    return centred.abs()[mask].mean()
 
 
 def _log_share_loss(outputs: dict[str, torch.Tensor], batch: Batch, targets: Targets) -> torch.Tensor:
@@ -406,7 +429,7 @@ def run_training(
 
     `init_from`: a version in `store` to start from instead of random weights (the dual variant from it, the LSTM
     from `<init_from>-lstm`), with its architecture and normalisation, so a model is extended to longer paths by
-    training on for a few epochs."""
+    training on for a few epochs; of `model_fields` only the TRAINING_ONLY_FIELDS apply then."""
     settings = settings or TrainSettings()
     if threads:
         torch.set_num_threads(threads)
@@ -430,7 +453,9 @@ def run_training(
             raise ValueError("init_from names a version in the store: give the store")
         starts = _starting_models(Path(store), robot, init_from, variants)
         first = next(iter(starts.values()))
-        norm, base = first.normalisation, replace(first.config, max_waypoints=longest)
+        norm = first.normalisation
+        kept = {k: v for k, v in (model_fields or {}).items() if k in TRAINING_ONLY_FIELDS}
+        base = replace(first.config, max_waypoints=longest, **kept)
     else:
         norm = compute_normalisation(train, robot)
         base = model_config or ModelConfig(
@@ -443,7 +468,8 @@ def run_training(
     histories = {}
     for variant in variants:
         if variant in starts:
-            config = replace(starts[variant].config, max_waypoints=base.max_waypoints)
+            config = replace(starts[variant].config, max_waypoints=base.max_waypoints,
+                             **{k: getattr(base, k) for k in TRAINING_ONLY_FIELDS})
         else:
             config = ModelConfig(**{**base.to_dict(), **VARIANTS[variant]})
         initial = starts[variant].model.state_dict() if variant in starts else None
