@@ -23,7 +23,7 @@ from trajplan.core.feasibility import LIMIT_KINDS, dense_limit_ratios, sample
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import DEGREE, times_from_intervals, waypoint_knots
 from trajplan.core.sqp import SolverStatus, SqpSolver
-from trajplan.core.warm_start import TimeScaledStart, heuristic_time_law, time_scaled_starts
+from trajplan.core.warm_start import TimeScaledStart, candidate_shapes, heuristic_time_law, time_scaled_starts
 from trajplan.errors import DeadlineExceeded, InfeasibleProblem, InvalidRequest, TrajplanError
 
 # A solve whose hull exceeds a limit by at most this much is brought back inside by uniform time scaling
@@ -322,11 +322,15 @@ def _start(
     found no trajectory inside the limits."""
     if not usable_intervals(initial_intervals, problem.n_waypoints):
         return "heuristic", None, heuristic_time_law(problem)
-    (initial,) = time_scaled_starts(problem, [np.asarray(initial_intervals, dtype=float)])
-    if best_of_both:
-        fallback = heuristic_time_law(problem)
-        if (not fallback.within_limits, fallback.objective) < (not initial.within_limits, initial.objective):
-            return "heuristic", None, fallback
+    given = np.asarray(initial_intervals, dtype=float)
+    if not best_of_both:
+        (initial,) = time_scaled_starts(problem, [given])
+        return warm_start, model_version, initial
+    # the given start and the heuristic's candidates scaled in one pass of the kernel
+    initial, *candidates = time_scaled_starts(problem, [given, *candidate_shapes(problem)])
+    fallback = min(candidates, key=lambda start: start.rank)
+    if (not fallback.within_limits, fallback.objective) < (not initial.within_limits, initial.objective):
+        return "heuristic", None, fallback
     return warm_start, model_version, initial
 
 
