@@ -61,6 +61,9 @@ class HeuristicPredictor:
         self.entered = threading.Event()
         self.calls: list[int] = []
 
+    def untrained_motion(self, problem: PlanProblem) -> str | None:
+        return None
+
     def predict(self, problems: Sequence[PlanProblem]) -> list[np.ndarray | None]:
         self.calls.append(len(problems))
         self.entered.set()

@@ -20,23 +20,30 @@ def _plan(payload: object, env: dict[str, str] | None = None) -> subprocess.Comp
                           capture_output=True, text=True, timeout=240, check=False, env=env)
 
 
-def _path(n_waypoints: int) -> list[list[float]]:
+def _path(n_waypoints: int, last_joint_turns: bool = False) -> list[list[float]]:
+    """Joints 0–4 on sines; joint 5 held (as in every training path: IK to a tool position never turns it)
+    unless `last_joint_turns`."""
     t = np.linspace(0.0, 1.0, n_waypoints)[:, None]
-    return (0.4 * np.sin(2 * np.pi * t + np.arange(6)) + 0.3 * t).round(6).tolist()
+    path = 0.4 * np.sin(2 * np.pi * t + np.arange(6)) + 0.3 * t
+    if not last_joint_turns:
+        path[:, 5] = 0.25
+    return path.round(6).tolist()
 
 
 def test_model_start_notes_follow_the_service() -> None:
-    """One run, three requests: the model's start, the heuristic asked for, and a path longer than the model
-    covers (the service's note). The model is loaded once, for the first request that asks for it."""
+    """One run, four requests: the model's start, the heuristic asked for, a path longer than the model covers
+    and one that turns a joint no training path turned (the service's notes). The model is loaded once, for the
+    first request that asks for it."""
     requests = [
         {"waypoints": _path(12), "warm_start": "model"},
         {"waypoints": _path(12), "warm_start": "heuristic"},
         {"waypoints": _path(130), "warm_start": "model"},
+        {"waypoints": _path(12, last_joint_turns=True), "warm_start": "model"},
     ]
     env = {k: v for k, v in os.environ.items() if k != "TRAJPLAN_MODEL_DIR"}
     completed = _plan(requests, env)
     assert completed.returncode == 0, completed.stderr
-    model, heuristic, too_long = json.loads(completed.stdout)
+    model, heuristic, too_long, untrained = json.loads(completed.stdout)
     assert (model["warm_start"], model["model_version"], model["warm_start_note"]) == ("model", DEFAULT, None)
     assert model["timings_ms"]["inference"] > 0
     assert (heuristic["warm_start"], heuristic["model_version"], heuristic["warm_start_note"]) == (
@@ -44,6 +51,8 @@ def test_model_start_notes_follow_the_service() -> None:
     )
     assert too_long["warm_start"] == "heuristic" and too_long["model_version"] is None
     assert "the model covers at most 128 waypoints" in too_long["warm_start_note"]
+    assert untrained["warm_start"] == "heuristic" and untrained["model_version"] is None
+    assert untrained["warm_start_note"].startswith("joint 5 (0-based) moves up to 0.25 rad between two waypoints")
 
 
 def test_model_switched_off_keeps_the_note() -> None:

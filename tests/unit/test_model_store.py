@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -93,6 +94,25 @@ def test_predict_batched_and_fallbacks(store: Path) -> None:
         if a is not None:
             np.testing.assert_allclose(a, b, rtol=1e-5)
     assert predictor.predict([]) == []
+
+
+def test_a_joint_turned_beyond_the_training_steps_is_refused(store: Path) -> None:
+    """A path that turns a joint between two waypoints by more than MAX_STEP_FEATURE of the training steps'
+    spread lies outside the model's training: no prediction, and the reason names the joint."""
+    loaded = load_model(resolve(store, ROBOT))
+    spread = loaded.normalisation.step_std.copy()
+    spread[5] = 1e-4  # as in the Gen3 datasets, whose tool paths never turn the last joint
+    predictor = ModelWarmStart(replace(loaded, normalisation=replace(loaded.normalisation, step_std=spread)))
+    waypoints = _problem(8).waypoints.copy()
+    waypoints[:, 5] = 0.3
+    held = PlanProblem.create(load_profile(ROBOT), waypoints, 0.5)
+    assert predictor.untrained_motion(held) is None
+    assert predictor.predict([held])[0] is not None
+    waypoints[4:, 5] += 0.01  # one step of 0.01 rad: over 16 · 1e-4 · v = 0.002 rad
+    turned = PlanProblem.create(load_profile(ROBOT), waypoints, 0.5)
+    reason = predictor.untrained_motion(turned)
+    assert reason is not None and reason.startswith("joint 5 (0-based) moves up to 0.01 rad between two waypoints")
+    assert predictor.predict([turned]) == [None]
 
 
 def test_lone_path_graph_matches_the_module(store: Path) -> None:

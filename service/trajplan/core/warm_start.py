@@ -124,3 +124,8 @@ class IntervalPredictor(Protocol):
     max_waypoints: int
 
     def predict(self, problems: Sequence[PlanProblem]) -> list[np.ndarray | None]: ...
+
+    def untrained_motion(self, problem: PlanProblem) -> str | None:
+        """Why `problem`'s path lies outside what the predictor was trained on (it then predicts None for it),
+        None where it does not."""
+        ...

@@ -141,10 +141,16 @@ def save_model(
 
 def _sample_batch(config: ModelConfig, norm: Normalisation, lengths: Sequence[int], seed: int) -> tuple[Any, ...]:
     """Graph inputs (torch tensors, in GRAPH_INPUTS order) for random walks of `lengths` waypoints at the default
-    limits, padded as the graph wants them."""
+    limits, padded as the graph wants them. Each joint's steps are spread as in the training set
+    (`Normalisation.step_std`): a step far beyond any it was trained on gives a feature in the thousands (the Gen3
+    datasets never turn the last joint within a path: step_std 1e-4), where float32 rounding decides the outputs
+    (`v4` on a walk of 65 waypoints, 0.2 rad a step: coefficients 5e-4 off their float64 values in ONNX Runtime,
+    3e-6 in torch)."""
     rng = np.random.default_rng(seed)
     limits = (norm.default_velocity, norm.default_acceleration, norm.default_jerk)
-    batch = featurize([np.cumsum(rng.normal(scale=0.2, size=(n, config.dof)), axis=0) for n in lengths],
+    spread = norm.step_std * norm.default_velocity  # rad per step
+    walks = [norm.value_mean + np.cumsum(rng.normal(size=(n, config.dof)) * spread, axis=0) for n in lengths]
+    batch = featurize(walks,
                       list(rng.uniform(0.0, 1.0, len(lengths))), [limits] * len(lengths), norm,
                       with_prior=config.time_law_prior, timing=config.timing_features, min_length=MIN_ATTENTION_ROW)
     return batch.graph_inputs()
@@ -379,6 +385,14 @@ def _checked_weights(directory: Path, model: WarmStartModel) -> dict[str, torch.
     return tensors
 
 
+# The largest step feature (|Δq| / (v·step_std), `featurize`) a model serves. Over the Gen3 training sets (gen3_v1 and
+# gen3_v2) it reaches 15.6 on joints 0–4; their tool paths never turn joint 5 within a path (IK to a tool position
+# leaves it where it started: step_std is the floor 1e-4), and a path that does turn it gives features in the
+# thousands, from which `v4`'s intervals were no better than the heuristic's (shape error 0.30–0.32 against
+# 0.12–0.13 on tool paths, more SQP iterations; bench/RESULTS.md, session 11).
+MAX_STEP_FEATURE = 16.0
+
+
 class ModelWarmStart:
     """The learned warm start behind the core's `IntervalPredictor` protocol.
 
@@ -421,6 +435,24 @@ class ModelWarmStart:
             problem.robot == self.robot
             and problem.dof == self.loaded.config.dof
             and 2 <= problem.n_waypoints <= self.max_waypoints
+            and self.untrained_motion(problem) is None
+        )
+
+    def untrained_motion(self, problem: PlanProblem) -> str | None:
+        """Why `problem`'s path lies outside what the model was trained on, None where it does not: a joint that
+        moves between two waypoints by more than MAX_STEP_FEATURE of its training steps' spread (the model's step
+        feature |Δq| / (v·step_std))."""
+        norm = self.loaded.normalisation
+        steps = np.abs(np.diff(problem.waypoints, axis=0)).max(axis=0)  # (K,) [rad]
+        allowed = MAX_STEP_FEATURE * norm.step_std * problem.limits.velocity
+        beyond = np.flatnonzero(steps > allowed)
+        if beyond.size == 0:
+            return None
+        joint = int(beyond[np.argmax(steps[beyond] / allowed[beyond])])
+        return (
+            f"joint {joint} (0-based) moves up to {steps[joint]:.3g} rad between two waypoints, beyond the model's "
+            f"training paths (at most {allowed[joint]:.3g} rad at its velocity limit): planned from the heuristic "
+            "start"
         )
 
     def forward(self, problems: Sequence[PlanProblem]) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:

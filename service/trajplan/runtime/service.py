@@ -55,7 +55,7 @@ def model_refusal(predictor: IntervalPredictor | None, problem: PlanProblem) -> 
         return f"the model covers at most {predictor.max_waypoints} waypoints: planned from the heuristic start"
     if not problem.at_rest:
         return "the model was trained on paths that start and end at rest: planned from the heuristic start"
-    return None
+    return predictor.untrained_motion(problem)
 
 
 def chosen_start(
