@@ -31,6 +31,8 @@ def _parser() -> argparse.ArgumentParser:
     gen.add_argument("--max-iterations", type=int, default=SolverSettings().max_iterations)
     gen.add_argument("--robot", default=DEFAULT_ROBOT, help=f"robot profile (default: {DEFAULT_ROBOT})")
     gen.add_argument("--lengths", help="comma-separated path lengths to draw from uniformly instead of the mix")
+    gen.add_argument("--roll-step", type=float, default=0.0,
+                     help="[rad] the last joint's random-walk scale (GenerationSettings.roll_step; 0: held)")
     gen.add_argument("--no-progress", action="store_true")
 
     tr = sub.add_parser("train", help="train the dual-encoder model and its ablation")
@@ -96,6 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         solver = asdict(SolverSettings(max_iterations=args.max_iterations))
         settings = GenerationSettings(robot=args.robot, seed=args.seed, count=args.count,
                                       shard_size=args.shard_size, n_perturbed=args.perturbed_starts,
+                                      roll_step=args.roll_step,
                                       solver=solver,
                                       lengths=tuple(int(n) for n in args.lengths.split(",")) if args.lengths else None)
         manifest = generate(args.data, settings, workers=args.workers, progress=not args.no_progress)

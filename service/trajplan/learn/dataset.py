@@ -15,7 +15,9 @@ same whichever worker makes it and however often generation is restarted):
    distance in a direction that keeps momentum (d ← normalise(d + 0.8·g), g ~ N(0, I₃)), as a tool path does;
    joint values by IK seeded with the previous waypoint's (damped least squares, limits kept 0.02 rad inside), a
    candidate is refused if it leaves the workspace, IK fails or a joint jumps more than 1.5 rad. A path that
-   gets stuck is redrawn (counted in `attempts`).
+   gets stuck is redrawn (counted in `attempts`). IK to a tool position never turns the last joint (the tool's
+   roll): with `roll_step` (gen3_v3 on) it walks by N(0, s²) per waypoint, s ~ U(0, roll_step) per path, since
+   requests do turn it and a model trained without it sees features far outside its data there.
 5. **jerk weight** λ ~ U[0, 1); **limits**: with probability 0.5 the profile's, otherwise per kind (velocity,
    acceleration, jerk) a common factor log-uniform in [0.5, 1.5] times a per-joint factor log-uniform in
    [0.9, 1.1] (requests may override limits; the model is conditioned on them).
@@ -96,6 +98,9 @@ class GenerationSettings:
     perturb_sigma: float = 0.35
     default_limits_probability: float = 0.5
     lengths: tuple[int, ...] | None = None  # replaces LENGTH_MIX by a uniform choice (small pilots, tests)
+    # [rad] the last joint (the tool's roll, which IK to a tool position never turns) walks from waypoint to
+    # waypoint by N(0, s²), s ~ U(0, roll_step) per path; 0 (gen3_v1, gen3_v2): it stays where IK left it
+    roll_step: float = 0.0
     solver: dict[str, Any] = field(default_factory=lambda: asdict(SolverSettings()))
 
     @property
@@ -113,7 +118,7 @@ class GenerationSettings:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GenerationSettings:
         keys = {"robot", "seed", "count", "shard_size", "n_perturbed", "perturb_sigma",
-                "default_limits_probability", "solver", "lengths"}
+                "default_limits_probability", "solver", "lengths", "roll_step"}
         values = {k: v for k, v in data.items() if k in keys}
         if values.get("lengths") is not None:
             values["lengths"] = tuple(values["lengths"])
@@ -151,9 +156,10 @@ def tool_path(profile: RobotProfile, rng: np.random.Generator, length: int) -> t
 
 
 def sample_path(
-    profile: RobotProfile, rng: np.random.Generator, length: int, motion: str
+    profile: RobotProfile, rng: np.random.Generator, length: int, motion: str, roll_step: float = 0.0
 ) -> np.ndarray | None:
-    """Joint values (length, K) [rad] of a sampled tool path (module docstring, item 4), or None if stuck."""
+    """Joint values (length, K) [rad] of a sampled tool path (module docstring, item 4), or None if stuck; with
+    `roll_step` the last joint rolls (`GenerationSettings.roll_step`)."""
     _, low, high = MOTION_MIX[motion]
     start = None
     for _ in range(20):
@@ -184,7 +190,22 @@ def sample_path(
             break
         else:
             return None
-    return np.array(joints)
+    path = np.array(joints)
+    if roll_step > 0:
+        path[:, -1] = _rolled(profile, rng, path[0, -1], length, roll_step)
+    return path
+
+
+def _rolled(profile: RobotProfile, rng: np.random.Generator, first: float, length: int, roll_step: float) -> np.ndarray:
+    """The last joint's values (length,) [rad] on a random walk from `first`: steps N(0, s²), s ~ U(0, roll_step),
+    each at most MAX_JOINT_STEP; kept 0.02 rad inside its range where the joint is bounded."""
+    scale = rng.uniform(0.0, roll_step)
+    steps = np.clip(rng.normal(scale=scale, size=length - 1), -MAX_JOINT_STEP, MAX_JOINT_STEP)
+    walk = first + np.concatenate([[0.0], np.cumsum(steps)])
+    limits, last = profile.limits, profile.dof - 1
+    if limits.bounded[last]:
+        walk = np.clip(walk, limits.position_lower[last] + 0.02, limits.position_upper[last] - 0.02)
+    return walk
 
 
 def _draw_mix(rng: np.random.Generator, lengths: tuple[int, ...] | None) -> tuple[int, int, int]:
@@ -272,7 +293,7 @@ def make_trajectory(
     split, length, motion = _draw_mix(rng, settings.lengths)
     start = time.perf_counter()
     for attempt in range(1, _MAX_ATTEMPTS + 1):
-        waypoints = sample_path(profile, rng, length, MOTIONS[motion])
+        waypoints = sample_path(profile, rng, length, MOTIONS[motion], settings.roll_step)
         weight = float(rng.uniform(0.0, 1.0))
         overrides = _draw_limits(profile, rng, settings.default_limits_probability)
         if waypoints is None:
