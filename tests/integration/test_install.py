@@ -16,7 +16,9 @@ from dependencies import ROOT, modules_outside_serving, serving_only_env
 
 # What the wheel is built from: the Dockerfile's build-stage sources and the load generator.
 SOURCES = ("pyproject.toml", "README.md", "service", "model_store", "loadtest")
-REQUEST = {"waypoints": [[0, 0, 0, 0, 0, 0], [0.6, 0.3, -0.4, 0.5, 0.2, 1.0], [1.2, -0.2, 0.3, 1.0, -0.4, 2.0]],
+# the last joint held, as in every path the shipped model was trained on (one that turns it is planned from the
+# heuristic start, with a note: test_cli_model.py)
+REQUEST = {"waypoints": [[0, 0, 0, 0, 0, 1.0], [0.6, 0.3, -0.4, 0.5, 0.2, 1.0], [1.2, -0.2, 0.3, 1.0, -0.4, 1.0]],
            "warm_start": "model"}
 
 
