@@ -16,7 +16,7 @@ from trajplan.core.robot import load_profile
 from trajplan.core.sqp import SolverSettings, SqpSolver
 from trajplan.learn.dataset import GenerationSettings, generate, load_dataset, shard_path, verified_feasible
 from trajplan.learn.model_evaluation import run_evaluation
-from trajplan.learn.train import TrainSettings, run_training
+from trajplan.learn.train import STEP_STD_FLOOR, TrainSettings, run_training
 from trajplan.runtime.model_store import ModelWarmStart, load_model
 
 ROBOT = "kinova_gen3_6dof"
@@ -129,6 +129,23 @@ def test_a_stored_model_trained_on_with_a_growing_dataset(tmp_path: Path) -> Non
     # of the model fields only dropout (no weights) applies to a model trained on; its architecture is kept
     trained = load_model(store / ROBOT / "no_dropout").config
     assert replace(trained, max_waypoints=base.config.max_waypoints) == replace(base.config, dropout=0.0)
+
+    # a dataset whose last joint rolls: refitting the spread of the joint `base` never saw move
+    rolling = tmp_path / "rolling"
+    generate(rolling, GenerationSettings(count=4, shard_size=2, lengths=(5, 6), seed=3, roll_step=0.4), workers=1,
+             progress=False)
+    assert base.normalisation.step_std[-1] == STEP_STD_FLOOR  # IK never turned it in `first`
+    run_training([first, rolling], tmp_path / "run_e", variants=("dual",), settings=TrainSettings(epochs=0),
+                 device="cpu", store=store, version="refit", init_from="base", refit_unseen_steps=True,
+                 progress=False)
+    refit = load_model(store / ROBOT / "refit")
+    assert refit.normalisation.step_std[-1] > 10 * STEP_STD_FLOOR
+    np.testing.assert_array_equal(refit.normalisation.step_std[:-1], base.normalisation.step_std[:-1])
+    for name, weights in base.model.state_dict().items():
+        assert torch.equal(weights, refit.model.state_dict()[name]), name
+    with pytest.raises(ValueError, match="give init_from"):
+        run_training(first, tmp_path / "run_f", variants=("dual",), settings=TrainSettings(epochs=0),
+                     model_config=TINY, device="cpu", refit_unseen_steps=True, progress=False)
 
     with pytest.raises(ValueError, match="none of the variants"):
         run_training(first, tmp_path / "run_c", variants=("source_only",), settings=TrainSettings(epochs=0),

@@ -41,6 +41,8 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--init-from", metavar="VERSION",
                     help="start from this stored version in --store (and VERSION-lstm for the LSTM), with its "
                          "architecture and normalisation, instead of random weights")
+    tr.add_argument("--refit-unseen-steps", action="store_true",
+                    help="with --init-from: estimate again the step spread of joints the stored model never saw move")
     tr.add_argument("--run", type=Path, required=True, help="run dir (checkpoints, history, loss_curves.png)")
     tr.add_argument("--variants", default="dual,source_only")
     tr.add_argument("--epochs", type=int, default=30)
@@ -114,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
                                device=args.device, store=args.store, version=args.version,
                                set_default=args.set_default, threads=args.threads or None,
                                progress=not args.no_progress, model_fields=_model_fields(args),
-                               init_from=args.init_from)
+                               init_from=args.init_from, refit_unseen_steps=args.refit_unseen_steps)
         print(json.dumps({v: {"best_val": s.get("best_val")} for v, s in summary.items() if isinstance(s, dict)}
                          | {k: summary[k] for k in ("exported", "exported_lstm") if k in summary}, indent=2))
     else:

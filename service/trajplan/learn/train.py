@@ -50,6 +50,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
 }
 
 
+# The smallest step spread (Normalisation.step_std, |Δq| / v) a joint gets: that of a joint no training path moves
+STEP_STD_FLOOR = 1e-4
 # ModelConfig fields that hold no weights: a model trained on from a stored one (`init_from`) may change them
 TRAINING_ONLY_FIELDS = ("dropout",)
 
@@ -84,7 +86,7 @@ def compute_normalisation(train: Sequence[Trajectory], robot: str) -> Normalisat
     return Normalisation(
         value_mean=values.mean(axis=0),
         value_std=np.maximum(values.std(axis=0), 1e-3),
-        step_std=np.maximum(np.sqrt(np.mean(steps**2, axis=0)), 1e-4),
+        step_std=np.maximum(np.sqrt(np.mean(steps**2, axis=0)), STEP_STD_FLOOR),
         default_velocity=profile.limits.velocity.copy(),
         default_acceleration=profile.limits.acceleration.copy(),
         default_jerk=profile.limits.jerk.copy(),
@@ -420,6 +422,7 @@ def run_training(
     progress: bool = True,
     model_fields: dict[str, Any] | None = None,
     init_from: str | None = None,
+    refit_unseen_steps: bool = False,
 ) -> dict[str, Any]:
     """Train the variants on the train splits of the datasets in `data_dirs` (validation on their val splits),
     plot the loss curves into run_dir/loss_curves.png and, with `store` and `version`, export the dual model to
@@ -429,7 +432,11 @@ def run_training(
 
     `init_from`: a version in `store` to start from instead of random weights (the dual variant from it, the LSTM
     from `<init_from>-lstm`), with its architecture and normalisation, so a model is extended to longer paths by
-    training on for a few epochs; of `model_fields` only the TRAINING_ONLY_FIELDS apply then."""
+    training on for a few epochs; of `model_fields` only the TRAINING_ONLY_FIELDS apply then. With
+    `refit_unseen_steps` the stored step spread of every joint its training paths never moved (STEP_STD_FLOOR) is
+    estimated again from these datasets: its step features were 0 in every path the model saw, and stay 0 on such
+    paths, so the starting model computes the same on them while the new paths that move the joint get features
+    of the usual size instead of thousands."""
     settings = settings or TrainSettings()
     if threads:
         torch.set_num_threads(threads)
@@ -448,12 +455,18 @@ def run_training(
         raise ValueError(f"{', '.join(map(str, data_dirs))}: no training trajectories")
     longest = max(t.n_waypoints for t in train)
     starts: dict[str, LoadedModel] = {}
+    if refit_unseen_steps and init_from is None:
+        raise ValueError("refit_unseen_steps refits a stored model's normalisation: give init_from")
     if init_from is not None:
         if store is None:
             raise ValueError("init_from names a version in the store: give the store")
         starts = _starting_models(Path(store), robot, init_from, variants)
         first = next(iter(starts.values()))
         norm = first.normalisation
+        if refit_unseen_steps:
+            unseen = norm.step_std <= STEP_STD_FLOOR
+            fresh = compute_normalisation(train, robot).step_std
+            norm = replace(norm, step_std=np.where(unseen, fresh, norm.step_std))
         kept = {k: v for k, v in (model_fields or {}).items() if k in TRAINING_ONLY_FIELDS}
         base = replace(first.config, max_waypoints=longest, **kept)
     else:
@@ -463,7 +476,7 @@ def run_training(
         )
     (run_dir / "settings.json").write_text(json.dumps(
         {"train": asdict(settings), "model": base.to_dict(), "data_dirs": [str(d) for d in data_dirs],
-         "init_from": init_from}, indent=2))
+         "init_from": init_from, "refit_unseen_steps": refit_unseen_steps}, indent=2))
     torch_device = pick_device(device)
     histories = {}
     for variant in variants:
