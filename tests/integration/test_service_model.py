@@ -53,6 +53,13 @@ def test_model_from_the_store_serves_batched_warm_starts(store: Path) -> None:
         assert body["warm_start"] == "heuristic" and "start and end at rest" in body["warm_start_note"]
         text = httpx.get(f"{server.rest_url}/metrics").text
         assert metric_value(text, "trajplan_inference_batch_size_count") == 1  # no forward pass for it
+        # a step of 5 rad on joint 0: over 16 times the store's step spread (0.2 · its velocity limit 1.40 rad/s)
+        turned = REQUEST | {"waypoints": [[0.0] * 6, [5.0, 0.0, 0.0, 0.0, 0.0, 0.0]]}
+        body = httpx.post(f"{server.rest_url}/plan", json=turned, timeout=60).json()
+        assert body["warm_start"] == "heuristic"
+        assert body["warm_start_note"].startswith("joint 0 (0-based) moves up to 5 rad between two waypoints")
+        text = httpx.get(f"{server.rest_url}/metrics").text
+        assert metric_value(text, "trajplan_inference_batch_size_count") == 1
     finally:
         server.stop()
 
