@@ -25,6 +25,8 @@ ROBOTS_DIR = Path(__file__).resolve().parent.parent / "robots"
 # (trajplan.config; the service reads the setting, never this) and of the offline tools (learn/, bench/).
 DEFAULT_ROBOT = "kinova_gen3_6dof"
 
+IK_LIMIT_MARGIN = 0.02  # [rad] inverse kinematics keeps revolute joints this far inside their limits
+
 
 @dataclass(frozen=True)
 class JointLimits:
@@ -115,7 +117,7 @@ class RobotProfile:
         tolerance: float = 1e-4,
         damping: float = 1e-2,
         max_iterations: int = 200,
-        limit_margin: float = 0.02,
+        limit_margin: float = IK_LIMIT_MARGIN,
     ) -> np.ndarray | None:
         """Damped-least-squares position IK, joint limits respected.
 

@@ -51,7 +51,7 @@ from trajplan.core.evaluate import evaluate
 from trajplan.core.feasibility import dense_limit_ratios
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
-from trajplan.core.robot import DEFAULT_ROBOT, RobotProfile, load_profile
+from trajplan.core.robot import DEFAULT_ROBOT, IK_LIMIT_MARGIN, RobotProfile, load_profile
 from trajplan.core.sqp import SolverSettings, SqpSolver
 from trajplan.core.warm_start import heuristic_start
 from trajplan.errors import TrajplanError
@@ -198,13 +198,15 @@ def sample_path(
 
 def _rolled(profile: RobotProfile, rng: np.random.Generator, first: float, length: int, roll_step: float) -> np.ndarray:
     """The last joint's values (length,) [rad] on a random walk from `first`: steps N(0, s²), s ~ U(0, roll_step),
-    each at most MAX_JOINT_STEP; kept 0.02 rad inside its range where the joint is bounded."""
+    each at most MAX_JOINT_STEP; kept IK_LIMIT_MARGIN inside its range where the joint is bounded, as IK keeps
+    the others."""
     scale = rng.uniform(0.0, roll_step)
     steps = np.clip(rng.normal(scale=scale, size=length - 1), -MAX_JOINT_STEP, MAX_JOINT_STEP)
     walk = first + np.concatenate([[0.0], np.cumsum(steps)])
     limits, last = profile.limits, profile.dof - 1
     if limits.bounded[last]:
-        walk = np.clip(walk, limits.position_lower[last] + 0.02, limits.position_upper[last] - 0.02)
+        margin = IK_LIMIT_MARGIN
+        walk = np.clip(walk, limits.position_lower[last] + margin, limits.position_upper[last] - margin)
     return walk
 
 
