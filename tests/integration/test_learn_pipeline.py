@@ -135,12 +135,15 @@ def test_a_stored_model_trained_on_with_a_growing_dataset(tmp_path: Path) -> Non
     generate(rolling, GenerationSettings(count=4, shard_size=2, lengths=(5, 6), seed=3, roll_step=0.4), workers=1,
              progress=False)
     assert base.normalisation.step_std[-1] == STEP_STD_FLOOR  # IK never turned it in `first`
+    assert base.normalisation.coef_std[-1] == STEP_STD_FLOOR
     run_training([first, rolling], tmp_path / "run_e", variants=("dual",), settings=TrainSettings(epochs=0),
                  device="cpu", store=store, version="refit", init_from="base", refit_unseen_steps=True,
                  progress=False)
     refit = load_model(store / ROBOT / "refit")
     assert refit.normalisation.step_std[-1] > 10 * STEP_STD_FLOOR
+    assert refit.normalisation.coef_std[-1] > 10 * STEP_STD_FLOOR  # its coefficient targets: the usual size too
     np.testing.assert_array_equal(refit.normalisation.step_std[:-1], base.normalisation.step_std[:-1])
+    np.testing.assert_array_equal(refit.normalisation.coef_std[:-1], base.normalisation.coef_std[:-1])
     for name, weights in base.model.state_dict().items():
         assert torch.equal(weights, refit.model.state_dict()[name]), name
     with pytest.raises(ValueError, match="give init_from"):

@@ -433,10 +433,12 @@ def run_training(
     `init_from`: a version in `store` to start from instead of random weights (the dual variant from it, the LSTM
     from `<init_from>-lstm`), with its architecture and normalisation, so a model is extended to longer paths by
     training on for a few epochs; of `model_fields` only the TRAINING_ONLY_FIELDS apply then. With
-    `refit_unseen_steps` the stored step spread of every joint its training paths never moved (STEP_STD_FLOOR) is
-    estimated again from these datasets: its step features were 0 in every path the model saw, and stay 0 on such
-    paths, so the starting model computes the same on them while the new paths that move the joint get features
-    of the usual size instead of thousands."""
+    `refit_unseen_steps` the stored step spread and coefficient spread of every joint its training paths never
+    moved (step spread at STEP_STD_FLOOR) are estimated again from these datasets: its step features were 0 in
+    every path the model saw, and stay 0 on such paths, so the starting model computes the same on them while
+    the new paths that move the joint get features of the usual size instead of thousands; and its coefficient
+    targets, scaled by the same floor, would otherwise reach tens of thousands and swamp the loss (measured: the
+    coefficient loss 41 against v4's 0.1 in the first epoch of such a run)."""
     settings = settings or TrainSettings()
     if threads:
         torch.set_num_threads(threads)
@@ -465,8 +467,12 @@ def run_training(
         norm = first.normalisation
         if refit_unseen_steps:
             unseen = norm.step_std <= STEP_STD_FLOOR
-            fresh = compute_normalisation(train, robot).step_std
-            norm = replace(norm, step_std=np.where(unseen, fresh, norm.step_std))
+            fresh = compute_normalisation(train, robot)
+            norm = replace(
+                norm,
+                step_std=np.where(unseen, fresh.step_std, norm.step_std),
+                coef_std=np.where(unseen, fresh.coef_std, norm.coef_std),
+            )
         kept = {k: v for k, v in (model_fields or {}).items() if k in TRAINING_ONLY_FIELDS}
         base = replace(first.config, max_waypoints=longest, **kept)
     else:
