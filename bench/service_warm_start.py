@@ -1,6 +1,6 @@
 """The learned start against the heuristic start through `trajplan serve` (a script, not a test):
 
-    python bench/service_warm_start.py [--cases 24] [--lengths 6,12,24,48] [--rounds 2]
+    python bench/service_warm_start.py [--cases 24] [--lengths 6,12,24,48] [--rounds 2] [--roll-step 0]
 
 Starts `trajplan serve` on free ports (settings from TRAJPLAN_* variables as usual: TRAJPLAN_MODEL_DIR names
 another store) and sends seeded tool paths (sampled as the dataset samples them; λ uniform in [0, 0.95), every
@@ -32,12 +32,12 @@ from service_latency import NODELAY, served  # noqa: E402
 STARTS = ("heuristic", "model", "auto")
 
 
-def _bodies(n_waypoints: int, cases: int) -> list[dict[str, Any]]:
+def _bodies(n_waypoints: int, cases: int, roll_step: float) -> list[dict[str, Any]]:
     profile = load_profile(DEFAULT_ROBOT)
     rng = np.random.default_rng(900 + n_waypoints)
     bodies = []
     for case in range(cases):
-        path, _ = tool_path(profile, rng, n_waypoints)
+        path, _ = tool_path(profile, rng, n_waypoints, roll_step)
         body: dict[str, Any] = {"waypoints": path.round(9).tolist(), "jerk_weight": float(rng.uniform(0, 0.95))}
         if case % 3 == 2:
             factor = float(rng.uniform(0.5, 0.9))
@@ -59,6 +59,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--cases", type=int, default=24, help="per path length")
     parser.add_argument("--lengths", default="6,12,24,48")
+    parser.add_argument("--roll-step", type=float, default=0.0,
+                        help="the last joint (the tool's roll) walks as in `generate --roll-step` (0: IK holds it)")
     parser.add_argument("--rounds", type=int, default=2,
                         help="each case is sent this often per start; the last is timed")
     args = parser.parse_args()
@@ -75,7 +77,7 @@ def main() -> int:
             print("|---|---|---|---|---|---|---|")
             everything: list[list[float]] = []
             for n_waypoints in (int(x) for x in args.lengths.split(",")):
-                rows = _length_rows(client, _bodies(n_waypoints, args.cases), args.rounds)
+                rows = _length_rows(client, _bodies(n_waypoints, args.cases, args.roll_step), args.rounds)
                 everything += rows
                 _print_row(str(n_waypoints), rows)
             _print_row("all", everything)

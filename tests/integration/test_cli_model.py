@@ -20,25 +20,24 @@ def _plan(payload: object, env: dict[str, str] | None = None) -> subprocess.Comp
                           capture_output=True, text=True, timeout=240, check=False, env=env)
 
 
-def _path(n_waypoints: int, last_joint_turns: bool = False) -> list[list[float]]:
-    """Joints 0–4 on sines; joint 5 held (as in every training path: IK to a tool position never turns it)
-    unless `last_joint_turns`."""
+def _path(n_waypoints: int, leap: float = 0.0) -> list[list[float]]:
+    """Every joint on a sine; with `leap` [rad] joint 0 (continuous) jumps by that much between two waypoints."""
     t = np.linspace(0.0, 1.0, n_waypoints)[:, None]
     path = 0.4 * np.sin(2 * np.pi * t + np.arange(6)) + 0.3 * t
-    if not last_joint_turns:
-        path[:, 5] = 0.25
+    path[n_waypoints // 2 :, 0] += leap
     return path.round(6).tolist()
 
 
 def test_model_start_notes_follow_the_service() -> None:
     """One run, four requests: the model's start, the heuristic asked for, a path longer than the model covers
-    and one that turns a joint no training path turned (the service's notes). The model is loaded once, for the
+    and one that turns a joint further between two waypoints than any training path did (the service's notes). The model is loaded once, for the
     first request that asks for it."""
     requests = [
         {"waypoints": _path(12), "warm_start": "model"},
         {"waypoints": _path(12), "warm_start": "heuristic"},
         {"waypoints": _path(130), "warm_start": "model"},
-        {"waypoints": _path(12, last_joint_turns=True), "warm_start": "model"},
+        # a leap of 6 rad (5.8 with the sine): over 16 times the training steps' spread of joint 0 (0.23 · 1.40 rad/s)
+        {"waypoints": _path(12, leap=6.0), "warm_start": "model"},
     ]
     env = {k: v for k, v in os.environ.items() if k != "TRAJPLAN_MODEL_DIR"}
     completed = _plan(requests, env)
@@ -52,7 +51,7 @@ def test_model_start_notes_follow_the_service() -> None:
     assert too_long["warm_start"] == "heuristic" and too_long["model_version"] is None
     assert "the model covers at most 128 waypoints" in too_long["warm_start_note"]
     assert untrained["warm_start"] == "heuristic" and untrained["model_version"] is None
-    assert untrained["warm_start_note"].startswith("joint 5 (0-based) moves up to 0.25 rad between two waypoints")
+    assert untrained["warm_start_note"].startswith("joint 0 (0-based) moves up to 5.8 rad between two waypoints")
 
 
 def test_model_switched_off_keeps_the_note() -> None:

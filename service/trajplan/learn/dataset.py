@@ -145,12 +145,14 @@ def _unit(rng: np.random.Generator) -> np.ndarray:
     return vector / np.linalg.norm(vector)
 
 
-def tool_path(profile: RobotProfile, rng: np.random.Generator, length: int) -> tuple[np.ndarray, str]:
+def tool_path(
+    profile: RobotProfile, rng: np.random.Generator, length: int, roll_step: float = 0.0
+) -> tuple[np.ndarray, str]:
     """A sampled tool path (length, K) [rad] and its motion, drawn from the dataset's mix of motion sizes; a
-    motion whose sampling got stuck is drawn again."""
+    motion whose sampling got stuck is drawn again. `roll_step`: as `GenerationSettings.roll_step`."""
     while True:
         motion = str(rng.choice(MOTIONS, p=[MOTION_MIX[m][0] for m in MOTIONS]))
-        path = sample_path(profile, rng, length, motion)
+        path = sample_path(profile, rng, length, motion, roll_step)
         if path is not None:
             return path, motion
 

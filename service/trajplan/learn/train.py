@@ -437,8 +437,8 @@ def run_training(
     moved (step spread at STEP_STD_FLOOR) are estimated again from these datasets: its step features were 0 in
     every path the model saw, and stay 0 on such paths, so the starting model computes the same on them while
     the new paths that move the joint get features of the usual size instead of thousands; and its coefficient
-    targets, scaled by the same floor, would otherwise reach tens of thousands and swamp the loss (measured: the
-    coefficient loss 41 against v4's 0.1 in the first epoch of such a run)."""
+    targets, scaled by the same floor, would otherwise reach thousands and swamp the loss (measured: the
+    training coefficient loss 41.2 in the first epoch of such a run, against 0.065 in v4's first)."""
     settings = settings or TrainSettings()
     if threads:
         torch.set_num_threads(threads)
