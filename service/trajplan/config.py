@@ -13,9 +13,9 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry
 
 MIB = 1024 * 1024
-# From how many waypoints "auto" takes the shipped model's start: where v4's was measured faster than the
-# heuristic's through the service (`python bench/service_warm_start.py`: 0.86-1.02x at 12-24, 1.11x at 28,
-# 1.21x at 32, 1.05-1.58x at 48-128 waypoints, inference included; v3's the same way; README "Learned warm start")
+# From how many waypoints "auto" takes the shipped model's start: where v5's was measured faster than the
+# heuristic's through the service (`python bench/service_warm_start.py`: 0.91-0.94x at 12-20, 1.15x at 28-36,
+# 0.96-1.58x at 48-128 waypoints, inference included; v4's and v3's the same way; README "Learned warm start")
 AUTO_MODEL_MIN_WAYPOINTS = 28
 
 

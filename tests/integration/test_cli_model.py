@@ -30,8 +30,8 @@ def _path(n_waypoints: int, leap: float = 0.0) -> list[list[float]]:
 
 def test_model_start_notes_follow_the_service() -> None:
     """One run, four requests: the model's start, the heuristic asked for, a path longer than the model covers
-    and one that turns a joint further between two waypoints than any training path did (the service's notes). The model is loaded once, for the
-    first request that asks for it."""
+    and one that turns a joint further between two waypoints than any training path did (the service's notes).
+    The model is loaded once, for the first request that asks for it."""
     requests = [
         {"waypoints": _path(12), "warm_start": "model"},
         {"waypoints": _path(12), "warm_start": "heuristic"},

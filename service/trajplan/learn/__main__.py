@@ -42,7 +42,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="start from this stored version in --store (and VERSION-lstm for the LSTM), with its "
                          "architecture and normalisation, instead of random weights")
     tr.add_argument("--refit-unseen-steps", action="store_true",
-                    help="with --init-from: estimate again the step and coefficient spreads of joints the stored model never saw move")
+                    help="with --init-from: estimate again the step and coefficient spreads of joints the stored "
+                    "model never saw move")
     tr.add_argument("--run", type=Path, required=True, help="run dir (checkpoints, history, loss_curves.png)")
     tr.add_argument("--variants", default="dual,source_only")
     tr.add_argument("--epochs", type=int, default=30)
