@@ -16,7 +16,7 @@ from trajplan.core.robot import load_profile
 from trajplan.core.sqp import SolverSettings, SqpSolver
 from trajplan.learn.dataset import GenerationSettings, generate, load_dataset, shard_path, verified_feasible
 from trajplan.learn.model_evaluation import run_evaluation
-from trajplan.learn.train import STEP_STD_FLOOR, TrainSettings, run_training
+from trajplan.learn.train import COEF_STD_FLOOR, STEP_STD_FLOOR, TrainSettings, run_training
 from trajplan.runtime.model_store import ModelWarmStart, load_model
 
 ROBOT = "kinova_gen3_6dof"
@@ -135,13 +135,13 @@ def test_a_stored_model_trained_on_with_a_growing_dataset(tmp_path: Path) -> Non
     generate(rolling, GenerationSettings(count=4, shard_size=2, lengths=(5, 6), seed=3, roll_step=0.4), workers=1,
              progress=False)
     assert base.normalisation.step_std[-1] == STEP_STD_FLOOR  # IK never turned it in `first`
-    assert base.normalisation.coef_std[-1] == STEP_STD_FLOOR
+    assert base.normalisation.coef_std[-1] == COEF_STD_FLOOR
     run_training([first, rolling], tmp_path / "run_e", variants=("dual",), settings=TrainSettings(epochs=0),
                  device="cpu", store=store, version="refit", init_from="base", refit_unseen_steps=True,
                  progress=False)
     refit = load_model(store / ROBOT / "refit")
     assert refit.normalisation.step_std[-1] > 10 * STEP_STD_FLOOR
-    assert refit.normalisation.coef_std[-1] > 10 * STEP_STD_FLOOR  # its coefficient targets: the usual size too
+    assert refit.normalisation.coef_std[-1] > 10 * COEF_STD_FLOOR  # its coefficient targets: the usual size too
     np.testing.assert_array_equal(refit.normalisation.step_std[:-1], base.normalisation.step_std[:-1])
     np.testing.assert_array_equal(refit.normalisation.coef_std[:-1], base.normalisation.coef_std[:-1])
     for name, weights in base.model.state_dict().items():

@@ -25,7 +25,7 @@ Token features (deviation from the paper, which embeds the bare value): the join
 training set's per-joint mean and spread, and the steps to the previous and next waypoint divided by the joint's
 velocity limit (zero at the path ends). The time law depends on the steps, not on the absolute angles, and a
 step over a velocity limit is a time; giving it to the embedding saves the model from learning a difference.
-With `timing_features` (v2 to v4) every token also carries `N_TIMING_FEATURES` more (`timing_features`):
+With `timing_features` (v2 on) every token also carries `N_TIMING_FEATURES` more (`timing_features`):
 the interval's minimum time and which limit and joint set it, the turn at the waypoint and the distance to either
 end. A ridge regression on such features alone took the interval shape error from the heuristic's 0.315 to 0.195
 (bench/RESULTS.md, session 9); the paper's three let a small model reach 0.30, these nine 0.14.

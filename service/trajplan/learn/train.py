@@ -52,6 +52,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
 
 # The smallest step spread (Normalisation.step_std, |Δq| / v) a joint gets: that of a joint no training path moves
 STEP_STD_FLOOR = 1e-4
+# ... and the smallest coefficient spread (Normalisation.coef_std [rad]), that of the same joint
+COEF_STD_FLOOR = 1e-4
 # ModelConfig fields that hold no weights: a model trained on from a stored one (`init_from`) may change them
 TRAINING_ONLY_FIELDS = ("dropout",)
 
@@ -90,7 +92,7 @@ def compute_normalisation(train: Sequence[Trajectory], robot: str) -> Normalisat
         default_velocity=profile.limits.velocity.copy(),
         default_acceleration=profile.limits.acceleration.copy(),
         default_jerk=profile.limits.jerk.copy(),
-        coef_std=np.maximum(np.sqrt(np.mean(offsets**2, axis=0)), 1e-4),
+        coef_std=np.maximum(np.sqrt(np.mean(offsets**2, axis=0)), COEF_STD_FLOOR),
         log_duration_mean=float(log_t.mean()),
         log_duration_std=float(max(log_t.std(), 1e-3)),
     )
@@ -437,7 +439,7 @@ def run_training(
     moved (step spread at STEP_STD_FLOOR) are estimated again from these datasets: its step features were 0 in
     every path the model saw, and stay 0 on such paths, so the starting model computes the same on them while
     the new paths that move the joint get features of the usual size instead of thousands; and its coefficient
-    targets, scaled by the same floor, would otherwise reach thousands and swamp the loss (measured: the
+    targets, scaled by COEF_STD_FLOOR, would otherwise reach thousands and swamp the loss (measured: the
     training coefficient loss 41.2 in the first epoch of such a run, against 0.065 in v4's first)."""
     settings = settings or TrainSettings()
     if threads:
