@@ -316,11 +316,12 @@ def _start(
 ) -> tuple[WarmStartLabel, str | None, TimeScaledStart]:
     """The time-scaled start and its label: the given intervals, or the heuristic where they are unusable; with
     `best_of_both` (the start is the answer: refine false) whichever of the two keeps the limits with the lower
-    objective, where the given one leaves a range first blended towards the heuristic's (`_best_blend`, labelled
-    as the given start: it is that start's shape, bent back inside). A given start that leaves a position range
-    is still refined from: the SQP brings it back inside (on tool paths of 12–48 waypoints where a learned start
-    did, 1.3–1.7× faster than from the heuristic start, the same objectives; bench/RESULTS.md, session 9), and
-    `plan` starts again from the heuristic only where it found no trajectory inside the limits."""
+    objective, the given one first weighed against its blends towards the heuristic's shape (`_best_blend`,
+    labelled as the given start: they are that start's shape, bent towards the heuristic's). A given start that
+    leaves a position range is still refined from: the SQP brings it back inside (on tool paths of 12–48
+    waypoints where a learned start did, 1.3–1.7× faster than from the heuristic start, the same objectives;
+    bench/RESULTS.md, session 9), and `plan` starts again from the heuristic only where it found no trajectory
+    inside the limits."""
     if not usable_intervals(initial_intervals, problem.n_waypoints):
         return "heuristic", None, heuristic_time_law(problem)
     given = np.asarray(initial_intervals, dtype=float)
@@ -330,28 +331,34 @@ def _start(
     # the given start and the heuristic's candidates scaled in one pass of the kernel
     initial, *candidates = time_scaled_starts(problem, [given, *candidate_shapes(problem)])
     fallback = min(candidates, key=lambda start: start.rank)
-    if not initial.within_limits and fallback.within_limits:
+    if fallback.within_limits:
         initial = _best_blend(problem, initial, fallback) or initial
     if (not fallback.within_limits, fallback.objective) < (not initial.within_limits, initial.objective):
         return "heuristic", None, fallback
     return warm_start, model_version, initial
 
 
-# Geometric blends of a given start's interval shape with the heuristic's, w = 0 the given one, 1 the heuristic's
-BLEND_WEIGHTS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+# Geometric blends of a given start's interval shape with the heuristic's, given^(1 − w) · heuristic^w, that fast
+# mode weighs against the given start: a few near it where the given start keeps every limit (a learned start is
+# a little too far from the heuristic's shape more often than not: the best of w = 0, 0.1, 0.25 took the median
+# objective gap at 12 / 24 / 48 waypoints from 1.12 / 2.58 / 2.37 % to 1.05 / 2.23 / 2.09 %, nine weights no
+# further), the whole way across where it leaves a range (`bench/fast_mode.py --cases 20`, bench/RESULTS.md
+# session 13)
+BLEND_WEIGHTS_INSIDE = (0.1, 0.25)
+BLEND_WEIGHTS_OUTSIDE = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 
 
 def _best_blend(problem: PlanProblem, given: TimeScaledStart, heuristic: TimeScaledStart) -> TimeScaledStart | None:
-    """For a given start that leaves a limit (a position range: at rest the time scale keeps the others) where
-    the heuristic's keeps them all: of the shapes given^(1 − w) · heuristic^w (`BLEND_WEIGHTS`, each at its best
-    time scale), the one inside every limit with the lowest objective; None where none is inside. The shape
-    decides where the curve through the waypoints bulges, so a blend can come back inside while keeping most of
-    what the given start knows of the optimum (fast mode, `bench/fast_mode.py`: p90 objective gap at 12 / 24 / 48
-    waypoints 3.54 / 28.96 / 13.81 % → 2.78 / 16.74 / 5.89 %, bench/RESULTS.md session 13)."""
+    """Of the given start and its blends with the heuristic's shape (`BLEND_WEIGHTS_INSIDE`, or
+    `BLEND_WEIGHTS_OUTSIDE` where the given one leaves a limit: at rest a position range, since the time scale
+    keeps the others), each at its best time scale, the one inside every limit with the lowest objective; None
+    where none is inside. The shape decides where the curve through the waypoints bulges, so a blend can come
+    back inside while keeping most of what the given start knows of the optimum."""
+    weights = BLEND_WEIGHTS_INSIDE if given.within_limits else BLEND_WEIGHTS_OUTSIDE
     log_given = np.log(given.intervals / given.intervals.sum())
     log_heuristic = np.log(heuristic.intervals / heuristic.intervals.sum())
-    shapes = [np.exp((1 - w) * log_given + w * log_heuristic) for w in BLEND_WEIGHTS]
-    inside = [start for start in time_scaled_starts(problem, shapes) if start.within_limits]
+    blends = time_scaled_starts(problem, [np.exp((1 - w) * log_given + w * log_heuristic) for w in weights])
+    inside = [start for start in [given, *blends] if start.within_limits]
     return min(inside, key=lambda start: start.objective, default=None)
 
 
