@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -13,8 +13,15 @@ from trajplan.core.model import ModelConfig
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import load_profile
-from trajplan.core.sqp import SolverSettings, SqpSolver
-from trajplan.learn.dataset import GenerationSettings, generate, load_dataset, shard_path, verified_feasible
+from trajplan.core.sqp import SqpSolver
+from trajplan.learn.dataset import (
+    GenerationSettings,
+    generate,
+    ground_truth_solver,
+    load_dataset,
+    shard_path,
+    verified_feasible,
+)
 from trajplan.learn.model_evaluation import run_evaluation
 from trajplan.learn.train import COEF_STD_FLOOR, STEP_STD_FLOOR, TrainSettings, run_training
 from trajplan.runtime.model_store import ModelWarmStart, load_model
@@ -29,7 +36,8 @@ def test_generate_train_store_plan(tmp_path: Path) -> None:
     manifest = generate(data, settings, workers=1, progress=False)
     assert manifest["counts"]["total"] == 6
     assert sum(manifest["counts"][s] for s in ("train", "val", "test")) == 6
-    assert manifest["solver_settings"] == asdict(SolverSettings()) and manifest["seed"] == 3
+    assert manifest["solver_settings"] == ground_truth_solver() and manifest["seed"] == 3
+    assert manifest["solver_settings"]["stall_tolerance"] is None  # the ground truth converges fully
     profile = load_profile(ROBOT)
     trajectories = load_dataset(data)
     for t in trajectories:

@@ -40,13 +40,14 @@ def test_the_longer_step_is_the_exact_models_minimum_along_the_step(
 
 def test_longer_steps_cut_the_linear_tail_of_a_long_path(gen3: RobotProfile) -> None:
     """A 96-waypoint tool path (seeded) in the sparse QP, whose Hessian is clipped span by span: the same optimum
-    in fewer iterations (measured at session 8: 16 → 10; the dense QP, clipped as a whole, takes 8 either way)."""
+    in fewer iterations (measured at session 8: 16 → 10; the dense QP, clipped as a whole, takes 8 either way).
+    Both converge fully (no stall stop), so the tail is all there to cut."""
     rng = np.random.default_rng(96)
     for _ in range(2):
         waypoints = tool_path(gen3, rng, 96)[0]
         jerk_weight = float(rng.uniform(0, 0.95))
     problem = PlanProblem.create(gen3, waypoints, jerk_weight)
-    sparse = {"condense_below": 0, "condense_free_below": 0}
+    sparse = {"condense_below": 0, "condense_free_below": 0, "stall_tolerance": None}
     full_steps_only = plan(problem, SqpSolver(SolverSettings(longest_step=1.0, **sparse)), include_samples=False)
     longer = plan(problem, SqpSolver(SolverSettings(**sparse)), include_samples=False)
     assert longer.iterations <= 0.75 * full_steps_only.iterations

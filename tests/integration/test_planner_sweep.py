@@ -12,6 +12,7 @@ from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import DEFAULT_ROBOT, RobotProfile, available_robots, load_profile
 from trajplan.core.sqp import SqpSolver
+from trajplan.core.warm_start import heuristic_time_law
 from trajplan.errors import InfeasibleProblem
 
 from tests.evaluator import check_response
@@ -170,8 +171,9 @@ def test_unusable_warm_start_falls_back_to_the_heuristic(
 
 
 def test_start_outside_a_position_range_is_safe(gen3: RobotProfile, cache: SqpSolver) -> None:
-    """Near a limit, badly proportioned intervals overshoot it: refine=False answers the heuristic's start
-    instead, and the SQP refines from them back inside the range."""
+    """Near a limit, badly proportioned intervals overshoot it: refine=False answers a blend of their shape with
+    the heuristic's that keeps the range (no worse than the heuristic's start), and the SQP refines from them
+    back inside the range."""
     upper = gen3.limits.position_upper
     waypoints = np.zeros((4, 6))
     waypoints[1, 1] = 0.98 * upper[1]
@@ -181,10 +183,12 @@ def test_start_outside_a_position_range_is_safe(gen3: RobotProfile, cache: SqpSo
 
     skewed = np.array([0.05, 3.0, 0.05])
     assert scaled(PlanProblem.create(gen3, waypoints, 0.3), skewed).hull_ratio["position"] > 1.0
-    for refine, start in ((False, "heuristic"), (True, "model")):
+    heuristic = heuristic_time_law(PlanProblem.create(gen3, waypoints, 0.3))
+    for refine in (False, True):
         result = plan(PlanProblem.create(gen3, waypoints, 0.3), cache, initial_intervals=skewed,
                       warm_start="model", model_version="v", refine=refine)
-        assert result.warm_start == start
+        assert result.warm_start == "model"
+        assert result.objective <= heuristic.objective
         check_response(result.to_dict(), waypoints, gen3, 0.3)
 
 

@@ -1,7 +1,8 @@
-"""The SQP's early stop (`SolverSettings.final_step_tolerance`): a full step in the fast phase ends the solve at or
+"""The SQP's early stops. `SolverSettings.final_step_tolerance`: a full step in the fast phase ends the solve at or
 next to the iterate where the next QP would have confirmed convergence, so it saves that QP and changes a plan's
 objective by a few 1e-5 at most; a slow phase (each step gaining about what the last one did) is not mistaken for
-it."""
+it. `SolverSettings.stall_tolerance`: a slow phase that gains little over three steps is stopped ("stalled", the
+plan "feasible"), a few 1e-4 of the objective short of full convergence; a fast phase never is."""
 
 from __future__ import annotations
 
@@ -14,7 +15,8 @@ from trajplan.core.robot import RobotProfile
 from trajplan.core.sqp import SolverSettings, SqpSolver
 from trajplan.learn.dataset import tool_path
 
-NEVER_EARLY = SqpSolver(SolverSettings(final_step_tolerance=0.0))
+NEVER_EARLY = SqpSolver(SolverSettings(final_step_tolerance=0.0, stall_tolerance=None))
+NO_STALL = SqpSolver(SolverSettings(stall_tolerance=None))
 DEFAULT = SqpSolver()
 
 
@@ -32,24 +34,41 @@ def test_the_early_stop_ends_next_to_where_the_next_qp_would_have(gen3: RobotPro
     saved = 0
     for problem in _walks(gen3, n_waypoints, 10, seed=n_waypoints + 7):
         confirmed = plan(problem, NEVER_EARLY, include_samples=False)
-        early = plan(problem, DEFAULT, include_samples=False)
+        early = plan(problem, NO_STALL, include_samples=False)
         assert early.objective == pytest.approx(confirmed.objective, rel=5e-5)
         assert early.solver_status == confirmed.solver_status
+        default = plan(problem, DEFAULT, include_samples=False)  # a fast phase: the stall stop changes nothing
+        assert (default.iterations, default.objective) == (early.iterations, early.objective)
         assert early.iterations <= confirmed.iterations
         saved += confirmed.iterations - early.iterations
     assert saved >= 5  # about one QP per plan (measured: the median iterations fall by one at 6–48 waypoints)
 
 
-def test_a_slow_phase_is_not_stopped_early(gen3: RobotProfile) -> None:
-    # a 24-waypoint tool path (λ = 0.60) that converges slowly, along its limits (60 iterations, measured at
-    # session 8; the walk that showed it before, seed 31, converges in 8 since the dense QP stopped cycling)
+def _slow_path(gen3: RobotProfile) -> PlanProblem:
+    """A 24-waypoint tool path (λ = 0.60) that converges slowly, along its limits (60 iterations, measured at
+    session 8; the walk that showed it before, seed 31, converges in 8 since the dense QP stopped cycling)."""
     rng = np.random.default_rng(224)
     for _ in range(9):
         waypoints = tool_path(gen3, rng, 24)[0]
         jerk_weight = float(rng.uniform(0, 0.95))
     problem = PlanProblem.create(gen3, waypoints, jerk_weight)
     assert problem.jerk_weight == pytest.approx(0.6033, abs=1e-4)
+    return problem
+
+
+def test_a_slow_phase_is_not_stopped_early(gen3: RobotProfile) -> None:
+    problem = _slow_path(gen3)
     confirmed = plan(problem, NEVER_EARLY, include_samples=False)
-    early = plan(problem, DEFAULT, include_samples=False)
+    early = plan(problem, NO_STALL, include_samples=False)
     assert confirmed.iterations > 30
     assert early.objective == pytest.approx(confirmed.objective, rel=5e-5)
+
+
+def test_a_slow_phase_that_gains_little_stalls(gen3: RobotProfile) -> None:
+    problem = _slow_path(gen3)
+    converged = plan(problem, NO_STALL, include_samples=False)
+    stalled = plan(problem, DEFAULT, include_samples=False)
+    assert converged.status == "optimal" and converged.iterations > 30
+    assert stalled.solver_status == "stalled" and stalled.status == "feasible"
+    assert stalled.iterations < converged.iterations
+    assert converged.objective <= stalled.objective <= converged.objective * (1 + 1e-3)

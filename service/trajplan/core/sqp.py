@@ -62,6 +62,9 @@ _ELASTIC_CURVATURE = 1e-6
 _BOUND = 1.0 - 2e-6
 _CONDENSE_AT_MOST = 600  # the dense fallback when the sparse QP fails, up to this many independent variables
 _STALL_ITERATIONS = 3  # stop when the merit has gained less than the optimality tolerance over this many steps
+# ... or less than `stall_tolerance` from this iteration on: a fast phase ends sooner (6 iterations at most on 90 % of
+# 6–48-waypoint tool paths, bench/RESULTS.md), and before it small steps are no sign of a creeping tail
+_SLOW_PHASE_FROM = 10
 _SQRT_EPS = 1e-10  # J = Σ sqrt(E_k/T + ε) keeps the gradient finite for a joint that does not move
 
 
@@ -96,6 +99,14 @@ class SolverSettings:
     # The line search may extend a full step up to this multiple, where the exact Hessian puts the minimum along the
     # step beyond it (`_longer_step`; 1: never)
     longest_step: float = 4.0
+    # From iteration `_SLOW_PHASE_FROM` on, stop ("stalled": the plan is "feasible", its optimality not proven) when the
+    # merit gained at most this (relative) over the last `_STALL_ITERATIONS` steps; None: at the optimality tolerance
+    # (the dataset's ground truth converges fully). A near time-optimal path creeps along its limits for tens of
+    # steps that gain a few 1e-5 each: against None, on the same tool paths from the heuristic start, 1e-4 cut the
+    # SQP's time in all by 43 / 27 / 18 % over 60 / 40 / 8 paths of 24 / 48 / 200 waypoints (one path 61 → 26
+    # iterations), the objective at most 0.045 / 0.023 / 0.048 % higher, on 2 / 2 / 6 paths (bench/RESULTS.md,
+    # session 13); the others end as before.
+    stall_tolerance: float | None = 1e-4
 
 
 @dataclass(frozen=True)
@@ -283,6 +294,9 @@ class SqpSolver:
         history: list[float] = []
         status, converged, iteration = SolverStatus.MAX_ITERATIONS, False, 0
         last_duration, last_predicted = 0.0, np.inf
+        stall_tolerance = self.settings.stall_tolerance
+        if stall_tolerance is None:
+            stall_tolerance = self.settings.optimality_tolerance
         for iteration in range(1, self.settings.max_iterations + 1):
             began = time.monotonic()
             if deadline is not None and began + last_duration > deadline:
@@ -316,8 +330,9 @@ class SqpSolver:
                 status, converged = SolverStatus.CONVERGED, True
                 break
             last_duration = time.monotonic() - began
+            stall = stall_tolerance if iteration >= _SLOW_PHASE_FROM else self.settings.optimality_tolerance
             if len(history) > _STALL_ITERATIONS and history[-_STALL_ITERATIONS - 1] - history[-1] <= (
-                self.settings.optimality_tolerance * (1.0 + abs(history[-1]))
+                stall * (1.0 + abs(history[-1]))
             ):
                 status = SolverStatus.STALLED
                 break

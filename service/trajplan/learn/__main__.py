@@ -10,7 +10,6 @@ import argparse
 import json
 import os
 import sys
-from dataclasses import asdict
 from pathlib import Path
 
 from trajplan.core.robot import DEFAULT_ROBOT
@@ -96,9 +95,9 @@ def _model_fields(args: argparse.Namespace) -> dict[str, object]:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.command == "generate":
-        from trajplan.learn.dataset import GenerationSettings, generate
+        from trajplan.learn.dataset import GenerationSettings, generate, ground_truth_solver
 
-        solver = asdict(SolverSettings(max_iterations=args.max_iterations))
+        solver = ground_truth_solver(max_iterations=args.max_iterations)
         settings = GenerationSettings(robot=args.robot, seed=args.seed, count=args.count,
                                       shard_size=args.shard_size, n_perturbed=args.perturbed_starts,
                                       roll_step=args.roll_step,

@@ -86,6 +86,16 @@ _TIMING_ARRAYS = ("heuristic_sqp_ms", "generation_ms")
 HASH_DECIMALS = 6
 
 
+def ground_truth_solver(**changes: Any) -> dict[str, Any]:
+    """The SQP settings that make a dataset's ground truth: the defaults, but converged fully (no stall stop)."""
+    return asdict(SolverSettings(**{"stall_tolerance": None, **changes}))
+
+
+# The value each solver option added since datasets were first stored had before it existed (None: the stall stop at
+# the optimality tolerance), so that a stored dataset's settings still match when it is continued.
+_SOLVER_BEFORE_ITS_OPTIONS: dict[str, Any] = {"stall_tolerance": None}
+
+
 @dataclass(frozen=True)
 class GenerationSettings:
     """Everything that determines the dataset (and `shard_size`, which determines the files)."""
@@ -101,7 +111,8 @@ class GenerationSettings:
     # [rad] the last joint (the tool's roll, which IK to a tool position never turns) walks from waypoint to
     # waypoint by N(0, s²), s ~ U(0, roll_step) per path; 0 (gen3_v1, gen3_v2): it stays where IK left it
     roll_step: float = 0.0
-    solver: dict[str, Any] = field(default_factory=lambda: asdict(SolverSettings()))
+    # the ground truth converges fully: no early stall (`SolverSettings.stall_tolerance`)
+    solver: dict[str, Any] = field(default_factory=lambda: ground_truth_solver())
 
     @property
     def n_shards(self) -> int:
@@ -120,6 +131,8 @@ class GenerationSettings:
         keys = {"robot", "seed", "count", "shard_size", "n_perturbed", "perturb_sigma",
                 "default_limits_probability", "solver", "lengths", "roll_step"}
         values = {k: v for k, v in data.items() if k in keys}
+        if "solver" in values:  # settings stored before a solver option existed ran with its value then
+            values["solver"] = {**_SOLVER_BEFORE_ITS_OPTIONS, **values["solver"]}
         if values.get("lengths") is not None:
             values["lengths"] = tuple(values["lengths"])
         return cls(**values)
