@@ -13,9 +13,9 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry
 
 MIB = 1024 * 1024
-# From how many waypoints "auto" takes the shipped model's start: where v5's was measured faster than the
-# heuristic's through the service (`python bench/service_warm_start.py`: 0.91-0.94x at 12-20, 1.15x at 28-36,
-# 0.96-1.58x at 48-128 waypoints, inference included; v4's and v3's the same way; README "Learned warm start")
+# From how many waypoints "auto" takes the shipped model's start: where v6's was measured faster than the
+# heuristic's through the service (`python bench/service_warm_start.py`: 0.83-0.90x at 12-20, 1.05-1.17x at 28-36,
+# 1.02-1.49x at 48-128 waypoints, inference included; v5's, v4's and v3's the same way; README "Learned warm start")
 AUTO_MODEL_MIN_WAYPOINTS = 28
 
 
