@@ -6,6 +6,8 @@ plan "feasible"), a few 1e-4 of the objective short of full convergence; a fast 
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from trajplan.core.paths import random_walk
@@ -13,7 +15,9 @@ from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import RobotProfile
 from trajplan.core.sqp import SolverSettings, SqpSolver
-from trajplan.learn.dataset import tool_path
+from trajplan.learn.dataset import tool_path, unpack
+
+ROOT = Path(__file__).resolve().parents[2]
 
 NEVER_EARLY = SqpSolver(SolverSettings(final_step_tolerance=0.0, stall_tolerance=None))
 NO_STALL = SqpSolver(SolverSettings(stall_tolerance=None))
@@ -65,10 +69,30 @@ def test_a_slow_phase_is_not_stopped_early(gen3: RobotProfile) -> None:
 
 
 def test_a_slow_phase_that_gains_little_stalls(gen3: RobotProfile) -> None:
-    problem = _slow_path(gen3)
+    """A 24-waypoint tool path at λ = 0.05, near time-optimal (seeded as `bench/core_solve.py` samples): 61
+    iterations to full convergence, the last tens of them each gaining a few 1e-5; the stall stop ends it after
+    about half, a few 1e-4 of the objective short (measured: 30 iterations, +0.038 %)."""
+    rng = np.random.default_rng(924)
+    for _ in range(46):
+        waypoints = tool_path(gen3, rng, 24)[0]
+        jerk_weight = float(rng.uniform(0, 0.95))
+    problem = PlanProblem.create(gen3, waypoints, jerk_weight)
+    assert problem.jerk_weight == pytest.approx(0.0521, abs=1e-4)
     converged = plan(problem, NO_STALL, include_samples=False)
     stalled = plan(problem, DEFAULT, include_samples=False)
-    assert converged.status == "optimal" and converged.iterations > 30
+    assert converged.status == "optimal" and converged.iterations > 40
     assert stalled.solver_status == "stalled" and stalled.status == "feasible"
-    assert stalled.iterations < converged.iterations
+    assert stalled.iterations < 0.75 * converged.iterations
     assert converged.objective <= stalled.objective <= converged.objective * (1 + 1e-3)
+
+
+def test_a_pause_in_a_fast_phase_is_no_stall(gen3: RobotProfile) -> None:
+    """A 55-waypoint tool path of `data/gen3_v2` (index 3691, λ = 0.28) gains little for three steps around its
+    10th iteration and then reaches its optimum at the 17th: a stall judged over three steps stopped it at the
+    12th, 0.24 % above the dataset's optimum; over `_SLOW_STALL_ITERATIONS` it converges."""
+    shard = ROOT / "data" / "gen3_v2" / "shards" / "shard_00073.npz"
+    with np.load(shard) as arrays:
+        (trajectory,) = [t for t in unpack(dict(arrays)) if t.index == 3691]
+    result = plan(trajectory.problem(gen3), DEFAULT, include_samples=False)
+    assert trajectory.n_waypoints == 55
+    assert result.objective <= trajectory.objective * (1 + 1e-3)

@@ -62,9 +62,11 @@ _ELASTIC_CURVATURE = 1e-6
 _BOUND = 1.0 - 2e-6
 _CONDENSE_AT_MOST = 600  # the dense fallback when the sparse QP fails, up to this many independent variables
 _STALL_ITERATIONS = 3  # stop when the merit has gained less than the optimality tolerance over this many steps
-# ... or less than `stall_tolerance` from this iteration on: a fast phase ends sooner (6 iterations at most on 90 % of
-# 6–48-waypoint tool paths, bench/RESULTS.md), and before it small steps are no sign of a creeping tail
+# ... or less than `stall_tolerance` over `_SLOW_STALL_ITERATIONS` steps from iteration `_SLOW_PHASE_FROM` on. Without
+# the floor a fast 6-iteration solve stopped at its 4th; over three steps a 55-waypoint path stopped at its 12th,
+# 0.24 % short of its optimum (which it reached at the 17th): bench/RESULTS.md, session 13
 _SLOW_PHASE_FROM = 10
+_SLOW_STALL_ITERATIONS = 5
 _SQRT_EPS = 1e-10  # J = Σ sqrt(E_k/T + ε) keeps the gradient finite for a joint that does not move
 
 
@@ -100,11 +102,11 @@ class SolverSettings:
     # step beyond it (`_longer_step`; 1: never)
     longest_step: float = 4.0
     # From iteration `_SLOW_PHASE_FROM` on, stop ("stalled": the plan is "feasible", its optimality not proven) when the
-    # merit gained at most this (relative) over the last `_STALL_ITERATIONS` steps; None: at the optimality tolerance
+    # merit gained at most this (relative) over the last `_SLOW_STALL_ITERATIONS` steps; None: the optimality tolerance
     # (the dataset's ground truth converges fully). A near time-optimal path creeps along its limits for tens of
     # steps that gain a few 1e-5 each: against None, on the same tool paths from the heuristic start, 1e-4 cut the
-    # SQP's time in all by 43 / 27 / 18 % over 60 / 40 / 8 paths of 24 / 48 / 200 waypoints (one path 61 → 26
-    # iterations), the objective at most 0.045 / 0.023 / 0.048 % higher, on 2 / 2 / 6 paths (bench/RESULTS.md,
+    # SQP's time in all by 38 / 20 / 5 % over 60 / 40 / 8 paths of 24 / 48 / 200 waypoints (one path 61 → 30
+    # iterations), the objective at most 0.038 / 0.014 / 0.006 % higher, on 2 / 2 / 5 paths (bench/RESULTS.md,
     # session 13); the others end as before.
     stall_tolerance: float | None = 1e-4
 
@@ -330,9 +332,8 @@ class SqpSolver:
                 status, converged = SolverStatus.CONVERGED, True
                 break
             last_duration = time.monotonic() - began
-            stall = stall_tolerance if iteration >= _SLOW_PHASE_FROM else self.settings.optimality_tolerance
-            if len(history) > _STALL_ITERATIONS and history[-_STALL_ITERATIONS - 1] - history[-1] <= (
-                stall * (1.0 + abs(history[-1]))
+            if _stalled(history, _STALL_ITERATIONS, self.settings.optimality_tolerance) or (
+                iteration >= _SLOW_PHASE_FROM and _stalled(history, _SLOW_STALL_ITERATIONS, stall_tolerance)
             ):
                 status = SolverStatus.STALLED
                 break
@@ -349,6 +350,12 @@ class SqpSolver:
             return_status=status,
             solve_ms=(time.perf_counter() - start) * 1e3,
         )
+
+
+def _stalled(history: list[float], steps: int, tolerance: float) -> bool:
+    """Whether the merit (`history`, one value per accepted step) gained at most `tolerance` (relative) over the
+    last `steps` steps."""
+    return len(history) > steps and history[-steps - 1] - history[-1] <= tolerance * (1.0 + abs(history[-1]))
 
 
 _INSIDE_TOLERANCE = 1e-9  # a row at its limit up to rounding (a time-scaled start touches its limits) is inside
