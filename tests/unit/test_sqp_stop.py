@@ -1,8 +1,9 @@
 """The SQP's early stops. `SolverSettings.final_step_tolerance`: a full step in the fast phase ends the solve at or
 next to the iterate where the next QP would have confirmed convergence, so it saves that QP and changes a plan's
 objective by a few 1e-5 at most; a slow phase (each step gaining about what the last one did) is not mistaken for
-it. `SolverSettings.stall_tolerance`: a slow phase that gains little over three steps is stopped ("stalled", the
-plan "feasible"), a few 1e-4 of the objective short of full convergence; a fast phase never is."""
+it. `SolverSettings.stall_tolerance`: from the 10th iteration, a slow phase that gains little over five steps is
+stopped ("stalled", the plan "feasible"), a few 1e-4 of the objective short of full convergence; a fast phase, or a
+pause of a few small steps in one, is not."""
 
 from __future__ import annotations
 
