@@ -334,7 +334,8 @@ def _planned(
     if rate is not None:
         problem.check_sample_budget(rate, max_samples)
     # "auto" means the model only where one is loaded: a request that asks for "model" loads it (seconds)
-    choice = chosen_start(options.warm_start, predictor, problem, local.settings.auto_model_min_waypoints)
+    choice = chosen_start(options.warm_start, predictor, problem, local.settings.auto_model_min_waypoints,
+                          options.refine)
     intervals, inference_ms, note = _model_start(predictor, problem) if choice == "model" else (None, 0.0, None)
     result = plan(
         problem, local.solver, initial_intervals=intervals, warm_start="model", inference_ms=inference_ms,

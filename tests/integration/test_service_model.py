@@ -67,7 +67,8 @@ def test_model_from_the_store_serves_batched_warm_starts(store: Path) -> None:
 @pytest.mark.parametrize("min_waypoints", [0, 4])
 def test_auto_takes_the_model_from_its_length(store: Path, min_waypoints: int) -> None:
     """`warm_start` omitted: the model's start (one forward pass each) for paths of at least
-    `auto_model_min_waypoints` waypoints, the heuristic's (no forward pass, no note) below it or with 0."""
+    `auto_model_min_waypoints` waypoints, the heuristic's (no forward pass, no note) below it or with 0; with
+    `refine` false the model's at every length (but with 0)."""
     server = RunningServer(settings(warm_start_model=True, model_dir=store,
                                     auto_model_min_waypoints=min_waypoints)).start()
     try:
@@ -83,6 +84,13 @@ def test_auto_takes_the_model_from_its_length(store: Path, min_waypoints: int) -
             if not takes_model:
                 assert (body["warm_start"], body["warm_start_note"]) == ("heuristic", None)
             assert max(body["max_limit_ratio"].values()) <= 1 + 1e-9
+            # unrefined (fast mode), "auto" takes the model at every length, unless it is off (0)
+            fast = httpx.post(f"{server.rest_url}/plan", json={"waypoints": waypoints, "refine": False},
+                              timeout=60).json()
+            passes += min_waypoints > 0
+            text = httpx.get(f"{server.rest_url}/metrics").text
+            assert metric_value(text, "trajplan_inference_batch_size_count") == passes, (n_waypoints, "fast")
+            assert fast["iterations"] == 0 and max(fast["max_limit_ratio"].values()) <= 1 + 1e-9
     finally:
         server.stop()
 

@@ -59,15 +59,21 @@ def model_refusal(predictor: IntervalPredictor | None, problem: PlanProblem) -> 
 
 
 def chosen_start(
-    choice: WarmStartChoice, predictor: IntervalPredictor | None, problem: PlanProblem, auto_min_waypoints: int
+    choice: WarmStartChoice, predictor: IntervalPredictor | None, problem: PlanProblem, auto_min_waypoints: int,
+    refine: bool = True,
 ) -> WarmStartChoice:
     """The start a request's `warm_start` choice plans from: "model" or "heuristic" as asked; "auto" the model
     where one is loaded, serves the path (`model_refusal`) and the path has at least `auto_min_waypoints`
-    waypoints (0: never), else the heuristic."""
+    waypoints (0: never), else the heuristic. Unrefined (fast mode), "auto" takes the model wherever it serves
+    the path (unless `auto_min_waypoints` is 0): the answer is then the best of the model's start, its blends and
+    the heuristic's, never worse than the heuristic's alone: at 12 waypoints 0.98 % above the refined plan
+    (`bench/fast_mode.py`, median), where the heuristic's start alone is 10.8 % above the optimum (median of the
+    12–23-waypoint test paths of `data/gen3_v2`; bench/RESULTS.md session 13)."""
     if choice != "auto":
         return choice
     serves = predictor is not None and model_refusal(predictor, problem) is None
-    return "model" if serves and auto_min_waypoints and problem.n_waypoints >= auto_min_waypoints else "heuristic"
+    long_enough = problem.n_waypoints >= auto_min_waypoints or not refine
+    return "model" if serves and auto_min_waypoints and long_enough else "heuristic"
 
 
 def load_configured_model(settings: Settings) -> IntervalPredictor | None:
@@ -474,7 +480,8 @@ class PlanningService:
         """The start of each problem (one path's, or one front's for many weights): where the request's choice
         means the model (`chosen_start`) all of them from one forward pass, else the heuristic's."""
         predictor = self.predictor
-        if chosen_start(options.warm_start, predictor, problems[0], self.settings.auto_model_min_waypoints) != "model":
+        minimum = self.settings.auto_model_min_waypoints
+        if chosen_start(options.warm_start, predictor, problems[0], minimum, options.refine) != "model":
             return [HEURISTIC] * len(problems)
         refusal = model_refusal(predictor, problems[0])  # a front's problems share their path, robot and states
         if refusal is not None:
