@@ -49,16 +49,22 @@ def test_the_early_stop_ends_next_to_where_the_next_qp_would_have(gen3: RobotPro
     assert saved >= 5  # about one QP per plan (measured: the median iterations fall by one at 6–48 waypoints)
 
 
+def _seeded_tool_path(gen3: RobotProfile, seed: int, draws: int, jerk_weight: float) -> PlanProblem:
+    """The `draws`-th 24-waypoint tool path and jerk weight drawn from `seed` (as `bench/core_solve.py` draws
+    them), checked against the `jerk_weight` it is known by."""
+    rng = np.random.default_rng(seed)
+    for _ in range(draws):
+        waypoints = tool_path(gen3, rng, 24)[0]
+        weight = float(rng.uniform(0, 0.95))
+    problem = PlanProblem.create(gen3, waypoints, weight)
+    assert problem.jerk_weight == pytest.approx(jerk_weight, abs=1e-4)
+    return problem
+
+
 def _slow_path(gen3: RobotProfile) -> PlanProblem:
     """A 24-waypoint tool path (λ = 0.60) that converges slowly, along its limits (60 iterations, measured at
     session 8; the walk that showed it before, seed 31, converges in 8 since the dense QP stopped cycling)."""
-    rng = np.random.default_rng(224)
-    for _ in range(9):
-        waypoints = tool_path(gen3, rng, 24)[0]
-        jerk_weight = float(rng.uniform(0, 0.95))
-    problem = PlanProblem.create(gen3, waypoints, jerk_weight)
-    assert problem.jerk_weight == pytest.approx(0.6033, abs=1e-4)
-    return problem
+    return _seeded_tool_path(gen3, 224, 9, 0.6033)
 
 
 def test_a_slow_phase_is_not_stopped_early(gen3: RobotProfile) -> None:
@@ -73,12 +79,7 @@ def test_a_slow_phase_that_gains_little_stalls(gen3: RobotProfile) -> None:
     """A 24-waypoint tool path at λ = 0.05, near time-optimal (seeded as `bench/core_solve.py` samples): 61
     iterations to full convergence, the last tens of them each gaining a few 1e-5; the stall stop ends it after
     about half, a few 1e-4 of the objective short (measured: 30 iterations, +0.038 %)."""
-    rng = np.random.default_rng(924)
-    for _ in range(46):
-        waypoints = tool_path(gen3, rng, 24)[0]
-        jerk_weight = float(rng.uniform(0, 0.95))
-    problem = PlanProblem.create(gen3, waypoints, jerk_weight)
-    assert problem.jerk_weight == pytest.approx(0.0521, abs=1e-4)
+    problem = _seeded_tool_path(gen3, 924, 46, 0.0521)
     converged = plan(problem, NO_STALL, include_samples=False)
     stalled = plan(problem, DEFAULT, include_samples=False)
     assert converged.status == "optimal" and converged.iterations > 40
