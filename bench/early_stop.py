@@ -1,9 +1,13 @@
-"""What the SQP's early stop saves: `python bench/early_stop.py [--cases N] [--lengths 6,12,24,48] [--seed S]`.
+"""What the SQP's early stops save: `python bench/early_stop.py [--cases N] [--lengths 6,12,24,48] [--seed S]
+[--stop final|stall]`.
 
-Plans every seeded case twice in this process, with the default `SolverSettings` and with
-`final_step_tolerance=0` (the solve then ends only at a QP that predicts less than `optimality_tolerance`, as before
-the early stop), alternating which goes first. Prints, per path kind and length, the median iterations, the median
-SQP and plan times [ms] of both, and the relative objective difference (early − full) / full. Cases are the
+Plans every seeded case twice in this process, alternating which goes first. `--stop final` (the default): with
+the final-step stop and with `final_step_tolerance=0` (the solve then ends only at a QP that predicts less than
+`optimality_tolerance`, as before the early stop), neither stalling early (`stall_tolerance=None`). `--stop stall`:
+with the default `SolverSettings` and with `stall_tolerance=None` (the slow phase runs to convergence). Prints, per
+path kind and length, the median iterations, the median SQP and plan times [ms] of both, the total SQP time [ms]
+(a stop that ends a few long solves shows there), how many solves ended sooner, and the relative objective
+difference (early − full) / full. Cases are the
 benchmark's (`bench/core_solve.py`): `walk` paths (`trajplan.core.paths.random_walk`) and `tool` paths (the
 dataset's Cartesian tool paths), λ uniform in [0, 0.95]; a case either run answers `infeasible` is skipped. Process
 time, so another process on the machine slows both runs alike.
@@ -35,14 +39,20 @@ def main() -> None:
     parser.add_argument("--cases", type=int, default=40)
     parser.add_argument("--lengths", default="6,12,24,48")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--stop", choices=("final", "stall"), default="final")
     args = parser.parse_args()
     profile = load_profile("kinova_gen3_6dof")
-    solvers = {"full": SqpSolver(SolverSettings(final_step_tolerance=0.0)), "early": SqpSolver()}
+    if args.stop == "final":
+        full = SolverSettings(final_step_tolerance=0.0, stall_tolerance=None)
+        early = SolverSettings(stall_tolerance=None)
+    else:
+        full, early = SolverSettings(stall_tolerance=None), SolverSettings()
+    solvers = {"full": SqpSolver(full), "early": SqpSolver(early)}
     solvers["early"].warm_up()
-    print(f"# {args.cases} cases per kind and length, seed {args.seed}; process time")
-    print("| paths | I | iterations median, full → early | SQP median ms | plan median ms "
-          "| objective (early − full) / full: median, max |")
-    print("|---|---|---|---|---|---|")
+    print(f"# the {args.stop} stop, {args.cases} cases per kind and length, seed {args.seed}; process time")
+    print("| paths | I | iterations median, full → early | SQP median ms | plan median ms | SQP total ms "
+          "| ended sooner | objective (early − full) / full: median, max |")
+    print("|---|---|---|---|---|---|---|---|")
     for kind in ("walk", "tool"):
         for n_waypoints in (int(x) for x in args.lengths.split(",")):
             rng = np.random.default_rng(args.seed * 1000 + n_waypoints)
@@ -58,11 +68,13 @@ def main() -> None:
                     continue
                 for name, (result, plan_ms) in runs.items():
                     figures[name].append((result.iterations, result.timings_ms["sqp"], plan_ms, result.objective))
-            full, early = (np.array(figures[name]) for name in ("full", "early"))
-            gap = (early[:, 3] - full[:, 3]) / full[:, 3]
-            medians = [(np.median(full[:, i]), np.median(early[:, i])) for i in range(3)]
+            converged, stopped = (np.array(figures[name]) for name in ("full", "early"))
+            gap = (stopped[:, 3] - converged[:, 3]) / converged[:, 3]
+            medians = [(np.median(converged[:, i]), np.median(stopped[:, i])) for i in range(3)]
+            sooner = int(np.sum(stopped[:, 0] < converged[:, 0]))
             print(f"| {kind} | {n_waypoints} | {medians[0][0]:g} → {medians[0][1]:g} | "
                   f"{medians[1][0]:.2f} → {medians[1][1]:.2f} | {medians[2][0]:.2f} → {medians[2][1]:.2f} | "
+                  f"{converged[:, 1].sum():.0f} → {stopped[:, 1].sum():.0f} | {sooner}/{len(gap)} | "
                   f"{np.median(gap):.1e}, {gap.max():.1e} |", flush=True)
 
 

@@ -339,11 +339,10 @@ def _start(
 
 
 # Geometric blends of a given start's interval shape with the heuristic's, given^(1 − w) · heuristic^w, that fast
-# mode weighs against the given start: a few near it where the given start keeps every limit (a learned start is
-# a little too far from the heuristic's shape more often than not: the best of w = 0, 0.1, 0.25 took the median
-# objective gap at 12 / 24 / 48 waypoints from 1.12 / 2.58 / 2.37 % to 1.05 / 2.23 / 2.09 %, nine weights no
-# further), the whole way across where it leaves a range (`bench/fast_mode.py --cases 20`, bench/RESULTS.md
-# session 13)
+# mode weighs against the given start: a few near it where the given start keeps every limit (with `v5`, the best
+# of w = 0, 0.1, 0.25 took the median objective gap at 12 / 24 / 48 waypoints from 1.12 / 2.58 / 2.37 % to 1.05 /
+# 2.23 / 2.09 %, nine weights no further), the whole way across where it leaves a range (`bench/fast_mode.py
+# --cases 20`, bench/RESULTS.md session 13)
 BLEND_WEIGHTS_INSIDE = (0.1, 0.25)
 BLEND_WEIGHTS_OUTSIDE = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 

@@ -102,12 +102,12 @@ class SolverSettings:
     # step beyond it (`_longer_step`; 1: never)
     longest_step: float = 4.0
     # From iteration `_SLOW_PHASE_FROM` on, stop ("stalled": the plan is "feasible", its optimality not proven) when the
-    # merit gained at most this (relative) over the last `_SLOW_STALL_ITERATIONS` steps; None: the optimality tolerance
-    # (the dataset's ground truth converges fully). A near time-optimal path creeps along its limits for tens of
-    # steps that gain a few 1e-5 each: against None, on the same tool paths from the heuristic start, 1e-4 cut the
-    # SQP's time in all by 38 / 20 / 5 % over 60 / 40 / 8 paths of 24 / 48 / 200 waypoints (one path 61 → 30
-    # iterations), the objective at most 0.038 / 0.014 / 0.006 % higher, on 2 / 2 / 5 paths (bench/RESULTS.md,
-    # session 13); the others end as before.
+    # merit gained at most this (relative) over the last `_SLOW_STALL_ITERATIONS` steps; None: no such stop, as
+    # before the option existed (the dataset's ground truth converges fully). A near time-optimal path creeps along
+    # its limits for tens of steps that gain a few 1e-5 each: against None, on the same tool paths from the heuristic
+    # start, 1e-4 cut the SQP's time in all by 38 / 20 / 5 % over 60 / 40 / 8 paths of 24 / 48 / 200 waypoints (one
+    # path 61 → 30 iterations), the objective at most 0.038 / 0.014 / 0.006 % higher, on 2 / 2 / 5 paths
+    # (bench/RESULTS.md, session 13; `python bench/early_stop.py --stop stall` measures it); the others end as before.
     stall_tolerance: float | None = 1e-4
 
 
@@ -297,8 +297,6 @@ class SqpSolver:
         status, converged, iteration = SolverStatus.MAX_ITERATIONS, False, 0
         last_duration, last_predicted = 0.0, np.inf
         stall_tolerance = self.settings.stall_tolerance
-        if stall_tolerance is None:
-            stall_tolerance = self.settings.optimality_tolerance
         for iteration in range(1, self.settings.max_iterations + 1):
             began = time.monotonic()
             if deadline is not None and began + last_duration > deadline:
@@ -333,7 +331,8 @@ class SqpSolver:
                 break
             last_duration = time.monotonic() - began
             if _stalled(history, _STALL_ITERATIONS, self.settings.optimality_tolerance) or (
-                iteration >= _SLOW_PHASE_FROM and _stalled(history, _SLOW_STALL_ITERATIONS, stall_tolerance)
+                stall_tolerance is not None and iteration >= _SLOW_PHASE_FROM
+                and _stalled(history, _SLOW_STALL_ITERATIONS, stall_tolerance)
             ):
                 status = SolverStatus.STALLED
                 break

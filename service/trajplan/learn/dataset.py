@@ -91,8 +91,8 @@ def ground_truth_solver(**changes: Any) -> dict[str, Any]:
     return asdict(SolverSettings(**{"stall_tolerance": None, **changes}))
 
 
-# The value each solver option added since datasets were first stored had before it existed (None: the stall stop at
-# the optimality tolerance), so that a stored dataset's settings still match when it is continued.
+# The value each solver option added since datasets were first stored had before it existed (None: no slow-phase
+# stall), so that a stored dataset's settings still match when it is continued.
 _SOLVER_BEFORE_ITS_OPTIONS: dict[str, Any] = {"stall_tolerance": None}
 
 
@@ -112,7 +112,7 @@ class GenerationSettings:
     # waypoint by N(0, s²), s ~ U(0, roll_step) per path; 0 (gen3_v1, gen3_v2): it stays where IK left it
     roll_step: float = 0.0
     # the ground truth converges fully: no early stall (`SolverSettings.stall_tolerance`)
-    solver: dict[str, Any] = field(default_factory=lambda: ground_truth_solver())
+    solver: dict[str, Any] = field(default_factory=ground_truth_solver)
 
     @property
     def n_shards(self) -> int:
