@@ -1,10 +1,13 @@
 """What the SQP's early stops save: `python bench/early_stop.py [--cases N] [--lengths 6,12,24,48] [--seed S]
-[--stop final|stall]`.
+[--stop final|stall|hessian] [--kinds walk,tool] [--knots-per-interval M]`.
 
 Plans every seeded case twice in this process, alternating which goes first. `--stop final` (the default): with
 the final-step stop and with `final_step_tolerance=0` (the solve then ends only at a QP that predicts less than
 `optimality_tolerance`, as before the early stop), neither stalling early (`stall_tolerance=None`). `--stop stall`:
-with the default `SolverSettings` and with `stall_tolerance=None` (the slow phase runs to convergence). Prints, per
+with the default `SolverSettings` and with `stall_tolerance=None` (the slow phase runs to convergence).
+`--stop hessian` (no stop: the same comparison for the sparse QP's Hessian): the default, banded reduced Hessian
+against `reduced_hessian_up_to=0` (the span blocks clipped one by one); it acts from `condense_below` spans on
+(tool paths of 200 waypoints, `--knots-per-interval 1` to compare one plan each). Prints, per
 path kind and length, the median iterations, the median SQP and plan times [ms] of both, the total SQP time [ms]
 (a stop that ends a few long solves shows there), how many solves ended sooner, and the relative objective
 difference (early − full) / full. Cases are the
@@ -28,9 +31,9 @@ from trajplan.errors import InfeasibleProblem
 from trajplan.learn.dataset import tool_path
 
 
-def _timed(problem: PlanProblem, solver: SqpSolver) -> tuple[PlanResult, float]:
+def _timed(problem: PlanProblem, solver: SqpSolver, knots_per_interval: int | None) -> tuple[PlanResult, float]:
     began = time.process_time()
-    result = plan(problem, solver, include_samples=False)
+    result = plan(problem, solver, include_samples=False, knots_per_interval=knots_per_interval)
     return result, (time.process_time() - began) * 1e3
 
 
@@ -39,21 +42,26 @@ def main() -> None:
     parser.add_argument("--cases", type=int, default=40)
     parser.add_argument("--lengths", default="6,12,24,48")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--stop", choices=("final", "stall"), default="final")
+    parser.add_argument("--stop", choices=("final", "stall", "hessian"), default="final")
+    parser.add_argument("--kinds", default="walk,tool")
+    parser.add_argument("--knots-per-interval", type=int, default=None, help="default: the planner's choice")
     args = parser.parse_args()
     profile = load_profile("kinova_gen3_6dof")
     if args.stop == "final":
         full = SolverSettings(final_step_tolerance=0.0, stall_tolerance=None)
         early = SolverSettings(stall_tolerance=None)
-    else:
+    elif args.stop == "stall":
         full, early = SolverSettings(stall_tolerance=None), SolverSettings()
+    else:
+        full, early = SolverSettings(reduced_hessian_up_to=0), SolverSettings()
     solvers = {"full": SqpSolver(full), "early": SqpSolver(early)}
     solvers["early"].warm_up()
-    print(f"# the {args.stop} stop, {args.cases} cases per kind and length, seed {args.seed}; process time")
+    print(f"# the {args.stop} stop, {args.cases} cases per kind and length, seed {args.seed}, knots per interval "
+          f"{args.knots_per_interval or 'auto'}; process time (hessian: full = per-block, early = banded reduced)")
     print("| paths | I | iterations median, full → early | SQP median ms | plan median ms | SQP total ms "
           "| ended sooner | objective (early − full) / full: median, max |")
     print("|---|---|---|---|---|---|---|---|")
-    for kind in ("walk", "tool"):
+    for kind in args.kinds.split(","):
         for n_waypoints in (int(x) for x in args.lengths.split(",")):
             rng = np.random.default_rng(args.seed * 1000 + n_waypoints)
             figures: dict[str, list[tuple[int, float, float, float]]] = {"full": [], "early": []}
@@ -63,7 +71,7 @@ def main() -> None:
                 problem = PlanProblem.create(profile, waypoints, float(rng.uniform(0, 0.95)))
                 order = ("full", "early") if case % 2 else ("early", "full")
                 try:
-                    runs = {name: _timed(problem, solvers[name]) for name in order}
+                    runs = {name: _timed(problem, solvers[name], args.knots_per_interval) for name in order}
                 except InfeasibleProblem:
                     continue
                 for name, (result, plan_ms) in runs.items():

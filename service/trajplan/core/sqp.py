@@ -98,6 +98,11 @@ class SolverSettings:
     # ... and at most this many where knot positions are variables too (more knots per interval): condensed,
     # those QPs left a 12-waypoint path 1e-4 outside its position range that the sparse QP planned (loadtest seed 0)
     condense_free_below: int = 64
+    # The sparse QPs of a spline with one span per interval and at most this many spans take the reduced Hessian,
+    # banded (`_banded_reduced_hessian`); the others clip the span blocks one by one (the reduced Hessian is dense:
+    # its cost grows with the square of the path, its eigen-clipping with the cube; with free knot positions it was
+    # slower: 40-waypoint tool paths at 2 spans an interval took 2.5× the time)
+    reduced_hessian_up_to: int = 400
     # The line search may extend a full step up to this multiple, where the exact Hessian puts the minimum along the
     # step beyond it (`_longer_step`; 1: never)
     longest_step: float = 4.0
@@ -763,17 +768,28 @@ def _solve_qp(
         step = _condensed_step(scaling, layout, current, multipliers, screen)
         if step is not None:
             return step
-    step = _sparse_step(scaling, layout, current, multipliers, screen)
+    step = _sparse_step(scaling, layout, current, multipliers, screen, settings.reduced_hessian_up_to)
     if step is None and condense_below < independent <= _CONDENSE_AT_MOST:
         step = _condensed_step(scaling, layout, current, multipliers, screen)  # PIQP stalls on some
     return step
 
 
 def _sparse_step(
-    scaling: _Scaling, layout: _Layout, current: _Iterate, multipliers: np.ndarray | None, screen: _Screen
+    scaling: _Scaling, layout: _Layout, current: _Iterate, multipliers: np.ndarray | None, screen: _Screen,
+    reduced_up_to: int,
 ) -> _Step | None:
+    """The full-space QP by PIQP. With one span per waypoint interval and up to `reduced_up_to` spans its Hessian is
+    the banded reduced one (`_banded_reduced_hessian`), otherwise the span blocks eigen-clipped one by one."""
     data = _qp_data(scaling, layout, current, multipliers, screen)
-    solved = _sparse_solution(layout, data, elastic=current.violation > 0.0)
+    elastic = current.violation > 0.0
+    n = layout.n_vars + (1 if elastic else 0)
+    reduced: _CondensedSystem | None = None
+    if 1 < layout.n_spans <= reduced_up_to and layout.free_knots.size == 0:
+        reduced = _CondensedSystem.create(scaling, layout, current, multipliers)
+        hessian = _banded_reduced_hessian(layout, reduced, n)
+    else:
+        hessian = _assembled(_clipped(data.blocks), data.index, n)
+    solved = _sparse_solution(layout, data, hessian, elastic)
     if solved is None:
         return None
     x, hull_multiplier, equality_multiplier, change = solved
@@ -786,22 +802,53 @@ def _sparse_step(
         np.add.at(step_multipliers, (data.knots, data.joints, np.full_like(data.knots, start_row)), -part)
     largest = float(np.max(np.abs(hull_multiplier), initial=0.0))
     every_knot = np.ones((layout.n_spans + 1, layout.dof, 2), dtype=bool)  # the knot states are the box's
-    local = np.append(x, 0.0)[data.index]  # each block's variables, 0 where fixed (index −1)
-    curvature = float(np.einsum("skij,ski,skj->", data.blocks, local, local))
+    if reduced is not None:
+        step_u = x[reduced.u_columns]
+        curvature = float(step_u @ reduced.hessian @ step_u)
+    else:
+        local = np.append(x, 0.0)[data.index]  # each block's variables, 0 where fixed (index −1)
+        curvature = float(np.einsum("skij,ski,skj->", data.blocks, local, local))
     return _Step(
         x, data.scale, float(data.gradient @ x), change, step_multipliers, largest, data.active, every_knot, curvature
     )
 
 
+_REDUCED_BAND = 6  # spans: the reduced Hessian's couplings kept in the sparse QP (`_banded_reduced_hessian`)
+
+
+def _banded_reduced_hessian(layout: _Layout, system: _CondensedSystem, n: int) -> sp.csc_matrix:
+    """The upper triangle of the sparse QP's Hessian (n, n) on a spline of one span per waypoint interval, from the
+    condensed system's exact reduced Hessian over the spans, eigen-clipped as a whole (as the condensed QP does),
+    then cut to the couplings of spans at most `_REDUCED_BAND` apart; each row's dropped |entries| are added to its
+    diagonal, which keeps the cut matrix at least the clipped one (D − E is diagonally dominant), so it is convex.
+    The knot states get no curvature of their own: the continuity equations make them functions of the spans, so
+    on the QP's feasible set its objective is the condensed one, less the far couplings. Measured on tool paths of
+    200 waypoints against the per-block clipping: about half the SQP iterations for the same PIQP time a QP, where
+    the dense reduced Hessian in PIQP doubled that time (bench/RESULTS.md, session 14)."""
+    clipped = condensed_qp.clipped(system.hessian, _CLIP_FLOOR)
+    index = np.arange(layout.n_spans)
+    far = np.abs(index[:, None] - index[None, :]) > _REDUCED_BAND
+    kept = np.where(far, 0.0, clipped)
+    kept[np.diag_indices_from(kept)] += np.abs(np.where(far, clipped, 0.0)).sum(axis=1)
+    rows, cols = np.nonzero(np.triu(kept))
+    columns = system.u_columns
+    diagonal = np.arange(n)
+    return sp.csc_matrix(
+        (
+            np.concatenate([kept[rows, cols], np.full(n, 1e-9)]),
+            (np.concatenate([columns[rows], diagonal]), np.concatenate([columns[cols], diagonal])),
+        ),
+        shape=(n, n),
+    )
+
+
 def _sparse_solution(
-    layout: _Layout, data: _QpData, elastic: bool
+    layout: _Layout, data: _QpData, hessian: sp.csc_matrix, elastic: bool
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
-    """The full-space QP by PIQP, its Hessian convexified per span block: x (n,), hull and continuity
-    multipliers, and the model's change of the objective. With `elastic`, one variable σ ≥ 0 (priced
-    ELASTIC_PRICE) relaxes every hull row; without, the iterate is inside every row, so x = 0 is feasible."""
+    """The full-space QP by PIQP with the convex `hessian` (upper triangle, n + 1 with `elastic`): x (n,), hull
+    and continuity multipliers, and the model's change of the objective. With `elastic`, one variable σ ≥ 0
+    (priced ELASTIC_PRICE) relaxes every hull row; without, the iterate is inside every row, so x = 0 is feasible."""
     n = layout.n_vars
-    extra = 1 if elastic else 0
-    hessian = _assembled(_clipped(data.blocks), data.index, n + extra)
     m = data.g_upper.size
     g_matrix, a_eq = data.g_matrix, data.a_eq
     cost, lower, upper = data.gradient, data.lower, data.upper
