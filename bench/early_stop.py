@@ -5,9 +5,9 @@ Plans every seeded case twice in this process, alternating which goes first. `--
 the final-step stop and with `final_step_tolerance=0` (the solve then ends only at a QP that predicts less than
 `optimality_tolerance`, as before the early stop), neither stalling early (`stall_tolerance=None`). `--stop stall`:
 with the default `SolverSettings` and with `stall_tolerance=None` (the slow phase runs to convergence).
-`--stop hessian` (no stop: the same comparison for the sparse QP's Hessian): the default, banded reduced Hessian
-against `reduced_hessian_up_to=0` (the span blocks clipped one by one); it acts from `condense_below` spans on
-(tool paths of 200 waypoints, `--knots-per-interval 1` to compare one plan each). Prints, per
+`--stop hessian` (no stop: the same comparison for the sparse QP's Hessian): `reduced_hessian_up_to=400` (the
+banded reduced Hessian) against the default (the span blocks clipped one by one); it acts from `condense_below`
+spans on (tool paths of 200 waypoints, `--knots-per-interval 1` to compare one plan each). Prints, per
 path kind and length, the median iterations, the median SQP and plan times [ms] of both, the total SQP time [ms]
 (a stop that ends a few long solves shows there), how many solves ended sooner, and the relative objective
 difference (early − full) / full. Cases are the
@@ -53,7 +53,7 @@ def main() -> None:
     elif args.stop == "stall":
         full, early = SolverSettings(stall_tolerance=None), SolverSettings()
     else:
-        full, early = SolverSettings(reduced_hessian_up_to=0), SolverSettings()
+        full, early = SolverSettings(), SolverSettings(reduced_hessian_up_to=400)
     solvers = {"full": SqpSolver(full), "early": SqpSolver(early)}
     solvers["early"].warm_up()
     print(f"# the {args.stop} stop, {args.cases} cases per kind and length, seed {args.seed}, knots per interval "

@@ -47,7 +47,7 @@ def test_longer_steps_cut_the_linear_tail_of_a_long_path(gen3: RobotProfile) -> 
         waypoints = tool_path(gen3, rng, 96)[0]
         jerk_weight = float(rng.uniform(0, 0.95))
     problem = PlanProblem.create(gen3, waypoints, jerk_weight)
-    sparse = {"condense_below": 0, "condense_free_below": 0, "reduced_hessian_up_to": 0, "stall_tolerance": None}
+    sparse = {"condense_below": 0, "condense_free_below": 0, "stall_tolerance": None}
     full_steps_only = plan(problem, SqpSolver(SolverSettings(longest_step=1.0, **sparse)), include_samples=False)
     longer = plan(problem, SqpSolver(SolverSettings(**sparse)), include_samples=False)
     assert longer.iterations <= 0.75 * full_steps_only.iterations

@@ -11,9 +11,9 @@ from trajplan.core import condensed_qp, sqp
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import RobotProfile
+from trajplan.core.spline import times_from_intervals
 from trajplan.core.sqp import SolverSettings, SqpSolver
 from trajplan.core.warm_start import heuristic_time_law
-from trajplan.core.spline import times_from_intervals
 from trajplan.learn.dataset import tool_path
 
 from tests.evaluator import check_response
@@ -55,8 +55,8 @@ def test_the_banded_hessian_is_convex_and_bounds_the_clipped_one(gen3: RobotProf
 
 def test_the_reduced_hessian_takes_fewer_iterations_to_the_same_optimum(gen3: RobotProfile) -> None:
     """Six 40-waypoint tool paths in the sparse QP (measured: 99 → 56 iterations in all; one path 60 → 15)."""
-    per_block = SqpSolver(SolverSettings(reduced_hessian_up_to=0, **SPARSE))
-    reduced = SqpSolver(SolverSettings(**SPARSE))
+    per_block = SqpSolver(SolverSettings(**SPARSE))
+    reduced = SqpSolver(SolverSettings(reduced_hessian_up_to=400, **SPARSE))
     iterations = {"per_block": 0, "reduced": 0}
     for problem in _tool_paths(gen3, 40, 6):
         before = plan(problem, per_block, include_samples=False, knots_per_interval=1)

@@ -18,8 +18,9 @@ Each iteration:
    QP's multipliers, plus the jerk term's curvature). Short paths (≤ `condense_below` independent variables,
    `condense_free_below` with free knot positions) are condensed onto the spans and free positions,
    the reduced Hessian eigen-clipped as a whole and the dense QP solved by DAQP; long ones stay in the sparse
-   full space, the Hessian eigen-clipped per span and joint, and go to PIQP (a proximal interior-point method on
-   the sparse KKT system);
+   full space and go to PIQP (a proximal interior-point method on the sparse KKT system), the Hessian
+   eigen-clipped per span and joint (or, with `reduced_hessian_up_to`, that reduced Hessian banded:
+   `_banded_reduced_hessian`);
 4. the step is scaled uniformly in time to its best feasible scale (closed form at rest; with moving ends searched
    on the trajectory's three parts, `time_scaling`, and kept only where it lowers the merit), and a backtracking
    line search on the l1 merit f + ρ·(violation) accepts it; where the exact Hessian says the minimum along the
@@ -101,8 +102,11 @@ class SolverSettings:
     # The sparse QPs of a spline with one span per interval and at most this many spans take the reduced Hessian,
     # banded (`_banded_reduced_hessian`); the others clip the span blocks one by one (the reduced Hessian is dense:
     # its cost grows with the square of the path, its eigen-clipping with the cube; with free knot positions it was
-    # slower: 40-waypoint tool paths at 2 spans an interval took 2.5× the time)
-    reduced_hessian_up_to: int = 400
+    # slower: 40-waypoint tool paths at 2 spans an interval took 2.5× the time). Off (0) by default: on 20 tool paths
+    # of 200 waypoints 400 halved the SQP's time in all (92 → 46 s; median iterations 17 → 11.5), but its one-span
+    # plans no longer leave a position range, so the planner no longer retries them on 2 spans an interval, which
+    # had planned some of them 2–20 % lower (bench/RESULTS.md, session 14; `bench/early_stop.py --stop hessian`)
+    reduced_hessian_up_to: int = 0
     # The line search may extend a full step up to this multiple, where the exact Hessian puts the minimum along the
     # step beyond it (`_longer_step`; 1: never)
     longest_step: float = 4.0
