@@ -826,9 +826,10 @@ def _banded_reduced_hessian(layout: _Layout, system: _CondensedSystem, n: int) -
     then cut to the couplings of spans at most `_REDUCED_BAND` apart; each row's dropped |entries| are added to its
     diagonal, which keeps the cut matrix at least the clipped one (D − E is diagonally dominant), so it is convex.
     The knot states get no curvature of their own: the continuity equations make them functions of the spans, so
-    on the QP's feasible set its objective is the condensed one, less the far couplings. Measured on tool paths of
-    200 waypoints against the per-block clipping: about half the SQP iterations for the same PIQP time a QP, where
-    the dense reduced Hessian in PIQP doubled that time (bench/RESULTS.md, session 14)."""
+    on the QP's feasible set its objective is the condensed one, less the far couplings. Measured on 20 tool paths of
+    200 waypoints against the per-block clipping: median SQP iterations 13 → 11 at one span an interval (17 → 11.5
+    with the planner's knots) for the same PIQP time a QP, where the dense reduced Hessian in PIQP doubled that time
+    (bench/RESULTS.md, session 14)."""
     clipped = condensed_qp.clipped(system.hessian, _CLIP_FLOOR)
     index = np.arange(layout.n_spans)
     far = np.abs(index[:, None] - index[None, :]) > _REDUCED_BAND
