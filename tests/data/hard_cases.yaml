@@ -195,7 +195,8 @@ cases:
   refused: start_state.velocity[1]
 - name: loadtest_seed0_case382
   why: 'a 12-waypoint random walk (loadtest workload, seed 0, case 382) that needs 2 knots per interval; condensed with
-    its free knot positions, the QP left it 1e-4 outside a position range (answered 422); the sparse QP plans it'
+    its free knot positions, the QP of session 6 left it 1e-4 outside a position range (answered 422), so such QPs went
+    to the sparse QP up to session 13; since session 14 they are condensed again, and it is planned'
   request:
     waypoints:
     - [0.877034, -1.515813, -2.123534, -2.8769, -1.789692, -1.280807]

@@ -96,9 +96,11 @@ class SolverSettings:
     final_step_tolerance: float = 3e-4
     screen_threshold: float = 0.5  # rows at or above this fraction of their limit enter the QP
     condense_below: int = 100  # QPs with at most this many independent variables are condensed (dense)
-    # ... and at most this many where knot positions are variables too (more knots per interval): condensed,
-    # those QPs left a 12-waypoint path 1e-4 outside its position range that the sparse QP planned (loadtest seed 0)
-    condense_free_below: int = 64
+    # ... and at most this many where knot positions are variables too (more knots per interval). Tool paths at 2
+    # spans an interval, condensed against sparse (bench/RESULTS.md, session 14): 12 waypoints (88 independent
+    # variables) 5.8×, 24 (184) 2.9×, 30 (232) 1.2× faster, 36 (280) as fast, 48 (376) 3.4× slower. Up to session 13
+    # it was 64: condensed, the loadtest's seed-0 case 382 ended 1e-4 outside a position range (now a hard case)
+    condense_free_below: int = 200
     # The sparse QPs of a spline with one span per interval and at most this many spans take the reduced Hessian,
     # banded (`_banded_reduced_hessian`); the others clip the span blocks one by one (the reduced Hessian is dense:
     # its cost grows with the square of the path, its eigen-clipping with the cube; with free knot positions it was
