@@ -3,7 +3,8 @@ next to the iterate where the next QP would have confirmed convergence, so it sa
 objective by a few 1e-5 at most; a slow phase (each step gaining about what the last one did) is not mistaken for
 it. `SolverSettings.stall_tolerance`: from the 10th iteration, a slow phase that gains little over five steps is
 stopped ("stalled", the plan "feasible"), a few 1e-4 of the objective short of full convergence; a fast phase, or a
-pause of a few small steps in one, is not."""
+pause of a few small steps in one, is not. The plans are the one-span ones (`split_pressed=False`): the pressed
+split's second solve, from an optimum, is a slow phase of its own."""
 
 from __future__ import annotations
 
@@ -38,11 +39,12 @@ def _walks(profile: RobotProfile, n_waypoints: int, count: int, seed: int) -> li
 def test_the_early_stop_ends_next_to_where_the_next_qp_would_have(gen3: RobotProfile, n_waypoints: int) -> None:
     saved = 0
     for problem in _walks(gen3, n_waypoints, 10, seed=n_waypoints + 7):
-        confirmed = plan(problem, NEVER_EARLY, include_samples=False)
-        early = plan(problem, NO_STALL, include_samples=False)
+        confirmed = plan(problem, NEVER_EARLY, include_samples=False, split_pressed=False)
+        early = plan(problem, NO_STALL, include_samples=False, split_pressed=False)
         assert early.objective == pytest.approx(confirmed.objective, rel=5e-5)
         assert early.solver_status == confirmed.solver_status
-        default = plan(problem, DEFAULT, include_samples=False)  # a fast phase: the stall stop changes nothing
+        # a fast phase: the stall stop changes nothing
+        default = plan(problem, DEFAULT, include_samples=False, split_pressed=False)
         assert (default.iterations, default.objective) == (early.iterations, early.objective)
         assert early.iterations <= confirmed.iterations
         saved += confirmed.iterations - early.iterations
@@ -69,8 +71,8 @@ def _slow_path(gen3: RobotProfile) -> PlanProblem:
 
 def test_a_slow_phase_is_not_stopped_early(gen3: RobotProfile) -> None:
     problem = _slow_path(gen3)
-    confirmed = plan(problem, NEVER_EARLY, include_samples=False)
-    early = plan(problem, NO_STALL, include_samples=False)
+    confirmed = plan(problem, NEVER_EARLY, include_samples=False, split_pressed=False)
+    early = plan(problem, NO_STALL, include_samples=False, split_pressed=False)
     assert confirmed.iterations > 30
     assert early.objective == pytest.approx(confirmed.objective, rel=5e-5)
 
@@ -80,8 +82,12 @@ def test_a_slow_phase_that_gains_little_stalls(gen3: RobotProfile) -> None:
     iterations to full convergence, the last tens of them each gaining a few 1e-5; the stall stop ends it after
     about half, a few 1e-4 of the objective short (measured: 30 iterations, +0.038 %)."""
     problem = _seeded_tool_path(gen3, 924, 46, 0.0521)
-    converged = plan(problem, NO_STALL, include_samples=False)
-    stalled = plan(problem, DEFAULT, include_samples=False)
+    # its retry on 2 spans in 8 intervals has free knot positions: measured in the sparse QP, where it converges
+    # (condensed since session 14, it reaches the iteration cap 0.017 % above that optimum, in a third of the time)
+    sparse = {"condense_free_below": 64}
+    no_stall, default = SqpSolver(SolverSettings(stall_tolerance=None, **sparse)), SqpSolver(SolverSettings(**sparse))
+    converged = plan(problem, no_stall, include_samples=False, split_pressed=False)
+    stalled = plan(problem, default, include_samples=False, split_pressed=False)
     assert converged.status == "optimal" and converged.iterations > 40
     assert stalled.solver_status == "stalled" and stalled.status == "feasible"
     assert stalled.iterations < 0.75 * converged.iterations
@@ -95,6 +101,6 @@ def test_a_pause_in_a_fast_phase_is_no_stall(gen3: RobotProfile) -> None:
     shard = ROOT / "data" / "gen3_v2" / "shards" / "shard_00073.npz"
     with np.load(shard) as arrays:
         (trajectory,) = [t for t in unpack(dict(arrays)) if t.index == 3691]
-    result = plan(trajectory.problem(gen3), DEFAULT, include_samples=False)
+    result = plan(trajectory.problem(gen3), DEFAULT, include_samples=False, split_pressed=False)
     assert trajectory.n_waypoints == 55
     assert result.objective <= trajectory.objective * (1 + 1e-3)

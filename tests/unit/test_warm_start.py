@@ -56,7 +56,7 @@ def test_converged_plan_builds_no_start_spline(monkeypatch: pytest.MonkeyPatch) 
     for problem in _problems(6, 12, seed=3):
         built.clear()
         try:
-            result = plan(problem, solver)
+            result = plan(problem, solver, split_pressed=False)  # a pressed split builds its own spline too
         except InfeasibleProblem:  # the path leaves a position range: its start was compared, so built
             assert len(built) >= 2
             continue

@@ -121,7 +121,8 @@ class PlanRequestModel(BaseModel):
         description=f"B-spline spans per waypoint interval: more gives the spline the freedom to approach the "
         f"jerk-limited time optimum, at a cost linear in the spans. Omitted: {DEFAULT_KNOTS_PER_INTERVAL}, or "
         f"{AUTO_KNOTS_PER_INTERVAL[-1]} in the intervals where {DEFAULT_KNOTS_PER_INTERVAL} cannot keep the position "
-        "limits (and their neighbours), then everywhere",
+        "limits (and their neighbours), then everywhere; also in the intervals where a plan on "
+        f"{DEFAULT_KNOTS_PER_INTERVAL} presses a position range and splitting is estimated to gain at least 0.3 %",
     )
 
     start_state: JointStateModel | None = Field(

@@ -19,7 +19,7 @@ from trajplan.core.evaluate import (
     refined_knots,
     repaired,
 )
-from trajplan.core.feasibility import LIMIT_KINDS, dense_limit_ratios, sample
+from trajplan.core.feasibility import LIMIT_KINDS, dense_limit_ratios, position_ratios, sample
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import DEGREE, times_from_intervals, waypoint_knots
 from trajplan.core.sqp import SolverStatus, SqpSolver
@@ -135,6 +135,7 @@ def plan(
     inference_ms: float = 0.0,
     knots_per_interval: int | None = None,
     deadline: float | None = None,
+    split_pressed: bool = True,
 ) -> PlanResult:
     """Plan `problem`.
 
@@ -144,7 +145,10 @@ def plan(
     With `refine` False the (time-scaled, hence feasible) start itself is returned. knots_per_interval: spans of
     the spline per waypoint interval (1 to MAX_KNOTS_PER_INTERVAL); None chooses: DEFAULT_KNOTS_PER_INTERVAL,
     then AUTO_KNOTS_PER_INTERVAL's 2 where that cannot keep the position limits (first in the intervals that left
-    a range, `_next_spans_per_interval`). deadline: time.monotonic() [s] after
+    a range, `_next_spans_per_interval`), and with `split_pressed` once more on 2 spans where the one-span plan
+    presses a position range and the estimate says splitting pays (`_pressed_spans_per_interval`; False: the
+    one-span plan is the answer, as the dataset's ground truth, whose labels are one-span interval shapes, needs).
+    deadline: time.monotonic() [s] after
     which the SQP stops and its best feasible iterate is returned. sample_rate_hz: the rate [Hz] the trajectory
     will be sampled at: its duration is scaled to a whole number of sample periods (`on_sample_grid`: at rest
     the next one; with moving ends the next or the one below, or none when both would break a limit), so that
@@ -159,13 +163,13 @@ def plan(
     heuristic_ms = (time.perf_counter() - start) * 1e3
     if refine:
         try:
-            refined = _refine(problem, solver, initial, knots_per_interval, deadline)
+            refined = _refine(problem, solver, initial, knots_per_interval, deadline, split_pressed)
         except InfeasibleProblem:
             if warm_start == "heuristic":
                 raise
             # the SQP found no trajectory inside the limits from the given start: from the heuristic's it may
             warm_start, model_version, initial = "heuristic", None, heuristic_time_law(problem)
-            refined = _refine(problem, solver, initial, knots_per_interval, deadline)
+            refined = _refine(problem, solver, initial, knots_per_interval, deadline, split_pressed)
     else:
         refined = _unrefined(problem, initial.evaluation)
     checked = time.perf_counter()
@@ -207,38 +211,53 @@ class _Refinement:
 
 def _refine(
     problem: PlanProblem, solver: SqpSolver, start: TimeScaledStart, knots_per_interval: int | None,
-    deadline: float | None,
+    deadline: float | None, split_pressed: bool,
 ) -> _Refinement:
     """The SQP from `start` with `knots_per_interval` spans in every interval; None: with one, then, until a
-    trajectory keeps every limit, with the spans `_next_spans_per_interval` adds. A retry starts with its inner
-    knots pulled inside the position ranges. A solve replaces the best when it converged, is no worse, or the
-    best breaks a limit (the start's trajectory is built only for that comparison).
+    trajectory keeps every limit, with the spans `_next_spans_per_interval` adds (a retry starts with its inner
+    knots pulled inside the position ranges); once one keeps them, with `split_pressed`, once more from it with the
+    spans `_pressed_spans_per_interval` adds where it presses a position range. A solve replaces the best when it
+    converged (but the pressed retry's only when it is no worse), is no worse, or the best breaks a limit (the
+    start's trajectory is built only for that comparison).
     Raises DeadlineExceeded (the deadline stopped it first) or InfeasibleProblem when none keeps the limits."""
     iterations, sqp_ms = 0, 0.0
     status, solver_status = PlanStatus.FEASIBLE, SolverStatus.NOT_REFINED
     best: Evaluation | None = None  # None: the start
     counts: np.ndarray | None = np.full(problem.n_waypoints - 1, knots_per_interval or DEFAULT_KNOTS_PER_INTERVAL)
-    attempt = 0
+    pressed = False
     while counts is not None:
         if np.all(counts == 1):
             knot_times, positions = times_from_intervals(start.intervals), np.array(problem.waypoints, dtype=float)
+        elif pressed:  # the plan inside every limit, written on more knots: the SQP can only improve it
+            assert best is not None
+            knot_times, positions = refined_knots(best, problem.waypoints, counts)
         else:
             knot_times, positions = refined_knots(start.evaluation, problem.waypoints, counts)
-        if attempt:
             positions = _inside_ranges(problem, positions, counts)
         outcome = solver.solve(problem, np.diff(knot_times), positions, counts, deadline)
         iterations, sqp_ms = iterations + outcome.iterations, sqp_ms + outcome.solve_ms
-        solver_status = outcome.return_status
         reached = evaluate_knots(problem, times_from_intervals(outcome.spans), outcome.knot_positions, counts)
         candidate = _repaired(problem, reached)
-        if candidate is not None and (outcome.converged or _no_worse(candidate, best or start.evaluation)):
+        accepted = candidate is not None and (
+            (outcome.converged and not pressed) or _no_worse(candidate, best or start.evaluation)
+        )
+        if accepted or not pressed:  # a pressed retry that did not improve leaves the plan and its status as they were
+            solver_status = outcome.return_status
+        if accepted:
             best = candidate
             status = PlanStatus.OPTIMAL if outcome.converged else PlanStatus.FEASIBLE
         best = best or start.evaluation
-        attempt += 1
-        if best.within_limits or knots_per_interval is not None:
+        if knots_per_interval is not None or pressed:
             break
-        counts = _next_spans_per_interval(problem, reached, counts)
+        if best.within_limits:
+            if not split_pressed:
+                break
+            pressed = True
+            counts = _pressed_spans_per_interval(
+                problem, best, outcome.position_multipliers, counts, solver.settings.condense_free_below
+            )
+        else:
+            counts = _next_spans_per_interval(problem, reached, counts)
     assert best is not None
     if not best.within_limits and solver_status == SolverStatus.DEADLINE:
         raise DeadlineExceeded("the deadline passed before a trajectory inside the limits was found")
@@ -261,6 +280,40 @@ def _unrefined(problem: PlanProblem, initial: Evaluation) -> _Refinement:
 
 
 _SPLIT_NEIGHBOURS = 1  # intervals on each side of one that left a position range, split with it
+_PRESSED_GAIN = 3e-3  # a one-span plan is planned again on more spans where that would gain this much (relative)
+_PRESSED_SAMPLES = 41  # per interval, where the curve's own distance from a position limit is measured
+
+
+def _pressed_spans_per_interval(
+    problem: PlanProblem, best: Evaluation, position_multipliers: np.ndarray, counts: np.ndarray,
+    most_independent: int,
+) -> np.ndarray | None:
+    """After a plan on one span per interval that keeps every limit: 2 spans in each interval (and its neighbours)
+    whose Bézier hull holds the plan at a position limit, where splitting would gain at least `_PRESSED_GAIN` of
+    the objective by the first-order estimate Σ μ · (1 − r): μ, the last QP's multipliers on an interval's position
+    rows (`position_multipliers` (I − 1, K), gain per unit of limit ratio), and 1 − r the room between the curve
+    itself (sampled) and the limit that its hull hides. None where nothing gains that much, where `counts` has more
+    than one span somewhere, or where the split spline has more than `most_independent` spans and free positions
+    (its QP is no longer condensed: a retry of seconds at 200 waypoints). Measured on tool paths (bench/RESULTS.md,
+    session 14): where the estimate was ≥ 0.3 % the retry gained 0.3–8.4 %, where it was lower at most 0.46 %."""
+    if not np.all(counts == DEFAULT_KNOTS_PER_INTERVAL) or not np.any(position_multipliers > 0):
+        return None
+    bounded = problem.limits.bounded
+    times = best.times
+    fraction = np.linspace(0.0, 1.0, _PRESSED_SAMPLES)
+    samples = times[:-1, None] + np.diff(times)[:, None] * fraction[None, :]
+    curve = best.spline(samples.ravel()).reshape(*samples.shape, problem.dof)
+    room = np.maximum(1.0 - position_ratios(problem.limits, curve).max(axis=1), 0.0)  # (I − 1, B)
+    gains = np.sum(position_multipliers[:, bounded] * room, axis=1)
+    if gains.sum() < _PRESSED_GAIN * abs(best.objective):
+        return None
+    near = gains > 0
+    for shift in range(1, _SPLIT_NEIGHBOURS + 1):
+        near[shift:] |= gains[:-shift] > 0
+        near[:-shift] |= gains[shift:] > 0
+    split = np.where(near, AUTO_KNOTS_PER_INTERVAL[-1], counts)
+    independent = split.sum() + (split - 1).sum() * problem.dof
+    return split if independent <= most_independent else None
 
 
 def _next_spans_per_interval(problem: PlanProblem, reached: Evaluation, counts: np.ndarray) -> np.ndarray | None:

@@ -124,7 +124,9 @@ class SolverSettings:
 
 @dataclass(frozen=True)
 class SqpOutcome:
-    """What one solve returned: span lengths (S,) [s] and knot positions (S + 1, K) [rad]."""
+    """What one solve returned: span lengths (S,) [s] and knot positions (S + 1, K) [rad]; position_multipliers
+    (S, K): each span's and joint's sum of the last QP's multipliers on its Bézier position rows, the objective's
+    gain per unit of position range (limit ratio) those rows would give up (0 where none was active)."""
 
     spans: np.ndarray
     knot_positions: np.ndarray
@@ -132,6 +134,7 @@ class SqpOutcome:
     iterations: int
     return_status: SolverStatus
     solve_ms: float
+    position_multipliers: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -352,6 +355,7 @@ class SqpSolver:
             # answer (measured: a 1,000-waypoint path ended its 60 iterations 1e-6 of a range outside and was
             # planned again with more spans, 253 s in all; its one-span solve took 50 s)
             current = inside
+        position_rows = np.flatnonzero(kernel.ROW_LIMIT == 0)
         return SqpOutcome(
             spans=current.spans,
             knot_positions=current.positions,
@@ -359,6 +363,10 @@ class SqpSolver:
             iterations=iteration,
             return_status=status,
             solve_ms=(time.perf_counter() - start) * 1e3,
+            position_multipliers=(
+                np.zeros((layout.n_spans, layout.dof)) if multipliers is None
+                else np.abs(multipliers[:, :, position_rows]).sum(axis=2)
+            ),
         )
 
 

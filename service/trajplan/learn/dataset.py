@@ -272,7 +272,8 @@ def ground_truth(
     first: dict[str, Any] = {}
     for number, start in enumerate(starts):
         try:
-            result = plan(problem, cache, initial_intervals=start)  # a perturbed heuristic start is still one
+            # a perturbed heuristic start is still one; the labels are one-span interval shapes: no pressed split
+            result = plan(problem, cache, initial_intervals=start, split_pressed=False)
         except TrajplanError:
             continue
         except ValueError:

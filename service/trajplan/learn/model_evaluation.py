@@ -183,7 +183,7 @@ def _heuristic_plan(problem: PlanProblem, cache: SqpSolver) -> dict[str, Any]:
     """Planning time [ms], iterations, objective and status from the heuristic start (a TrajplanError is
     recorded with its message)."""
     try:
-        heuristic = plan(problem, cache)
+        heuristic = plan(problem, cache, split_pressed=False)  # to the dataset's one-span optimum, as its labels
     except TrajplanError as error:
         return {"heuristic_ms": np.nan, "heuristic_iterations": -1, "heuristic_objective": np.nan,
                 "heuristic_status": f"error: {error}"}
@@ -197,7 +197,8 @@ def _model_plans(problem: PlanProblem, cache: SqpSolver, start: np.ndarray | Non
     and then plans from the heuristic start, as in the service), and of the model start alone, not refined."""
     row: dict[str, Any] = {}
     try:
-        refined = plan(problem, cache, initial_intervals=start, warm_start="model", inference_ms=inference_ms)
+        refined = plan(problem, cache, initial_intervals=start, warm_start="model", inference_ms=inference_ms,
+                       split_pressed=False)
         row.update(model_ms=refined.timings_ms["total"], model_iterations=refined.iterations,
                    model_objective=refined.objective, model_status=refined.status,
                    model_fallback=refined.warm_start != "model")
