@@ -1,5 +1,5 @@
 """What the SQP's early stops save: `python bench/early_stop.py [--cases N] [--lengths 6,12,24,48] [--seed S]
-[--stop final|stall|hessian] [--kinds walk,tool] [--knots-per-interval M]`.
+[--stop final|stall|hessian|split] [--kinds walk,tool] [--knots-per-interval M]`.
 
 Plans every seeded case twice in this process, alternating which goes first. `--stop final` (the default): with
 the final-step stop and with `final_step_tolerance=0` (the solve then ends only at a QP that predicts less than
@@ -7,7 +7,9 @@ the final-step stop and with `final_step_tolerance=0` (the solve then ends only 
 with the default `SolverSettings` and with `stall_tolerance=None` (the slow phase runs to convergence).
 `--stop hessian` (no stop: the same comparison for the sparse QP's Hessian): `reduced_hessian_up_to=400` (the
 banded reduced Hessian) against the default (the span blocks clipped one by one); it acts from `condense_below`
-spans on (tool paths of 200 waypoints, `--knots-per-interval 1` to compare one plan each). Prints, per
+spans on (tool paths of 200 waypoints, `--knots-per-interval 1` to compare one plan each). `--stop split` (no
+stop either): the planner's pressed split (`plan(split_pressed=True)`, the default) against the one-span plans
+(`split_pressed=False`); "ended sooner" then counts plans with fewer iterations. Prints, per
 path kind and length, the median iterations, the median SQP and plan times [ms] of both, the total SQP time [ms]
 (a stop that ends a few long solves shows there), how many solves ended sooner, and the relative objective
 difference (early − full) / full. Cases are the
@@ -31,9 +33,13 @@ from trajplan.errors import InfeasibleProblem
 from trajplan.learn.dataset import tool_path
 
 
-def _timed(problem: PlanProblem, solver: SqpSolver, knots_per_interval: int | None) -> tuple[PlanResult, float]:
+def _timed(
+    problem: PlanProblem, solver: SqpSolver, knots_per_interval: int | None, split_pressed: bool
+) -> tuple[PlanResult, float]:
     began = time.process_time()
-    result = plan(problem, solver, include_samples=False, knots_per_interval=knots_per_interval)
+    result = plan(
+        problem, solver, include_samples=False, knots_per_interval=knots_per_interval, split_pressed=split_pressed
+    )
     return result, (time.process_time() - began) * 1e3
 
 
@@ -42,7 +48,7 @@ def main() -> None:
     parser.add_argument("--cases", type=int, default=40)
     parser.add_argument("--lengths", default="6,12,24,48")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--stop", choices=("final", "stall", "hessian"), default="final")
+    parser.add_argument("--stop", choices=("final", "stall", "hessian", "split"), default="final")
     parser.add_argument("--kinds", default="walk,tool")
     parser.add_argument("--knots-per-interval", type=int, default=None, help="default: the planner's choice")
     args = parser.parse_args()
@@ -52,14 +58,17 @@ def main() -> None:
         early = SolverSettings(stall_tolerance=None)
     elif args.stop == "stall":
         full, early = SolverSettings(stall_tolerance=None), SolverSettings()
-    else:
+    elif args.stop == "hessian":
         full, early = SolverSettings(), SolverSettings(reduced_hessian_up_to=400)
+    else:
+        full, early = SolverSettings(), SolverSettings()
+    split = {"full": args.stop != "split", "early": True}
     solvers = {"full": SqpSolver(full), "early": SqpSolver(early)}
     solvers["early"].warm_up()
     print(f"# the {args.stop} stop, {args.cases} cases per kind and length, seed {args.seed}, knots per interval "
           f"{args.knots_per_interval or 'auto'}; process time (hessian: full = per-block, early = banded reduced)")
     print("| paths | I | iterations median, full → early | SQP median ms | plan median ms | SQP total ms "
-          "| ended sooner | objective (early − full) / full: median, max |")
+          "| ended sooner | objective (early − full) / full: median, min, max |")
     print("|---|---|---|---|---|---|---|---|")
     for kind in args.kinds.split(","):
         for n_waypoints in (int(x) for x in args.lengths.split(",")):
@@ -71,7 +80,9 @@ def main() -> None:
                 problem = PlanProblem.create(profile, waypoints, float(rng.uniform(0, 0.95)))
                 order = ("full", "early") if case % 2 else ("early", "full")
                 try:
-                    runs = {name: _timed(problem, solvers[name], args.knots_per_interval) for name in order}
+                    runs = {
+                        name: _timed(problem, solvers[name], args.knots_per_interval, split[name]) for name in order
+                    }
                 except InfeasibleProblem:
                     continue
                 for name, (result, plan_ms) in runs.items():
@@ -83,7 +94,7 @@ def main() -> None:
             print(f"| {kind} | {n_waypoints} | {medians[0][0]:g} → {medians[0][1]:g} | "
                   f"{medians[1][0]:.2f} → {medians[1][1]:.2f} | {medians[2][0]:.2f} → {medians[2][1]:.2f} | "
                   f"{converged[:, 1].sum():.0f} → {stopped[:, 1].sum():.0f} | {sooner}/{len(gap)} | "
-                  f"{np.median(gap):.1e}, {gap.max():.1e} |", flush=True)
+                  f"{np.median(gap):.1e}, {gap.min():.1e}, {gap.max():.1e} |", flush=True)
 
 
 if __name__ == "__main__":
