@@ -217,8 +217,8 @@ def _refine(
     trajectory keeps every limit, with the spans `_next_spans_per_interval` adds (a retry starts with its inner
     knots pulled inside the position ranges); once one keeps them, with `split_pressed`, once more from it with the
     spans `_pressed_spans_per_interval` adds where it presses a position range. A solve replaces the best when it
-    converged (but the pressed retry's only when it is no worse), is no worse, or the best breaks a limit (the
-    start's trajectory is built only for that comparison).
+    converged, is no worse, or the best breaks a limit (the start's trajectory is built only for that comparison);
+    the pressed retry's only when it is lower.
     Raises DeadlineExceeded (the deadline stopped it first) or InfeasibleProblem when none keeps the limits."""
     iterations, sqp_ms = 0, 0.0
     status, solver_status = PlanStatus.FEASIBLE, SolverStatus.NOT_REFINED
@@ -238,9 +238,13 @@ def _refine(
         iterations, sqp_ms = iterations + outcome.iterations, sqp_ms + outcome.solve_ms
         reached = evaluate_knots(problem, times_from_intervals(outcome.spans), outcome.knot_positions, counts)
         candidate = _repaired(problem, reached)
-        accepted = candidate is not None and (
-            (outcome.converged and not pressed) or _no_worse(candidate, best or start.evaluation)
-        )
+        if pressed:  # from a plan inside every limit: kept only where it is lower (a deadline may stop it at once)
+            accepted = (
+                candidate is not None and best is not None and candidate.within_limits
+                and candidate.objective < best.objective
+            )
+        else:
+            accepted = candidate is not None and (outcome.converged or _no_worse(candidate, best or start.evaluation))
         if accepted or not pressed:  # a pressed retry that did not improve leaves the plan and its status as they were
             solver_status = outcome.return_status
         if accepted:
