@@ -87,13 +87,16 @@ HASH_DECIMALS = 6
 
 
 def ground_truth_solver(**changes: Any) -> dict[str, Any]:
-    """The SQP settings that make a dataset's ground truth: the defaults, but converged fully (no stall stop)."""
-    return asdict(SolverSettings(**{"stall_tolerance": None, **changes}))
+    """The SQP settings that make a dataset's ground truth: the defaults, but converged fully (no stall stop), and
+    QPs with free knot positions condensed only up to 64 variables, as when the datasets were made (the default is
+    200 since session 14; the labels are one-span plans, where it does not act, but a retry on more spans is tried
+    first and its engine is part of what a dataset is)."""
+    return asdict(SolverSettings(**{"stall_tolerance": None, "condense_free_below": 64, **changes}))
 
 
 # The value each solver option added since datasets were first stored had before it existed (None: no slow-phase
-# stall), so that a stored dataset's settings still match when it is continued.
-_SOLVER_BEFORE_ITS_OPTIONS: dict[str, Any] = {"stall_tolerance": None}
+# stall; 0: no banded reduced Hessian), so that a stored dataset's settings still match when it is continued.
+_SOLVER_BEFORE_ITS_OPTIONS: dict[str, Any] = {"stall_tolerance": None, "reduced_hessian_up_to": 0}
 
 
 @dataclass(frozen=True)
