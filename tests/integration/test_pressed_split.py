@@ -6,34 +6,23 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from seeded_paths import bench_tool_paths
 from trajplan.core import planner
 from trajplan.core.evaluate import evaluate
 from trajplan.core.planner import plan
-from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import RobotProfile
 from trajplan.core.sqp import SolverSettings, SqpSolver
 from trajplan.core.warm_start import heuristic_time_law
-from trajplan.learn.dataset import tool_path
 
 from tests.evaluator import check_response
 
 SOLVER = SqpSolver()
 
 
-def _tool_paths(gen3: RobotProfile, n_waypoints: int, count: int) -> list[PlanProblem]:
-    """`bench/core_solve.py`'s first `count` tool paths of `n_waypoints` (seed 0)."""
-    rng = np.random.default_rng(n_waypoints)
-    problems = []
-    for _ in range(count):
-        waypoints = tool_path(gen3, rng, n_waypoints)[0]
-        problems.append(PlanProblem.create(gen3, waypoints, float(rng.uniform(0, 0.95))))
-    return problems
-
-
 def test_pressed_plans_are_split_where_it_pays_and_never_worse(gen3: RobotProfile) -> None:
     """Ten 24-waypoint tool paths (measured: six split, 0.3–8.4 % lower; the others unchanged)."""
     split_gains = []
-    for problem in _tool_paths(gen3, 24, 10):
+    for problem in bench_tool_paths(gen3, 24, 10):
         one_span = plan(problem, SOLVER, include_samples=False, split_pressed=False)
         result = plan(problem, SOLVER, include_samples=False)
         assert result.objective <= one_span.objective * (1 + 1e-9)
@@ -47,7 +36,7 @@ def test_pressed_plans_are_split_where_it_pays_and_never_worse(gen3: RobotProfil
 
 
 def test_no_split_without_active_position_rows_or_after_a_split(gen3: RobotProfile) -> None:
-    problem = _tool_paths(gen3, 24, 1)[0]
+    problem = bench_tool_paths(gen3, 24, 1)[0]
     best = evaluate(problem, heuristic_time_law(problem).intervals)
     ones = np.ones(problem.n_waypoints - 1, dtype=np.int64)
     quiet = np.zeros((problem.n_waypoints - 1, problem.dof))
@@ -59,7 +48,7 @@ def test_no_split_without_active_position_rows_or_after_a_split(gen3: RobotProfi
 def test_the_split_is_bounded_by_the_condensed_size(gen3: RobotProfile, n_waypoints: int) -> None:
     """With the condensed QP's bound at the one-span size no split fits: every plan keeps one span an interval."""
     bounded = SqpSolver(SolverSettings(condense_free_below=n_waypoints - 1))
-    for problem in _tool_paths(gen3, n_waypoints, 6):
+    for problem in bench_tool_paths(gen3, n_waypoints, 6):
         one_span = plan(problem, SOLVER, include_samples=False, split_pressed=False)
         if len(one_span.knots) == n_waypoints - 1 + 11:  # one span an interval: 2·6 end knots + I − 2 inner ones
             assert len(plan(problem, bounded, include_samples=False).knots) == len(one_span.knots)

@@ -7,33 +7,22 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from seeded_paths import bench_tool_paths
 from trajplan.core import condensed_qp, sqp
 from trajplan.core.planner import plan
-from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import RobotProfile
 from trajplan.core.spline import times_from_intervals
 from trajplan.core.sqp import SolverSettings, SqpSolver
 from trajplan.core.warm_start import heuristic_time_law
-from trajplan.learn.dataset import tool_path
 
 from tests.evaluator import check_response
 
 SPARSE = {"condense_below": 0, "condense_free_below": 0}
 
 
-def _tool_paths(gen3: RobotProfile, n_waypoints: int, count: int) -> list[PlanProblem]:
-    """`bench/core_solve.py`'s first `count` tool paths of `n_waypoints` (seed 0)."""
-    rng = np.random.default_rng(n_waypoints)
-    problems = []
-    for _ in range(count):
-        waypoints = tool_path(gen3, rng, n_waypoints)[0]
-        problems.append(PlanProblem.create(gen3, waypoints, float(rng.uniform(0, 0.95))))
-    return problems
-
-
 @pytest.mark.parametrize("case", range(3))
 def test_the_banded_hessian_is_convex_and_bounds_the_clipped_one(gen3: RobotProfile, case: int) -> None:
-    problem = _tool_paths(gen3, 40, 3)[case]
+    problem = bench_tool_paths(gen3, 40, 3)[case]
     scaling = sqp._Scaling(problem)
     layout = sqp._Layout.create(problem.dof, np.ones(problem.n_waypoints - 1, dtype=np.int64))
     spans = np.diff(times_from_intervals(heuristic_time_law(problem).intervals))
@@ -58,7 +47,7 @@ def test_the_reduced_hessian_takes_fewer_iterations_to_the_same_optimum(gen3: Ro
     per_block = SqpSolver(SolverSettings(**SPARSE))
     reduced = SqpSolver(SolverSettings(reduced_hessian_up_to=400, **SPARSE))
     iterations = {"per_block": 0, "reduced": 0}
-    for problem in _tool_paths(gen3, 40, 6):
+    for problem in bench_tool_paths(gen3, 40, 6):
         before = plan(problem, per_block, include_samples=False, knots_per_interval=1)
         after = plan(problem, reduced, include_samples=False, knots_per_interval=1)
         assert after.objective <= before.objective * (1 + 1e-5)
