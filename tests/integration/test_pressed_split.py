@@ -4,6 +4,8 @@ the first-order estimate (the position rows' multipliers times the room the hull
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 from seeded_paths import bench_tool_paths
@@ -52,3 +54,32 @@ def test_the_split_is_bounded_by_the_condensed_size(gen3: RobotProfile, n_waypoi
         one_span = plan(problem, SOLVER, include_samples=False, split_pressed=False)
         if len(one_span.knots) == n_waypoints - 1 + 11:  # one span an interval: 2·6 end knots + I − 2 inner ones
             assert len(plan(problem, bounded, include_samples=False).knots) == len(one_span.knots)
+
+
+class _RetryOutOfTime(SqpSolver):
+    """Every solve after the first starts past its deadline (as a request whose time ran out in the first)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls = 0
+
+    def solve(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        self.calls += 1
+        if self.calls > 1:
+            args = (*args[:4], time.monotonic() - 1.0)
+            kwargs.pop("deadline", None)
+        return super().solve(*args, **kwargs)
+
+
+def test_a_split_the_deadline_stops_at_once_leaves_the_one_span_plan(gen3: RobotProfile) -> None:
+    for problem in bench_tool_paths(gen3, 24, 10):
+        one_span = plan(problem, SOLVER, include_samples=False, split_pressed=False)
+        solver = _RetryOutOfTime()
+        result = plan(problem, solver, include_samples=False)
+        if solver.calls > 1:  # it was to be split
+            break
+    else:
+        pytest.fail("no path of ten was split")
+    assert result.objective == one_span.objective
+    assert len(result.knots) == len(one_span.knots)
+    assert (result.status, result.solver_status) == (one_span.status, one_span.solver_status)

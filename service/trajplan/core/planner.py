@@ -241,7 +241,7 @@ def _refine(
         if pressed:  # from a plan inside every limit: kept only where it is lower (a deadline may stop it at once)
             accepted = (
                 candidate is not None and best is not None and candidate.within_limits
-                and candidate.objective < best.objective
+                and candidate.objective < best.objective * (1 - _PRESSED_LOWER)
             )
         else:
             accepted = candidate is not None and (outcome.converged or _no_worse(candidate, best or start.evaluation))
@@ -286,6 +286,7 @@ def _unrefined(problem: PlanProblem, initial: Evaluation) -> _Refinement:
 _SPLIT_NEIGHBOURS = 1  # intervals on each side of one that left a position range, split with it
 _PRESSED_GAIN = 3e-3  # a one-span plan is planned again on more spans where that would gain this much (relative)
 _PRESSED_SAMPLES = 41  # per interval, where the curve's own distance from a position limit is measured
+_PRESSED_LOWER = 1e-9  # the split plan replaces the one-span plan where lower by more than rounding (the same curve)
 
 
 def _pressed_spans_per_interval(
