@@ -13,9 +13,10 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 from trajplan.core.robot import DEFAULT_ROBOT, RobotRegistry
 
 MIB = 1024 * 1024
-# From how many waypoints "auto" takes the shipped model's start: where v6's was measured faster than the
-# heuristic's through the service (`python bench/service_warm_start.py`: 0.83-0.90x at 12-20, 1.05-1.17x at 28-36,
-# 1.02-1.49x at 48-128 waypoints, inference included; v5's, v4's and v3's the same way; README "Learned warm start")
+# From how many waypoints "auto" takes the shipped model's start: where v7's was measured faster than the
+# heuristic's through the service (`python bench/service_warm_start.py`: 0.87-0.96x at 12-20, 1.07-1.22x at 28-36,
+# 1.06-1.48x at 48-128 waypoints, inference included; v6's, v5's, v4's and v3's the same way; README "Learned warm
+# start")
 AUTO_MODEL_MIN_WAYPOINTS = 28
 
 
