@@ -283,7 +283,18 @@ def _unrefined(problem: PlanProblem, initial: Evaluation) -> _Refinement:
     return _Refinement(initial, PlanStatus.FEASIBLE, SolverStatus.NOT_REFINED, 0, 0.0)
 
 
-_SPLIT_NEIGHBOURS = 1  # intervals on each side of one that left a position range, split with it
+_SPLIT_NEIGHBOURS = 1  # intervals on each side of one that left (or presses) a position range, split with it
+
+
+def _with_neighbours(intervals: np.ndarray) -> np.ndarray:
+    """The boolean mask (I − 1,) of `intervals` widened by `_SPLIT_NEIGHBOURS` on each side."""
+    near = intervals.copy()
+    for shift in range(1, _SPLIT_NEIGHBOURS + 1):
+        near[shift:] |= intervals[:-shift]
+        near[:-shift] |= intervals[shift:]
+    return near
+
+
 _PRESSED_GAIN = 3e-3  # a one-span plan is planned again on more spans where that would gain this much (relative)
 _PRESSED_SAMPLES = 41  # per interval, where the curve's own distance from a position limit is measured
 _PRESSED_LOWER = 1e-9  # the split plan replaces the one-span plan where lower by more than rounding (the same curve)
@@ -312,11 +323,7 @@ def _pressed_spans_per_interval(
     gains = np.sum(position_multipliers[:, bounded] * room, axis=1)
     if gains.sum() < _PRESSED_GAIN * abs(best.objective):
         return None
-    near = gains > 0
-    for shift in range(1, _SPLIT_NEIGHBOURS + 1):
-        near[shift:] |= gains[:-shift] > 0
-        near[:-shift] |= gains[shift:] > 0
-    split = np.where(near, AUTO_KNOTS_PER_INTERVAL[-1], counts)
+    split = np.where(_with_neighbours(gains > 0), AUTO_KNOTS_PER_INTERVAL[-1], counts)
     independent = split.sum() + (split - 1).sum() * problem.dof
     return split if independent <= most_independent else None
 
@@ -330,11 +337,7 @@ def _next_spans_per_interval(problem: PlanProblem, reached: Evaluation, counts: 
     most = AUTO_KNOTS_PER_INTERVAL[-1]
     everywhere = np.maximum(counts, most)
     if np.all(counts == DEFAULT_KNOTS_PER_INTERVAL):
-        outside = interval_position_ratios(problem, reached) > 1.0 + _POSITION_TOLERANCE
-        near = outside.copy()
-        for shift in range(1, _SPLIT_NEIGHBOURS + 1):
-            near[shift:] |= outside[:-shift]
-            near[:-shift] |= outside[shift:]
+        near = _with_neighbours(interval_position_ratios(problem, reached) > 1.0 + _POSITION_TOLERANCE)
         if near.any():
             return np.where(near, everywhere, counts)
     return None if np.array_equal(everywhere, counts) else everywhere
