@@ -32,6 +32,17 @@ from trajplan.core.sqp import SolverSettings, SqpSolver
 from trajplan.errors import InfeasibleProblem
 from trajplan.learn.dataset import tool_path
 
+# --stop: the "full" run's settings, the "early" run's, and whether the "full" run splits pressed plans (the
+# "early" run always does, as the planner's default)
+_COMPARISONS: dict[str, tuple[SolverSettings, SolverSettings, bool]] = {
+    "final": (
+        SolverSettings(final_step_tolerance=0.0, stall_tolerance=None), SolverSettings(stall_tolerance=None), True
+    ),
+    "stall": (SolverSettings(stall_tolerance=None), SolverSettings(), True),
+    "hessian": (SolverSettings(), SolverSettings(reduced_hessian_up_to=400), True),
+    "split": (SolverSettings(), SolverSettings(), False),
+}
+
 
 def _timed(
     problem: PlanProblem, solver: SqpSolver, knots_per_interval: int | None, split_pressed: bool
@@ -48,25 +59,17 @@ def main() -> None:
     parser.add_argument("--cases", type=int, default=40)
     parser.add_argument("--lengths", default="6,12,24,48")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--stop", choices=("final", "stall", "hessian", "split"), default="final")
+    parser.add_argument("--stop", choices=tuple(_COMPARISONS), default="final")
     parser.add_argument("--kinds", default="walk,tool")
     parser.add_argument("--knots-per-interval", type=int, default=None, help="default: the planner's choice")
     args = parser.parse_args()
     profile = load_profile("kinova_gen3_6dof")
-    if args.stop == "final":
-        full = SolverSettings(final_step_tolerance=0.0, stall_tolerance=None)
-        early = SolverSettings(stall_tolerance=None)
-    elif args.stop == "stall":
-        full, early = SolverSettings(stall_tolerance=None), SolverSettings()
-    elif args.stop == "hessian":
-        full, early = SolverSettings(), SolverSettings(reduced_hessian_up_to=400)
-    else:
-        full, early = SolverSettings(), SolverSettings()
-    split = {"full": args.stop != "split", "early": True}
+    full, early, full_splits = _COMPARISONS[args.stop]
+    split = {"full": full_splits, "early": True}
     solvers = {"full": SqpSolver(full), "early": SqpSolver(early)}
     solvers["early"].warm_up()
-    print(f"# the {args.stop} stop, {args.cases} cases per kind and length, seed {args.seed}, knots per interval "
-          f"{args.knots_per_interval or 'auto'}; process time (hessian: full = per-block, early = banded reduced)")
+    print(f"# --stop {args.stop}, {args.cases} cases per kind and length, seed {args.seed}, knots per interval "
+          f"{args.knots_per_interval or 'auto'}; process time")
     print("| paths | I | iterations median, full → early | SQP median ms | plan median ms | SQP total ms "
           "| ended sooner | objective (early − full) / full: median, min, max |")
     print("|---|---|---|---|---|---|---|---|")

@@ -355,7 +355,6 @@ class SqpSolver:
             # answer (measured: a 1,000-waypoint path ended its 60 iterations 1e-6 of a range outside and was
             # planned again with more spans, 253 s in all; its one-span solve took 50 s)
             current = inside
-        position_rows = np.flatnonzero(kernel.ROW_LIMIT == 0)
         return SqpOutcome(
             spans=current.spans,
             knot_positions=current.positions,
@@ -365,9 +364,12 @@ class SqpSolver:
             solve_ms=(time.perf_counter() - start) * 1e3,
             position_multipliers=(
                 np.zeros((layout.n_spans, layout.dof)) if multipliers is None
-                else np.abs(multipliers[:, :, position_rows]).sum(axis=2)
+                else np.abs(multipliers[:, :, _POSITION_HULL_ROWS]).sum(axis=2)
             ),
         )
+
+
+_POSITION_HULL_ROWS = np.flatnonzero(kernel.ROW_LIMIT == 0)  # the kernel rows bounded by a position range
 
 
 def _stalled(history: list[float], steps: int, tolerance: float) -> bool:

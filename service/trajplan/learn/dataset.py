@@ -89,8 +89,8 @@ HASH_DECIMALS = 6
 def ground_truth_solver(**changes: Any) -> dict[str, Any]:
     """The SQP settings that make a dataset's ground truth: the defaults, but converged fully (no stall stop), and
     QPs with free knot positions condensed only up to 64 variables, as when the datasets were made (the default is
-    200 since session 14; the labels are one-span plans, where it does not act, but a retry on more spans is tried
-    first and its engine is part of what a dataset is)."""
+    200 since session 14). The labels are one-span plans, where that bound does not act, but a path whose one-span
+    plan leaves a position range is retried on more spans, and that retry's engine is part of what a dataset is."""
     return asdict(SolverSettings(**{"stall_tolerance": None, "condense_free_below": 64, **changes}))
 
 
