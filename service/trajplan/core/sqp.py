@@ -918,16 +918,10 @@ def _condensed_step(
     qp_hessian = np.zeros((n_u + 1, n_u + 1))
     qp_hessian[:-1, :-1] = hessian_u
     qp_hessian[-1, -1] = max(_ELASTIC_CURVATURE * float(np.abs(np.diagonal(hessian_u)).max(initial=0.0)), 1e-8)
-    sense = np.zeros(upper.size, np.int32)  # DAQP's working set starts empty: starting it from the last QP's
-    # active rows (sense bit 1) was no faster (median 1.03× the time, 6 tool paths of 48 waypoints)
-    arguments = (qp_hessian, np.append(system.cost, ELASTIC_PRICE), rows, upper, lower, sense)
-    x_u, _, exitflag, info = daqp.solve(*arguments)
-    if exitflag < 0:  # a degenerate active set cycles: proximal iterations resolve it (measured on 48 waypoints)
-        x_u, _, exitflag, info = daqp.solve(*arguments, eps_prox=1e-6)
-    if exitflag < 0:
+    solved = _dense_qp(qp_hessian, np.append(system.cost, ELASTIC_PRICE), rows, upper, lower)
+    if solved is None:
         return None
-    step_u = np.asarray(x_u)[:-1]
-    dual = np.asarray(info["lam"])
+    step_u, dual = solved[0][:-1], solved[1]
     hull_multiplier = np.maximum(dual[n_u + 1 : n_u + 1 + m], 0.0)
     step_multipliers = np.zeros((layout.n_spans, layout.dof, kernel.N_ROWS))
     step_multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] = hull_multiplier * screen.sign
@@ -948,6 +942,61 @@ def _condensed_step(
         x, _variable_scale(scaling, layout, current), slope, change, step_multipliers, largest, screen.active,
         screen.knots, float(step_u @ system.hessian @ step_u),
     )
+
+
+_LAZY_SLACK = 0.2  # rows with less slack than this at x = 0 (limit units) enter DAQP's first solve
+_LAZY_ROUNDS = 8  # rounds of adding the rows a solution violates, before every row is given to DAQP at once
+_LAZY_TOLERANCE = 1e-6  # a row left out counts as kept up to this (DAQP's own primal tolerance)
+
+
+def _dense_qp(
+    hessian: np.ndarray, cost: np.ndarray, rows: np.ndarray, upper: np.ndarray, lower: np.ndarray
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """min ½xᵀHx + cᵀx over lower ≤ (x, rows·x) ≤ upper by DAQP: the solution x (n,) and the multipliers (n + m,)
+    of the simple bounds, then of the rows (m, n); None when DAQP fails.
+
+    The rows go to DAQP lazily: first those with less than `_LAZY_SLACK` of slack at x = 0, then, round by round,
+    those the last solution violates, each round's working set started from the last one's active set. A solution
+    that keeps every row solves the full QP (the rows left out are inactive there, their multipliers 0), so the
+    answer is the same; DAQP's time grows with the rows it holds, most of them far from their bound (a screened
+    row needs only half its limit): measured against every row at once (bench/RESULTS.md, session 15), the same
+    plans in 0.91× the time at 48 waypoints, 0.83× at 96, 0.79× at 24 waypoints with 2 spans an interval."""
+    n, m = hessian.shape[0], rows.shape[0]
+    row_upper, row_lower = upper[n:], lower[n:]
+    working = np.minimum(row_upper, -row_lower) < _LAZY_SLACK  # (m,) the rows DAQP holds
+    multipliers = np.zeros(n + m)  # the last round's, over every bound and row
+    for _ in range(_LAZY_ROUNDS):
+        held = np.concatenate([np.ones(n, dtype=bool), working])
+        solved = _daqp(hessian, cost, rows[working], upper[held], lower[held], multipliers[held])
+        if solved is None:
+            return None
+        x, held_multipliers = solved
+        multipliers[:] = 0.0
+        multipliers[held] = held_multipliers
+        values = rows @ x
+        violated = ~working & ((values > row_upper + _LAZY_TOLERANCE) | (values < row_lower - _LAZY_TOLERANCE))
+        if not violated.any():
+            return x, multipliers
+        working |= violated
+    return _daqp(hessian, cost, rows, upper, lower, multipliers)
+
+
+def _daqp(
+    hessian: np.ndarray, cost: np.ndarray, rows: np.ndarray, upper: np.ndarray, lower: np.ndarray,
+    start: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """One DAQP solve: x and the multipliers of the simple bounds then the rows; None when it fails. The working set
+    starts at the bounds and rows whose multiplier in `start` is nonzero (negative: at the lower side). A QP's
+    first round starts empty: starting it from the last SQP iteration's active rows was no faster (median 1.03×
+    the time, 6 tool paths of 48 waypoints, session 8)."""
+    sense = np.where(start > 0, 1, np.where(start < 0, 3, 0)).astype(np.int32)
+    arguments = (hessian, cost, np.ascontiguousarray(rows), upper, lower, sense)
+    x, _, exitflag, info = daqp.solve(*arguments)
+    if exitflag < 0:  # a degenerate active set cycles: proximal iterations resolve it (measured on 48 waypoints)
+        x, _, exitflag, info = daqp.solve(*arguments, eps_prox=1e-6)
+    if exitflag < 0:
+        return None
+    return np.asarray(x), np.asarray(info["lam"])
 
 
 def _row_derivatives(scaling: _Scaling, current: _Iterate, screen: _Screen) -> np.ndarray:
