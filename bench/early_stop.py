@@ -1,5 +1,5 @@
 """What the SQP's early stops save: `python bench/early_stop.py [--cases N] [--lengths 6,12,24,48] [--seed S]
-[--stop final|stall|hessian|split] [--kinds walk,tool] [--knots-per-interval M]`.
+[--stop final|stall|hessian|split|condense] [--kinds walk,tool] [--knots-per-interval M]`.
 
 Plans every seeded case twice in this process, alternating which goes first. `--stop final` (the default): with
 the final-step stop and with `final_step_tolerance=0` (the solve then ends only at a QP that predicts less than
@@ -9,7 +9,9 @@ with the default `SolverSettings` and with `stall_tolerance=None` (the slow phas
 banded reduced Hessian) against the default (the span blocks clipped one by one); it acts from `condense_below`
 spans on (tool paths of 200 waypoints, `--knots-per-interval 1` to compare one plan each). `--stop split` (no
 stop either): the planner's pressed split (`plan(split_pressed=True)`, the default) against the one-span plans
-(`split_pressed=False`); "ended sooner" then counts plans with fewer iterations. Prints, per
+(`split_pressed=False`); "ended sooner" then counts plans with fewer iterations. `--stop condense` (no stop
+either): the default `condense_below` (160) against 100, its value up to session 14 (tool paths of 101–161
+waypoints are where they differ). Prints, per
 path kind and length, the median iterations, the median SQP and plan times [ms] of both, the total SQP time [ms]
 (a stop that ends a few long solves shows there), how many solves ended sooner, and the relative objective
 difference (early − full) / full. Cases are the
@@ -41,6 +43,7 @@ _COMPARISONS: dict[str, tuple[SolverSettings, SolverSettings, bool]] = {
     "stall": (SolverSettings(stall_tolerance=None), SolverSettings(), True),
     "hessian": (SolverSettings(), SolverSettings(reduced_hessian_up_to=400), True),
     "split": (SolverSettings(), SolverSettings(), False),
+    "condense": (SolverSettings(condense_below=100), SolverSettings(), True),
 }
 
 

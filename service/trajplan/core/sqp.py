@@ -95,7 +95,12 @@ class SolverSettings:
     # (`_final_step`).
     final_step_tolerance: float = 3e-4
     screen_threshold: float = 0.5  # rows at or above this fraction of their limit enter the QP
-    condense_below: int = 100  # QPs with at most this many independent variables are condensed (dense)
+    # QPs with at most this many independent variables are condensed (dense). Tool paths, planner's knots, against
+    # 100 (bench/RESULTS.md, session 15; interleaved, 10 paths each): 128 waypoints 0.36× the median time, 160
+    # 0.44×, the same plans or lower (one 7.8 % lower); 180 0.62×, two plans 0.2 and 0.9 % higher; 200 0.74×, but
+    # three plans 2–20 % higher: condensed, their one-span plans no longer leave a position range, so the planner
+    # no longer retries them on 2 spans an interval, which is what planned them lower
+    condense_below: int = 160
     # ... and at most this many where knot positions are variables too (more knots per interval). Tool paths at 2
     # spans an interval, condensed against sparse (bench/RESULTS.md, session 14): 12 waypoints (88 independent
     # variables) 5.8×, 24 (184) 2.9×, 30 (232) 1.2× faster, 36 (280) as fast, 48 (376) 3.4× slower. Up to session 13

@@ -88,10 +88,12 @@ HASH_DECIMALS = 6
 
 def ground_truth_solver(**changes: Any) -> dict[str, Any]:
     """The SQP settings that make a dataset's ground truth: the defaults, but converged fully (no stall stop), and
-    QPs with free knot positions condensed only up to 64 variables, as when the datasets were made (the default is
-    200 since session 14). The labels are one-span plans, where that bound does not act, but a path whose one-span
-    plan leaves a position range is retried on more spans, and that retry's engine is part of what a dataset is."""
-    return asdict(SolverSettings(**{"stall_tolerance": None, "condense_free_below": 64, **changes}))
+    QPs condensed only up to 100 variables, 64 with free knot positions, as when the datasets were made (the
+    defaults are 160 since session 15 and 200 since session 14). A path whose one-span plan leaves a position
+    range is retried on more spans, and that retry's engine is part of what a dataset is."""
+    return asdict(
+        SolverSettings(**{"stall_tolerance": None, "condense_below": 100, "condense_free_below": 64, **changes})
+    )
 
 
 # The value each solver option added since datasets were first stored had before it existed (None: no slow-phase
