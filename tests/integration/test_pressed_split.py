@@ -13,7 +13,7 @@ from trajplan.core import planner
 from trajplan.core.evaluate import evaluate
 from trajplan.core.planner import plan
 from trajplan.core.robot import RobotProfile
-from trajplan.core.sqp import SolverSettings, SqpSolver
+from trajplan.core.sqp import SqpSolver
 from trajplan.core.warm_start import heuristic_time_law
 
 from tests.evaluator import check_response
@@ -46,14 +46,28 @@ def test_no_split_without_active_position_rows_or_after_a_split(gen3: RobotProfi
     assert planner._pressed_spans_per_interval(problem, best, quiet + 1.0, ones * 2, 200) is None
 
 
-@pytest.mark.parametrize("n_waypoints", [12, 24])
-def test_the_split_is_bounded_by_the_condensed_size(gen3: RobotProfile, n_waypoints: int) -> None:
-    """With the condensed QP's bound at the one-span size no split fits: every plan keeps one span an interval."""
-    bounded = SqpSolver(SolverSettings(condense_free_below=n_waypoints - 1))
-    for problem in bench_tool_paths(gen3, n_waypoints, 6):
-        one_span = plan(problem, SOLVER, include_samples=False, split_pressed=False)
-        if len(one_span.knots) == n_waypoints - 1 + 11:  # one span an interval: 2·6 end knots + I − 2 inner ones
-            assert len(plan(problem, bounded, include_samples=False).knots) == len(one_span.knots)
+def test_past_the_condensed_size_only_a_large_estimate_splits(gen3: RobotProfile) -> None:
+    """The estimate is linear in the multipliers: the smallest uniform multiplier m₀ at which the split is asked for
+    puts the estimate at `_PRESSED_GAIN` (0.3 %). Where the split spline's QP would not be condensed, it is asked for
+    only from `_PRESSED_PAST_BOUND` (1 %) on: just below (f = 1 % / 0.3 %, 0.9 f m₀) not, just above (1.1 f m₀)
+    yes."""
+    problem = bench_tool_paths(gen3, 24, 1)[0]
+    best = evaluate(problem, heuristic_time_law(problem).intervals)
+    ones = np.ones(problem.n_waypoints - 1, dtype=np.int64)
+    uniform = np.ones((problem.n_waypoints - 1, problem.dof))
+
+    def asked(multiplier: float, most_independent: int) -> bool:
+        return planner._pressed_spans_per_interval(problem, best, multiplier * uniform, ones, most_independent) \
+            is not None
+
+    low, high = 1e-12, 1e6
+    assert not asked(low, 10**6) and asked(high, 10**6)
+    for _ in range(60):
+        middle = np.sqrt(low * high)
+        low, high = (low, middle) if asked(middle, 10**6) else (middle, high)
+    factor = planner._PRESSED_PAST_BOUND / planner._PRESSED_GAIN
+    assert asked(0.9 * factor * high, 10**6) and not asked(0.9 * factor * high, 0)
+    assert asked(1.1 * factor * high, 0)
 
 
 class _RetryOutOfTime(SqpSolver):

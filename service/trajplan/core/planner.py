@@ -298,6 +298,11 @@ def _with_neighbours(intervals: np.ndarray) -> np.ndarray:
 _PRESSED_GAIN = 3e-3  # a one-span plan is planned again on more spans where that would gain this much (relative)
 _PRESSED_SAMPLES = 41  # per interval, where the curve's own distance from a position limit is measured
 _PRESSED_LOWER = 1e-9  # the split plan replaces the one-span plan where lower by more than rounding (the same curve)
+# ... and where its QP is no longer condensed, only where the estimate is at least this. Condensed, 128–160-waypoint
+# one-span plans stay inside their ranges, and some were 18–28 % above the sparse engine's plans, which had left a
+# range and been retried on 2 spans; this bound restores those (bench/RESULTS.md, session 15). At 0.3 % one
+# 200-waypoint plan in 10 split 196 intervals: 9.6 % lower, 20 s instead of 2.7
+_PRESSED_PAST_BOUND = 1e-2
 
 
 def _pressed_spans_per_interval(
@@ -310,8 +315,9 @@ def _pressed_spans_per_interval(
     rows (`position_multipliers` (I − 1, K), gain per unit of limit ratio), and 1 − r the room between the curve
     itself (sampled) and the limit that its hull hides. None where nothing gains that much, where `counts` has more
     than one span somewhere, or where the split spline has more than `most_independent` spans and free positions
-    (its QP is no longer condensed: a retry of seconds at 200 waypoints). Measured on tool paths (bench/RESULTS.md,
-    session 14): where the estimate was ≥ 0.3 % the retry gained 0.3–8.4 %, where it was lower at most 0.46 %."""
+    (its QP is no longer condensed: a retry of seconds) unless the estimate is at least `_PRESSED_PAST_BOUND`.
+    Measured on tool paths (bench/RESULTS.md, session 14): where the estimate was ≥ 0.3 % the retry gained
+    0.3–8.4 %, where it was lower at most 0.46 %."""
     if not np.all(counts == DEFAULT_KNOTS_PER_INTERVAL) or not np.any(position_multipliers > 0):
         return None
     bounded = problem.limits.bounded
@@ -325,7 +331,9 @@ def _pressed_spans_per_interval(
         return None
     split = np.where(_with_neighbours(gains > 0), AUTO_KNOTS_PER_INTERVAL[-1], counts)
     independent = split.sum() + (split - 1).sum() * problem.dof
-    return split if independent <= most_independent else None
+    if independent > most_independent and gains.sum() < _PRESSED_PAST_BOUND * abs(best.objective):
+        return None
+    return split
 
 
 def _next_spans_per_interval(problem: PlanProblem, reached: Evaluation, counts: np.ndarray) -> np.ndarray | None:
