@@ -10,7 +10,7 @@ banded reduced Hessian) against the default (the span blocks clipped one by one)
 spans on (tool paths of 200 waypoints, `--knots-per-interval 1` to compare one plan each). `--stop split` (no
 stop either): the planner's pressed split (`plan(split_pressed=True)`, the default) against the one-span plans
 (`split_pressed=False`); "ended sooner" then counts plans with fewer iterations. `--stop condense` (no stop
-either): the default `condense_below` (160) against 100, its value up to session 14 (tool paths of 101–161
+either): the default `condense_below` (200) against 100, its value up to session 14 (tool paths of 102–201
 waypoints are where they differ). Prints, per
 path kind and length, the median iterations, the median SQP and plan times [ms] of both, the total SQP time [ms]
 (a stop that ends a few long solves shows there), how many solves ended sooner, and the relative objective

@@ -23,6 +23,12 @@ from trajplan_client import (
 
 WAYPOINTS = np.array([[0, 0, 0, 0, 0, 0], [0.6, 0.3, -0.4, 0.5, 0.2, 1.0], [1.2, -0.2, 0.3, 1.0, -0.4, 2.0]])
 REQUEST = PlanRequest(waypoints=WAYPOINTS, jerk_weight=0.5)
+# A 60-waypoint plan: a client descheduled on a busy machine for as long as a 3-waypoint plan takes (a few ms) found
+# that answer already there, inside its own 0.1 ms timeout (seen once, the tests beside a dataset generator)
+SLOW_REQUEST = PlanRequest(
+    waypoints=np.column_stack([0.8 * np.sin(np.linspace(0.0, 6.0, 60) + joint) for joint in range(6)]),
+    jerk_weight=0.5,
+)
 
 
 def test_plan_round_trip_passes_the_waypoints_and_rests_at_both_ends(client) -> None:
@@ -83,7 +89,7 @@ def test_the_servers_deadline_raises_deadline_exceeded(client) -> None:
 
 def test_the_clients_own_timeout_raises_deadline_exceeded(client) -> None:
     with pytest.raises(DeadlineExceeded):
-        client("plan", REQUEST, timeout_s=1e-4)
+        client("plan", SLOW_REQUEST, timeout_s=1e-4)
 
 
 def test_no_server_is_unavailable_after_the_bounded_retries(client, closed_port) -> None:

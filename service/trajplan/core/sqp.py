@@ -95,12 +95,13 @@ class SolverSettings:
     # (`_final_step`).
     final_step_tolerance: float = 3e-4
     screen_threshold: float = 0.5  # rows at or above this fraction of their limit enter the QP
-    # QPs with at most this many independent variables are condensed (dense). Tool paths, planner's knots, against
-    # 100 (bench/RESULTS.md, session 15; interleaved, 10 paths each): 128 waypoints 0.36× the median time, 160
-    # 0.44×, the same plans or lower (one 7.8 % lower); 180 0.62×, two plans 0.2 and 0.9 % higher; 200 0.74×, but
-    # three plans 2–20 % higher: condensed, their one-span plans no longer leave a position range, so the planner
-    # no longer retries them on 2 spans an interval, which is what planned them lower
-    condense_below: int = 160
+    # QPs with at most this many independent variables are condensed (dense). Tool paths, the planner's knots, against
+    # 100, its value up to session 14 (bench/RESULTS.md, session 15): the median plan 0.38× the time at 128
+    # waypoints, 0.49× at 160 (20 paths each), a median ratio of 0.80 at 200 (10 paths), objectives at most 0.9 %
+    # higher and up to 7.8 % lower; at 240 waypoints mixed (median ratio 0.90, the median time 1.9× higher).
+    # Condensed, more one-span plans stay inside their position ranges, so fewer are retried on 2 spans: the
+    # pressed split's bound (`planner._PRESSED_PAST_BOUND`) keeps the retries that planned some 18–28 % lower
+    condense_below: int = 200
     # ... and at most this many where knot positions are variables too (more knots per interval). Tool paths at 2
     # spans an interval, condensed against sparse (bench/RESULTS.md, session 14): 12 waypoints (88 independent
     # variables) 5.8×, 24 (184) 2.9×, 30 (232) 1.2× faster, 36 (280) as fast, 48 (376) 3.4× slower. Up to session 13
