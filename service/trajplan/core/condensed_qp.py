@@ -176,6 +176,26 @@ def _local_indices(
     return z_index, u_index, u_scale, local_offset
 
 
+# A span's knot-state variables are its two knots' velocities and accelerations: 2(s − 1) … 2s + 1
+_COUPLING_BAND = 3
+
+
+@njit(cache=True)
+def _banded_product(band: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """C X (n, m) for C (n, n) stored by diagonals, band (n, 2w + 1) with C[i, j] = band[i, j − i + w]."""
+    n, m = x.shape
+    width = (band.shape[1] - 1) // 2
+    out = np.zeros((n, m))
+    for i in range(n):
+        for d in range(-width, width + 1):
+            j = i + d
+            value = band[i, d + width]
+            if 0 <= j < n and value != 0.0:
+                for c in range(m):
+                    out[i, c] += value * x[j, c]
+    return out
+
+
 @njit(cache=True)
 def reduced_objective(
     spans: np.ndarray, sensitivity: np.ndarray, offset: np.ndarray, free_slot: np.ndarray,
@@ -189,7 +209,8 @@ def reduced_objective(
 
     Per joint, the local rows of W that are knot states are rows of X_k, so their part of the sum is X_kᵀ C_k X_k
     with C_k (n_z, n_z) banded, gathered from the blocks: one matrix product per joint, not one per span; the
-    span and free-position rows are unit vectors (scaled), added where they are."""
+    span and free-position rows are unit vectors (scaled), added where they are. C_k couples the states of one
+    span's two knots only (indices at most `_COUPLING_BAND` apart), so C_k X_k is a banded product."""
     n_spans, dof, n_u = spans.size, sensitivity.shape[0], sensitivity.shape[2]
     n_z = sensitivity.shape[1]
     hessian = np.zeros((n_u, n_u))
@@ -201,7 +222,7 @@ def reduced_objective(
         gradient[s] += through_duration * spans[s]
         gradients[s, 0] = spans[s]
     for k in range(dof):
-        coupling = np.zeros((n_z, n_z))
+        coupling = np.zeros((n_z, 2 * _COUPLING_BAND + 1))  # row za, column zb − za + band
         linear = np.zeros(n_z)  # Σ B o over the knot-state rows
         slope_rows = np.zeros(n_z)
         energy_rows = np.zeros(n_z)
@@ -221,7 +242,7 @@ def reduced_objective(
                     energy_rows[za] += energy_gradients[s, k, a]
                     for b in range(7):
                         if z_index[b] >= 0:
-                            coupling[za, z_index[b]] += block[a, b]
+                            coupling[za, z_index[b] - za + _COUPLING_BAND] += block[a, b]
                 elif u_index[a] >= 0:
                     ua, wa = u_index[a], u_scale[a]
                     cost[ua] += wa * block_offset
@@ -237,7 +258,7 @@ def reduced_objective(
                                 hessian[ua, j] += value
                                 hessian[j, ua] += value
         x = np.ascontiguousarray(sensitivity[k])
-        hessian += x.T @ (coupling @ x)
+        hessian += x.T @ _banded_product(coupling, x)
         cost += x.T @ linear
         gradient += x.T @ slope_rows
         gradients[:, 1 + k] += x.T @ energy_rows
