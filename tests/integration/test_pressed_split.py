@@ -13,7 +13,7 @@ from trajplan.core import planner
 from trajplan.core.evaluate import evaluate
 from trajplan.core.planner import plan
 from trajplan.core.robot import RobotProfile
-from trajplan.core.sqp import SqpSolver
+from trajplan.core.sqp import SolverSettings, SqpSolver
 from trajplan.core.warm_start import heuristic_time_law
 
 from tests.evaluator import check_response
@@ -42,32 +42,36 @@ def test_no_split_without_active_position_rows_or_after_a_split(gen3: RobotProfi
     best = evaluate(problem, heuristic_time_law(problem).intervals)
     ones = np.ones(problem.n_waypoints - 1, dtype=np.int64)
     quiet = np.zeros((problem.n_waypoints - 1, problem.dof))
-    assert planner._pressed_spans_per_interval(problem, best, quiet, ones, 200) is None
-    assert planner._pressed_spans_per_interval(problem, best, quiet + 1.0, ones * 2, 200) is None
+    assert planner._pressed_spans_per_interval(problem, best, quiet, ones, SolverSettings()) is None
+    assert planner._pressed_spans_per_interval(problem, best, quiet + 1.0, ones * 2, SolverSettings()) is None
 
 
 def test_past_the_condensed_size_only_a_large_estimate_splits(gen3: RobotProfile) -> None:
     """The estimate is linear in the multipliers: the smallest uniform multiplier m₀ at which the split is asked for
     puts the estimate at `_PRESSED_GAIN` (0.3 %). Where the split spline's QP would not be condensed, it is asked for
     only from `_PRESSED_PAST_BOUND` (1 %) on: just below (f = 1 % / 0.3 %, 0.9 f m₀) not, just above (1.1 f m₀)
-    yes."""
+    yes; and never where the one-span plan's own QP was not condensed either (a longer path, whose retry could take
+    minutes)."""
     problem = bench_tool_paths(gen3, 24, 1)[0]
     best = evaluate(problem, heuristic_time_law(problem).intervals)
     ones = np.ones(problem.n_waypoints - 1, dtype=np.int64)
     uniform = np.ones((problem.n_waypoints - 1, problem.dof))
+    roomy = SolverSettings(condense_free_below=10**6)
+    tight = SolverSettings(condense_free_below=0)
+    sparse = SolverSettings(condense_free_below=0, condense_below=problem.n_waypoints - 2)
 
-    def asked(multiplier: float, most_independent: int) -> bool:
-        return planner._pressed_spans_per_interval(problem, best, multiplier * uniform, ones, most_independent) \
-            is not None
+    def asked(multiplier: float, settings: SolverSettings) -> bool:
+        return planner._pressed_spans_per_interval(problem, best, multiplier * uniform, ones, settings) is not None
 
     low, high = 1e-12, 1e6
-    assert not asked(low, 10**6) and asked(high, 10**6)
+    assert not asked(low, roomy) and asked(high, roomy)
     for _ in range(60):
         middle = np.sqrt(low * high)
-        low, high = (low, middle) if asked(middle, 10**6) else (middle, high)
+        low, high = (low, middle) if asked(middle, roomy) else (middle, high)
     factor = planner._PRESSED_PAST_BOUND / planner._PRESSED_GAIN
-    assert asked(0.9 * factor * high, 10**6) and not asked(0.9 * factor * high, 0)
-    assert asked(1.1 * factor * high, 0)
+    assert asked(0.9 * factor * high, roomy) and not asked(0.9 * factor * high, tight)
+    assert asked(1.1 * factor * high, tight) and not asked(1.1 * factor * high, sparse)
+    assert not asked(1e6, sparse)
 
 
 class _RetryOutOfTime(SqpSolver):

@@ -22,7 +22,7 @@ from trajplan.core.evaluate import (
 from trajplan.core.feasibility import LIMIT_KINDS, dense_limit_ratios, position_ratios, sample
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import DEGREE, times_from_intervals, waypoint_knots
-from trajplan.core.sqp import SolverStatus, SqpSolver
+from trajplan.core.sqp import SolverSettings, SolverStatus, SqpSolver
 from trajplan.core.warm_start import TimeScaledStart, candidate_shapes, heuristic_time_law, time_scaled_starts
 from trajplan.errors import DeadlineExceeded, InfeasibleProblem, InvalidRequest, TrajplanError
 
@@ -257,9 +257,7 @@ def _refine(
             if not split_pressed:
                 break
             pressed = True
-            counts = _pressed_spans_per_interval(
-                problem, best, outcome.position_multipliers, counts, solver.settings.condense_free_below
-            )
+            counts = _pressed_spans_per_interval(problem, best, outcome.position_multipliers, counts, solver.settings)
         else:
             counts = _next_spans_per_interval(problem, reached, counts)
     assert best is not None
@@ -301,21 +299,23 @@ _PRESSED_LOWER = 1e-9  # the split plan replaces the one-span plan where lower b
 # ... and where its QP is no longer condensed, only where the estimate is at least this. Condensed, 128–160-waypoint
 # one-span plans stay inside their ranges, and some were 18–28 % above the sparse engine's plans, which had left a
 # range and been retried on 2 spans; this bound restores those (bench/RESULTS.md, session 15). At 0.3 % one
-# 200-waypoint plan in 10 split 196 intervals: 9.6 % lower, 20 s instead of 2.7
+# 200-waypoint plan in 10 split 196 intervals: 9.6 % lower, 20 s instead of 2.7. Longer plans (sparse one-span QPs,
+# which still leave their ranges and are retried) keep the condensed bound: their retry could take minutes
 _PRESSED_PAST_BOUND = 1e-2
 
 
 def _pressed_spans_per_interval(
     problem: PlanProblem, best: Evaluation, position_multipliers: np.ndarray, counts: np.ndarray,
-    most_independent: int,
+    settings: SolverSettings,
 ) -> np.ndarray | None:
     """After a plan on one span per interval that keeps every limit: 2 spans in each interval (and its neighbours)
     whose Bézier hull holds the plan at a position limit, where splitting would gain at least `_PRESSED_GAIN` of
     the objective by the first-order estimate Σ μ · (1 − r): μ, the last QP's multipliers on an interval's position
     rows (`position_multipliers` (I − 1, K), gain per unit of limit ratio), and 1 − r the room between the curve
     itself (sampled) and the limit that its hull hides. None where nothing gains that much, where `counts` has more
-    than one span somewhere, or where the split spline has more than `most_independent` spans and free positions
-    (its QP is no longer condensed: a retry of seconds) unless the estimate is at least `_PRESSED_PAST_BOUND`.
+    than one span somewhere, or where the split spline has more than `settings.condense_free_below` spans and free
+    positions (its QP is no longer condensed: a retry of seconds), unless the one-span plan's QP was condensed
+    (`settings.condense_below`) and the estimate is at least `_PRESSED_PAST_BOUND`.
     Measured on tool paths (bench/RESULTS.md, session 14): where the estimate was ≥ 0.3 % the retry gained
     0.3–8.4 %, where it was lower at most 0.46 %."""
     if not np.all(counts == DEFAULT_KNOTS_PER_INTERVAL) or not np.any(position_multipliers > 0):
@@ -331,9 +331,10 @@ def _pressed_spans_per_interval(
         return None
     split = np.where(_with_neighbours(gains > 0), AUTO_KNOTS_PER_INTERVAL[-1], counts)
     independent = split.sum() + (split - 1).sum() * problem.dof
-    if independent > most_independent and gains.sum() < _PRESSED_PAST_BOUND * abs(best.objective):
-        return None
-    return split
+    if independent <= settings.condense_free_below:
+        return split
+    condensed = problem.n_waypoints - 1 <= settings.condense_below
+    return split if condensed and gains.sum() >= _PRESSED_PAST_BOUND * abs(best.objective) else None
 
 
 def _next_spans_per_interval(problem: PlanProblem, reached: Evaluation, counts: np.ndarray) -> np.ndarray | None:
