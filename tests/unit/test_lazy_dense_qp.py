@@ -1,5 +1,6 @@
 """The condensed QP's lazy rows (`sqp._dense_qp`) give DAQP's answer on every row at once: the same solution and
-multipliers, on seeded QPs whose active rows start far from their bounds, near them, or both."""
+multipliers, on seeded QPs whose active rows start far from their bounds, near them, or both; and a re-solve that
+starts from the last QP's active set gives the fresh QP's step."""
 
 from __future__ import annotations
 
@@ -7,6 +8,9 @@ import daqp
 import numpy as np
 import pytest
 from trajplan.core import sqp
+from trajplan.core.paths import random_walk
+from trajplan.core.problem import PlanProblem
+from trajplan.core.robot import load_profile
 
 
 def _random_qp(seed: int, n: int, m: int, near: float) -> tuple[np.ndarray, ...]:
@@ -61,3 +65,37 @@ def test_a_row_far_from_its_bound_at_the_start_is_found_when_the_step_reaches_it
     np.testing.assert_allclose(x, [1.0, 0.0], atol=1e-9)
     assert multipliers[2] == pytest.approx(4.0)  # ∂(objective)/∂(bound) of the row that holds x₀ at 1
     assert multipliers[3] == 0.0
+
+
+@pytest.mark.parametrize(("n_waypoints", "knots_per_interval", "seed"), [(12, 1, 0), (24, 1, 1), (40, 1, 2), (8, 2, 3)])
+def test_a_re_solve_with_rows_added_gives_the_fresh_qps_step(
+    n_waypoints: int, knots_per_interval: int, seed: int
+) -> None:
+    """A screened step's re-solve (`sqp._screened_step`: the same iterate, rows added) reuses the condensed
+    objective and starts DAQP from the last QP's active set: its step is the one a QP built afresh takes."""
+    profile = load_profile("kinova_gen3_6dof")
+    rng = np.random.default_rng(seed)
+    problem = PlanProblem.create(profile, random_walk(profile, n_waypoints, rng), 0.3)
+    n_spans = knots_per_interval * (n_waypoints - 1)
+    positions = np.repeat(problem.waypoints, knots_per_interval, axis=0)[: n_spans + 1].copy()
+    scaling = sqp._Scaling(problem)
+    layout = sqp._Layout.create(problem.dof, np.full(n_waypoints - 1, knots_per_interval))
+    current = sqp._project(scaling, rng.uniform(0.2, 0.6, n_spans), positions)
+    settings = sqp.SolverSettings()
+    reuse = sqp._CondensedReuse()
+    first = sqp._solve_qp(scaling, layout, current, None, settings, None, reuse)
+    assert first is not None and reuse.system is not None and reuse.dual is not None
+    assert np.count_nonzero(reuse.dual) > 0  # something was active, so the restart had an active set to take
+    system = reuse.system
+    left_out = np.argwhere(~first.screened & scaling.row_exists[None])
+    added = np.zeros_like(first.screened)
+    for s, k, r in left_out[rng.choice(len(left_out), size=min(20, len(left_out)), replace=False)]:
+        added[s, k, r] = True
+    extra = (added, np.zeros_like(first.knots_screened))
+    again = sqp._solve_qp(scaling, layout, current, None, settings, extra, reuse)
+    fresh = sqp._solve_qp(scaling, layout, current, None, settings, extra)
+    assert again is not None and fresh is not None
+    assert reuse.system is system  # the objective was not built again
+    np.testing.assert_allclose(again.x, fresh.x, atol=1e-8)
+    assert again.model_change == pytest.approx(fresh.model_change, rel=1e-9, abs=1e-12)
+    assert np.array_equal(again.screened, fresh.screened)

@@ -449,8 +449,9 @@ def _screened_step(
     """The QP step with rows screened by activity; rows that the full step drives outside their limit (while left
     out of the QP) are added and the QP solved again, at most three times."""
     extra: tuple[np.ndarray, np.ndarray] | None = None
+    reuse = _CondensedReuse()  # the attempts share their iterate, so its condensed objective and active set
     for attempt in range(4):
-        step = _solve_qp(scaling, layout, current, multipliers, settings, extra)
+        step = _solve_qp(scaling, layout, current, multipliers, settings, extra, reuse)
         if step is None:
             return None
         trial = _project(scaling, *_stepped(layout, current, step, 1.0))
@@ -780,14 +781,16 @@ def _solve_qp(
     multipliers: np.ndarray | None,
     settings: SolverSettings,
     extra_rows: tuple[np.ndarray, np.ndarray] | None = None,
+    reuse: _CondensedReuse | None = None,
 ) -> _Step | None:
     """One QP around `current` over the rows `_Screen` holds, condensed onto the spans and free positions (dense,
-    DAQP) for short paths and sparse (PIQP) for long ones; None when the QP solver fails."""
+    DAQP) for short paths and sparse (PIQP) for long ones; None when the QP solver fails. `reuse`: what the last
+    condensed QP around the same iterate left (its objective and active set)."""
     screen = _Screen.create(scaling, current, multipliers, settings, extra_rows)
     independent = layout.n_spans + layout.free_knots.size * layout.dof
     condense_below = settings.condense_free_below if layout.free_knots.size else settings.condense_below
     if independent <= condense_below:
-        step = _condensed_step(scaling, layout, current, multipliers, screen)
+        step = _condensed_step(scaling, layout, current, multipliers, screen, reuse)
         if step is not None:
             return step
     step = _sparse_step(scaling, layout, current, multipliers, screen, settings.reduced_hessian_up_to)
@@ -899,14 +902,39 @@ def _sparse_solution(
     return x[:n], np.asarray(result.z_u), np.asarray(result.y), change
 
 
+@dataclass
+class _CondensedReuse:
+    """What a condensed QP leaves for the next one around the same iterate and multipliers (a screened step's
+    re-solve with rows added): its objective, and DAQP's multipliers by constraint (`_constraint_keys`)."""
+
+    system: _CondensedSystem | None = None
+    hessian_u: np.ndarray | None = None
+    keys: np.ndarray | None = None
+    dual: np.ndarray | None = None
+
+
+def _constraint_keys(layout: _Layout, n_u: int, screen: _Screen, held: np.ndarray) -> np.ndarray:
+    """One increasing integer per DAQP constraint, the same for the same constraint in every QP around an iterate:
+    the n_u + 1 bounds, then each held hull row by (span, joint, row), then each held knot-state bound."""
+    hull = (screen.s_idx * layout.dof + screen.k_idx) * len(kernel.HULL_ROWS) + screen.r_idx
+    knots = layout.n_spans * layout.dof * len(kernel.HULL_ROWS) + np.flatnonzero(held)
+    return np.concatenate([np.arange(n_u + 1), n_u + 1 + hull, n_u + 1 + knots])
+
+
 def _condensed_step(
-    scaling: _Scaling, layout: _Layout, current: _Iterate, multipliers: np.ndarray | None, screen: _Screen
+    scaling: _Scaling, layout: _Layout, current: _Iterate, multipliers: np.ndarray | None, screen: _Screen,
+    reuse: _CondensedReuse | None = None,
 ) -> _Step | None:
     """The QP condensed onto the independent variables u (`condensed_qp`): the knot velocities and
     accelerations follow from the continuity equations. The reduced Hessian WᵀHW (exact, with the jerk term's
     global part) is eigen-clipped as a whole, so the step is Newton's where the problem is convex; DAQP (dual
-    active set) solves the dense QP. None when DAQP fails (the caller falls back to the sparse QP)."""
-    system = _CondensedSystem.create(scaling, layout, current, multipliers)
+    active set) solves the dense QP. None when DAQP fails (the caller falls back to the sparse QP). With `reuse`
+    from a QP around the same iterate, its objective is taken and DAQP starts from its active set."""
+    reuse = reuse or _CondensedReuse()
+    if reuse.system is None or reuse.hessian_u is None:
+        reuse.system = _CondensedSystem.create(scaling, layout, current, multipliers)
+        reuse.hessian_u = condensed_qp.clipped(reuse.system.hessian, _CLIP_FLOOR)
+    system, hessian_u = reuse.system, reuse.hessian_u
     row_derivatives = _row_derivatives(scaling, current, screen)
     box_lower, box_upper = _variable_bounds(scaling, layout, current)
     knots = slice(layout.n_spans, layout.n_spans + 2 * (layout.n_spans - 1) * layout.dof)
@@ -918,16 +946,21 @@ def _condensed_step(
     )
     n_u, m = system.hessian.shape[0], screen.s_idx.size
     held = np.concatenate([screen.knots[1:-1, :, 0].ravel(), screen.knots[1:-1, :, 1].ravel()])
-    hessian_u = condensed_qp.clipped(system.hessian, _CLIP_FLOOR)
     keep = np.concatenate([np.ones(n_u + 1 + m, dtype=bool), held])
     rows, upper, lower = rows[np.concatenate([np.ones(m, dtype=bool), held])], upper[keep], lower[keep]
     qp_hessian = np.zeros((n_u + 1, n_u + 1))
     qp_hessian[:-1, :-1] = hessian_u
     qp_hessian[-1, -1] = max(_ELASTIC_CURVATURE * float(np.abs(np.diagonal(hessian_u)).max(initial=0.0)), 1e-8)
-    solved = _dense_qp(qp_hessian, np.append(system.cost, ELASTIC_PRICE), rows, upper, lower)
+    keys = _constraint_keys(layout, n_u, screen, held)
+    start = None
+    if reuse.keys is not None and reuse.dual is not None:
+        found = np.minimum(np.searchsorted(reuse.keys, keys), reuse.keys.size - 1)
+        start = np.where(reuse.keys[found] == keys, reuse.dual[found], 0.0)
+    solved = _dense_qp(qp_hessian, np.append(system.cost, ELASTIC_PRICE), rows, upper, lower, start)
     if solved is None:
         return None
     step_u, dual = solved[0][:-1], solved[1]
+    reuse.keys, reuse.dual = keys, dual
     hull_multiplier = np.maximum(dual[n_u + 1 : n_u + 1 + m], 0.0)
     step_multipliers = np.zeros((layout.n_spans, layout.dof, kernel.N_ROWS))
     step_multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] = hull_multiplier * screen.sign
@@ -956,10 +989,12 @@ _LAZY_TOLERANCE = 1e-6  # a row left out counts as kept up to this (DAQP's own p
 
 
 def _dense_qp(
-    hessian: np.ndarray, cost: np.ndarray, rows: np.ndarray, upper: np.ndarray, lower: np.ndarray
+    hessian: np.ndarray, cost: np.ndarray, rows: np.ndarray, upper: np.ndarray, lower: np.ndarray,
+    start: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """min ½xᵀHx + cᵀx over lower ≤ (x, rows·x) ≤ upper by DAQP: the solution x (n,) and the multipliers (n + m,)
-    of the simple bounds, then of the rows (m, n); None when DAQP fails.
+    of the simple bounds, then of the rows (m, n); None when DAQP fails. `start` (n + m,): multipliers whose
+    nonzero entries name the constraints DAQP's first round starts active (their rows held from the start).
 
     The rows go to DAQP lazily: first those with less than `_LAZY_SLACK` of slack at x = 0, then, round by round,
     those the last solution violates, each round's working set started from the last one's active set. A solution
@@ -970,7 +1005,8 @@ def _dense_qp(
     n, m = hessian.shape[0], rows.shape[0]
     row_upper, row_lower = upper[n:], lower[n:]
     working = np.minimum(row_upper, -row_lower) < _LAZY_SLACK  # (m,) the rows DAQP holds
-    multipliers = np.zeros(n + m)  # the last round's, over every bound and row
+    multipliers = np.zeros(n + m) if start is None else start.copy()  # the last round's, over every bound and row
+    working |= multipliers[n:] != 0
     for _ in range(_LAZY_ROUNDS):
         held = np.concatenate([np.ones(n, dtype=bool), working])
         solved = _daqp(hessian, cost, rows[working], upper[held], lower[held], multipliers[held])
