@@ -449,7 +449,7 @@ def _screened_step(
     """The QP step with rows screened by activity; rows that the full step drives outside their limit (while left
     out of the QP) are added and the QP solved again, at most three times."""
     extra: tuple[np.ndarray, np.ndarray] | None = None
-    reuse = _CondensedReuse()  # the attempts share their iterate, so its condensed objective and active set
+    reuse = _CondensedReuse()  # the attempts share their iterate: each reuses its condensed objective and active set
     for attempt in range(4):
         step = _solve_qp(scaling, layout, current, multipliers, settings, extra, reuse)
         if step is None:
@@ -1028,9 +1028,10 @@ def _daqp(
     start: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """One DAQP solve: x and the multipliers of the simple bounds then the rows; None when it fails. The working set
-    starts at the bounds and rows whose multiplier in `start` is nonzero (negative: at the lower side). A QP's
-    first round starts empty: starting it from the last SQP iteration's active rows was no faster (median 1.03×
-    the time, 6 tool paths of 48 waypoints, session 8)."""
+    starts at the bounds and rows whose multiplier in `start` is nonzero (negative: at the lower side). The first QP
+    around a new iterate starts empty: starting it from the last SQP iteration's active rows was no faster (median
+    1.03× the time on 6 tool paths of 48 waypoints in session 8; 1.015× at 48 and 0.935× at 200 waypoints with the
+    lazy rows, session 15)."""
     sense = np.where(start > 0, 1, np.where(start < 0, 3, 0)).astype(np.int32)
     arguments = (hessian, cost, np.ascontiguousarray(rows), upper, lower, sense)
     x, _, exitflag, info = daqp.solve(*arguments)
