@@ -50,8 +50,8 @@ def test_past_the_condensed_size_only_a_large_estimate_splits(gen3: RobotProfile
     """The estimate is linear in the multipliers: the smallest uniform multiplier m₀ at which the split is asked for
     puts the estimate at `_PRESSED_GAIN` (0.3 %). Where the split spline's QP would not be condensed, it is asked for
     only from `_PRESSED_PAST_BOUND` (1 %) on: just below (f = 1 % / 0.3 %, 0.9 f m₀) not, just above (1.1 f m₀)
-    yes; and never where the one-span plan's own QP was not condensed either (a longer path, whose retry could take
-    minutes)."""
+    yes; and never where the one-span plan's own QP was not condensed either (a longer path, whose retry grows with
+    it)."""
     problem = bench_tool_paths(gen3, 24, 1)[0]
     best = evaluate(problem, heuristic_time_law(problem).intervals)
     ones = np.ones(problem.n_waypoints - 1, dtype=np.int64)

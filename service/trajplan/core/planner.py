@@ -300,7 +300,8 @@ _PRESSED_LOWER = 1e-9  # the split plan replaces the one-span plan where lower b
 # one-span plans stay inside their ranges, and some were 18–28 % above the sparse engine's plans, which had left a
 # range and been retried on 2 spans; this bound restores those (bench/RESULTS.md, session 15). At 0.3 % one
 # 200-waypoint plan in 10 split 196 intervals: 9.6 % lower, 20 s instead of 2.7. Longer plans (sparse one-span QPs,
-# which still leave their ranges and are retried) keep the condensed bound: their retry could take minutes
+# which still leave their ranges and are retried) keep the condensed bound: a split of nearly every interval
+# took 20 s at 200 waypoints, and the retry's QP grows with the path
 _PRESSED_PAST_BOUND = 1e-2
 
 

@@ -89,7 +89,7 @@ HASH_DECIMALS = 6
 def ground_truth_solver(**changes: Any) -> dict[str, Any]:
     """The SQP settings that make a dataset's ground truth: the defaults, but converged fully (no stall stop), and
     QPs condensed only up to 100 variables, 64 with free knot positions, as when the datasets were made (the
-    defaults are 200 since session 15 and 200 since session 14). A path whose one-span plan leaves a position
+    defaults, 200 each, since sessions 15 and 14). A path whose one-span plan leaves a position
     range is retried on more spans, and that retry's engine is part of what a dataset is."""
     return asdict(
         SolverSettings(**{"stall_tolerance": None, "condense_below": 100, "condense_free_below": 64, **changes})
