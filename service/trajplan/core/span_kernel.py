@@ -494,3 +494,49 @@ def span_hull(
             maxima[5] = max(maxima[5], abs(ratio))
             excess += max(abs(ratio) - bound, 0.0)
     return states, hull, energy, knot_ratios, maxima, excess
+
+
+@njit(cache=True)
+def screened_rows(
+    hull: np.ndarray, knot_ratios: np.ndarray, multipliers: np.ndarray, extra_hull: np.ndarray,
+    extra_knots: np.ndarray, row_exists: np.ndarray, threshold: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Which rows a QP holds, in one compiled pass: the hull rows (S, K, R_hull) that exist and are at least
+    `threshold` of their limit, have a nonzero multiplier (`multipliers` (S, K, N_ROWS), or shape (0, 0, 0) for
+    none) or are flagged in `extra_hull` (same shape as `hull`, or (0, 0, 0)); the inner knots' velocity and
+    acceleration bounds (S + 1, K, 2) at least `threshold` or flagged in `extra_knots`. Returns both masks, the
+    held hull rows' span, joint and hull-row indices (M,) in row-major order, and the side (±1) each is bounded on."""
+    n_spans, dof, n_hull = hull.shape
+    active = np.zeros((n_spans, dof, n_hull), dtype=np.bool_)
+    count = 0
+    for s in range(n_spans):
+        for k in range(dof):
+            for i in range(n_hull):
+                held = abs(hull[s, k, i]) >= threshold
+                if multipliers.shape[0] > 0 and abs(multipliers[s, k, HULL_ROWS[i]]) > 0:
+                    held = True
+                if extra_hull.shape[0] > 0 and extra_hull[s, k, i]:
+                    held = True
+                if held and row_exists[k, i]:
+                    active[s, k, i] = True
+                    count += 1
+    s_idx = np.empty(count, dtype=np.int64)
+    k_idx = np.empty(count, dtype=np.int64)
+    r_idx = np.empty(count, dtype=np.int64)
+    sign = np.empty(count)
+    row = 0
+    for s in range(n_spans):
+        for k in range(dof):
+            for i in range(n_hull):
+                if active[s, k, i]:
+                    s_idx[row], k_idx[row], r_idx[row] = s, k, i
+                    sign[row] = 1.0 if hull[s, k, i] >= 0 else -1.0
+                    row += 1
+    knots = np.zeros(knot_ratios.shape, dtype=np.bool_)
+    for knot in range(1, knot_ratios.shape[0] - 1):  # the end knots' states are given, not variables
+        for k in range(dof):
+            for c in range(2):
+                knots[knot, k, c] = abs(knot_ratios[knot, k, c]) >= threshold or (
+                    extra_knots.shape[0] > 0 and extra_knots[knot, k, c]
+                )
+    return active, knots, s_idx, k_idx, r_idx, sign

@@ -673,6 +673,10 @@ def _continuity(layout: _Layout, current: _Iterate, scaling: _Scaling, scale: np
     return knots, joints, equations
 
 
+_NO_FLAGS = np.zeros((0, 0, 0))  # `kernel.screened_rows`' stand-in for no multipliers
+_NO_MASK = np.zeros((0, 0, 0), dtype=bool)  # ... and for no rows added
+
+
 @dataclass(frozen=True)
 class _Screen:
     """The hull rows a QP holds: those near activity (≥ `screen_threshold` of their limit), active in the last
@@ -692,17 +696,11 @@ class _Screen:
         cls, scaling: _Scaling, current: _Iterate, multipliers: np.ndarray | None, settings: SolverSettings,
         extra: tuple[np.ndarray, np.ndarray] | None,
     ) -> _Screen:
-        active = np.abs(current.hull) >= settings.screen_threshold
-        knots = np.abs(current.knot_ratios) >= settings.screen_threshold
-        if multipliers is not None:
-            active |= np.abs(multipliers[:, :, kernel.HULL_ROWS]) > 0
-        if extra is not None:
-            active |= extra[0]
-            knots |= extra[1]
-        active &= scaling.row_exists[None]
-        knots[[0, -1]] = False  # the end knots' states are given, not variables
-        s_idx, k_idx, r_idx = np.nonzero(active)
-        sign = np.where(current.hull[s_idx, k_idx, r_idx] >= 0, 1.0, -1.0)
+        active, knots, s_idx, k_idx, r_idx, sign = kernel.screened_rows(
+            current.hull, current.knot_ratios, _NO_FLAGS if multipliers is None else multipliers,
+            _NO_MASK if extra is None else extra[0], _NO_MASK if extra is None else extra[1], scaling.row_exists,
+            settings.screen_threshold,
+        )
         return cls(active, s_idx, k_idx, r_idx, kernel.HULL_ROWS[r_idx], sign, knots)
 
 
@@ -1135,16 +1133,17 @@ class _CondensedSystem:
 
 def _variable_bounds(scaling: _Scaling, layout: _Layout, current: _Iterate) -> tuple[np.ndarray, np.ndarray]:
     """Box of the scaled step (n,): a trust region on the spans, the limits on knot states."""
-    n_spans = layout.n_spans
-    span_lower = np.maximum(-0.5, (MIN_SPAN_S - current.spans) / current.spans)
-    span_upper = np.full(n_spans, MAX_STEP_GROWTH)
-    velocity = current.knot_ratios[1:-1, :, 0].ravel()
-    acceleration = current.knot_ratios[1:-1, :, 1].ravel()
-    positions = current.positions[layout.free_knots]
-    position_lower = np.maximum(scaling.joint_lower - positions, -MAX_POSITION_STEP).ravel()
-    position_upper = np.minimum(scaling.joint_upper - positions, MAX_POSITION_STEP).ravel()
-    lower = np.concatenate([span_lower, -_BOUND - velocity, -_BOUND - acceleration, position_lower])
-    upper = np.concatenate([span_upper, _BOUND - velocity, _BOUND - acceleration, position_upper])
+    n_spans, n_knot_states = layout.n_spans, 2 * (layout.n_spans - 1) * layout.dof
+    lower, upper = np.empty(layout.n_vars), np.empty(layout.n_vars)
+    np.maximum(-0.5, (MIN_SPAN_S - current.spans) / current.spans, out=lower[:n_spans])
+    upper[:n_spans] = MAX_STEP_GROWTH
+    ratios = current.knot_ratios[1:-1].transpose(2, 0, 1).ravel()  # inner velocities, then accelerations
+    np.subtract(-_BOUND, ratios, out=lower[n_spans : n_spans + n_knot_states])
+    np.subtract(_BOUND, ratios, out=upper[n_spans : n_spans + n_knot_states])
+    if layout.free_knots.size:
+        positions = current.positions[layout.free_knots]
+        lower[n_spans + n_knot_states :] = np.maximum(scaling.joint_lower - positions, -MAX_POSITION_STEP).ravel()
+        upper[n_spans + n_knot_states :] = np.minimum(scaling.joint_upper - positions, MAX_POSITION_STEP).ravel()
     return np.minimum(lower, 0.0, out=lower), np.maximum(upper, 0.0, out=upper)
 
 
