@@ -49,3 +49,30 @@ def test_a_limit_exceeded_between_samples_is_refused(problem: PlanProblem) -> No
     fast = time_scaled(evaluate(problem, heuristic_start(problem).intervals), 0.5, problem.jerk_weight)
     with pytest.raises(TrajplanError, match="exceeds its"):
         final_check(problem, fast)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_reported_ratios_are_the_splines_own_on_the_sampled_grid(gen3: RobotProfile, seed: int) -> None:
+    """`max_limit_ratio` comes from Bernstein sums of each span's ordinates: it must equal the spline evaluated by
+    scipy at the same 65 instants of every span (ends included), and lie below the hull bound."""
+    rng = np.random.default_rng(seed)
+    waypoints = np.cumsum(rng.normal(0.0, 0.4, (int(rng.integers(2, 14)), 6)), axis=0)
+    waypoints = np.clip(waypoints, gen3.limits.position_lower * 0.9, gen3.limits.position_upper * 0.9)
+    problem = PlanProblem.create(gen3, waypoints, float(rng.uniform(0, 0.95)))
+    start = heuristic_start(problem)
+    ratios = final_check(problem, start)
+    knots = np.unique(start.spline.t)
+    fractions = np.arange(65) / 64
+    grid = (knots[:-1, None] + np.diff(knots)[:, None] * fractions[None, :]).ravel()
+    limits = problem.limits
+    by_scipy = {
+        "velocity": np.max(np.abs(start.spline(grid, 1)) / limits.velocity),
+        "acceleration": np.max(np.abs(start.spline(grid, 2)) / limits.acceleration),
+        "jerk": np.max(np.abs(start.spline(grid, 3)) / limits.jerk),
+    }
+    bounded = limits.bounded
+    upper, lower = limits.position_upper[bounded], limits.position_lower[bounded]
+    by_scipy["position"] = np.max(np.abs(start.spline(grid)[:, bounded] - (upper + lower) / 2) / ((upper - lower) / 2))
+    for kind, value in by_scipy.items():
+        assert ratios[kind] == pytest.approx(value, rel=1e-10, abs=1e-12), kind
+        assert ratios[kind] <= start.hull_ratio[kind] + 1e-12, kind

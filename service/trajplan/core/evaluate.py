@@ -13,7 +13,6 @@ from trajplan.core.spline import (
     hull_ordinates,
     interpolate,
     jerk_from_ordinates,
-    span_ordinates,
     spline_spans,
     times_from_intervals,
     waypoint_knots,
@@ -102,12 +101,6 @@ def interval_position_ratios(problem: PlanProblem, evaluation: Evaluation) -> np
     ordinates = np.stack(spline_spans(evaluation.spline, evaluation.knot_times)[0])  # (6, S, K)
     per_span = np.max(position_ratios(problem.limits, ordinates), axis=(0, 2))
     return np.maximum.reduceat(per_span, waypoint_knots(evaluation.spans_per_interval)[:-1])
-
-
-def hull_limit_ratios(problem: PlanProblem, spline: BSpline, knot_times: np.ndarray) -> dict[str, float]:
-    """Bézier-hull bound of |value| / limit for each limit kind (position: bounded joints only) over the spans
-    between `knot_times` (every knot of the spline)."""
-    return limit_ratios(problem.limits, *span_ordinates(spline, knot_times))
 
 
 def scale_factor(evaluation: Evaluation, jerk_weight: float, optimal: bool = True) -> float:

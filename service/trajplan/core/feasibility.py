@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -10,20 +11,21 @@ from scipy.interpolate import BSpline
 
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import JointLimits
+from trajplan.core.spline import spline_spans
 
 SAMPLES_PER_SPAN = 64
 LIMIT_KINDS = ("position", "velocity", "acceleration", "jerk")
 
 
-def dense_grid(times: np.ndarray) -> np.ndarray:
-    """Sample instants [s] on [0, T]: SAMPLES_PER_SPAN evenly on every knot span, knots included.
+def _bernstein(degree: int) -> np.ndarray:
+    """(SAMPLES_PER_SPAN + 1, degree + 1): the Bernstein basis of `degree` at s = j / SAMPLES_PER_SPAN, j = 0 … 64."""
+    s = np.arange(SAMPLES_PER_SPAN + 1)[:, None] / SAMPLES_PER_SPAN
+    i = np.arange(degree + 1)[None, :]
+    return np.array([math.comb(degree, k) for k in range(degree + 1)]) * s**i * (1 - s) ** (degree - i)
 
-    Each span's derivatives are polynomials of degree ≤ 5, so 64 samples find a span's extremum to within a
-    fraction of a per cent; the guarantee itself comes from the Bézier hull the optimiser constrains.
-    """
-    fractions = np.arange(SAMPLES_PER_SPAN) / SAMPLES_PER_SPAN
-    grid = times[:-1, None] + np.diff(times)[:, None] * fractions[None, :]
-    return np.concatenate([grid.ravel(), times[-1:]])
+
+# position, velocity, acceleration, jerk: a quintic span's derivatives are Bézier curves of degree 5, 4, 3, 2
+_BASES = tuple(_bernstein(degree) for degree in (5, 4, 3, 2))
 
 
 def limit_ratios(
@@ -54,9 +56,19 @@ def position_ratios(limits: JointLimits, position: np.ndarray) -> np.ndarray:
 
 
 def dense_limit_ratios(problem: PlanProblem, spline: BSpline, times: np.ndarray) -> dict[str, float]:
-    """`limit_ratios` of the trajectory sampled on `dense_grid`."""
-    grid = dense_grid(times)
-    return limit_ratios(problem.limits, *(spline(grid, order) for order in range(4)))
+    """`limit_ratios` of the trajectory sampled at SAMPLES_PER_SPAN + 1 evenly spaced instants of every span
+    between `times` (its knots [s]), both ends included (`sampled_limit_ratios`)."""
+    return sampled_limit_ratios(problem.limits, spline_spans(spline, times))
+
+
+def sampled_limit_ratios(limits: JointLimits, ordinates: tuple[list[Any], ...]) -> dict[str, float]:
+    """`limit_ratios` at SAMPLES_PER_SPAN + 1 evenly spaced instants of every span, both ends included, from the
+    spans' Bézier ordinates (`spline.spline_spans`: position, velocity, acceleration, jerk, each a list of
+    arrays (S, K)): each sample is one Bernstein sum, the spline itself is not evaluated again. Each span's
+    derivatives are polynomials of degree ≤ 5, so 64 samples find a span's extremum to within a fraction of a
+    per cent; the guarantee itself comes from the Bézier hull the optimiser constrains."""
+    series = [np.tensordot(basis, np.stack(x), axes=1) for basis, x in zip(_BASES, ordinates, strict=True)]
+    return limit_ratios(limits, *series)
 
 
 # No two sample times are closer than this [s]: a grid point this close before T is left out, T stands for it.

@@ -13,15 +13,14 @@ from scipy.interpolate import BSpline
 from trajplan.core.evaluate import (
     Evaluation,
     evaluate_knots,
-    hull_limit_ratios,
     interval_position_ratios,
     on_sample_grid,
     refined_knots,
     repaired,
 )
-from trajplan.core.feasibility import LIMIT_KINDS, dense_limit_ratios, position_ratios, sample
+from trajplan.core.feasibility import LIMIT_KINDS, limit_ratios, position_ratios, sample, sampled_limit_ratios
 from trajplan.core.problem import PlanProblem
-from trajplan.core.spline import DEGREE, times_from_intervals, waypoint_knots
+from trajplan.core.spline import DEGREE, hull_arrays, spline_spans, times_from_intervals, waypoint_knots
 from trajplan.core.sqp import SolverSettings, SolverStatus, SqpSolver
 from trajplan.core.warm_start import TimeScaledStart, candidate_shapes, heuristic_time_law, time_scaled_starts
 from trajplan.errors import DeadlineExceeded, InfeasibleProblem, InvalidRequest, TrajplanError
@@ -457,7 +456,7 @@ def final_check(problem: PlanProblem, evaluation: Evaluation) -> dict[str, float
     """The last step before any trajectory leaves the core: recompute, from the spline alone, that it passes
     every waypoint (≤ 1e-6 rad) at its waypoint time, starts and ends in the requested states (≤ 1e-9 of the
     limits) and keeps every limit on the Bézier hull of every span (hence at every instant). Returns the
-    dense-grid limit ratios for the response.
+    limit ratios for the response, sampled on every span (`sampled_limit_ratios`).
     Raises TrajplanError (an internal error, never a wrong plan) when any of these fails."""
     spline, times = evaluation.spline, evaluation.times
     knots = np.asarray(spline.t, dtype=float)
@@ -476,14 +475,14 @@ def final_check(problem: PlanProblem, evaluation: Evaluation) -> dict[str, float
         raise TrajplanError(
             "the planned trajectory does not start and end in the requested states; no plan is returned"
         )
-    spans = _spline_knots(spline)
-    hull = hull_limit_ratios(problem, spline, spans)
+    ordinates = spline_spans(spline, _spline_knots(spline))  # once, for the hull and for the samples
+    hull = limit_ratios(problem.limits, *hull_arrays(ordinates))
     if any(ratio > 1.0 + 1e-9 for ratio in hull.values()):
         worst = max(hull, key=lambda kind: hull[kind])
         raise TrajplanError(
             f"the planned trajectory exceeds its {worst} limit ({hull[worst]:.6g}); no plan is returned"
         )
-    return dense_limit_ratios(problem, spline, spans)
+    return sampled_limit_ratios(problem.limits, ordinates)
 
 
 def _end_derivatives(spline: BSpline) -> tuple[np.ndarray, np.ndarray]:

@@ -130,7 +130,12 @@ def span_ordinates(spline: BSpline, times: np.ndarray) -> tuple[np.ndarray, ...]
     Returns (B, D, E, F) of shapes (6, S, K), (9, S, K), (4, S, K), (5, S, K) for position, velocity,
     acceleration and jerk (`hull_ordinates`), S = I − 1 spans: each at every instant lies in its span's hull.
     """
-    return tuple(np.stack(x) for x in hull_ordinates(*spline_spans(spline, times)))
+    return hull_arrays(spline_spans(spline, times))
+
+
+def hull_arrays(ordinates: tuple[list[Any], ...]) -> tuple[np.ndarray, ...]:
+    """`span_ordinates` from the spans' Bézier ordinates (`spline_spans`) already taken."""
+    return tuple(np.stack(x) for x in hull_ordinates(*ordinates))
 
 
 def jerk_metric(spline: BSpline, times: np.ndarray) -> float:

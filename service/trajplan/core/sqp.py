@@ -420,7 +420,7 @@ def kernel_limit_figures(
     problem: PlanProblem, candidates: list[np.ndarray]
 ) -> list[tuple[dict[str, float], float, float]]:
     """For each candidate `spans` (I − 1,) [s]: the limit ratios per kind (the Bézier-hull bound that
-    `evaluate.hull_limit_ratios` computes from a spline), duration T [s] and J [rad/s³] of the interpolating
+    `planner.final_check` computes from a spline), duration T [s] and J [rad/s³] of the interpolating
     spline through the problem's waypoints, from the engine's kernel: no spline is built, so candidate time laws
     are compared at a fraction of the cost of evaluating them."""
     scaling = _Scaling(problem)
