@@ -10,7 +10,7 @@ from scipy.interpolate import BSpline
 from trajplan.core.feasibility import limit_ratios, position_ratios
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import (
-    hull_ordinates,
+    hull_arrays,
     interpolate,
     jerk_from_ordinates,
     spline_spans,
@@ -63,7 +63,7 @@ def evaluate_knots(
     spline = interpolate(knot_times, np.asarray(knot_positions, dtype=float), problem.end_states)
     times = knot_times[waypoint_knots(spans_per_interval)]
     ordinates = spline_spans(spline, knot_times)  # once, for the hull ratios and for J
-    ratio = limit_ratios(problem.limits, *(np.stack(x) for x in hull_ordinates(*ordinates)))
+    ratio = limit_ratios(problem.limits, *hull_arrays(ordinates))
     duration = float(knot_times[-1])
     jerk = jerk_from_ordinates(np.diff(knot_times), ordinates[3], duration)
     lam = problem.jerk_weight

@@ -64,11 +64,22 @@ def dense_limit_ratios(problem: PlanProblem, spline: BSpline, times: np.ndarray)
 def sampled_limit_ratios(limits: JointLimits, ordinates: tuple[list[Any], ...]) -> dict[str, float]:
     """`limit_ratios` at SAMPLES_PER_SPAN + 1 evenly spaced instants of every span, both ends included, from the
     spans' Bézier ordinates (`spline.spline_spans`: position, velocity, acceleration, jerk, each a list of
-    arrays (S, K)): each sample is one Bernstein sum, the spline itself is not evaluated again. Each span's
-    derivatives are polynomials of degree ≤ 5, so 64 samples find a span's extremum to within a fraction of a
-    per cent; the guarantee itself comes from the Bézier hull the optimiser constrains."""
-    series = [np.tensordot(basis, np.stack(x), axes=1) for basis, x in zip(_BASES, ordinates, strict=True)]
-    return limit_ratios(limits, *series)
+    arrays (S, K)): each sample is one Bernstein sum of the ordinates over their limits (one matrix product per
+    kind), the spline itself is not evaluated again. Each span's derivatives are polynomials of degree ≤ 5, so
+    64 samples find a span's extremum to within a fraction of a per cent; the guarantee itself comes from the
+    Bézier hull the optimiser constrains."""
+    position, velocity, acceleration, jerk = (np.stack(x) for x in ordinates)  # (degree + 1, S, K)
+    bounded = limits.bounded
+    upper, lower = limits.position_upper[bounded], limits.position_lower[bounded]
+    relative = [
+        (position[..., bounded] - (upper + lower) / 2) / ((upper - lower) / 2), velocity / limits.velocity,
+        acceleration / limits.acceleration, jerk / limits.jerk,
+    ]
+    ratios = {}
+    for kind, basis, values in zip(LIMIT_KINDS, _BASES, relative, strict=True):
+        samples = basis @ values.reshape(values.shape[0], -1)
+        ratios[kind] = float(max(samples.max(initial=0.0), -samples.min(initial=0.0)))
+    return ratios
 
 
 # No two sample times are closer than this [s]: a grid point this close before T is left out, T stands for it.
