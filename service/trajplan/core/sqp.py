@@ -149,6 +149,8 @@ class _Layout:
 
     Order: spans (S), inner-knot velocities ((S − 1)·K), accelerations ((S − 1)·K), free knot positions.
     local (S, K, 6): the variable index of each span's end state (p0, v0, a0, p1, v1, a1), −1 when fixed.
+    The condensed QP's variables u are the spans and the free positions: `u_columns` (S + F·K,) their indices in
+    the vector; `free_slot` (S + 1,) each knot's row among the free knots, −1 where its position is fixed.
     """
 
     n_spans: int
@@ -156,6 +158,8 @@ class _Layout:
     free_knots: np.ndarray  # (F,) knot indices whose positions are variables
     local: np.ndarray
     n_vars: int
+    u_columns: np.ndarray
+    free_slot: np.ndarray
 
     @classmethod
     def create(cls, dof: int, spans_per_interval: np.ndarray) -> _Layout:
@@ -174,7 +178,11 @@ class _Layout:
         position[free] = n_spans + 2 * (n_spans - 1) * dof + np.arange(free.size * dof).reshape(-1, dof)
         per_knot = np.stack([position, velocity, acceleration], axis=-1)  # (S + 1, K, 3)
         local = np.concatenate([per_knot[:-1], per_knot[1:]], axis=-1)
-        return cls(n_spans, dof, free, local, n_spans + (2 * (n_spans - 1) + free.size) * dof)
+        n_vars = n_spans + (2 * (n_spans - 1) + free.size) * dof
+        u_columns = np.concatenate([np.arange(n_spans), np.arange(n_spans + 2 * (n_spans - 1) * dof, n_vars)])
+        free_slot = np.full(n_spans + 1, -1, dtype=np.int64)
+        free_slot[free] = np.arange(free.size)
+        return cls(n_spans, dof, free, local, n_vars, u_columns, free_slot)
 
 
 @dataclass(frozen=True)
@@ -230,13 +238,16 @@ class _Scaling:
         states = problem.states
         self.end_velocities = np.stack([states.start_velocity, states.end_velocity])  # (2, K) [rad/s]
         self.end_accelerations = np.stack([states.start_acceleration, states.end_acceleration])  # (2, K)
-        self._inner_limits: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._inner_limits: dict[int, np.ndarray] = {}
 
-    def inner_knot_limits(self, n_inner: int) -> tuple[np.ndarray, np.ndarray]:
-        """The velocity and acceleration limits over `n_inner` inner knots, (n_inner·K,) each in the QP's
-        knot-state order (knot-major), made once per path length."""
+    def inner_knot_state_limits(self, n_inner: int) -> np.ndarray:
+        """The limit of every knot-state variable of the QP over `n_inner` inner knots (2·n_inner·K,): the
+        velocity limits, then the acceleration limits, each in the QP's knot-state order (knot-major); made once
+        per path length."""
         if n_inner not in self._inner_limits:
-            self._inner_limits[n_inner] = (np.tile(self.velocity, n_inner), np.tile(self.acceleration, n_inner))
+            self._inner_limits[n_inner] = np.concatenate(
+                [np.tile(self.velocity, n_inner), np.tile(self.acceleration, n_inner)]
+            )
         return self._inner_limits[n_inner]
 
 
@@ -531,8 +542,8 @@ class _Step:
 
 def _variable_scale(scaling: _Scaling, layout: _Layout, current: _Iterate) -> np.ndarray:
     """The unit of each variable in the QP: the span itself, the joint's velocity / acceleration limit, 1 rad."""
-    velocity, acceleration = scaling.inner_knot_limits(layout.n_spans - 1)
-    return np.concatenate([current.spans, velocity, acceleration, np.ones(layout.free_knots.size * layout.dof)])
+    knot_states = scaling.inner_knot_state_limits(layout.n_spans - 1)
+    return np.concatenate([current.spans, knot_states, np.ones(layout.free_knots.size * layout.dof)])
 
 
 def _objective_weights(scaling: _Scaling, current: _Iterate) -> tuple[np.ndarray, float]:
@@ -907,7 +918,7 @@ class _CondensedReuse:
 
     system: _CondensedSystem | None = None
     hessian_u: np.ndarray | None = None
-    keys: np.ndarray | None = None
+    held: tuple[_Screen, np.ndarray] | None = None  # the last QP's rows and knot-state bounds
     dual: np.ndarray | None = None
 
 
@@ -949,21 +960,21 @@ def _condensed_step(
     qp_hessian = np.zeros((n_u + 1, n_u + 1))
     qp_hessian[:-1, :-1] = hessian_u
     qp_hessian[-1, -1] = max(_ELASTIC_CURVATURE * float(np.abs(np.diagonal(hessian_u)).max(initial=0.0)), 1e-8)
-    keys = _constraint_keys(layout, n_u, screen, held)
     start = None
-    if reuse.keys is not None and reuse.dual is not None:
-        found = np.minimum(np.searchsorted(reuse.keys, keys), reuse.keys.size - 1)
-        start = np.where(reuse.keys[found] == keys, reuse.dual[found], 0.0)
+    if reuse.held is not None and reuse.dual is not None:
+        keys, last_keys = (_constraint_keys(layout, n_u, *rows) for rows in ((screen, held), reuse.held))
+        found = np.minimum(np.searchsorted(last_keys, keys), last_keys.size - 1)
+        start = np.where(last_keys[found] == keys, reuse.dual[found], 0.0)
     solved = _dense_qp(qp_hessian, np.append(system.cost, ELASTIC_PRICE), rows, upper, lower, start)
     if solved is None:
         return None
     step_u, dual = solved[0][:-1], solved[1]
-    reuse.keys, reuse.dual = keys, dual
+    reuse.held, reuse.dual = (screen, held), dual
     hull_multiplier = np.maximum(dual[n_u + 1 : n_u + 1 + m], 0.0)
     step_multipliers = np.zeros((layout.n_spans, layout.dof, kernel.N_ROWS))
     step_multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] = hull_multiplier * screen.sign
     if layout.n_spans > 1:
-        knot_limit = np.concatenate(scaling.inner_knot_limits(layout.n_spans - 1))
+        knot_limit = scaling.inner_knot_state_limits(layout.n_spans - 1)
         knot_multiplier = np.zeros(held.size)
         knot_multiplier[held] = dual[n_u + 1 + m :]
         system.add_continuity_multipliers(
@@ -974,7 +985,7 @@ def _condensed_step(
     x[layout.n_spans : layout.n_spans + knot_offset.size] = knot_rows @ step_u + knot_offset
     change = float(system.cost @ step_u + 0.5 * step_u @ hessian_u @ step_u)
     slope = float(system.gradient @ step_u) + system.offset_slope
-    largest = float(np.max(np.abs(hull_multiplier), initial=0.0))
+    largest = float(hull_multiplier.max(initial=0.0))  # clipped at 0 above
     return _Step(
         x, _variable_scale(scaling, layout, current), slope, change, step_multipliers, largest, screen.active,
         screen.knots, float(step_u @ system.hessian @ step_u),
@@ -1077,9 +1088,8 @@ class _CondensedSystem:
     ) -> _CondensedSystem:
         n_spans, k = layout.n_spans, layout.dof
         terms = current.terms
-        free_slot = np.full(n_spans + 1, -1, dtype=np.int64)
-        free_slot[layout.free_knots] = np.arange(layout.free_knots.size)
-        n_u = n_spans + layout.free_knots.size * k
+        free_slot, u_columns = layout.free_slot, layout.u_columns
+        n_u = u_columns.size
         energy_weight, through_duration = _objective_weights(scaling, current)
         blocks, local_gradients, energy_gradients = condensed_qp.local_terms(
             _row_weights(scaling, multipliers, current), terms.dd_h, terms.dd_h_state, terms.energy_dd_h,
@@ -1100,9 +1110,6 @@ class _CondensedSystem:
             through_duration,
         )
         reduced = hessian + gradients @ _jerk_curvature(scaling, current) @ gradients.T
-        u_columns = np.concatenate(
-            [np.arange(n_spans), np.arange(n_spans + 2 * (n_spans - 1) * k, layout.n_vars)]
-        )
         return cls(
             current.spans, sensitivity, offset, free_slot, u_columns, reduced, cost, gradient,
             offset_slope, blocks, local_gradients, factor, row_scale,
