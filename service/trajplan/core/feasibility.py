@@ -18,7 +18,8 @@ LIMIT_KINDS = ("position", "velocity", "acceleration", "jerk")
 
 
 def _bernstein(degree: int) -> np.ndarray:
-    """(SAMPLES_PER_SPAN + 1, degree + 1): the Bernstein basis of `degree` at s = j / SAMPLES_PER_SPAN, j = 0 … 64."""
+    """(SAMPLES_PER_SPAN + 1, degree + 1): the Bernstein basis of `degree` at s = j / SAMPLES_PER_SPAN for every j
+    from 0 to SAMPLES_PER_SPAN."""
     s = np.arange(SAMPLES_PER_SPAN + 1)[:, None] / SAMPLES_PER_SPAN
     i = np.arange(degree + 1)[None, :]
     return np.array([math.comb(degree, k) for k in range(degree + 1)]) * s**i * (1 - s) ** (degree - i)
