@@ -62,6 +62,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="learn the interval shares as a correction to the minimum-time shape (ModelConfig)")
     tr.add_argument("--timing-features", action="store_true",
                     help="add the timing features to every token (ModelConfig.timing_features)")
+    tr.add_argument("--d-model", type=int, help="ModelConfig.d_model, the width of every layer (default 32)")
     tr.add_argument("--context-layers", type=int, help="ModelConfig.n_context_layers (default: the paper's 6)")
     tr.add_argument("--source-layers", type=int, help="ModelConfig.n_source_layers (default: the paper's 6)")
     tr.add_argument("--heads", type=int, help="ModelConfig.n_heads (default: the paper's 8)")
@@ -85,8 +86,9 @@ def _parser() -> argparse.ArgumentParser:
 def _model_fields(args: argparse.Namespace) -> dict[str, object]:
     """The ModelConfig fields `train`'s flags set; the rest keep the paper's values."""
     fields: dict[str, object] = {"time_law_prior": args.time_law_prior, "timing_features": args.timing_features}
-    for flag, name in (("context_layers", "n_context_layers"), ("source_layers", "n_source_layers"),
-                       ("heads", "n_heads"), ("ffn_dim", "ffn_dim"), ("dropout", "dropout")):
+    for flag, name in (("d_model", "d_model"), ("context_layers", "n_context_layers"),
+                       ("source_layers", "n_source_layers"), ("heads", "n_heads"), ("ffn_dim", "ffn_dim"),
+                       ("dropout", "dropout")):
         if getattr(args, flag) is not None:
             fields[name] = getattr(args, flag)
     return fields
