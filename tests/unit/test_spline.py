@@ -8,11 +8,12 @@ from hypothesis import strategies as st
 from scipy.interpolate import BSpline
 from trajplan.core.spline import (
     JERK_GRAM,
+    hull_arrays,
     interpolate,
     jerk_metric,
     knot_vector,
     span_bezier,
-    span_ordinates,
+    spline_spans,
     subdivide,
     times_from_intervals,
 )
@@ -43,7 +44,7 @@ def test_bezier_hull_bounds_every_instant(intervals: np.ndarray, seed: int) -> N
     """Each derivative's dense samples lie within its span ordinates' range (convex hull property)."""
     times = times_from_intervals(intervals)
     spline = interpolate(times, waypoints_for(len(times), seed))
-    ordinates = span_ordinates(spline, times)
+    ordinates = hull_arrays(spline_spans(spline, times))
     for span, (t0, t1) in enumerate(zip(times[:-1], times[1:], strict=True)):
         t = np.linspace(t0, t1, 101)
         for derivative, ords in enumerate(ordinates):

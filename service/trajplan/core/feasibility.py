@@ -50,10 +50,15 @@ def limit_ratios(
 
 def position_ratios(limits: JointLimits, position: np.ndarray) -> np.ndarray:
     """|q − centre| / half range of `position` (..., K) [rad] on the bounded joints only: (..., B)."""
+    return np.abs(_centred(limits, position))
+
+
+def _centred(limits: JointLimits, position: np.ndarray) -> np.ndarray:
+    """(q − centre) / half range of `position` (..., K) [rad] on the bounded joints only: (..., B), signed."""
     bounded = limits.bounded
     centre = (limits.position_upper[bounded] + limits.position_lower[bounded]) / 2
     half = (limits.position_upper[bounded] - limits.position_lower[bounded]) / 2
-    return np.abs(position[..., bounded] - centre) / half
+    return (position[..., bounded] - centre) / half
 
 
 def dense_limit_ratios(problem: PlanProblem, spline: BSpline, times: np.ndarray) -> dict[str, float]:
@@ -70,11 +75,9 @@ def sampled_limit_ratios(limits: JointLimits, ordinates: tuple[list[Any], ...]) 
     64 samples find a span's extremum to within a fraction of a per cent; the guarantee itself comes from the
     Bézier hull the optimiser constrains."""
     position, velocity, acceleration, jerk = (np.stack(x) for x in ordinates)  # (degree + 1, S, K)
-    bounded = limits.bounded
-    upper, lower = limits.position_upper[bounded], limits.position_lower[bounded]
     relative = [
-        (position[..., bounded] - (upper + lower) / 2) / ((upper - lower) / 2), velocity / limits.velocity,
-        acceleration / limits.acceleration, jerk / limits.jerk,
+        _centred(limits, position), velocity / limits.velocity, acceleration / limits.acceleration,
+        jerk / limits.jerk,
     ]
     ratios = {}
     for kind, basis, values in zip(LIMIT_KINDS, _BASES, relative, strict=True):

@@ -124,17 +124,12 @@ def spline_spans(spline: BSpline, times: np.ndarray) -> tuple[list[Any], ...]:
     return span_bezier(h, p[:-1], v[:-1], a[:-1], p[1:], v[1:], a[1:])
 
 
-def span_ordinates(spline: BSpline, times: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Hull ordinates of every span of `spline` with knots at `times` (I,) [s].
+def hull_arrays(ordinates: tuple[list[Any], ...]) -> tuple[np.ndarray, ...]:
+    """The hull ordinates of every span from the spans' Bézier ordinates (`spline_spans`: S spans).
 
     Returns (B, D, E, F) of shapes (6, S, K), (9, S, K), (4, S, K), (5, S, K) for position, velocity,
-    acceleration and jerk (`hull_ordinates`), S = I − 1 spans: each at every instant lies in its span's hull.
+    acceleration and jerk (`hull_ordinates`): each at every instant lies in its span's hull.
     """
-    return hull_arrays(spline_spans(spline, times))
-
-
-def hull_arrays(ordinates: tuple[list[Any], ...]) -> tuple[np.ndarray, ...]:
-    """`span_ordinates` from the spans' Bézier ordinates (`spline_spans`) already taken."""
     return tuple(np.stack(x) for x in hull_ordinates(*ordinates))
 
 
