@@ -30,7 +30,7 @@ def test_the_banded_hessian_is_convex_and_bounds_the_clipped_one(gen3: RobotProf
     system = sqp._CondensedSystem.create(scaling, layout, current, None)
     banded = sqp._banded_reduced_hessian(layout, system, layout.n_vars).toarray()
     banded = banded + np.triu(banded, 1).T
-    columns = system.u_columns
+    columns = layout.u_columns
     on_u = banded[np.ix_(columns, columns)] - 1e-9 * np.eye(columns.size)
     clipped = condensed_qp.clipped(system.hessian, sqp._CLIP_FLOOR)
     scale = np.abs(clipped).max()

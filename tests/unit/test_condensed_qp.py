@@ -73,7 +73,7 @@ def _moved(scaling, layout, current, u: np.ndarray):  # type: ignore[no-untyped-
 @pytest.mark.parametrize(("n_waypoints", "knots_per_interval"), [(2, 1), (6, 1), (12, 1), (5, 2)])
 def test_condensed_linearisation_matches_finite_differences(n_waypoints: int, knots_per_interval: int) -> None:
     scaling, layout, current, system = _condensed(n_waypoints, n_waypoints, knots_per_interval)
-    n_u = system.u_columns.size
+    n_u = layout.u_columns.size
     step = 1e-6
     for column in range(n_u):
         u = np.zeros(n_u)
@@ -90,7 +90,7 @@ def test_condensed_linearisation_matches_finite_differences(n_waypoints: int, kn
         derivatives = sqp._row_derivatives(scaling, current, screen)
         n_knot = 2 * (layout.n_spans - 1) * layout.dof
         rows, _, _, knot_rows, _ = sqp.condensed_qp.qp_arrays(
-            current.spans, system.sensitivity, system.offset, system.free_slot, screen.s_idx, screen.k_idx,
+            current.spans, system.sensitivity, system.offset, layout.free_slot, screen.s_idx, screen.k_idx,
             derivatives, np.zeros(screen.s_idx.size), scaling.velocity, scaling.acceleration, np.zeros(n_u),
             np.zeros(n_u), np.zeros(n_knot), np.zeros(n_knot), 1.0,
         )  # the rows DAQP gets: the held hull rows first, then the knot states (in limit units)
@@ -112,11 +112,11 @@ def test_reduced_objective_is_the_sum_over_spans_of_its_local_maps(n_waypoints: 
     blocks = blocks + blocks.transpose(0, 1, 3, 2)
     gradients, energy = rng.normal(size=(2, n_spans, dof, 7))
     offset = rng.normal(size=system.offset.shape)  # a linearisation point off the manifold
-    args = (current.spans, system.sensitivity, offset, system.free_slot)
+    args = (current.spans, system.sensitivity, offset, layout.free_slot)
     hessian, cost, energy_u, gradient, slope = sqp.condensed_qp.reduced_objective(
         *args, blocks, gradients, energy, 0.7
     )
-    n_u = system.u_columns.size
+    n_u = layout.u_columns.size
     want_h, want_c, want_g, want_slope = np.zeros((n_u, n_u)), np.zeros(n_u), np.zeros(n_u), 0.0
     want_e = np.zeros((n_u, dof + 1))
     for s in range(n_spans):
@@ -182,8 +182,8 @@ def test_the_local_steps_and_rows_are_those_of_the_local_maps(n_waypoints: int, 
     local map W itself, for random steps and row gradients."""
     _, layout, current, system = _condensed(n_waypoints, 5 * n_waypoints, knots_per_interval)
     rng = np.random.default_rng(n_waypoints)
-    args = (current.spans, system.sensitivity, system.offset, system.free_slot)
-    n_u = system.u_columns.size
+    args = (current.spans, system.sensitivity, system.offset, layout.free_slot)
+    n_u = layout.u_columns.size
     u, derivative = rng.normal(size=n_u), rng.normal(size=7)
     for s in range(layout.n_spans):
         for k in range(layout.dof):

@@ -837,7 +837,7 @@ def _sparse_step(
     largest = float(np.max(np.abs(hull_multiplier), initial=0.0))
     every_knot = np.ones((layout.n_spans + 1, layout.dof, 2), dtype=bool)  # the knot states are the box's
     if reduced is not None:
-        step_u = x[reduced.u_columns]
+        step_u = x[layout.u_columns]
         curvature = float(step_u @ reduced.hessian @ step_u)
     else:
         local = np.append(x, 0.0)[data.index]  # each block's variables, 0 where fixed (index −1)
@@ -866,7 +866,7 @@ def _banded_reduced_hessian(layout: _Layout, system: _CondensedSystem, n: int) -
     kept = np.where(far, 0.0, clipped)
     kept[np.diag_indices_from(kept)] += np.abs(np.where(far, clipped, 0.0)).sum(axis=1)
     rows, cols = np.nonzero(np.triu(kept))
-    columns = system.u_columns
+    columns = layout.u_columns
     diagonal = np.arange(n)
     return sp.csc_matrix(
         (
@@ -948,9 +948,9 @@ def _condensed_step(
     box_lower, box_upper = _variable_bounds(scaling, layout, current)
     knots = slice(layout.n_spans, layout.n_spans + 2 * (layout.n_spans - 1) * layout.dof)
     rows, upper, lower, knot_rows, knot_offset = condensed_qp.qp_arrays(
-        current.spans, system.sensitivity, system.offset, system.free_slot, screen.s_idx, screen.k_idx,
+        current.spans, system.sensitivity, system.offset, layout.free_slot, screen.s_idx, screen.k_idx,
         row_derivatives, screen.sign * current.hull[screen.s_idx, screen.k_idx, screen.r_idx],
-        scaling.velocity, scaling.acceleration, box_lower[system.u_columns], box_upper[system.u_columns],
+        scaling.velocity, scaling.acceleration, box_lower[layout.u_columns], box_upper[layout.u_columns],
         box_lower[knots], box_upper[knots], _BOUND,
     )
     n_u, m = system.hessian.shape[0], screen.s_idx.size
@@ -962,7 +962,7 @@ def _condensed_step(
     qp_hessian[-1, -1] = max(_ELASTIC_CURVATURE * float(np.abs(np.diagonal(hessian_u)).max(initial=0.0)), 1e-8)
     start = None
     if reuse.held is not None and reuse.dual is not None:
-        keys, last_keys = (_constraint_keys(layout, n_u, *rows) for rows in ((screen, held), reuse.held))
+        keys, last_keys = (_constraint_keys(layout, n_u, *constraints) for constraints in ((screen, held), reuse.held))
         found = np.minimum(np.searchsorted(last_keys, keys), last_keys.size - 1)
         start = np.where(last_keys[found] == keys, reuse.dual[found], 0.0)
     solved = _dense_qp(qp_hessian, np.append(system.cost, ELASTIC_PRICE), rows, upper, lower, start)
@@ -978,10 +978,10 @@ def _condensed_step(
         knot_multiplier = np.zeros(held.size)
         knot_multiplier[held] = dual[n_u + 1 + m :]
         system.add_continuity_multipliers(
-            step_multipliers, step_u, screen, row_derivatives, hull_multiplier, knot_multiplier / knot_limit
+            step_multipliers, layout, step_u, screen, row_derivatives, hull_multiplier, knot_multiplier / knot_limit
         )
     x = np.zeros(layout.n_vars)
-    x[system.u_columns] = step_u
+    x[layout.u_columns] = step_u
     x[layout.n_spans : layout.n_spans + knot_offset.size] = knot_rows @ step_u + knot_offset
     change = float(system.cost @ step_u + 0.5 * step_u @ hessian_u @ step_u)
     slope = float(system.gradient @ step_u) + system.offset_slope
@@ -1071,8 +1071,6 @@ class _CondensedSystem:
     spans: np.ndarray
     sensitivity: np.ndarray
     offset: np.ndarray
-    free_slot: np.ndarray
-    u_columns: np.ndarray
     hessian: np.ndarray
     cost: np.ndarray
     gradient: np.ndarray
@@ -1088,8 +1086,7 @@ class _CondensedSystem:
     ) -> _CondensedSystem:
         n_spans, k = layout.n_spans, layout.dof
         terms = current.terms
-        free_slot, u_columns = layout.free_slot, layout.u_columns
-        n_u = u_columns.size
+        free_slot, n_u = layout.free_slot, layout.u_columns.size
         energy_weight, through_duration = _objective_weights(scaling, current)
         blocks, local_gradients, energy_gradients = condensed_qp.local_terms(
             _row_weights(scaling, multipliers, current), terms.dd_h, terms.dd_h_state, terms.energy_dd_h,
@@ -1111,12 +1108,12 @@ class _CondensedSystem:
         )
         reduced = hessian + gradients @ _jerk_curvature(scaling, current) @ gradients.T
         return cls(
-            current.spans, sensitivity, offset, free_slot, u_columns, reduced, cost, gradient,
+            current.spans, sensitivity, offset, reduced, cost, gradient,
             offset_slope, blocks, local_gradients, factor, row_scale,
         )
 
     def add_continuity_multipliers(
-        self, out: np.ndarray, step: np.ndarray, screen: _Screen, row_derivatives: np.ndarray,
+        self, out: np.ndarray, layout: _Layout, step: np.ndarray, screen: _Screen, row_derivatives: np.ndarray,
         hull_multiplier: np.ndarray, knot_multiplier: np.ndarray,
     ) -> None:
         """Add to `out` (S, K, R) the multipliers of the C⁴ equations (on their jerk and snap rows), from the KKT
@@ -1125,7 +1122,7 @@ class _CondensedSystem:
         k = self.sensitivity.shape[0]
         residual = condensed_qp.knot_state_residual(
             self.spans, self.sensitivity,
-            self.offset, self.free_slot, self.blocks, self.local_gradients, step, screen.s_idx, screen.k_idx,
+            self.offset, layout.free_slot, self.blocks, self.local_gradients, step, screen.s_idx, screen.k_idx,
             row_derivatives, hull_multiplier,
         )
         half = knot_multiplier.size // 2
