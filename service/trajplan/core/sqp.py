@@ -992,7 +992,7 @@ def _condensed_step(
     )
 
 
-_LAZY_SLACK = 0.2  # rows with less slack than this at x = 0 (limit units) enter DAQP's first solve
+_LAZY_SLACK = 0.005  # rows with less slack than this at x = 0 (limit units) enter DAQP's first solve
 _LAZY_ROUNDS = 8  # rounds of adding the rows a solution violates, before every row is given to DAQP at once
 _LAZY_TOLERANCE = 1e-6  # a row left out counts as kept up to this (DAQP's own primal tolerance)
 
@@ -1008,9 +1008,13 @@ def _dense_qp(
     The rows go to DAQP lazily: first those with less than `_LAZY_SLACK` of slack at x = 0, then, round by round,
     those the last solution violates, each round's working set started from the last one's active set. A solution
     that keeps every row solves the full QP (the rows left out are inactive there, their multipliers 0), so the
-    answer is the same; DAQP's time grows with the rows it holds, most of them far from their bound (a screened
-    row needs only half its limit): measured against every row at once (bench/RESULTS.md, session 15), the same
-    plans in 0.91× the time at 48 waypoints, 0.83× at 96, 0.79× at 24 waypoints with 2 spans an interval."""
+    answer is the same; DAQP's time grows with the rows it holds (each of its iterations evaluates every held
+    row), most of them far from their bound (a screened row needs only half its limit): measured against every
+    row at once (bench/RESULTS.md, session 15), the same plans in 0.91× the time at 48 waypoints, 0.83× at 96,
+    0.79× at 24 waypoints with 2 spans an interval, with a first slack of 0.2. Starting from the rows within 0.005
+    of their bound (at x = 0 the iterate's tight rows) took 0.77 / 0.64 / 0.64 / 0.54 / 0.54× the time of 0.2 on
+    the QPs of 12 / 24 / 48 / 96 / 200-waypoint plans replayed (0.65× at 24 waypoints with 2 spans), in 1.2–1.8
+    rounds a QP where 0.2 took 1.05–1.4 (session 17)."""
     n, m = hessian.shape[0], rows.shape[0]
     row_upper, row_lower = upper[n:], lower[n:]
     working = np.minimum(row_upper, -row_lower) < _LAZY_SLACK  # (m,) the rows DAQP holds
