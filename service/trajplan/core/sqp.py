@@ -877,6 +877,14 @@ def _banded_reduced_hessian(layout: _Layout, system: _CondensedSystem, n: int) -
     )
 
 
+# A QP that needs more iterations is degenerate: its primal-feasible point is taken. The 2-span retries' QPs of long
+# tool paths took 25 interior-point iterations or ran to the cap; with 30 instead of 60 (interleaved A/B, session 17)
+# the plans of 22 tool paths of 200 waypoints took 0.79× the time in all, 20 of 128 waypoints 0.80×, each
+# objective within +6.4e-5 (relative) of the cap of 60's or lower; the 1,000-waypoint path's QPs never reach 30
+# (unchanged). At 20, one 200-waypoint plan came out 1.45 % higher
+_PIQP_MAX_ITERATIONS = 30
+
+
 def _sparse_solution(
     layout: _Layout, data: _QpData, hessian: sp.csc_matrix, elastic: bool
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
@@ -893,7 +901,7 @@ def _sparse_solution(
         cost, lower, upper = np.append(cost, ELASTIC_PRICE), np.append(lower, 0.0), np.append(upper, np.inf)
     solver = piqp.SparseSolver()
     solver.settings.verbose = False
-    solver.settings.max_iter = 60  # a QP that needs more is degenerate: its primal-feasible point is taken
+    solver.settings.max_iter = _PIQP_MAX_ITERATIONS
     solver.settings.eps_abs = solver.settings.eps_rel = 1e-6  # the SQP stops at 1e-6 of the objective
     solver.settings.reg_lower_limit = 1e-8  # below it the KKT factorisation lost the dual on long paths
     solver.setup(hessian, cost, a_eq, data.b_eq, g_matrix, np.full(m, -np.inf), data.g_upper, lower, upper)
