@@ -1,10 +1,12 @@
 """Fast mode (`refine: false`) against the refined optimum: `python bench/fast_mode.py [--cases 20]
 [--lengths 12,24,48] [--model DIR]`.
 
-In one process, per seeded tool path: the fast answer (the better of the shipped model's time-scaled start and the
-heuristic's; batch-1 inference timed and included) and the refined plan from the heuristic start. Prints the
+In one process, per seeded tool path: the fast answer (the better of the shipped model's time-scaled start, its
+blends and the heuristic's, levelled; where that leaves a position range, its split onto 2 spans in the intervals
+that left it; batch-1 inference timed and included) and the refined plan from the heuristic start. Prints the
 median time of the fast answer, the median and p90 of its objective gap to the refined plan, how often the model's
-start won, and how many fast answers kept every limit (the others are `infeasible`: only the SQP finds them).
+start won, how many fast answers kept every limit (the others are `infeasible`: only the SQP finds them) and how
+many of those are split starts.
 """
 
 from __future__ import annotations
@@ -34,11 +36,11 @@ def main() -> None:
     predictor = load_predictor(args.model)
     solver = SqpSolver()
     print(f"# model {predictor.version}")
-    print("| I | fast median ms (inference included) | gap median | gap p90 | model start won | answered |")
-    print("|---|---|---|---|---|---|")
+    print("| I | fast median ms (inference included) | gap median | gap p90 | model start won | answered | split |")
+    print("|---|---|---|---|---|---|---|")
     for n_waypoints in (int(x) for x in args.lengths.split(",")):
         rng = np.random.default_rng(700 + n_waypoints)
-        times, gaps, model_won = [], [], 0
+        times, gaps, model_won, split = [], [], 0, 0
         for _ in range(args.cases):
             path, _ = tool_path(profile, rng, n_waypoints)
             problem = PlanProblem.create(profile, path, float(rng.uniform(0, 0.95)))
@@ -52,8 +54,9 @@ def main() -> None:
             times.append(time.perf_counter() - began)
             gaps.append(fast.objective / refined.objective - 1)
             model_won += fast.warm_start == "model"
+            split += len(fast.knots) - 2 * 5 > n_waypoints  # knots between the waypoints
         print(f"| {n_waypoints} | {1e3 * np.median(times):.1f} | {100 * np.median(gaps):.2f} % | "
-              f"{100 * np.percentile(gaps, 90):.2f} % | {model_won}/{len(gaps)} | {len(gaps)}/{args.cases} |",
+              f"{100 * np.percentile(gaps, 90):.2f} % | {model_won}/{len(gaps)} | {len(gaps)}/{args.cases} | {split} |",
               flush=True)
 
 

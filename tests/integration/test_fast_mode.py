@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from trajplan.core.evaluate import evaluate
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import RobotProfile, load_profile
-from trajplan.core.sqp import SqpSolver
+from trajplan.core.sqp import SqpSolver, levelled_intervals
 from trajplan.core.warm_start import heuristic_start, heuristic_time_law, time_scaled_starts
 from trajplan.errors import InfeasibleProblem
 from trajplan.learn.dataset import tool_path
@@ -69,3 +70,75 @@ def test_a_start_outside_a_position_range_is_blended_back_inside(gen3: RobotProf
     assert fast.warm_start == "model"
     assert fast.objective < heuristic.objective
     assert fast.objective >= optimum.objective * (1 - 1e-9)
+
+
+# Seeds whose heuristic start leaves a position range on one span per interval (a sweep over 1100–1159 found 20;
+# the split start brought 16 of them inside, these among them)
+_SPLIT_SEEDS = (1103, 1106, 1116, 1130, 1143, 1157)
+
+
+@pytest.mark.parametrize("seed", _SPLIT_SEEDS)
+def test_a_start_outside_a_position_range_is_answered_on_more_knots(gen3: RobotProfile, seed: int) -> None:
+    """Where no one-span time law keeps the position ranges, fast mode answers with the start the SQP's retry
+    takes (`planner._split_start`): 2 spans in the intervals that left a range, the knots between waypoints pulled
+    inside. The answer keeps every limit (checked by the independent evaluator) and still has no SQP iteration."""
+    rng = np.random.default_rng(seed)
+    path, _ = tool_path(gen3, rng, int(rng.integers(8, 30)))
+    problem = PlanProblem.create(gen3, path, float(rng.uniform(0, 0.95)))
+    assert not heuristic_time_law(problem).within_limits
+    fast = plan(problem, SqpSolver(), refine=False)
+    check_response(fast.to_dict(), path, gen3, problem.jerk_weight)
+    assert fast.iterations == 0 and fast.status == "feasible" and fast.warm_start == "heuristic"
+    assert len(fast.knots) - 2 * 5 > problem.n_waypoints  # knots between the waypoints
+
+
+def test_levelling_lowers_slack_time_laws_inside_every_limit(gen3: RobotProfile) -> None:
+    """`sqp.levelled_intervals` on the heuristic's time laws of seeded tool paths: where it answers, the spline
+    through the waypoints at its intervals (built and measured apart from the engine's kernel) keeps every limit
+    and has the objective it reports (to 1e-6, as `test_warm_start`: two solves of the same interpolation), lower
+    than the start's; it answers on most of them."""
+    levelled = 0
+    for seed in range(12):
+        rng = np.random.default_rng(1200 + seed)
+        path, _ = tool_path(gen3, rng, int(rng.integers(4, 40)))
+        problem = PlanProblem.create(gen3, path, float(rng.uniform(0, 0.95)))
+        start = heuristic_time_law(problem)
+        if not start.within_limits:
+            continue
+        answer = levelled_intervals(problem, start.intervals)
+        if answer is None:
+            continue
+        levelled += 1
+        intervals, ratios, objective = answer
+        built = evaluate(problem, intervals)
+        assert built.within_limits
+        assert objective == pytest.approx(built.objective, rel=1e-6)
+        for kind, ratio in ratios.items():
+            assert ratio == pytest.approx(built.hull_ratio[kind], rel=1e-9, abs=1e-12), kind
+        assert objective < start.objective
+    assert levelled >= 5  # 7 of the 8 inside every limit (the other 4 leave a position range)
+
+
+def test_fast_mode_writes_its_answer_on_the_knots_asked_for(gen3: RobotProfile) -> None:
+    """`knots_per_interval` with refine false: the same curve on that many spans per interval where the start
+    keeps every limit; where it leaves a range, 1 refuses (no knot to bend it back) and 2 answers on 2 everywhere."""
+    rng = np.random.default_rng(1201)
+    path, _ = tool_path(gen3, rng, 12)
+    problem = PlanProblem.create(gen3, path, 0.4)
+    solver = SqpSolver()
+    chosen = plan(problem, solver, refine=False)
+    assert len(chosen.knots) == 12 + 2 * 5
+    on_three = plan(problem, solver, refine=False, knots_per_interval=3)
+    assert len(on_three.knots) == 3 * 11 + 1 + 2 * 5
+    check_response(on_three.to_dict(), path, gen3, problem.jerk_weight)
+    assert on_three.objective == pytest.approx(chosen.objective, rel=1e-9)
+    np.testing.assert_allclose(on_three.waypoint_times, chosen.waypoint_times, rtol=1e-12)
+
+    rng = np.random.default_rng(_SPLIT_SEEDS[0])
+    path, _ = tool_path(gen3, rng, int(rng.integers(8, 30)))
+    problem = PlanProblem.create(gen3, path, float(rng.uniform(0, 0.95)))
+    with pytest.raises(InfeasibleProblem):
+        plan(problem, solver, refine=False, knots_per_interval=1)
+    on_two = plan(problem, solver, refine=False, knots_per_interval=2)
+    assert len(on_two.knots) == 2 * (problem.n_waypoints - 1) + 1 + 2 * 5
+    check_response(on_two.to_dict(), path, gen3, problem.jerk_weight)

@@ -46,7 +46,8 @@ def test_every_profile_plans_from_the_heuristic_and_refines(
 ) -> None:
     """The heuristic start and the SQP from it on every other profile, passing the evaluator; continuous joints
     wander over several turns (±10 rad) in the random walk. The start alone (refine=False) may leave a position
-    range near a limit (then the SQP's retry with more knots plans it), which is the `infeasible` error."""
+    range near a limit (then the SQP's retry with more knots plans it): fast mode then answers on more knots, or
+    where those leave it too, with the `infeasible` error."""
     profile = load_profile(robot)
     rng = np.random.default_rng(2000 + n_waypoints * 7 + int(jerk_weight * 100))
     waypoints = random_walk(profile, n_waypoints, rng, continuous_rad=10.0)
@@ -67,8 +68,8 @@ def test_every_profile_plans_from_the_heuristic_and_refines(
 
 def test_refinement_never_worse_than_its_start(gen3: RobotProfile, cache: SqpSolver) -> None:
     """Paths kept 0.3 rad inside the limits: next to a limit the start alone (refine=False) may leave a position
-    range, the `infeasible` error (measured: 3 of 20 random walks with the default 0.05 rad margin, 0 of 20
-    with 0.2 rad)."""
+    range (measured: 3 of 20 random walks with the default 0.05 rad margin, 0 of 20 with 0.2 rad; fast mode then
+    answers on more knots where it can)."""
     rng = np.random.default_rng(7)
     for n_waypoints in (6, 12):
         waypoints = random_walk(gen3, n_waypoints, rng, margin_rad=0.3)

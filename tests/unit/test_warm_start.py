@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
-
 import numpy as np
 import pytest
 from trajplan.core import evaluate, warm_start
@@ -64,7 +62,12 @@ def test_converged_plan_builds_no_start_spline(monkeypatch: pytest.MonkeyPatch) 
             converged += 1
             assert built == [12]
         built.clear()
-        with contextlib.suppress(InfeasibleProblem):  # refine false answers the start: it must be built
-            plan(problem, solver, refine=False)
-        assert built == [12]
+        try:  # refine false answers the start: it must be built
+            fast = plan(problem, solver, refine=False)
+        except InfeasibleProblem:
+            fast = None
+        if fast is not None and len(fast.knots) == 12 + 10:  # the start itself: one spline
+            assert built == [12]
+        else:  # the start left a range: then its splits on more knots (`planner._split_start`)
+            assert built[0] == 12 and len(built) > 1 and min(built[1:]) > 12
     assert converged >= 4

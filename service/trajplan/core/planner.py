@@ -17,11 +17,12 @@ from trajplan.core.evaluate import (
     on_sample_grid,
     refined_knots,
     repaired,
+    rescaled,
 )
 from trajplan.core.feasibility import LIMIT_KINDS, limit_ratios, position_ratios, sample, sampled_limit_ratios
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import DEGREE, hull_arrays, spline_spans, times_from_intervals, waypoint_knots
-from trajplan.core.sqp import SolverSettings, SolverStatus, SqpSolver
+from trajplan.core.sqp import SolverSettings, SolverStatus, SqpSolver, levelled_intervals
 from trajplan.core.warm_start import TimeScaledStart, candidate_shapes, heuristic_time_law, time_scaled_starts
 from trajplan.errors import DeadlineExceeded, InfeasibleProblem, InvalidRequest, TrajplanError
 
@@ -141,7 +142,8 @@ def plan(
     initial_intervals: (I − 1,) [s] from a learned warm start (labelled `warm_start`, e.g. "model"); None, or
     intervals that are not finite and positive, use the heuristic (and say so in the result's `warm_start`), as
     does a start from which the SQP found no trajectory inside the limits (planned again from the heuristic).
-    With `refine` False the (time-scaled, hence feasible) start itself is returned. knots_per_interval: spans of
+    With `refine` False the (time-scaled, hence feasible) start itself is returned, levelled at rest (`_levelled`),
+    on more knots where its curve leaves a position range (`_unrefined`). knots_per_interval: spans of
     the spline per waypoint interval (1 to MAX_KNOTS_PER_INTERVAL); None chooses: DEFAULT_KNOTS_PER_INTERVAL,
     then AUTO_KNOTS_PER_INTERVAL's 2 where that cannot keep the position limits (first in the intervals that left
     a range, `_next_spans_per_interval`), and with `split_pressed` once more on 2 spans where the one-span plan
@@ -170,7 +172,7 @@ def plan(
             warm_start, model_version, initial = "heuristic", None, heuristic_time_law(problem)
             refined = _refine(problem, solver, initial, knots_per_interval, deadline, split_pressed)
     else:
-        refined = _unrefined(problem, initial.evaluation)
+        refined = _unrefined(problem, initial.evaluation, knots_per_interval)
     checked = time.perf_counter()
     final = on_sample_grid(problem, refined.best, sample_rate_hz) if sample_rate_hz else refined.best
     ratios = final_check(problem, final)
@@ -272,12 +274,55 @@ def _no_worse(candidate: Evaluation, best: Evaluation) -> bool:
     return candidate.objective <= best.objective or not best.within_limits
 
 
-def _unrefined(problem: PlanProblem, initial: Evaluation) -> _Refinement:
-    """refine false: the start itself, time-scaled into the velocity, acceleration and jerk limits.
-    Raises InfeasibleProblem when it leaves a position range (or, with moving ends, another limit)."""
-    if not initial.within_limits:
+def _unrefined(problem: PlanProblem, initial: Evaluation, knots_per_interval: int | None) -> _Refinement:
+    """refine false: the start itself, time-scaled into the velocity, acceleration and jerk limits, written on
+    `knots_per_interval` spans per interval where given (the same curve). Where its curve leaves a limit: the
+    curve on more knots, those between waypoints pulled inside the ranges (`_split_start`), on the given count
+    or (None) on the spans the SQP's retry would take. Raises InfeasibleProblem when that leaves a limit too."""
+    ones = np.ones(problem.n_waypoints - 1, dtype=np.int64)
+    if knots_per_interval is None:
+        answer = initial if initial.within_limits else _split_start(
+            problem, initial, _next_spans_per_interval(problem, initial, ones), retry=True
+        )
+    elif knots_per_interval == 1:
+        answer = initial if initial.within_limits else None
+    else:
+        counts = ones * knots_per_interval
+        answer = (
+            evaluate_knots(problem, *refined_knots(initial, problem.waypoints, counts), counts)
+            if initial.within_limits else _split_start(problem, initial, counts, retry=False)
+        )
+    if answer is None:
         raise InfeasibleProblem(_infeasible_message(problem, initial))
-    return _Refinement(initial, PlanStatus.FEASIBLE, SolverStatus.NOT_REFINED, 0, 0.0)
+    return _Refinement(answer, PlanStatus.FEASIBLE, SolverStatus.NOT_REFINED, 0, 0.0)
+
+
+# How far inside the position ranges fast mode's split start pulls its knots between waypoints, tried in turn
+# (fraction of the range; the SQP's retry starts at the first). On the fast-mode cases of `bench/fast_mode.py`
+# that left a range with one span (19 of 60 at 12, 24 and 48 waypoints), 1 % alone brought 6 inside, these 13
+_SPLIT_MARGINS = (0.01, 0.02, 0.04, 0.08)
+
+
+def _split_start(
+    problem: PlanProblem, start: Evaluation, counts: np.ndarray | None, retry: bool
+) -> Evaluation | None:
+    """`start`'s trajectory written on `counts` (I − 1,) spans per interval, its knots between waypoints pulled
+    inside the ranges (`_SPLIT_MARGINS`), each at its best time scale: the lowest inside every limit; with `retry`,
+    where none is, the same on the spans the SQP would retry next (`_next_spans_per_interval`: 2 everywhere);
+    None where none keeps every limit. Fast mode answers with it: the extra knots let the curve bend back inside,
+    as they do for the SQP's retry, which starts from the same split (`_refine`)."""
+    while counts is not None:
+        knot_times, positions = refined_knots(start, problem.waypoints, counts)
+        candidates = [
+            rescaled(problem, evaluate_knots(problem, knot_times, _inside_ranges(problem, positions, counts, margin),
+                                             counts))
+            for margin in _SPLIT_MARGINS
+        ]
+        inside = [candidate for candidate in candidates if candidate.within_limits]
+        if inside:
+            return min(inside, key=lambda candidate: candidate.objective)
+        counts = _next_spans_per_interval(problem, candidates[0], counts) if retry else None
+    return None
 
 
 _SPLIT_NEIGHBOURS = 1  # intervals on each side of one that left (or presses) a position range, split with it
@@ -352,14 +397,17 @@ def _next_spans_per_interval(problem: PlanProblem, reached: Evaluation, counts: 
     return None if np.array_equal(everywhere, counts) else everywhere
 
 
-def _inside_ranges(problem: PlanProblem, positions: np.ndarray, spans_per_interval: np.ndarray) -> np.ndarray:
-    """Knot positions (S + 1, K) [rad] with those between waypoints pulled 1 % of the range inside every position
-    range: the start of a retry with more knots, after the curve through the waypoints alone left a range."""
+def _inside_ranges(
+    problem: PlanProblem, positions: np.ndarray, spans_per_interval: np.ndarray, margin: float = 0.01
+) -> np.ndarray:
+    """Knot positions (S + 1, K) [rad] with those between waypoints pulled `margin` (a fraction of the range, 1 %
+    for the SQP) inside every position range: the start of a retry with more knots, after the curve through the
+    waypoints alone left a range."""
     limits = problem.limits
     bounded = limits.bounded
-    margin = 0.01 * np.where(bounded, limits.position_upper - limits.position_lower, 0.0)
-    lower = np.where(bounded, limits.position_lower + margin, -np.inf)
-    upper = np.where(bounded, limits.position_upper - margin, np.inf)
+    distance = margin * np.where(bounded, limits.position_upper - limits.position_lower, 0.0)
+    lower = np.where(bounded, limits.position_lower + distance, -np.inf)
+    upper = np.where(bounded, limits.position_upper - distance, np.inf)
     inner = np.ones(len(positions), dtype=bool)
     inner[waypoint_knots(spans_per_interval)] = False
     out = positions.copy()
@@ -404,8 +452,22 @@ def _start(
     if fallback.within_limits:
         initial = _best_blend(problem, initial, fallback) or initial
     if (not fallback.within_limits, fallback.objective) < (not initial.within_limits, initial.objective):
-        return "heuristic", None, fallback
-    return warm_start, model_version, initial
+        return "heuristic", None, _levelled(problem, fallback)
+    return warm_start, model_version, _levelled(problem, initial)
+
+
+def _levelled(problem: PlanProblem, start: TimeScaledStart) -> TimeScaledStart:
+    """Fast mode's answer: `start`, or at rest its levelled time law (`sqp.levelled_intervals`) where that keeps
+    every limit with a lower objective. Measured on `bench/fast_mode.py --cases 20` (session 18): the median gap to
+    the refined plan at 12 / 24 / 48 waypoints 1.20 / 2.14 / 2.03 % → 0.78 / 1.99 / 1.53 %, for 0.37 / 0.43 /
+    0.63 ms more; it is not used where the SQP follows, whose time it did not change (0.98–1.03×)."""
+    if not (problem.at_rest and start.within_limits):
+        return start
+    levelled = levelled_intervals(problem, start.intervals)
+    if levelled is None:
+        return start
+    candidate = TimeScaledStart(problem, *levelled)
+    return candidate if candidate.within_limits and candidate.objective < start.objective else start
 
 
 # Geometric blends of a given start's interval shape with the heuristic's, given^(1 − w) · heuristic^w, that fast

@@ -447,6 +447,54 @@ def kernel_limit_figures(
     return figures
 
 
+# How far fast mode's levelling moves each interval towards the time its own tightest limit allows, tried in this
+# order until one lowers the objective (`levelled_intervals`)
+_LEVEL_FRACTIONS = (1.0, 0.5, 0.25)
+_TIME_ORDER = np.array([0.0, 1.0, 2.0, 3.0])[kernel.ROW_LIMIT[kernel.HULL_ROWS]]  # (R_hull,) 1/h-power; position 0
+
+
+def levelled_intervals(
+    problem: PlanProblem, intervals: np.ndarray
+) -> tuple[np.ndarray, dict[str, float], float] | None:
+    """At rest: `intervals` (I − 1,) [s], a time law at its best uniform time scale, with each interval shortened
+    towards the time its own tightest velocity, acceleration or jerk bound allows, then the whole at its best
+    uniform time scale: the first of the fractions `_LEVEL_FRACTIONS` of that move that lowers the objective
+    inside every limit, as its intervals, limit ratios per kind and objective; None where none does.
+
+    A uniform time scale stops at the one interval that reaches a limit first, so a time law whose shape is off
+    leaves the other intervals slack: each interval's tightness t = max over its hull rows and knot states of
+    |ratio|^(1/order) (order 1, 2, 3 for velocity, acceleration, jerk: a span shortened by t reaches its
+    limit, were the curve's shape kept) says how much of it the shape wastes. One levelling step, h·(t/t_max)^f,
+    costs a projection and a closed-form scale per fraction."""
+    scaling = _Scaling(problem)
+    current = _project(scaling, np.asarray(intervals, dtype=float), np.asarray(problem.waypoints, dtype=float))
+    tightness = _interval_tightness(current)
+    if tightness.max() <= 0.0:  # a path that does not move
+        return None
+    relative = tightness / tightness.max()
+    for fraction in _LEVEL_FRACTIONS:
+        trial = _project(scaling, current.spans * relative**fraction, current.positions)
+        trial = _time_scaled(scaling, trial, _time_scale(scaling, trial))
+        if _inside(trial) and trial.objective < current.objective:
+            position, *moving = _limit_maxima(trial)
+            waypoint_ratio = float(np.max(np.abs(scaling.waypoint_rows), initial=0.0))
+            ratios = dict(zip(LIMIT_KINDS, [max(position, waypoint_ratio), *moving], strict=True))
+            duration = float(trial.spans.sum())
+            jerk = float(np.sqrt(trial.energy.sum(axis=0) / duration).sum())  # J itself, without the solver's ε
+            lam = problem.jerk_weight
+            return trial.spans, ratios, lam * jerk + (1 - lam) * duration
+    return None
+
+
+def _interval_tightness(iterate: _Iterate) -> np.ndarray:
+    """(S,) each span's largest |ratio|^(1/order) over its velocity, acceleration and jerk hull rows and its two
+    knots' velocity and acceleration ratios (`levelled_intervals`)."""
+    moving = _TIME_ORDER > 0
+    hull = np.abs(iterate.hull[:, :, moving]) ** (1.0 / _TIME_ORDER[moving])
+    knots = np.maximum(np.abs(iterate.knot_ratios[..., 0]), np.sqrt(np.abs(iterate.knot_ratios[..., 1]))).max(axis=1)
+    return np.maximum(hull.max(axis=(1, 2)), np.maximum(knots[:-1], knots[1:]))
+
+
 def _limit_maxima(iterate: _Iterate) -> list[float]:
     """The largest ratio to its limit of each kind (position, velocity, acceleration, jerk) over the hull rows
     and the knot states (position: the hull alone)."""
