@@ -6,7 +6,8 @@ blends and the heuristic's, levelled; where that leaves a position range, its sp
 that left it; batch-1 inference timed and included) and the refined plan from the heuristic start. Prints the
 median time of the fast answer, the median and p90 of its objective gap to the refined plan, how often the model's
 start won, how many fast answers kept every limit (the others are `infeasible`: only the SQP finds them) and how
-many of those are split starts.
+many of those are split starts; then the same figures over the one-span answers alone (the paths whose start keeps
+the position ranges, where earlier code answered too).
 """
 
 from __future__ import annotations
@@ -36,11 +37,12 @@ def main() -> None:
     predictor = load_predictor(args.model)
     solver = SqpSolver()
     print(f"# model {predictor.version}")
-    print("| I | fast median ms (inference included) | gap median | gap p90 | model start won | answered | split |")
-    print("|---|---|---|---|---|---|---|")
+    print("| I | fast median ms (inference included) | gap median | gap p90 | model start won | answered | split "
+          "| one span: median ms | gap median | gap p90 |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for n_waypoints in (int(x) for x in args.lengths.split(",")):
         rng = np.random.default_rng(700 + n_waypoints)
-        times, gaps, model_won, split = [], [], 0, 0
+        times, gaps, model_won, on_one_span = [], [], 0, []
         for _ in range(args.cases):
             path, _ = tool_path(profile, rng, n_waypoints)
             problem = PlanProblem.create(profile, path, float(rng.uniform(0, 0.95)))
@@ -54,10 +56,13 @@ def main() -> None:
             times.append(time.perf_counter() - began)
             gaps.append(fast.objective / refined.objective - 1)
             model_won += fast.warm_start == "model"
-            split += len(fast.knots) - 2 * 5 > n_waypoints  # knots between the waypoints
+            on_one_span.append(len(fast.knots) - 2 * 5 == n_waypoints)  # no knot between the waypoints
+        one = np.array(on_one_span)
+        one_times, one_gaps = np.array(times)[one], np.array(gaps)[one]
         print(f"| {n_waypoints} | {1e3 * np.median(times):.1f} | {100 * np.median(gaps):.2f} % | "
-              f"{100 * np.percentile(gaps, 90):.2f} % | {model_won}/{len(gaps)} | {len(gaps)}/{args.cases} | {split} |",
-              flush=True)
+              f"{100 * np.percentile(gaps, 90):.2f} % | {model_won}/{len(gaps)} | {len(gaps)}/{args.cases} | "
+              f"{int((~one).sum())} | {1e3 * np.median(one_times):.1f} | {100 * np.median(one_gaps):.2f} % | "
+              f"{100 * np.percentile(one_gaps, 90):.2f} % |", flush=True)
 
 
 if __name__ == "__main__":

@@ -66,9 +66,10 @@ def chosen_start(
     where one is loaded, serves the path (`model_refusal`) and the path has at least `auto_min_waypoints`
     waypoints (0: never), else the heuristic. Unrefined (fast mode), "auto" takes the model wherever it serves
     the path (unless `auto_min_waypoints` is 0): the answer is then the best of the model's start, its blends and
-    the heuristic's, never worse than the heuristic's alone: at 12 waypoints 0.98 % above the refined plan
-    (`bench/fast_mode.py`, median), where the heuristic's start alone is 10.8 % above the optimum (median of the
-    12–23-waypoint test paths of `data/gen3_v2`; bench/RESULTS.md session 13)."""
+    the heuristic's, levelled, never worse than the heuristic's alone: at 12 waypoints 0.78 % above the refined
+    plan where one span answers, 1.27 % over every answer (`bench/fast_mode.py`, median, session 18), where the
+    heuristic's start alone is 10.8 % above the optimum (median of the 12–23-waypoint test paths of
+    `data/gen3_v2`; bench/RESULTS.md session 13)."""
     if choice != "auto":
         return choice
     serves = predictor is not None and model_refusal(predictor, problem) is None
