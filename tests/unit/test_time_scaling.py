@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from trajplan.core.evaluate import evaluate_knots
+from trajplan.core import sqp
+from trajplan.core.evaluate import evaluate_knots, scaled
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import load_profile
 from trajplan.core.spline import times_from_intervals
 from trajplan.core.time_scaling import MovingEndsScaling
+from trajplan.core.warm_start import candidate_shapes, time_scaled_starts
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -41,3 +43,50 @@ def test_the_best_scale_keeps_every_limit_and_beats_its_neighbours() -> None:
     for other in (best * 0.99, best * 1.01):
         inside = max(scaling.ratios(other).values()) <= 1.0
         assert not inside or scaling.objective(other) >= scaling.objective(best) - 1e-9
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_kernel_built_scaling_matches_the_interpolated_one(seed: int) -> None:
+    """`MovingEndsScaling.from_knot_states` on the three parts' knot states from the engine's banded solve (the
+    SQP's line search and the moving-ends starts use it) gives the ratios and objective of the parts scipy
+    interpolates, and the same best scale."""
+    rng = np.random.default_rng(100 + seed)
+    profile = load_profile("kinova_gen3_6dof")
+    waypoints = np.cumsum(rng.uniform(-0.3, 0.3, (8, 6)), axis=0)
+    limits = profile.limits
+    problem = PlanProblem.create(
+        profile, waypoints, 0.4,
+        start_state={"velocity": (0.3 * limits.velocity * rng.uniform(-1, 1, 6)).tolist(),
+                     "acceleration": (0.3 * limits.acceleration * rng.uniform(-1, 1, 6)).tolist()},
+        end_state={"velocity": (0.2 * limits.velocity * rng.uniform(-1, 1, 6)).tolist()},
+    )
+    intervals = rng.uniform(0.3, 1.0, 7)
+    scaling = sqp._Scaling(problem)
+    iterate = sqp._project(scaling, intervals, waypoints)
+    kernel_built = sqp._moving_ends_scaling(scaling, iterate, bound=1.0)
+    interpolated = MovingEndsScaling(problem, times_from_intervals(intervals), waypoints)
+    for scale in (0.5, 1.0, 1.7, 3.0):
+        for kind, ratio in interpolated.ratios(scale).items():
+            assert kernel_built.ratios(scale)[kind] == pytest.approx(ratio, rel=1e-9, abs=1e-12), kind
+        assert kernel_built.objective(scale) == pytest.approx(interpolated.objective(scale), rel=1e-9)
+    assert kernel_built.best_scale() == pytest.approx(interpolated.best_scale(), rel=1e-6)
+
+
+def test_moving_ends_starts_match_their_spline() -> None:
+    """With moving ends the starts' scale, ratios and objective come from the kernel (`moving_ends_figures`);
+    the spline built from the scaled intervals (scipy's interpolation and Bézier hull) agrees, and the scale
+    matches the one searched on that spline (`evaluate.scaled`)."""
+    rng = np.random.default_rng(7)
+    profile = load_profile("kinova_gen3_6dof")
+    limits = profile.limits
+    for _ in range(4):
+        waypoints = np.cumsum(rng.uniform(-0.3, 0.3, (10, 6)), axis=0)
+        state = {"velocity": (0.3 * limits.velocity * rng.uniform(-1, 1, 6)).tolist()}
+        problem = PlanProblem.create(profile, waypoints, float(rng.uniform(0, 0.95)), start_state=state)
+        for shape in candidate_shapes(problem):
+            (start,) = time_scaled_starts(problem, [shape])
+            evaluation = start.evaluation
+            for kind, ratio in start.ratios.items():
+                assert ratio == pytest.approx(evaluation.hull_ratio[kind], rel=1e-9, abs=1e-12), kind
+            assert start.objective == pytest.approx(evaluation.objective, rel=1e-9)
+            np.testing.assert_allclose(start.intervals, scaled(problem, shape).intervals, rtol=1e-6)

@@ -495,6 +495,23 @@ def _interval_tightness(iterate: _Iterate) -> np.ndarray:
     return np.maximum(hull.max(axis=(1, 2)), np.maximum(knots[:-1], knots[1:]))
 
 
+def moving_ends_figures(
+    problem: PlanProblem, candidates: list[np.ndarray]
+) -> list[tuple[float, dict[str, float], float]]:
+    """With moving ends, for each candidate `spans` (I − 1,) [s]: the best uniform time scale of the interpolating
+    spline through the problem's waypoints in its end states (`MovingEndsScaling.best_scale`, every limit at 1),
+    and the limit ratios per kind and the objective at that scale, from the engine's kernel (no spline is built,
+    as `kernel_limit_figures` at rest)."""
+    scaling = _Scaling(problem)
+    figures = []
+    for spans in candidates:
+        iterate = _project(scaling, np.asarray(spans, dtype=float), np.asarray(problem.waypoints, dtype=float))
+        moving = _moving_ends_scaling(scaling, iterate, bound=1.0)
+        factor = moving.best_scale()
+        figures.append((factor, moving.ratios(factor), moving.objective(factor)))
+    return figures
+
+
 def _limit_maxima(iterate: _Iterate) -> list[float]:
     """The largest ratio to its limit of each kind (position, velocity, acceleration, jerk) over the hull rows
     and the knot states (position: the hull alone)."""
@@ -1266,8 +1283,7 @@ def _trial(
     f + `penalty`·violation (far outside the limits the least-violating scale can cost more than it saves)."""
     trial = projected if projected is not None else _project(scaling, *_stepped(layout, current, step, alpha))
     if not scaling.problem.at_rest:
-        knot_times = times_from_intervals(trial.spans)
-        factor = MovingEndsScaling(scaling.problem, knot_times, trial.positions, _BOUND).best_scale()
+        factor = _moving_ends_scaling(scaling, trial).best_scale()
         factor = max(factor, MIN_SPAN_S / float(trial.spans.min()))
         if abs(factor - 1.0) <= 1e-12:
             return trial
@@ -1276,6 +1292,21 @@ def _trial(
         return rescaled if merits[0] <= merits[1] else trial
     factor = _time_scale(scaling, trial)
     return _time_scaled(scaling, trial, factor) if abs(factor - 1.0) > 1e-12 else trial
+
+
+def _moving_ends_scaling(scaling: _Scaling, iterate: _Iterate, bound: float = _BOUND) -> MovingEndsScaling:
+    """The time scaling of `iterate`'s trajectory with moving ends (`time_scaling`), its three parts' knot states
+    from the kernel: one banded solve for the rest part's K columns, the end velocities' and the end
+    accelerations', and no spline built (scipy's interpolation of the parts took most of a line-search trial)."""
+    dof = iterate.positions.shape[1]
+    positions = np.zeros((iterate.positions.shape[0], 3 * dof))
+    positions[:, :dof] = iterate.positions
+    end_velocities, end_accelerations = np.zeros((2, 3 * dof)), np.zeros((2, 3 * dof))
+    end_velocities[:, dof : 2 * dof] = scaling.end_velocities
+    end_accelerations[:, 2 * dof :] = scaling.end_accelerations
+    velocities, accelerations = kernel.knot_derivatives(iterate.spans, positions, end_velocities, end_accelerations)
+    parts = [tuple(x[:, i * dof : (i + 1) * dof] for x in (positions, velocities, accelerations)) for i in range(3)]
+    return MovingEndsScaling.from_knot_states(scaling.problem, times_from_intervals(iterate.spans), parts, bound)
 
 
 def _time_scale(scaling: _Scaling, iterate: _Iterate) -> float:

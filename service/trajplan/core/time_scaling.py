@@ -13,44 +13,72 @@ interpolation, and the best scale is found by a search on s without solving agai
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 
 from trajplan.core.feasibility import LIMIT_KINDS
 from trajplan.core.problem import PlanProblem
-from trajplan.core.spline import hull_ordinates, interpolate_parts, jerk_gram_rows, spline_spans
+from trajplan.core.spline import hull_ordinates, interpolate_parts, jerk_gram_rows, span_bezier, spline_spans
 
 _GRID = 2.0 ** np.linspace(-8.0, 8.0, 33)  # scales tried around the rest part's own feasible scale
-_REFINE_STEPS = 20  # each narrows the bracket by ≥ 0.618 (0.618^20 ≈ 7e-5 of a √2 step)
-_CHUNK = 8  # grid scales evaluated together (bounds the memory of long paths)
+_SECTIONS = 16  # scales tried at once inside a bracket, each round of the refinement
+_REFINE_ROUNDS = 5  # each narrows a bracket to 1/17 (the feasibility edge) or 2/17 (the objective's minimum)
 
 
 class MovingEndsScaling:
     """The limit ratios and objective of the trajectory through `knot_positions` (S + 1, K) [rad] at
     `knot_times` (S + 1,) [s] × s, with `problem`'s end states, as functions of the scale s. A scale keeps the
-    limits when every ratio is at most `bound`."""
+    limits when every ratio is at most `bound`. Built from the three parts interpolated (`interpolate_parts`), or
+    from their knot states (`from_knot_states`, the engine's kernel: no spline is built)."""
 
     def __init__(
         self, problem: PlanProblem, knot_times: np.ndarray, knot_positions: np.ndarray, bound: float = 1.0
     ) -> None:
-        self._bound = bound
         parts = interpolate_parts(knot_times, knot_positions, problem.states)
-        spans = [spline_spans(part, knot_times) for part in parts]
-        # hull[kind][i]: part i's hull ordinates of derivative `kind`, (n, S, K)
-        hulls = [hull_ordinates(*part) for part in spans]
-        self._hull = [[np.stack(hulls[i][kind]) for i in range(3)] for kind in range(4)]
+        self._setup(problem, knot_times, [spline_spans(part, knot_times) for part in parts], bound)
+
+    @classmethod
+    def from_knot_states(
+        cls, problem: PlanProblem, knot_times: np.ndarray, states: Sequence[tuple[np.ndarray, ...]], bound: float = 1.0
+    ) -> MovingEndsScaling:
+        """The same from the three parts' knot positions, velocities and accelerations (each (S + 1, K); rest,
+        end velocities alone, end accelerations alone, as `interpolate_parts` splits them)."""
+        scaling = cls.__new__(cls)
         h = np.diff(knot_times)[:, None]
-        rows = [jerk_gram_rows(part[3]) for part in spans]
-        self._energy = np.array(
-            [[sum((h * rows[i][r] * rows[j][r]).sum(axis=0) for r in range(3)) for j in range(3)] for i in range(3)]
-        )  # (3, 3, K): M_ij per joint
-        self._duration = float(knot_times[-1] - knot_times[0])
+        spans = [span_bezier(h, p[:-1], v[:-1], a[:-1], p[1:], v[1:], a[1:]) for p, v, a in states]
+        scaling._setup(problem, knot_times, spans, bound)
+        return scaling
+
+    def _setup(
+        self, problem: PlanProblem, knot_times: np.ndarray, spans: list[tuple[list[Any], ...]], bound: float
+    ) -> None:
+        """spans: each part's Bézier ordinates (`span_bezier`)."""
+        self._bound = bound
         limits = problem.limits
         bounded = limits.bounded
         lower = np.where(bounded, limits.position_lower, -1.0)
         upper = np.where(bounded, limits.position_upper, 1.0)
-        self._centre = np.where(bounded, (upper + lower) / 2, 0.0)
+        centre = np.where(bounded, (upper + lower) / 2, 0.0)
         half = np.where(bounded, (upper - lower) / 2, np.inf)
-        self._inverse = [1 / half, 1 / limits.velocity, 1 / limits.acceleration, 1 / limits.jerk]
+        inverse = [1 / half, 1 / limits.velocity, 1 / limits.acceleration, 1 / limits.jerk]
+        hulls = [hull_ordinates(*part) for part in spans]
+        # self._hull[kind]: (3, N) every hull ordinate of that derivative, part by part, over its limit (the rest
+        # part's positions from the range's centre), so that the ratio at scale s is max |row0 + s·row1 + s²·row2|
+        # over s^kind
+        self._hull = []
+        for kind in range(4):
+            rows = [np.stack(hulls[i][kind]) for i in range(3)]  # each (n, S, K)
+            if kind == 0:
+                rows[0] = rows[0] - centre
+            self._hull.append(np.stack([(row * inverse[kind]).reshape(-1) for row in rows]))
+        h = np.diff(knot_times)[:, None]
+        gram = [jerk_gram_rows(part[3]) for part in spans]
+        self._energy = np.array(
+            [[sum((h * gram[i][r] * gram[j][r]).sum(axis=0) for r in range(3)) for j in range(3)] for i in range(3)]
+        )  # (3, 3, K): M_ij per joint
+        self._duration = float(knot_times[-1] - knot_times[0])
         self._jerk_weight = problem.jerk_weight
 
     def ratios(self, scale: float) -> dict[str, float]:
@@ -61,38 +89,42 @@ class MovingEndsScaling:
     def _ratio_table(self, scales: np.ndarray) -> np.ndarray:
         """`ratios` for many scales (G,) at once: (4, G), rows in LIMIT_KINDS order."""
         table = np.empty((4, scales.size))
-        for kind in range(4):
-            powers = scales[:, None, None, None] ** (np.arange(3) - kind)[None, :, None, None]  # (G, 3, 1, 1)
-            for g in range(0, scales.size, _CHUNK):
-                values = sum(powers[g : g + _CHUNK, i, None] * self._hull[kind][i] for i in range(3))
-                if kind == 0:
-                    values = values - self._centre
-                table[kind, g : g + _CHUNK] = (np.abs(values) * self._inverse[kind]).reshape(values.shape[0], -1).max(1)
+        column = scales[:, None]
+        for kind, rows in enumerate(self._hull):
+            if rows.shape[1] == 0:
+                table[kind] = 0.0
+                continue
+            values = rows[0] + column * (rows[1] + column * rows[2])  # (G, N)
+            table[kind] = np.abs(values).max(axis=1) * scales ** -float(kind)
         return table
 
     def objective(self, scale: float) -> float:
         """λ·J + (1 − λ)·T at time scale `scale`."""
-        powers = scale ** np.add.outer(np.arange(3), np.arange(3))[:, :, None]
-        energy = np.maximum((powers * self._energy).sum(axis=(0, 1)) * scale**-5, 0.0)
-        duration = self._duration * scale
-        jerk = float(np.sqrt(energy / duration).sum())
+        return float(self._objectives(np.array([scale]))[0])
+
+    def _objectives(self, scales: np.ndarray) -> np.ndarray:
+        """`objective` for many scales (G,) at once."""
+        powers = scales[:, None, None] ** np.add.outer(np.arange(3), np.arange(3))[None]  # (G, 3, 3)
+        energy = np.maximum(np.einsum("gij,ijk->gk", powers, self._energy) * scales[:, None] ** -5.0, 0.0)
+        duration = self._duration * scales
+        jerk = np.sqrt(energy / duration[:, None]).sum(axis=1)
         return self._jerk_weight * jerk + (1 - self._jerk_weight) * duration
 
-    def _key(self, scale: float) -> tuple[float, float]:
-        """Order of preference: the least excess over the limits (summed over the kinds), then the objective."""
-        return self._keys(np.array([scale]))[0]
+    def _excess(self, scales: np.ndarray) -> np.ndarray:
+        """The summed excess of the ratios over the bound (G,): 0 where a scale keeps every limit."""
+        return np.maximum(self._ratio_table(scales) - self._bound, 0.0).sum(axis=0)
 
     def _keys(self, scales: np.ndarray) -> list[tuple[float, float]]:
-        excess = np.maximum(self._ratio_table(scales) - self._bound, 0.0).sum(axis=0)
-        return [(float(e), self.objective(float(s))) for e, s in zip(excess, scales, strict=True)]
+        """Order of preference: the least excess over the limits (summed over the kinds), then the objective."""
+        return list(zip(self._excess(scales).tolist(), self._objectives(scales).tolist(), strict=True))
 
     def _keeps_limits(self, scale: float) -> bool:
-        return self._key(scale)[0] == 0.0
+        return bool(self._excess(np.array([scale]))[0] == 0.0)
 
     def best_scale(self) -> float:
         """The scale with the least objective among those keeping every limit, found on a geometric grid and
-        refined between its neighbours (golden section on the objective, bisection on the feasibility edge);
-        when no scale keeps every limit, the one that exceeds them least."""
+        refined between its neighbours (the objective's minimum and the feasibility edge, each by rounds of
+        `_SECTIONS` scales at once); when no scale keeps every limit, the one that exceeds them least."""
         reference = self._reference_scale()
         grid = reference * _GRID
         keys = self._keys(grid)
@@ -104,8 +136,8 @@ class MovingEndsScaling:
                 if 0 <= side < len(grid) and keys[side][0] != 0.0:
                     candidates.append(self._feasibility_edge(float(grid[best]), float(grid[side])))
             low, high = grid[max(best - 1, 0)], grid[min(best + 1, len(grid) - 1)]
-            candidates.append(self._golden(float(low), float(high)))
-        scored = [(self._key(s), s) for s in candidates]
+            candidates.append(self._minimum(float(low), float(high)))
+        scored = list(zip(self._keys(np.array(candidates)), candidates, strict=True))
         if feasible:
             scored = [item for item in scored if item[0][0] == 0.0]
         return min(scored)[1]
@@ -121,28 +153,26 @@ class MovingEndsScaling:
 
     def _reference_scale(self) -> float:
         """The rest part's own feasible scale (closed form): where the search is centred."""
-        parts = [np.max(np.abs(self._hull[kind][0]) * self._inverse[kind], initial=0.0) for kind in (1, 2, 3)]
+        parts = [np.max(np.abs(self._hull[kind][0]), initial=0.0) for kind in (1, 2, 3)]
         reference = max(parts[0], np.sqrt(parts[1]), np.cbrt(parts[2]))
         return float(reference) if reference > 0 else 1.0
 
     def _feasibility_edge(self, inside: float, outside: float) -> float:
-        """Bisection between a scale that keeps every limit and one that does not: the edge, on the inside."""
-        for _ in range(_REFINE_STEPS):
-            middle = np.sqrt(inside * outside)
-            if self._keeps_limits(middle):
-                inside = middle
-            else:
-                outside = middle
-        return float(inside)
+        """Between a scale that keeps every limit and one that does not: the edge, on the inside (to 17^-5 of
+        the bracket, in log s)."""
+        for _ in range(_REFINE_ROUNDS):
+            scales = inside * (outside / inside) ** (np.arange(1, _SECTIONS + 1) / (_SECTIONS + 1))
+            kept = self._excess(scales) == 0.0
+            first_out = int(np.argmin(kept)) if not kept.all() else _SECTIONS
+            inside = float(scales[first_out - 1]) if first_out > 0 else inside
+            outside = float(scales[first_out]) if first_out < _SECTIONS else outside
+        return inside
 
-    def _golden(self, low: float, high: float) -> float:
-        """Golden-section search of the objective over [low, high] (in log s)."""
-        ratio = (np.sqrt(5.0) - 1) / 2
+    def _minimum(self, low: float, high: float) -> float:
+        """The objective's minimum over [low, high] (unimodal there, in log s), to (2/17)^5 of the bracket."""
         a, b = np.log(low), np.log(high)
-        for _ in range(_REFINE_STEPS):
-            c, d = b - ratio * (b - a), a + ratio * (b - a)
-            if self.objective(float(np.exp(c))) <= self.objective(float(np.exp(d))):
-                b = d
-            else:
-                a = c
+        for _ in range(_REFINE_ROUNDS):
+            points = np.linspace(a, b, _SECTIONS + 1)
+            best = int(np.argmin(self._objectives(np.exp(points))))
+            a, b = points[max(best - 1, 0)], points[min(best + 1, _SECTIONS)]
         return float(np.exp((a + b) / 2))

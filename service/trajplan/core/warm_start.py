@@ -9,9 +9,9 @@ from typing import Protocol
 
 import numpy as np
 
-from trajplan.core.evaluate import Evaluation, best_time_scale, evaluate, scaled
+from trajplan.core.evaluate import Evaluation, best_time_scale, evaluate
 from trajplan.core.problem import PlanProblem
-from trajplan.core.sqp import kernel_limit_figures
+from trajplan.core.sqp import kernel_limit_figures, moving_ends_figures
 
 
 def minimum_time_shape(
@@ -47,7 +47,7 @@ class TimeScaledStart:
     trajectory (`evaluation`) is built on first use. At rest the scale and figures come from the engine's kernel
     in closed form (`kernel_limit_figures`), so a plan whose SQP converges never builds the start's spline (a
     12-waypoint plan's warm start 0.71 → 0.28 ms, measured in session 9); with moving ends the scale is searched
-    on the spline (`evaluate.scaled`), which is built at once."""
+    on the kernel's knot states of the trajectory's three parts (`moving_ends_figures`), no spline built either."""
 
     def __init__(
         self, problem: PlanProblem, intervals: np.ndarray, ratios: dict[str, float], objective: float,
@@ -77,8 +77,11 @@ class TimeScaledStart:
 def time_scaled_starts(problem: PlanProblem, shapes: Sequence[np.ndarray]) -> list[TimeScaledStart]:
     """Each interval shape (I − 1,) (any positive multiple of a time law) at its best uniform time scale."""
     if not problem.at_rest:
-        evaluations = [scaled(problem, np.asarray(shape, dtype=float)) for shape in shapes]
-        return [TimeScaledStart(problem, e.intervals, e.hull_ratio, e.objective, e) for e in evaluations]
+        figures = moving_ends_figures(problem, list(shapes))
+        return [
+            TimeScaledStart(problem, np.asarray(shape, dtype=float) * factor, ratios, objective)
+            for shape, (factor, ratios, objective) in zip(shapes, figures, strict=True)
+        ]
     lam = problem.jerk_weight
     starts = []
     for shape, (ratios, duration, jerk) in zip(shapes, kernel_limit_figures(problem, list(shapes)), strict=True):
