@@ -93,15 +93,18 @@ def test_a_start_outside_a_position_range_is_answered_on_more_knots(gen3: RobotP
 
 
 def test_levelling_lowers_slack_time_laws_inside_every_limit(gen3: RobotProfile) -> None:
-    """`sqp.levelled_intervals` on the heuristic's time laws of seeded tool paths: where it answers, the spline
-    through the waypoints at its intervals (built and measured apart from the engine's kernel) keeps every limit
+    """`sqp.levelled_intervals` on the heuristic's time laws of seeded tool paths (the last four from motion):
+    where it answers, the spline through the waypoints at its intervals, in the problem's end states (built and
+    measured apart from the engine's kernel), keeps every limit
     and has the objective it reports (to 1e-6, as `test_warm_start`: two solves of the same interpolation), lower
     than the start's; it answers on most of them."""
-    levelled = 0
-    for seed in range(12):
+    levelled = levelled_moving = 0
+    limits = gen3.limits
+    for seed in range(16):
         rng = np.random.default_rng(1200 + seed)
         path, _ = tool_path(gen3, rng, int(rng.integers(4, 40)))
-        problem = PlanProblem.create(gen3, path, float(rng.uniform(0, 0.95)))
+        moving = {"start_state": {"velocity": (0.3 * limits.velocity * rng.uniform(-1, 1, 6)).tolist()}}
+        problem = PlanProblem.create(gen3, path, float(rng.uniform(0, 0.95)), **(moving if seed >= 12 else {}))
         start = heuristic_time_law(problem)
         if not start.within_limits:
             continue
@@ -109,6 +112,7 @@ def test_levelling_lowers_slack_time_laws_inside_every_limit(gen3: RobotProfile)
         if answer is None:
             continue
         levelled += 1
+        levelled_moving += not problem.at_rest
         intervals, ratios, objective = answer
         built = evaluate(problem, intervals)
         assert built.within_limits
@@ -116,7 +120,7 @@ def test_levelling_lowers_slack_time_laws_inside_every_limit(gen3: RobotProfile)
         for kind, ratio in ratios.items():
             assert ratio == pytest.approx(built.hull_ratio[kind], rel=1e-9, abs=1e-12), kind
         assert objective < start.objective
-    assert levelled >= 5  # 7 of the 8 inside every limit (the other 4 leave a position range)
+    assert levelled >= 7 and levelled_moving >= 1  # 9 of the 11 inside every limit, 2 of the 3 moving ones
 
 
 def test_fast_mode_writes_its_answer_on_the_knots_asked_for(gen3: RobotProfile) -> None:

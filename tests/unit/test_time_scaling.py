@@ -54,10 +54,11 @@ def test_the_kernel_built_scaling_matches_the_interpolated_one(seed: int) -> Non
     profile = load_profile("kinova_gen3_6dof")
     waypoints = np.cumsum(rng.uniform(-0.3, 0.3, (8, 6)), axis=0)
     limits = profile.limits
+    share = 0.8 if seed % 2 else 0.3  # near the limits, at some scales the end states themselves hold the largest ratio
     problem = PlanProblem.create(
         profile, waypoints, 0.4,
-        start_state={"velocity": (0.3 * limits.velocity * rng.uniform(-1, 1, 6)).tolist(),
-                     "acceleration": (0.3 * limits.acceleration * rng.uniform(-1, 1, 6)).tolist()},
+        start_state={"velocity": (share * limits.velocity * rng.uniform(-1, 1, 6)).tolist(),
+                     "acceleration": (0.1 * limits.acceleration * rng.uniform(-1, 1, 6)).tolist()},
         end_state={"velocity": (0.2 * limits.velocity * rng.uniform(-1, 1, 6)).tolist()},
     )
     intervals = rng.uniform(0.3, 1.0, 7)
@@ -65,7 +66,7 @@ def test_the_kernel_built_scaling_matches_the_interpolated_one(seed: int) -> Non
     iterate = sqp._project(scaling, intervals, waypoints)
     kernel_built = sqp._moving_ends_scaling(scaling, iterate, bound=1.0)
     interpolated = MovingEndsScaling(problem, times_from_intervals(intervals), waypoints)
-    for scale in (0.5, 1.0, 1.7, 3.0):
+    for scale in (0.2, 0.5, 1.0, 1.7, 3.0, 8.0):
         for kind, ratio in interpolated.ratios(scale).items():
             assert kernel_built.ratios(scale)[kind] == pytest.approx(ratio, rel=1e-9, abs=1e-12), kind
         assert kernel_built.objective(scale) == pytest.approx(interpolated.objective(scale), rel=1e-9)

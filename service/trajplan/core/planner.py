@@ -441,7 +441,8 @@ def _start(
     bench/RESULTS.md, session 9), and `plan` starts again from the heuristic only where it found no trajectory
     inside the limits."""
     if not usable_intervals(initial_intervals, problem.n_waypoints):
-        return "heuristic", None, heuristic_time_law(problem)
+        heuristic = heuristic_time_law(problem)
+        return "heuristic", None, _levelled(problem, heuristic) if best_of_both else heuristic
     given = np.asarray(initial_intervals, dtype=float)
     if not best_of_both:
         (initial,) = time_scaled_starts(problem, [given])
@@ -457,11 +458,12 @@ def _start(
 
 
 def _levelled(problem: PlanProblem, start: TimeScaledStart) -> TimeScaledStart:
-    """Fast mode's answer: `start`, or at rest its levelled time law (`sqp.levelled_intervals`) where that keeps
-    every limit with a lower objective. Measured on `bench/fast_mode.py --cases 20` (session 18): the median gap to
-    the refined plan at 12 / 24 / 48 waypoints 1.20 / 2.14 / 2.03 % → 0.78 / 1.99 / 1.53 %, for 0.37 / 0.43 /
-    0.63 ms more; it is not used where the SQP follows, whose time it did not change (0.98–1.03×)."""
-    if not (problem.at_rest and start.within_limits):
+    """Fast mode's answer: `start`, or its levelled time law (`sqp.levelled_intervals`) where that keeps every
+    limit with a lower objective. Measured on `bench/fast_mode.py --cases 20` (session 18): the median gap to the
+    refined plan at 12 / 24 / 48 waypoints 1.20 / 2.14 / 2.03 % → 0.78 / 1.99 / 1.53 % (at rest, the model's start),
+    for 0.3–0.4 ms more; from motion (the heuristic's start, 30 % of the limits at the start) 14.4 / 17.1 / 20.9 %
+    → 8.4 / 9.4 / 13.4 %. It is not used where the SQP follows, whose time it did not change (0.98–1.03×)."""
+    if not start.within_limits:
         return start
     levelled = levelled_intervals(problem, start.intervals)
     if levelled is None:

@@ -47,7 +47,7 @@ from trajplan.core import span_kernel as kernel
 from trajplan.core.evaluate import best_time_scale
 from trajplan.core.feasibility import LIMIT_KINDS
 from trajplan.core.problem import PlanProblem
-from trajplan.core.spline import times_from_intervals, waypoint_knots
+from trajplan.core.spline import waypoint_knots
 from trajplan.core.time_scaling import MovingEndsScaling
 
 MIN_SPAN_S = 1e-3
@@ -456,16 +456,17 @@ _TIME_ORDER = np.array([0.0, 1.0, 2.0, 3.0])[kernel.ROW_LIMIT[kernel.HULL_ROWS]]
 def levelled_intervals(
     problem: PlanProblem, intervals: np.ndarray
 ) -> tuple[np.ndarray, dict[str, float], float] | None:
-    """At rest: `intervals` (I − 1,) [s], a time law at its best uniform time scale, with each interval shortened
-    towards the time its own tightest velocity, acceleration or jerk bound allows, then the whole at its best
-    uniform time scale: the first of the fractions `_LEVEL_FRACTIONS` of that move that lowers the objective
-    inside every limit, as its intervals, limit ratios per kind and objective; None where none does.
+    """`intervals` (I − 1,) [s], a time law at its best uniform time scale, with each interval shortened towards
+    the time its own tightest velocity, acceleration or jerk bound allows, then the whole at its best uniform time
+    scale (with moving ends the searched one, `_moving_ends_scaling`): the first of the fractions
+    `_LEVEL_FRACTIONS` of that move that lowers the objective inside every limit, as its intervals, limit ratios per
+    kind and objective; None where none does.
 
     A uniform time scale stops at the one interval that reaches a limit first, so a time law whose shape is off
     leaves the other intervals slack: each interval's tightness t = max over its hull rows and knot states of
     |ratio|^(1/order) (order 1, 2, 3 for velocity, acceleration, jerk: a span shortened by t reaches its
     limit, were the curve's shape kept) says how much of it the shape wastes. One levelling step, h·(t/t_max)^f,
-    costs a projection and a closed-form scale per fraction."""
+    costs a projection and a scale per fraction (closed form at rest)."""
     scaling = _Scaling(problem)
     current = _project(scaling, np.asarray(intervals, dtype=float), np.asarray(problem.waypoints, dtype=float))
     tightness = _interval_tightness(current)
@@ -474,7 +475,11 @@ def levelled_intervals(
     relative = tightness / tightness.max()
     for fraction in _LEVEL_FRACTIONS:
         trial = _project(scaling, current.spans * relative**fraction, current.positions)
-        trial = _time_scaled(scaling, trial, _time_scale(scaling, trial))
+        if problem.at_rest:
+            trial = _time_scaled(scaling, trial, _time_scale(scaling, trial))
+        else:
+            factor = _moving_ends_scaling(scaling, trial, 1.0).best_scale()
+            trial = _project(scaling, trial.spans * factor, trial.positions)
         if _inside(trial) and trial.objective < current.objective:
             position, *moving = _limit_maxima(trial)
             waypoint_ratio = float(np.max(np.abs(scaling.waypoint_rows), initial=0.0))
@@ -1294,19 +1299,52 @@ def _trial(
     return _time_scaled(scaling, trial, factor) if abs(factor - 1.0) > 1e-12 else trial
 
 
+_HULL_KIND = kernel.ROW_LIMIT[kernel.HULL_ROWS]  # (R_hull,) each hull row's limit kind, LIMIT_KINDS' order
+
+
 def _moving_ends_scaling(scaling: _Scaling, iterate: _Iterate, bound: float = _BOUND) -> MovingEndsScaling:
-    """The time scaling of `iterate`'s trajectory with moving ends (`time_scaling`), its three parts' knot states
-    from the kernel: one banded solve for the rest part's K columns, the end velocities' and the end
-    accelerations', and no spline built (scipy's interpolation of the parts took most of a line-search trial)."""
-    dof = iterate.positions.shape[1]
+    """The time scaling of `iterate`'s trajectory with moving ends (`time_scaling`) from the kernel: its three
+    parts' knot states from one banded solve (the rest part's K columns, the end velocities', the end
+    accelerations'), their hull rows and jerk energies from `kernel.span_hull` (the cross energies M_ij from the
+    parts' sums). Built from scipy's interpolation of the parts, the scaling took most of a line-search trial's
+    time with moving ends (session 18)."""
+    spans, dof = iterate.spans, iterate.positions.shape[1]
     positions = np.zeros((iterate.positions.shape[0], 3 * dof))
     positions[:, :dof] = iterate.positions
     end_velocities, end_accelerations = np.zeros((2, 3 * dof)), np.zeros((2, 3 * dof))
     end_velocities[:, dof : 2 * dof] = scaling.end_velocities
     end_accelerations[:, 2 * dof :] = scaling.end_accelerations
-    velocities, accelerations = kernel.knot_derivatives(iterate.spans, positions, end_velocities, end_accelerations)
-    parts = [tuple(x[:, i * dof : (i + 1) * dof] for x in (positions, velocities, accelerations)) for i in range(3)]
-    return MovingEndsScaling.from_knot_states(scaling.problem, times_from_intervals(iterate.spans), parts, bound)
+    velocities, accelerations = kernel.knot_derivatives(spans, positions, end_velocities, end_accelerations)
+    parts = [tuple(np.ascontiguousarray(x[:, i * dof : (i + 1) * dof]) for x in (positions, velocities, accelerations))
+             for i in range(3)]
+    no_centre = np.zeros(dof)
+
+    def hull_and_energy(states: tuple[np.ndarray, ...], centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        positions, velocities, accelerations = states
+        _, hull, energy, *_ = kernel.span_hull(
+            spans, positions, velocities, accelerations, centre, scaling.row_scale, scaling.row_exists,
+            scaling.velocity, scaling.acceleration, bound,
+        )
+        return hull, energy.sum(axis=0)
+
+    hulls, energies = zip(*(hull_and_energy(part, scaling.centre if i == 0 else no_centre)
+                            for i, part in enumerate(parts)), strict=True)
+    energy = np.zeros((3, 3, dof))
+    for i in range(3):
+        energy[i, i] = energies[i]
+        for j in range(i + 1, 3):
+            both = tuple(a + b for a, b in zip(parts[i], parts[j], strict=True))
+            energy[i, j] = energy[j, i] = (hull_and_energy(both, no_centre)[1] - energies[i] - energies[j]) / 2
+    rows = [np.stack([hull[:, :, kind == _HULL_KIND].ravel() for hull in hulls]) for kind in range(4)]
+    # the kernel's position, velocity and acceleration rows are a span's inner ordinates; its end ordinates are the
+    # knot states (the positions do not scale: only the rest part has them)
+    knots = np.where(scaling.bounded, (iterate.positions - scaling.centre) * scaling.row_scale[:, 0], 0.0).ravel()
+    ends = [np.stack([knots, np.zeros_like(knots), np.zeros_like(knots)]),
+            np.stack([(part[1] / scaling.velocity).ravel() for part in parts]),
+            np.stack([(part[2] / scaling.acceleration).ravel() for part in parts])]
+    for kind, end in enumerate(ends):
+        rows[kind] = np.concatenate([rows[kind], end], axis=1)
+    return MovingEndsScaling.from_parts(scaling.problem, rows, energy, float(spans.sum()), bound)
 
 
 def _time_scale(scaling: _Scaling, iterate: _Iterate) -> float:

@@ -17,10 +17,11 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from trajplan.core.feasibility import LIMIT_KINDS
 from trajplan.core.problem import PlanProblem
-from trajplan.core.spline import hull_ordinates, interpolate_parts, jerk_gram_rows, span_bezier, spline_spans
+from trajplan.core.spline import hull_ordinates, interpolate_parts, jerk_gram_rows, spline_spans
 
 _GRID = 2.0 ** np.linspace(-8.0, 8.0, 33)  # scales tried around the rest part's own feasible scale
 _SECTIONS = 16  # scales tried at once inside a bracket, each round of the refinement
@@ -31,7 +32,7 @@ class MovingEndsScaling:
     """The limit ratios and objective of the trajectory through `knot_positions` (S + 1, K) [rad] at
     `knot_times` (S + 1,) [s] × s, with `problem`'s end states, as functions of the scale s. A scale keeps the
     limits when every ratio is at most `bound`. Built from the three parts interpolated (`interpolate_parts`), or
-    from their knot states (`from_knot_states`, the engine's kernel: no spline is built)."""
+    from their hull ordinates and energies (`from_parts`: the engine's kernel gives them, no spline is built)."""
 
     def __init__(
         self, problem: PlanProblem, knot_times: np.ndarray, knot_positions: np.ndarray, bound: float = 1.0
@@ -40,22 +41,21 @@ class MovingEndsScaling:
         self._setup(problem, knot_times, [spline_spans(part, knot_times) for part in parts], bound)
 
     @classmethod
-    def from_knot_states(
-        cls, problem: PlanProblem, knot_times: np.ndarray, states: Sequence[tuple[np.ndarray, ...]], bound: float = 1.0
+    def from_parts(
+        cls, problem: PlanProblem, hull: Sequence[np.ndarray], energy: np.ndarray, duration: float,
+        bound: float = 1.0,
     ) -> MovingEndsScaling:
-        """The same from the three parts' knot positions, velocities and accelerations (each (S + 1, K); rest,
-        end velocities alone, end accelerations alone, as `interpolate_parts` splits them)."""
+        """The same from the three parts' hull ordinates, already over their limits: hull[kind] (3, N) for
+        position (the rest part's from the range's centre), velocity, acceleration and jerk, and the parts' jerk
+        energy products M_ij (3, 3, K) [rad²/s⁵] (the engine's kernel gives them without building a spline)."""
         scaling = cls.__new__(cls)
-        h = np.diff(knot_times)[:, None]
-        spans = [span_bezier(h, p[:-1], v[:-1], a[:-1], p[1:], v[1:], a[1:]) for p, v, a in states]
-        scaling._setup(problem, knot_times, spans, bound)
+        scaling._arrays(problem, [np.ascontiguousarray(rows, dtype=float) for rows in hull], energy, duration, bound)
         return scaling
 
     def _setup(
         self, problem: PlanProblem, knot_times: np.ndarray, spans: list[tuple[list[Any], ...]], bound: float
     ) -> None:
-        """spans: each part's Bézier ordinates (`span_bezier`)."""
-        self._bound = bound
+        """spans: each part's Bézier ordinates (`spline_spans`)."""
         limits = problem.limits
         bounded = limits.bounded
         lower = np.where(bounded, limits.position_lower, -1.0)
@@ -64,21 +64,28 @@ class MovingEndsScaling:
         half = np.where(bounded, (upper - lower) / 2, np.inf)
         inverse = [1 / half, 1 / limits.velocity, 1 / limits.acceleration, 1 / limits.jerk]
         hulls = [hull_ordinates(*part) for part in spans]
-        # self._hull[kind]: (3, N) every hull ordinate of that derivative, part by part, over its limit (the rest
-        # part's positions from the range's centre), so that the ratio at scale s is max |row0 + s·row1 + s²·row2|
-        # over s^kind
-        self._hull = []
+        hull = []
         for kind in range(4):
             rows = [np.stack(hulls[i][kind]) for i in range(3)]  # each (n, S, K)
             if kind == 0:
                 rows[0] = rows[0] - centre
-            self._hull.append(np.stack([(row * inverse[kind]).reshape(-1) for row in rows]))
+            hull.append(np.stack([(row * inverse[kind]).reshape(-1) for row in rows]))
         h = np.diff(knot_times)[:, None]
         gram = [jerk_gram_rows(part[3]) for part in spans]
-        self._energy = np.array(
+        energy = np.array(
             [[sum((h * gram[i][r] * gram[j][r]).sum(axis=0) for r in range(3)) for j in range(3)] for i in range(3)]
-        )  # (3, 3, K): M_ij per joint
-        self._duration = float(knot_times[-1] - knot_times[0])
+        )
+        self._arrays(problem, hull, energy, float(knot_times[-1] - knot_times[0]), bound)
+
+    def _arrays(
+        self, problem: PlanProblem, hull: list[np.ndarray], energy: np.ndarray, duration: float, bound: float
+    ) -> None:
+        # hull[kind] (3, N): every hull ordinate of that derivative, part by part, over its limit, so that the ratio
+        # at scale s is max |row0 + s·row1 + s²·row2| / s^kind; energy (3, 3, K): M_ij per joint
+        self._hull = hull
+        self._energy = energy
+        self._duration = duration
+        self._bound = bound
         self._jerk_weight = problem.jerk_weight
 
     def ratios(self, scale: float) -> dict[str, float]:
@@ -88,15 +95,8 @@ class MovingEndsScaling:
 
     def _ratio_table(self, scales: np.ndarray) -> np.ndarray:
         """`ratios` for many scales (G,) at once: (4, G), rows in LIMIT_KINDS order."""
-        table = np.empty((4, scales.size))
-        column = scales[:, None]
-        for kind, rows in enumerate(self._hull):
-            if rows.shape[1] == 0:
-                table[kind] = 0.0
-                continue
-            values = rows[0] + column * (rows[1] + column * rows[2])  # (G, N)
-            table[kind] = np.abs(values).max(axis=1) * scales ** -float(kind)
-        return table
+        scales = np.ascontiguousarray(scales, dtype=float)
+        return np.stack([_scaled_maxima(rows, scales, kind) for kind, rows in enumerate(self._hull)])
 
     def objective(self, scale: float) -> float:
         """λ·J + (1 − λ)·T at time scale `scale`."""
@@ -176,3 +176,20 @@ class MovingEndsScaling:
             best = int(np.argmin(self._objectives(np.exp(points))))
             a, b = points[max(best - 1, 0)], points[min(best + 1, _SECTIONS)]
         return float(np.exp((a + b) / 2))
+
+
+@njit(cache=True)
+def _scaled_maxima(rows: np.ndarray, scales: np.ndarray, kind: int) -> np.ndarray:
+    """max over the N ordinates of |rows[0] + s·rows[1] + s²·rows[2]| / s^kind for every scale s (G,): one
+    derivative's largest ratio (`MovingEndsScaling._ratio_table`), compiled (the search calls it for every
+    trial point of a line search)."""
+    out = np.zeros(scales.size)
+    for g in range(scales.size):
+        s = scales[g]
+        largest = 0.0
+        for i in range(rows.shape[1]):
+            value = abs(rows[0, i] + s * (rows[1, i] + s * rows[2, i]))
+            if value > largest:
+                largest = value
+        out[g] = largest / s**kind
+    return out
