@@ -1,5 +1,5 @@
 """Fast mode (`refine: false`) against the refined optimum: `python bench/fast_mode.py [--cases 20]
-[--lengths 12,24,48] [--model DIR]`.
+[--lengths 12,24,48] [--model DIR] [--start-share 0.3]`.
 
 In one process, per seeded tool path: the fast answer (the better of the shipped model's time-scaled start, its
 blends and the heuristic's, levelled; where that leaves a position range, its split onto 2 spans in the intervals
@@ -7,7 +7,9 @@ that left it; batch-1 inference timed and included) and the refined plan from th
 median time of the fast answer, the median and p90 of its objective gap to the refined plan, how often the model's
 start won, how many fast answers kept every limit (the others are `infeasible`: only the SQP finds them) and how
 many of those are split starts; then the same figures over the one-span answers alone (the paths whose start keeps
-the position ranges, where earlier code answered too).
+the position ranges, where earlier code answered too). With `--start-share`, every path starts moving (velocity and
+acceleration drawn within that share of the limits) and, as the service does with moving ends, the answer comes
+from the heuristic's start (the model was trained at rest).
 """
 
 from __future__ import annotations
@@ -19,11 +21,20 @@ from pathlib import Path
 import numpy as np
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
-from trajplan.core.robot import load_profile
+from trajplan.core.robot import RobotProfile, load_profile
 from trajplan.core.sqp import SqpSolver
-from trajplan.errors import InfeasibleProblem
+from trajplan.errors import InfeasibleProblem, InvalidRequest
 from trajplan.learn.dataset import tool_path
 from trajplan.runtime.model_store import SHIPPED_STORE, load_predictor
+
+
+def _start_state(rng: np.random.Generator, profile: RobotProfile, share: float) -> dict[str, dict[str, list[float]]]:
+    """A start state within `share` of the velocity and acceleration limits; none (at rest) for 0."""
+    if share == 0.0:
+        return {}
+    limits = profile.limits
+    return {"start_state": {"velocity": (rng.uniform(-share, share, profile.dof) * limits.velocity).tolist(),
+                            "acceleration": (rng.uniform(-share, share, profile.dof) * limits.acceleration).tolist()}}
 
 
 def main() -> None:
@@ -32,6 +43,8 @@ def main() -> None:
     parser.add_argument("--lengths", default="12,24,48")
     parser.add_argument("--model", type=Path, default=SHIPPED_STORE,
                         help="a model folder or a store (default: the shipped store's DEFAULT version)")
+    parser.add_argument("--start-share", type=float, default=0.0,
+                        help="start moving, within this share of the limits (0: at rest)")
     args = parser.parse_args()
     profile = load_profile("kinova_gen3_6dof")
     predictor = load_predictor(args.model)
@@ -45,10 +58,14 @@ def main() -> None:
         times, gaps, model_won, on_one_span = [], [], 0, []
         for _ in range(args.cases):
             path, _ = tool_path(profile, rng, n_waypoints)
-            problem = PlanProblem.create(profile, path, float(rng.uniform(0, 0.95)))
+            weight = float(rng.uniform(0, 0.95))
+            try:
+                problem = PlanProblem.create(profile, path, weight, **_start_state(rng, profile, args.start_share))
+            except InvalidRequest:  # a drawn state the path's start cannot take (too fast near a limit)
+                continue
             refined = plan(problem, solver)
             began = time.perf_counter()
-            (intervals,) = predictor.predict([problem])
+            (intervals,) = predictor.predict([problem]) if problem.at_rest else (None,)
             try:
                 fast = plan(problem, solver, initial_intervals=intervals, warm_start="model", refine=False)
             except InfeasibleProblem:
