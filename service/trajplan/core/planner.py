@@ -142,8 +142,8 @@ def plan(
     initial_intervals: (I − 1,) [s] from a learned warm start (labelled `warm_start`, e.g. "model"); None, or
     intervals that are not finite and positive, use the heuristic (and say so in the result's `warm_start`), as
     does a start from which the SQP found no trajectory inside the limits (planned again from the heuristic).
-    With `refine` False the (time-scaled, hence feasible) start itself is returned, levelled at rest (`_levelled`),
-    on more knots where its curve leaves a position range (`_unrefined`). knots_per_interval: spans of
+    With `refine` False the (time-scaled, hence feasible) start itself is returned, levelled (`_levelled`), on more
+    knots where its curve leaves a position range (`_unrefined`). knots_per_interval: spans of
     the spline per waypoint interval (1 to MAX_KNOTS_PER_INTERVAL); None chooses: DEFAULT_KNOTS_PER_INTERVAL,
     then AUTO_KNOTS_PER_INTERVAL's 2 where that cannot keep the position limits (first in the intervals that left
     a range, `_next_spans_per_interval`), and with `split_pressed` once more on 2 spans where the one-span plan

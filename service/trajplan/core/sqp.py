@@ -450,7 +450,8 @@ def kernel_limit_figures(
 # How far fast mode's levelling moves each interval towards the time its own tightest limit allows, tried in this
 # order until one lowers the objective (`levelled_intervals`)
 _LEVEL_FRACTIONS = (1.0, 0.5, 0.25)
-_TIME_ORDER = np.array([0.0, 1.0, 2.0, 3.0])[kernel.ROW_LIMIT[kernel.HULL_ROWS]]  # (R_hull,) 1/h-power; position 0
+_HULL_KIND = kernel.ROW_LIMIT[kernel.HULL_ROWS]  # (R_hull,) each hull row's limit kind, LIMIT_KINDS' order
+_TIME_ORDER = _HULL_KIND.astype(float)  # (R_hull,) the power of 1/h a row scales with in time (position: 0)
 
 
 def levelled_intervals(
@@ -1297,9 +1298,6 @@ def _trial(
         return rescaled if merits[0] <= merits[1] else trial
     factor = _time_scale(scaling, trial)
     return _time_scaled(scaling, trial, factor) if abs(factor - 1.0) > 1e-12 else trial
-
-
-_HULL_KIND = kernel.ROW_LIMIT[kernel.HULL_ROWS]  # (R_hull,) each hull row's limit kind, LIMIT_KINDS' order
 
 
 def _moving_ends_scaling(scaling: _Scaling, iterate: _Iterate, bound: float = _BOUND) -> MovingEndsScaling:
