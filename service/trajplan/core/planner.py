@@ -461,8 +461,9 @@ def _levelled(problem: PlanProblem, start: TimeScaledStart) -> TimeScaledStart:
     """Fast mode's answer: `start`, or its levelled time law (`sqp.levelled_intervals`) where that keeps every
     limit with a lower objective. Measured on `bench/fast_mode.py --cases 20` (session 18): the median gap to the
     refined plan at 12 / 24 / 48 waypoints 1.20 / 2.14 / 2.03 % → 0.78 / 1.99 / 1.53 % (at rest, the model's start),
-    for 0.3–0.4 ms more; from motion (the heuristic's start, 30 % of the limits at the start) 14.4 / 17.1 / 20.9 %
-    → 8.4 / 9.4 / 13.4 %. It is not used where the SQP follows, whose time it did not change (0.98–1.03×)."""
+    for about 0.3 ms more; from motion (`--start-share 0.3`, the heuristic's start) 9.79 / 14.23 / 12.09 % →
+    5.24 / 7.29 / 6.90 % (both on the paths one span answers). It is not used where the SQP follows, whose time it
+    did not change (0.98–1.03×)."""
     if not start.within_limits:
         return start
     levelled = levelled_intervals(problem, start.intervals)
