@@ -8,8 +8,8 @@ median time of the fast answer, the median and p90 of its objective gap to the r
 start won, how many fast answers kept every limit (the others are `infeasible`: only the SQP finds them) and how
 many of those are split starts; then the same figures over the one-span answers alone (the paths whose start keeps
 the position ranges, where earlier code answered too). With `--start-share`, every path starts moving (velocity and
-acceleration drawn within that share of the limits) and, as the service does with moving ends, the answer comes
-from the heuristic's start (the model was trained at rest).
+acceleration drawn within that share of the limits); the model's shape, predicted for the path at rest, is weighed
+against the heuristic's, as the service does in fast mode.
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ def main() -> None:
                 continue
             refined = plan(problem, solver)
             began = time.perf_counter()
-            (intervals,) = predictor.predict([problem]) if problem.at_rest else (None,)
+            (intervals,) = predictor.predict([problem])
             try:
                 fast = plan(problem, solver, initial_intervals=intervals, warm_start="model", refine=False)
             except InfeasibleProblem:

@@ -336,7 +336,9 @@ def _planned(
     # "auto" means the model only where one is loaded: a request that asks for "model" loads it (seconds)
     choice = chosen_start(options.warm_start, predictor, problem, local.settings.auto_model_min_waypoints,
                           options.refine)
-    intervals, inference_ms, note = _model_start(predictor, problem) if choice == "model" else (None, 0.0, None)
+    intervals, inference_ms, note = (
+        _model_start(predictor, problem, options.refine) if choice == "model" else (None, 0.0, None)
+    )
     result = plan(
         problem, local.solver, initial_intervals=intervals, warm_start="model", inference_ms=inference_ms,
         model_version=predictor.version if predictor is not None and intervals is not None else None,
@@ -352,12 +354,14 @@ def _planned(
     return result.to_dict()
 
 
-def _model_start(predictor: IntervalPredictor | None, problem: PlanProblem) -> tuple[Any, float, str | None]:
+def _model_start(
+    predictor: IntervalPredictor | None, problem: PlanProblem, refine: bool
+) -> tuple[Any, float, str | None]:
     """`predictor`'s initial intervals (I − 1,) [s] for `problem` (None: the heuristic start), the inference
     time [ms] and why there are none (the response's `warm_start_note`), as `serve` starts a "model" request."""
     from trajplan.runtime.service import UNUSABLE_MODEL_NOTE, model_refusal
 
-    refusal = model_refusal(predictor, problem)
+    refusal = model_refusal(predictor, problem, refine)
     if predictor is None or refusal is not None:
         return None, 0.0, refusal
     begin = time.perf_counter()

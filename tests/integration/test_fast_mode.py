@@ -146,3 +146,46 @@ def test_fast_mode_writes_its_answer_on_the_knots_asked_for(gen3: RobotProfile) 
     on_two = plan(problem, solver, refine=False, knots_per_interval=2)
     assert len(on_two.knots) == 2 * (problem.n_waypoints - 1) + 1 + 2 * 5
     check_response(on_two.to_dict(), path, gen3, problem.jerk_weight)
+
+
+def test_a_given_start_whose_split_stays_outside_falls_back_to_the_heuristic(gen3: RobotProfile) -> None:
+    """Both starts leave a position range, the given one is chosen (the lower objective) and its split start does
+    not come back inside: fast mode then answers from the heuristic's split (labelled so), as the SQP falls back
+    to the heuristic's start. The perturbation (seed 2) was found by a sweep over split seeds and perturbations."""
+    rng = np.random.default_rng(_SPLIT_SEEDS[0])
+    path, _ = tool_path(gen3, rng, int(rng.integers(8, 30)))
+    problem = PlanProblem.create(gen3, path, float(rng.uniform(0, 0.95)))
+    solver = SqpSolver()
+    optimum = plan(problem, solver)
+    predicted = np.diff(optimum.waypoint_times) * np.exp(
+        np.random.default_rng(2).uniform(-0.6, 0.6, problem.n_waypoints - 1)
+    )
+    (given,) = time_scaled_starts(problem, [predicted])
+    assert not given.within_limits and given.objective < heuristic_time_law(problem).objective
+    fast = plan(problem, solver, initial_intervals=predicted, warm_start="model", model_version="m", refine=False)
+    check_response(fast.to_dict(), path, gen3, problem.jerk_weight)
+    assert fast.warm_start == "heuristic" and fast.model_version is None
+    assert len(fast.knots) - 2 * 5 > problem.n_waypoints
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_fast_mode_from_motion_takes_a_given_shape_and_is_never_worse(gen3: RobotProfile, seed: int) -> None:
+    """From motion, a given interval shape (of the kind the model predicts for the path at rest: the rest-to-rest
+    optimum, each interval off by up to ±25 %) is weighed against the heuristic's: the answer keeps every limit in
+    the requested start state and is never worse than the heuristic's start."""
+    rng = np.random.default_rng(1300 + seed)
+    path, _ = tool_path(gen3, rng, int(rng.integers(6, 20)))
+    weight = float(rng.uniform(0, 0.95))
+    limits = gen3.limits
+    state = {"velocity": (0.2 * limits.velocity * rng.uniform(-1, 1, 6)).tolist(),
+             "acceleration": (0.2 * limits.acceleration * rng.uniform(-1, 1, 6)).tolist()}
+    solver = SqpSolver()
+    at_rest = plan(PlanProblem.create(gen3, path, weight), solver, knots_per_interval=1)
+    predicted = np.diff(at_rest.waypoint_times) * np.exp(rng.uniform(-0.25, 0.25, len(path) - 1))
+    moving = PlanProblem.create(gen3, path, weight, start_state=state)
+    heuristic = heuristic_time_law(moving)
+    fast = plan(moving, solver, initial_intervals=predicted, warm_start="model", model_version="m", refine=False)
+    check_response(fast.to_dict(), path, gen3, weight, start_state=state)
+    assert fast.warm_start == "model"  # measured: the given shape wins on these four paths
+    if heuristic.within_limits:
+        assert fast.objective <= heuristic.objective * (1 + 1e-9)

@@ -53,13 +53,19 @@ def test_model_from_the_store_serves_batched_warm_starts(store: Path) -> None:
         assert body["warm_start"] == "heuristic" and "start and end at rest" in body["warm_start_note"]
         text = httpx.get(f"{server.rest_url}/metrics").text
         assert metric_value(text, "trajplan_inference_batch_size_count") == 1  # no forward pass for it
+        # fast mode from motion weighs the model's shape (one forward pass) against the heuristic's
+        body = httpx.post(f"{server.rest_url}/plan", json=moving | {"refine": False}, timeout=60).json()
+        assert body["warm_start"] in ("model", "heuristic") and body["iterations"] == 0
+        assert body["warm_start_note"] is None or "start and end at rest" not in body["warm_start_note"]
+        text = httpx.get(f"{server.rest_url}/metrics").text
+        assert metric_value(text, "trajplan_inference_batch_size_count") == 2
         # a step of 5 rad on joint 0: over 16 times the store's step spread (0.2 · its velocity limit 1.40 rad/s)
         turned = REQUEST | {"waypoints": [[0.0] * 6, [5.0, 0.0, 0.0, 0.0, 0.0, 0.0]]}
         body = httpx.post(f"{server.rest_url}/plan", json=turned, timeout=60).json()
         assert body["warm_start"] == "heuristic"
         assert body["warm_start_note"].startswith("joint 0 (0-based) moves up to 5 rad between two waypoints")
         text = httpx.get(f"{server.rest_url}/metrics").text
-        assert metric_value(text, "trajplan_inference_batch_size_count") == 1
+        assert metric_value(text, "trajplan_inference_batch_size_count") == 2  # none for it
     finally:
         server.stop()
 

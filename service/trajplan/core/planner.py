@@ -172,7 +172,15 @@ def plan(
             warm_start, model_version, initial = "heuristic", None, heuristic_time_law(problem)
             refined = _refine(problem, solver, initial, knots_per_interval, deadline, split_pressed)
     else:
-        refined = _unrefined(problem, initial.evaluation, knots_per_interval)
+        try:
+            refined = _unrefined(problem, initial.evaluation, knots_per_interval)
+        except InfeasibleProblem:
+            if warm_start == "heuristic":
+                raise
+            # both starts left a range and the given one's split did not come back inside: the heuristic's may
+            warm_start, model_version = "heuristic", None
+            initial = _levelled(problem, heuristic_time_law(problem))
+            refined = _unrefined(problem, initial.evaluation, knots_per_interval)
     checked = time.perf_counter()
     final = on_sample_grid(problem, refined.best, sample_rate_hz) if sample_rate_hz else refined.best
     ratios = final_check(problem, final)
@@ -450,7 +458,7 @@ def _start(
     # the given start and the heuristic's candidates scaled in one pass of the kernel
     initial, *candidates = time_scaled_starts(problem, [given, *candidate_shapes(problem)])
     fallback = min(candidates, key=lambda start: start.rank)
-    if fallback.within_limits:
+    if fallback.within_limits and problem.at_rest:
         initial = _best_blend(problem, initial, fallback) or initial
     if (not fallback.within_limits, fallback.objective) < (not initial.within_limits, initial.objective):
         return "heuristic", None, _levelled(problem, fallback)
@@ -477,7 +485,9 @@ def _levelled(problem: PlanProblem, start: TimeScaledStart) -> TimeScaledStart:
 # mode weighs against the given start: a few near it where the given start keeps every limit (with `v5`, the best
 # of w = 0, 0.1, 0.25 took the median objective gap at 12 / 24 / 48 waypoints from 1.12 / 2.58 / 2.37 % to 1.05 /
 # 2.23 / 2.09 %, nine weights no further), the whole way across where it leaves a range (`bench/fast_mode.py
-# --cases 20`, bench/RESULTS.md session 13)
+# --cases 20`, bench/RESULTS.md session 13). At rest only: from motion each blend's scale is searched, and the
+# blends took fast mode from 7.8 to 11.2 ms at 12 waypoints for a median gap of 1.71 instead of 2.03 % on the
+# one-span answers (`--start-share 0.3`, session 18)
 BLEND_WEIGHTS_INSIDE = (0.1, 0.25)
 BLEND_WEIGHTS_OUTSIDE = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 

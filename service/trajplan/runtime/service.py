@@ -42,8 +42,12 @@ UNUSABLE_MODEL_NOTE = (
 )
 
 
-def model_refusal(predictor: IntervalPredictor | None, problem: PlanProblem) -> str | None:
-    """Why `predictor` cannot give `problem`'s warm start (the response's `warm_start_note`), None if it can."""
+def model_refusal(predictor: IntervalPredictor | None, problem: PlanProblem, refine: bool = True) -> str | None:
+    """Why `predictor` cannot give `problem`'s warm start (the response's `warm_start_note`), None if it can. With
+    moving ends it serves fast mode only (`refine` False): its shape, predicted for the path at rest, is one of the
+    candidates fast mode takes the best of (`bench/fast_mode.py --start-share 0.3`, session 18: the median gap to the
+    refined plan 5.24 / 7.29 / 6.90 % from the heuristic alone → 2.03 / 2.37 / 2.04 % at 12 / 24 / 48 waypoints);
+    the SQP from motion plans from the heuristic (the model's start was not measured there)."""
     if predictor is None:
         return NO_MODEL_NOTE
     if problem.robot != predictor.robot:
@@ -53,7 +57,7 @@ def model_refusal(predictor: IntervalPredictor | None, problem: PlanProblem) -> 
         )
     if problem.n_waypoints > predictor.max_waypoints:
         return f"the model covers at most {predictor.max_waypoints} waypoints: planned from the heuristic start"
-    if not problem.at_rest:
+    if not problem.at_rest and refine:
         return "the model was trained on paths that start and end at rest: planned from the heuristic start"
     return predictor.untrained_motion(problem)
 
@@ -72,7 +76,7 @@ def chosen_start(
     `data/gen3_v2`; bench/RESULTS.md session 13)."""
     if choice != "auto":
         return choice
-    serves = predictor is not None and model_refusal(predictor, problem) is None
+    serves = predictor is not None and model_refusal(predictor, problem, refine) is None
     long_enough = problem.n_waypoints >= auto_min_waypoints or not refine
     return "model" if serves and auto_min_waypoints and long_enough else "heuristic"
 
@@ -484,7 +488,8 @@ class PlanningService:
         minimum = self.settings.auto_model_min_waypoints
         if chosen_start(options.warm_start, predictor, problems[0], minimum, options.refine) != "model":
             return [HEURISTIC] * len(problems)
-        refusal = model_refusal(predictor, problems[0])  # a front's problems share their path, robot and states
+        # a front's problems share their path, robot and states
+        refusal = model_refusal(predictor, problems[0], options.refine)
         if refusal is not None:
             return [WarmStart(None, 0.0, "heuristic", refusal)] * len(problems)
         begin = time.monotonic()
