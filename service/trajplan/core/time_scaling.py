@@ -83,6 +83,8 @@ class MovingEndsScaling:
         # hull[kind] (3, N): every hull ordinate of that derivative, part by part, over its limit, so that the ratio
         # at scale s is max |row0 + s·row1 + s²·row2| / s^kind; energy (3, 3, K): M_ij per joint
         self._hull = hull
+        self._rows = np.ascontiguousarray(np.concatenate(hull, axis=1))  # (3, N) every kind's, kind by kind
+        self._ends = np.cumsum([0] + [rows.shape[1] for rows in hull])  # (5,) where each kind's rows end
         self._energy = energy
         self._duration = duration
         self._bound = bound
@@ -95,8 +97,7 @@ class MovingEndsScaling:
 
     def _ratio_table(self, scales: np.ndarray) -> np.ndarray:
         """`ratios` for many scales (G,) at once: (4, G), rows in LIMIT_KINDS order."""
-        scales = np.ascontiguousarray(scales, dtype=float)
-        return np.stack([_scaled_maxima(rows, scales, kind) for kind, rows in enumerate(self._hull)])
+        return _scaled_maxima(self._rows, self._ends, np.ascontiguousarray(scales, dtype=float))
 
     def objective(self, scale: float) -> float:
         """λ·J + (1 − λ)·T at time scale `scale`."""
@@ -179,17 +180,18 @@ class MovingEndsScaling:
 
 
 @njit(cache=True)
-def _scaled_maxima(rows: np.ndarray, scales: np.ndarray, kind: int) -> np.ndarray:
-    """max over the N ordinates of |rows[0] + s·rows[1] + s²·rows[2]| / s^kind for every scale s (G,): one
-    derivative's largest ratio (`MovingEndsScaling._ratio_table`), compiled (the search calls it for every
-    trial point of a line search)."""
-    out = np.zeros(scales.size)
-    for g in range(scales.size):
-        s = scales[g]
-        largest = 0.0
-        for i in range(rows.shape[1]):
-            value = abs(rows[0, i] + s * (rows[1, i] + s * rows[2, i]))
-            if value > largest:
-                largest = value
-        out[g] = largest / s**kind
+def _scaled_maxima(rows: np.ndarray, ends: np.ndarray, scales: np.ndarray) -> np.ndarray:
+    """(4, G): for each derivative kind (its rows between `ends[kind]` and `ends[kind + 1]`) and scale s (G,), the
+    largest |rows[0] + s·rows[1] + s²·rows[2]| / s^kind (`MovingEndsScaling._ratio_table`), compiled (the search
+    calls it for every trial point of a line search)."""
+    out = np.zeros((4, scales.size))
+    for kind in range(4):
+        for g in range(scales.size):
+            s = scales[g]
+            largest = 0.0
+            for i in range(ends[kind], ends[kind + 1]):
+                value = abs(rows[0, i] + s * (rows[1, i] + s * rows[2, i]))
+                if value > largest:
+                    largest = value
+            out[kind, g] = largest / s**kind
     return out
