@@ -671,6 +671,13 @@ def _hessian_blocks(
 
 
 _CLIP_FLOOR = 1e-8  # a clipped eigenvalue's floor, relative to the largest |eigenvalue| of its matrix
+# ... in the condensed QP with moving ends. There the full steps overshoot the linearised limits far (one 2-span
+# solve's ran at 7.5× a position range) and most are cut by the line search; the higher floor curves the QP's flat
+# and negative directions and shortens them. Moving tool paths, 15 each of 12 / 24 / 48 waypoints against 1e-8: the
+# median plan 49.9 → 40.3 / 54.9 → 36.0 / 169.8 → 92.3 ms, iterations in all 947 → 772, 3 of 43 plans higher by more
+# than 1e-4 (at most 0.19 %), 11 lower (up to 1.7 %). At rest it did harm (one 48-waypoint plan 19 % higher, 200
+# waypoints 1.16× the time): the uniform time scale there lets the long steps through (bench/RESULTS.md, session 18)
+_CLIP_FLOOR_MOVING = 1e-4
 
 
 def _clipped(blocks: np.ndarray) -> np.ndarray:
@@ -1021,7 +1028,8 @@ def _condensed_step(
     reuse = reuse or _CondensedReuse()
     if reuse.system is None or reuse.hessian_u is None:
         reuse.system = _CondensedSystem.create(scaling, layout, current, multipliers)
-        reuse.hessian_u = condensed_qp.clipped(reuse.system.hessian, _CLIP_FLOOR)
+        floor = _CLIP_FLOOR if scaling.problem.at_rest else _CLIP_FLOOR_MOVING
+        reuse.hessian_u = condensed_qp.clipped(reuse.system.hessian, floor)
     system, hessian_u = reuse.system, reuse.hessian_u
     row_derivatives = _row_derivatives(scaling, current, screen)
     box_lower, box_upper = _variable_bounds(scaling, layout, current)
