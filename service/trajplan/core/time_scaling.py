@@ -25,7 +25,7 @@ from trajplan.core.spline import hull_ordinates, interpolate_parts, jerk_gram_ro
 
 _GRID = 2.0 ** np.linspace(-8.0, 8.0, 33)  # scales tried around the rest part's own feasible scale
 _SECTIONS = 16  # scales tried at once inside a bracket, each round of the refinement
-_REFINE_ROUNDS = 5  # each narrows a bracket to 1/17 (the feasibility edge) or 2/17 (the objective's minimum)
+_REFINE_ROUNDS = 5  # each narrows a bracket to 1/17 (the feasibility edge) or 1/8 (the objective's minimum)
 
 
 class MovingEndsScaling:
@@ -170,7 +170,7 @@ class MovingEndsScaling:
         return inside
 
     def _minimum(self, low: float, high: float) -> float:
-        """The objective's minimum over [low, high] (unimodal there, in log s), to (2/17)^5 of the bracket."""
+        """The objective's minimum over [low, high] (unimodal there, in log s), to (1/8)^5 of the bracket."""
         a, b = np.log(low), np.log(high)
         for _ in range(_REFINE_ROUNDS):
             points = np.linspace(a, b, _SECTIONS + 1)
