@@ -69,9 +69,9 @@ def chosen_start(
     """The start a request's `warm_start` choice plans from: "model" or "heuristic" as asked; "auto" the model
     where one is loaded, serves the path (`model_refusal`) and the path has at least `auto_min_waypoints`
     waypoints (0: never), else the heuristic. Unrefined (fast mode), "auto" takes the model wherever it serves
-    the path (unless `auto_min_waypoints` is 0): the answer is then the best of the model's start, its blends and
-    the heuristic's, levelled, never worse than the heuristic's alone: at 12 waypoints 0.78 % above the refined
-    plan where one span answers, 1.27 % over every answer (`bench/fast_mode.py`, median, session 18), where the
+    the path (unless `auto_min_waypoints` is 0): the answer is then the best of the model's start, its blends (at
+    rest) and the heuristic's, levelled, never worse than the heuristic's alone: at 12 waypoints 0.78 % above the
+    refined plan where one span answers, 1.31 % over every answer (`bench/fast_mode.py`, median, session 18), where the
     heuristic's start alone is 10.8 % above the optimum (median of the 12–23-waypoint test paths of
     `data/gen3_v2`; bench/RESULTS.md session 13)."""
     if choice != "auto":
