@@ -135,6 +135,36 @@ def _powers(h: float) -> np.ndarray:
 
 
 @njit(cache=True)
+def energy_products(
+    spans: np.ndarray, positions: np.ndarray, velocities: np.ndarray, accelerations: np.ndarray
+) -> np.ndarray:
+    """(P, P, K) [rad²/s⁵]: the integrals ∫ q⃛_a q⃛_b dt over the whole trajectory, per joint, for every pair of P
+    splines on the same `spans` (S,) given by their knot states (P, S + 1, K) (the jerk energy's quadratic form
+    per span, `ENERGY_MATRIX`, between two splines; a and b equal: each one's own energy)."""
+    n_parts, dof = positions.shape[0], positions.shape[2]
+    out = np.zeros((n_parts, n_parts, dof))
+    za = np.empty(6)
+    zb = np.empty(6)
+    for s in range(spans.size):
+        powers = _powers(spans[s])
+        for k in range(dof):
+            for a in range(n_parts):
+                za[0], za[1], za[2] = positions[a, s, k], velocities[a, s, k], accelerations[a, s, k]
+                za[3], za[4], za[5] = positions[a, s + 1, k], velocities[a, s + 1, k], accelerations[a, s + 1, k]
+                for b in range(a, n_parts):
+                    zb[0], zb[1], zb[2] = positions[b, s, k], velocities[b, s, k], accelerations[b, s, k]
+                    zb[3], zb[4], zb[5] = positions[b, s + 1, k], velocities[b, s + 1, k], accelerations[b, s + 1, k]
+                    total = 0.0
+                    for i in range(6):
+                        for j in range(6):
+                            total += ENERGY_MATRIX[i, j] * powers[_INT_ENERGY_EXPONENTS[i, j] + 5] * za[i] * zb[j]
+                    out[a, b, k] += total
+                    if b != a:
+                        out[b, a, k] += total
+    return out
+
+
+@njit(cache=True)
 def span_powers(spans: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """C_rj h^E_rj (S, R, 6) and its first and second derivatives in h: the rows' linear maps of the end states."""
     return _scaled_powers(spans, COEFFICIENTS, EXPONENTS, _INT_EXPONENTS)

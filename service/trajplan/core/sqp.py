@@ -1311,9 +1311,9 @@ def _trial(
 def _moving_ends_scaling(scaling: _Scaling, iterate: _Iterate, bound: float = _BOUND) -> MovingEndsScaling:
     """The time scaling of `iterate`'s trajectory with moving ends (`time_scaling`) from the kernel: its three
     parts' knot states from one banded solve (the rest part's K columns, the end velocities', the end
-    accelerations'), their hull rows and jerk energies from `kernel.span_hull` (the cross energies M_ij from the
-    parts' sums). Built from scipy's interpolation of the parts, the scaling took most of a line-search trial's
-    time with moving ends (session 18)."""
+    accelerations'), their hull rows from `kernel.span_hull` and their jerk energy products M_ij from
+    `kernel.energy_products`. Built from scipy's interpolation of the parts, the scaling took most of a line-search
+    trial's time with moving ends (session 18)."""
     spans, dof = iterate.spans, iterate.positions.shape[1]
     positions = np.zeros((iterate.positions.shape[0], 3 * dof))
     positions[:, :dof] = iterate.positions
@@ -1321,26 +1321,18 @@ def _moving_ends_scaling(scaling: _Scaling, iterate: _Iterate, bound: float = _B
     end_velocities[:, dof : 2 * dof] = scaling.end_velocities
     end_accelerations[:, 2 * dof :] = scaling.end_accelerations
     velocities, accelerations = kernel.knot_derivatives(spans, positions, end_velocities, end_accelerations)
-    parts = [tuple(np.ascontiguousarray(x[:, i * dof : (i + 1) * dof]) for x in (positions, velocities, accelerations))
-             for i in range(3)]
-    no_centre = np.zeros(dof)
-
-    def hull_and_energy(states: tuple[np.ndarray, ...], centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        positions, velocities, accelerations = states
-        _, hull, energy, *_ = kernel.span_hull(
-            spans, positions, velocities, accelerations, centre, scaling.row_scale, scaling.row_exists,
-            scaling.velocity, scaling.acceleration, bound,
-        )
-        return hull, energy.sum(axis=0)
-
-    hulls, energies = zip(*(hull_and_energy(part, scaling.centre if i == 0 else no_centre)
-                            for i, part in enumerate(parts)), strict=True)
-    energy = np.zeros((3, 3, dof))
-    for i in range(3):
-        energy[i, i] = energies[i]
-        for j in range(i + 1, 3):
-            both = tuple(a + b for a, b in zip(parts[i], parts[j], strict=True))
-            energy[i, j] = energy[j, i] = (hull_and_energy(both, no_centre)[1] - energies[i] - energies[j]) / 2
+    # (3, S + 1, K) each: the parts' knot states, part by part
+    states = [np.ascontiguousarray(x.reshape(x.shape[0], 3, dof).transpose(1, 0, 2))
+              for x in (positions, velocities, accelerations)]
+    hulls = [
+        kernel.span_hull(
+            spans, states[0][i], states[1][i], states[2][i], scaling.centre if i == 0 else np.zeros(dof),
+            scaling.row_scale, scaling.row_exists, scaling.velocity, scaling.acceleration, bound,
+        )[1]
+        for i in range(3)
+    ]
+    energy = kernel.energy_products(spans, *states)  # (3, 3, K): M_ij
+    parts = [(states[0][i], states[1][i], states[2][i]) for i in range(3)]
     rows = [np.stack([hull[:, :, kind == _HULL_KIND].ravel() for hull in hulls]) for kind in range(4)]
     # the kernel's position, velocity and acceleration rows are a span's inner ordinates; its end ordinates are the
     # knot states (the positions do not scale: only the rest part has them)
