@@ -62,9 +62,7 @@ def test_the_kernel_built_scaling_matches_the_interpolated_one(seed: int) -> Non
         end_state={"velocity": (0.2 * limits.velocity * rng.uniform(-1, 1, 6)).tolist()},
     )
     intervals = rng.uniform(0.3, 1.0, 7)
-    scaling = sqp._Scaling(problem)
-    iterate = sqp._project(scaling, intervals, waypoints)
-    kernel_built = sqp._moving_ends_scaling(scaling, iterate, bound=1.0)
+    kernel_built = sqp._moving_ends_scaling(sqp._Scaling(problem), intervals, waypoints, bound=1.0)
     interpolated = MovingEndsScaling(problem, times_from_intervals(intervals), waypoints)
     for scale in (0.2, 0.5, 1.0, 1.7, 3.0, 8.0):
         for kind, ratio in interpolated.ratios(scale).items():

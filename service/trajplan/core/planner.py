@@ -307,7 +307,8 @@ def _unrefined(problem: PlanProblem, initial: Evaluation, knots_per_interval: in
 
 # How far inside the position ranges fast mode's split start pulls its knots between waypoints, tried in turn
 # (fraction of the range; the SQP's retry starts at the first). On the fast-mode cases of `bench/fast_mode.py`
-# that left a range with one span (19 of 60 at 12, 24 and 48 waypoints), 1 % alone brought 6 inside, these 13
+# that left a range with one span (19 of 60 at 12, 24 and 48 waypoints), 1 % alone (no retry on 2 everywhere)
+# brought 6 inside, 1 / 3 / 5 % with that retry 11, these 13 (session 18)
 _SPLIT_MARGINS = (0.01, 0.02, 0.04, 0.08)
 
 

@@ -435,16 +435,18 @@ def kernel_limit_figures(
     spline through the problem's waypoints, from the engine's kernel: no spline is built, so candidate time laws
     are compared at a fraction of the cost of evaluating them."""
     scaling = _Scaling(problem)
+    return [_figures(scaling, _project(scaling, np.asarray(spans, dtype=float), problem.waypoints))
+            for spans in candidates]
+
+
+def _figures(scaling: _Scaling, iterate: _Iterate) -> tuple[dict[str, float], float, float]:
+    """`iterate`'s limit ratios per kind (position: the hull and the waypoints), duration T [s] and J [rad/s³]
+    (without the solver's ε)."""
+    position, *moving = _limit_maxima(iterate)
     waypoint_ratio = float(np.max(np.abs(scaling.waypoint_rows), initial=0.0))
-    figures = []
-    for spans in candidates:
-        iterate = _project(scaling, np.asarray(spans, dtype=float), problem.waypoints)
-        position, *moving = _limit_maxima(iterate)
-        ratios = dict(zip(LIMIT_KINDS, [max(position, waypoint_ratio), *moving], strict=True))
-        duration = float(iterate.spans.sum())
-        jerk = float(np.sqrt(iterate.energy.sum(axis=0) / duration).sum())  # J itself, without the solver's ε
-        figures.append((ratios, duration, jerk))
-    return figures
+    ratios = dict(zip(LIMIT_KINDS, [max(position, waypoint_ratio), *moving], strict=True))
+    duration = float(iterate.spans.sum())
+    return ratios, duration, float(np.sqrt(iterate.energy.sum(axis=0) / duration).sum())
 
 
 # How far fast mode's levelling moves each interval towards the time its own tightest limit allows, tried in this
@@ -475,18 +477,15 @@ def levelled_intervals(
         return None
     relative = tightness / tightness.max()
     for fraction in _LEVEL_FRACTIONS:
-        trial = _project(scaling, current.spans * relative**fraction, current.positions)
+        spans = current.spans * relative**fraction
         if problem.at_rest:
+            trial = _project(scaling, spans, current.positions)
             trial = _time_scaled(scaling, trial, _time_scale(scaling, trial))
         else:
-            factor = _moving_ends_scaling(scaling, trial, 1.0).best_scale()
-            trial = _project(scaling, trial.spans * factor, trial.positions)
+            factor = _moving_ends_scaling(scaling, spans, current.positions, 1.0).best_scale()
+            trial = _project(scaling, spans * factor, current.positions)
         if _inside(trial) and trial.objective < current.objective:
-            position, *moving = _limit_maxima(trial)
-            waypoint_ratio = float(np.max(np.abs(scaling.waypoint_rows), initial=0.0))
-            ratios = dict(zip(LIMIT_KINDS, [max(position, waypoint_ratio), *moving], strict=True))
-            duration = float(trial.spans.sum())
-            jerk = float(np.sqrt(trial.energy.sum(axis=0) / duration).sum())  # J itself, without the solver's ε
+            ratios, duration, jerk = _figures(scaling, trial)
             lam = problem.jerk_weight
             return trial.spans, ratios, lam * jerk + (1 - lam) * duration
     return None
@@ -509,10 +508,10 @@ def moving_ends_figures(
     and the limit ratios per kind and the objective at that scale, from the engine's kernel (no spline is built,
     as `kernel_limit_figures` at rest)."""
     scaling = _Scaling(problem)
+    positions = np.asarray(problem.waypoints, dtype=float)
     figures = []
     for spans in candidates:
-        iterate = _project(scaling, np.asarray(spans, dtype=float), np.asarray(problem.waypoints, dtype=float))
-        moving = _moving_ends_scaling(scaling, iterate, bound=1.0)
+        moving = _moving_ends_scaling(scaling, np.asarray(spans, dtype=float), positions, 1.0)
         factor = moving.best_scale()
         figures.append((factor, moving.ratios(factor), moving.objective(factor)))
     return figures
@@ -1297,7 +1296,7 @@ def _trial(
     f + `penalty`·violation (far outside the limits the least-violating scale can cost more than it saves)."""
     trial = projected if projected is not None else _project(scaling, *_stepped(layout, current, step, alpha))
     if not scaling.problem.at_rest:
-        factor = _moving_ends_scaling(scaling, trial).best_scale()
+        factor = _moving_ends_scaling(scaling, trial.spans, trial.positions).best_scale()
         factor = max(factor, MIN_SPAN_S / float(trial.spans.min()))
         if abs(factor - 1.0) <= 1e-12:
             return trial
@@ -1308,15 +1307,18 @@ def _trial(
     return _time_scaled(scaling, trial, factor) if abs(factor - 1.0) > 1e-12 else trial
 
 
-def _moving_ends_scaling(scaling: _Scaling, iterate: _Iterate, bound: float = _BOUND) -> MovingEndsScaling:
-    """The time scaling of `iterate`'s trajectory with moving ends (`time_scaling`) from the kernel: its three
+def _moving_ends_scaling(
+    scaling: _Scaling, spans: np.ndarray, knot_positions: np.ndarray, bound: float = _BOUND
+) -> MovingEndsScaling:
+    """The time scaling with moving ends (`time_scaling`) of the trajectory through `knot_positions` (S + 1, K)
+    [rad] on `spans` (S,) [s], from the kernel: its three
     parts' knot states from one banded solve (the rest part's K columns, the end velocities', the end
     accelerations'), their hull rows from `kernel.span_hull` and their jerk energy products M_ij from
     `kernel.energy_products`. Built from scipy's interpolation of the parts, the scaling took most of a line-search
     trial's time with moving ends (session 18)."""
-    spans, dof = iterate.spans, iterate.positions.shape[1]
-    positions = np.zeros((iterate.positions.shape[0], 3 * dof))
-    positions[:, :dof] = iterate.positions
+    dof = knot_positions.shape[1]
+    positions = np.zeros((knot_positions.shape[0], 3 * dof))
+    positions[:, :dof] = knot_positions
     end_velocities, end_accelerations = np.zeros((2, 3 * dof)), np.zeros((2, 3 * dof))
     end_velocities[:, dof : 2 * dof] = scaling.end_velocities
     end_accelerations[:, 2 * dof :] = scaling.end_accelerations
@@ -1332,14 +1334,12 @@ def _moving_ends_scaling(scaling: _Scaling, iterate: _Iterate, bound: float = _B
         for i in range(3)
     ]
     energy = kernel.energy_products(spans, *states)  # (3, 3, K): M_ij
-    parts = [(states[0][i], states[1][i], states[2][i]) for i in range(3)]
     rows = [np.stack([hull[:, :, kind == _HULL_KIND].ravel() for hull in hulls]) for kind in range(4)]
     # the kernel's position, velocity and acceleration rows are a span's inner ordinates; its end ordinates are the
     # knot states (the positions do not scale: only the rest part has them)
-    knots = np.where(scaling.bounded, (iterate.positions - scaling.centre) * scaling.row_scale[:, 0], 0.0).ravel()
+    knots = np.where(scaling.bounded, (knot_positions - scaling.centre) * scaling.row_scale[:, 0], 0.0).ravel()
     ends = [np.stack([knots, np.zeros_like(knots), np.zeros_like(knots)]),
-            np.stack([(part[1] / scaling.velocity).ravel() for part in parts]),
-            np.stack([(part[2] / scaling.acceleration).ravel() for part in parts])]
+            (states[1] / scaling.velocity).reshape(3, -1), (states[2] / scaling.acceleration).reshape(3, -1)]
     for kind, end in enumerate(ends):
         rows[kind] = np.concatenate([rows[kind], end], axis=1)
     return MovingEndsScaling.from_parts(scaling.problem, rows, energy, float(spans.sum()), bound)

@@ -82,7 +82,10 @@ class MovingEndsScaling:
     ) -> None:
         # hull[kind] (3, N): every hull ordinate of that derivative, part by part, over its limit, so that the ratio
         # at scale s is max |row0 + s·row1 + s²·row2| / s^kind; energy (3, 3, K): M_ij per joint
-        self._hull = hull
+        # the rest part's own feasible scale (closed form): where the search is centred
+        rest = [np.max(np.abs(hull[kind][0]), initial=0.0) for kind in (1, 2, 3)]
+        reference = max(rest[0], np.sqrt(rest[1]), np.cbrt(rest[2]))
+        self._reference = float(reference) if reference > 0 else 1.0
         self._rows = np.ascontiguousarray(np.concatenate(hull, axis=1))  # (3, N) every kind's, kind by kind
         self._ends = np.cumsum([0] + [rows.shape[1] for rows in hull])  # (5,) where each kind's rows end
         self._energy = energy
@@ -126,8 +129,7 @@ class MovingEndsScaling:
         """The scale with the least objective among those keeping every limit, found on a geometric grid and
         refined between its neighbours (the objective's minimum and the feasibility edge, each by rounds of
         `_SECTIONS` scales at once); when no scale keeps every limit, the one that exceeds them least."""
-        reference = self._reference_scale()
-        grid = reference * _GRID
+        grid = self._reference * _GRID
         keys = self._keys(grid)
         best = min(range(len(grid)), key=keys.__getitem__)
         candidates = [float(grid[best])]
@@ -151,12 +153,6 @@ class MovingEndsScaling:
             if self._keeps_limits(other):
                 return self._feasibility_edge(other, scale)
         return None
-
-    def _reference_scale(self) -> float:
-        """The rest part's own feasible scale (closed form): where the search is centred."""
-        parts = [np.max(np.abs(self._hull[kind][0]), initial=0.0) for kind in (1, 2, 3)]
-        reference = max(parts[0], np.sqrt(parts[1]), np.cbrt(parts[2]))
-        return float(reference) if reference > 0 else 1.0
 
     def _feasibility_edge(self, inside: float, outside: float) -> float:
         """Between a scale that keeps every limit and one that does not: the edge, on the inside (to 17^-5 of
