@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from trajplan.core import sqp
-from trajplan.core.evaluate import evaluate_knots, scaled
+from trajplan.core.evaluate import evaluate_knots, rescaled
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import load_profile
 from trajplan.core.spline import times_from_intervals
@@ -74,7 +74,7 @@ def test_the_kernel_built_scaling_matches_the_interpolated_one(seed: int) -> Non
 def test_moving_ends_starts_match_their_spline() -> None:
     """With moving ends the starts' scale, ratios and objective come from the kernel (`moving_ends_figures`);
     the spline built from the scaled intervals (scipy's interpolation and Bézier hull) agrees, and the scale
-    matches the one searched on that spline (`evaluate.scaled`)."""
+    matches the one searched on the parts scipy interpolates (`MovingEndsScaling`)."""
     rng = np.random.default_rng(7)
     profile = load_profile("kinova_gen3_6dof")
     limits = profile.limits
@@ -88,4 +88,27 @@ def test_moving_ends_starts_match_their_spline() -> None:
             for kind, ratio in start.ratios.items():
                 assert ratio == pytest.approx(evaluation.hull_ratio[kind], rel=1e-9, abs=1e-12), kind
             assert start.objective == pytest.approx(evaluation.objective, rel=1e-9)
-            np.testing.assert_allclose(start.intervals, scaled(problem, shape).intervals, rtol=1e-6)
+            searched = MovingEndsScaling(problem, times_from_intervals(shape), waypoints).best_scale()
+            np.testing.assert_allclose(start.intervals, shape * searched, rtol=1e-6)
+
+
+def test_rescaling_a_moving_trajectory_takes_the_scale_searched_on_its_interpolated_parts() -> None:
+    """`evaluate.rescaled` (fast mode's split starts, from the kernel: `sqp.moving_ends_scaling`) scales a moving
+    trajectory written on more knots to the scale searched on the parts scipy interpolates; the result keeps
+    every limit."""
+    rng = np.random.default_rng(11)
+    profile = load_profile("kinova_gen3_6dof")
+    limits = profile.limits
+    waypoints = np.cumsum(rng.uniform(-0.3, 0.3, (7, 6)), axis=0)
+    problem = PlanProblem.create(profile, waypoints, 0.3, start_state={
+        "velocity": (0.3 * limits.velocity * rng.uniform(-1, 1, 6)).tolist(),
+        "acceleration": (0.2 * limits.acceleration * rng.uniform(-1, 1, 6)).tolist()})
+    counts = np.full(6, 2)
+    knot_times = times_from_intervals(np.repeat(rng.uniform(0.2, 0.6, 6), 2))
+    positions = np.repeat(waypoints, 2, axis=0)[:13]
+    positions[1::2] = (waypoints[:-1] + waypoints[1:]) / 2 + rng.uniform(-0.02, 0.02, (6, 6))
+    evaluation = evaluate_knots(problem, knot_times, positions, counts)
+    searched = MovingEndsScaling(problem, knot_times, positions).best_scale()
+    result = rescaled(problem, evaluation)
+    np.testing.assert_allclose(result.knot_times, knot_times * searched, rtol=1e-6)
+    assert result.within_limits

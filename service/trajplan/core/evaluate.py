@@ -17,7 +17,8 @@ from trajplan.core.spline import (
     times_from_intervals,
     waypoint_knots,
 )
-from trajplan.core.time_scaling import MovingEndsScaling
+from trajplan.core.sqp import moving_ends_scaling
+from trajplan.core.time_scaling import MovingEndsScaling, best_time_scale
 
 
 @dataclass(frozen=True)
@@ -116,14 +117,6 @@ def scale_factor(evaluation: Evaluation, jerk_weight: float, optimal: bool = Tru
     return float(max(feasible, best_time_scale(evaluation.jerk, evaluation.duration, jerk_weight)))
 
 
-def best_time_scale(jerk: float, duration: float, jerk_weight: float) -> float:
-    """The uniform time scale s minimising λ·J/s³ + (1 − λ)·T·s, ignoring the limits: (3λJ / ((1 − λ)T))^¼
-    (0 when λ or J is 0). jerk J [rad/s³], duration T [s] of the unscaled trajectory."""
-    if jerk_weight == 0.0 or jerk == 0.0:
-        return 0.0
-    return float((3 * jerk_weight * jerk / ((1 - jerk_weight) * duration)) ** 0.25)
-
-
 def scaled(problem: PlanProblem, intervals: np.ndarray) -> Evaluation:
     """Evaluate `intervals` (I − 1,) [s], then time-scale them to the best scale that keeps v, a and j (`rescaled`)."""
     return rescaled(problem, evaluate(problem, intervals))
@@ -180,9 +173,10 @@ def on_sample_grid(problem: PlanProblem, evaluation: Evaluation, rate_hz: float)
 
 
 def _moving_ends(problem: PlanProblem, evaluation: Evaluation) -> tuple[MovingEndsScaling, np.ndarray]:
-    """The scaling search of `evaluation`'s trajectory and its knot positions (S + 1, K)."""
+    """The scaling search of `evaluation`'s trajectory (from the engine's kernel, `sqp.moving_ends_scaling`) and
+    its knot positions (S + 1, K)."""
     positions = _knot_positions(problem, evaluation)
-    return MovingEndsScaling(problem, evaluation.knot_times, positions), positions
+    return moving_ends_scaling(problem, evaluation.knot_times, positions), positions
 
 
 def _knot_positions(problem: PlanProblem, evaluation: Evaluation) -> np.ndarray:

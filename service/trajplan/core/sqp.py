@@ -44,11 +44,10 @@ from threadpoolctl import threadpool_limits
 
 from trajplan.core import condensed_qp
 from trajplan.core import span_kernel as kernel
-from trajplan.core.evaluate import best_time_scale
 from trajplan.core.feasibility import LIMIT_KINDS
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import waypoint_knots
-from trajplan.core.time_scaling import MovingEndsScaling
+from trajplan.core.time_scaling import MovingEndsScaling, best_time_scale
 
 MIN_SPAN_S = 1e-3
 MAX_STEP_GROWTH = 1.0  # a span may grow by this fraction of itself per iteration, and shrink by half
@@ -240,6 +239,17 @@ class _Scaling:
         self.end_accelerations = np.stack([states.start_acceleration, states.end_acceleration])  # (2, K)
         self._inner_limits: dict[int, np.ndarray] = {}
 
+    @classmethod
+    def of(cls, problem: PlanProblem) -> _Scaling:
+        """The scaling of `problem`, made once for the problem planned last: fast mode weighs a plan's starts,
+        blends and levelling in three passes over the same problem (30 µs each to make at 12 waypoints)."""
+        global _LAST_SCALING
+        last = _LAST_SCALING
+        if last is not None and last.problem is problem:
+            return last
+        _LAST_SCALING = scaling = cls(problem)
+        return scaling
+
     def inner_knot_state_limits(self, n_inner: int) -> np.ndarray:
         """The limit of every knot-state variable of the QP over `n_inner` inner knots (2·n_inner·K,): the
         velocity limits, then the acceleration limits, each in the QP's knot-state order (knot-major); made once
@@ -249,6 +259,9 @@ class _Scaling:
                 [np.tile(self.velocity, n_inner), np.tile(self.acceleration, n_inner)]
             )
         return self._inner_limits[n_inner]
+
+
+_LAST_SCALING: _Scaling | None = None  # `_Scaling.of`'s one entry (a PlanProblem is immutable)
 
 
 def _single_threaded_blas() -> None:
@@ -316,7 +329,7 @@ class SqpSolver:
         returned (status "deadline"). A solve that stops unconverged outside a limit returns the best iterate that
         was inside every limit, where there was one."""
         start = time.perf_counter()
-        scaling = _Scaling(problem)
+        scaling = _Scaling.of(problem)
         layout = _Layout.create(problem.dof, np.asarray(spans_per_interval))
         if layout.n_spans != len(spans):
             raise ValueError(f"{len(spans)} spans for {layout.n_spans} spans per interval in all")
@@ -434,7 +447,7 @@ def kernel_limit_figures(
     `planner.final_check` computes from a spline), duration T [s] and J [rad/s³] of the interpolating
     spline through the problem's waypoints, from the engine's kernel: no spline is built, so candidate time laws
     are compared at a fraction of the cost of evaluating them."""
-    scaling = _Scaling(problem)
+    scaling = _Scaling.of(problem)
     return [_figures(scaling, _project(scaling, np.asarray(spans, dtype=float), problem.waypoints))
             for spans in candidates]
 
@@ -470,7 +483,7 @@ def levelled_intervals(
     |ratio|^(1/order) (order 1, 2, 3 for velocity, acceleration, jerk: a span shortened by t reaches its
     limit, were the curve's shape kept) says how much of it the shape wastes. One levelling step, h·(t/t_max)^f,
     costs a projection and a scale per fraction (closed form at rest)."""
-    scaling = _Scaling(problem)
+    scaling = _Scaling.of(problem)
     current = _project(scaling, np.asarray(intervals, dtype=float), np.asarray(problem.waypoints, dtype=float))
     tightness = _interval_tightness(current)
     if tightness.max() <= 0.0:  # a path that does not move
@@ -507,7 +520,7 @@ def moving_ends_figures(
     spline through the problem's waypoints in its end states (`MovingEndsScaling.best_scale`, every limit at 1),
     and the limit ratios per kind and the objective at that scale, from the engine's kernel (no spline is built,
     as `kernel_limit_figures` at rest)."""
-    scaling = _Scaling(problem)
+    scaling = _Scaling.of(problem)
     positions = np.asarray(problem.waypoints, dtype=float)
     figures = []
     for spans in candidates:
@@ -1305,6 +1318,15 @@ def _trial(
         return rescaled if merits[0] <= merits[1] else trial
     factor = _time_scale(scaling, trial)
     return _time_scaled(scaling, trial, factor) if abs(factor - 1.0) > 1e-12 else trial
+
+
+def moving_ends_scaling(problem: PlanProblem, knot_times: np.ndarray, knot_positions: np.ndarray) -> MovingEndsScaling:
+    """The time scaling with moving ends (`time_scaling.MovingEndsScaling`, every limit at 1) of the trajectory
+    through `knot_positions` (S + 1, K) [rad] at `knot_times` (S + 1,) [s] in `problem`'s end states, from the
+    engine's kernel (`_moving_ends_scaling`): what `evaluate` rescales and repairs moving plans with."""
+    return _moving_ends_scaling(
+        _Scaling.of(problem), np.diff(np.asarray(knot_times, dtype=float)), np.asarray(knot_positions, dtype=float), 1.0
+    )
 
 
 def _moving_ends_scaling(

@@ -191,3 +191,11 @@ def _scaled_maxima(rows: np.ndarray, ends: np.ndarray, scales: np.ndarray) -> np
                     largest = value
             out[kind, g] = largest / s**kind
     return out
+
+
+def best_time_scale(jerk: float, duration: float, jerk_weight: float) -> float:
+    """The uniform time scale s minimising λ·J/s³ + (1 − λ)·T·s, ignoring the limits: (3λJ / ((1 − λ)T))^¼
+    (0 when λ or J is 0). jerk J [rad/s³], duration T [s] of the unscaled trajectory."""
+    if jerk_weight == 0.0 or jerk == 0.0:
+        return 0.0
+    return float((3 * jerk_weight * jerk / ((1 - jerk_weight) * duration)) ** 0.25)

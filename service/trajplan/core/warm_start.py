@@ -9,9 +9,10 @@ from typing import Protocol
 
 import numpy as np
 
-from trajplan.core.evaluate import Evaluation, best_time_scale, evaluate
+from trajplan.core.evaluate import Evaluation, evaluate
 from trajplan.core.problem import PlanProblem
 from trajplan.core.sqp import kernel_limit_figures, moving_ends_figures
+from trajplan.core.time_scaling import best_time_scale
 
 
 def minimum_time_shape(
