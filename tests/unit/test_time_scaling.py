@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from trajplan.core import sqp
+from trajplan.core import sqp, time_scaling
 from trajplan.core.evaluate import evaluate_knots, rescaled
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import load_profile
@@ -112,3 +112,33 @@ def test_rescaling_a_moving_trajectory_takes_the_scale_searched_on_its_interpola
     result = rescaled(problem, evaluation)
     np.testing.assert_allclose(result.knot_times, knot_times * searched, rtol=1e-6)
     assert result.within_limits
+
+
+def test_the_compiled_search_scores_scales_as_the_formulas_say() -> None:
+    """The compiled search's objective is λ·Σ_k sqrt(s^−5 Σ_ij s^(i+j) M_ij,k / (T·s)) + (1 − λ)·T·s and its excess
+    the summed ratios over the bound, written here with numpy; the scale it returns keeps every limit and no scale
+    of a fine grid around it that keeps them is lower."""
+    rng = np.random.default_rng(5)
+    profile = load_profile("kinova_gen3_6dof")
+    limits = profile.limits
+    waypoints = np.cumsum(rng.uniform(-0.3, 0.3, (9, 6)), axis=0)
+    problem = PlanProblem.create(profile, waypoints, 0.6, start_state={
+        "velocity": (0.4 * limits.velocity * rng.uniform(-1, 1, 6)).tolist()})
+    scaling = MovingEndsScaling(problem, times_from_intervals(rng.uniform(0.2, 0.8, 8)), waypoints)
+    scales = np.geomspace(0.3, 4.0, 50)
+    energy = scaling._energy
+    powers = scales[:, None, None] ** np.add.outer(np.arange(3), np.arange(3))[None]
+    joint_energy = np.maximum(np.einsum("gij,ijk->gk", powers, energy) * scales[:, None] ** -5.0, 0.0)
+    duration = scaling._duration * scales
+    expected = 0.6 * np.sqrt(joint_energy / duration[:, None]).sum(axis=1) + 0.4 * duration
+    np.testing.assert_allclose(scaling._objectives(scales), expected, rtol=1e-12)
+    table = np.stack([np.array(list(scaling.ratios(s).values())) for s in scales], axis=1)
+    excess = np.maximum(table - 1.0, 0.0).sum(axis=0)
+    np.testing.assert_allclose(time_scaling._scaled_excess(scaling._rows, scaling._ends, 1.0, scales), excess,
+                               atol=1e-12)
+    best = scaling.best_scale()
+    assert max(scaling.ratios(best).values()) <= 1.0
+    fine = np.geomspace(best / 1.5, best * 1.5, 301)
+    inside = [s for s in fine if max(scaling.ratios(s).values()) <= 1.0]
+    assert min(scaling.objective(s) for s in inside) >= scaling.objective(best) - 1e-9
+    assert (excess == 0).any() and (excess > 0).any()  # the grid crosses the feasibility edge

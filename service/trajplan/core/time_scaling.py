@@ -108,42 +108,20 @@ class MovingEndsScaling:
 
     def _objectives(self, scales: np.ndarray) -> np.ndarray:
         """`objective` for many scales (G,) at once."""
-        powers = scales[:, None, None] ** np.add.outer(np.arange(3), np.arange(3))[None]  # (G, 3, 3)
-        energy = np.maximum(np.einsum("gij,ijk->gk", powers, self._energy) * scales[:, None] ** -5.0, 0.0)
-        duration = self._duration * scales
-        jerk = np.sqrt(energy / duration[:, None]).sum(axis=1)
-        return self._jerk_weight * jerk + (1 - self._jerk_weight) * duration
-
-    def _excess(self, scales: np.ndarray) -> np.ndarray:
-        """The summed excess of the ratios over the bound (G,): 0 where a scale keeps every limit."""
-        return np.maximum(self._ratio_table(scales) - self._bound, 0.0).sum(axis=0)
-
-    def _keys(self, scales: np.ndarray) -> list[tuple[float, float]]:
-        """Order of preference: the least excess over the limits (summed over the kinds), then the objective."""
-        return list(zip(self._excess(scales).tolist(), self._objectives(scales).tolist(), strict=True))
+        return _scaled_objectives(self._energy, self._duration, self._jerk_weight, np.ascontiguousarray(scales, float))
 
     def _keeps_limits(self, scale: float) -> bool:
-        return bool(self._excess(np.array([scale]))[0] == 0.0)
+        return bool(_scaled_excess(self._rows, self._ends, self._bound, np.array([scale]))[0] == 0.0)
 
     def best_scale(self) -> float:
         """The scale with the least objective among those keeping every limit, found on a geometric grid and
         refined between its neighbours (the objective's minimum and the feasibility edge, each by rounds of
-        `_SECTIONS` scales at once); when no scale keeps every limit, the one that exceeds them least."""
-        grid = self._reference * _GRID
-        keys = self._keys(grid)
-        best = min(range(len(grid)), key=keys.__getitem__)
-        candidates = [float(grid[best])]
-        feasible = keys[best][0] == 0.0
-        if feasible:
-            for side in (best - 1, best + 1):
-                if 0 <= side < len(grid) and keys[side][0] != 0.0:
-                    candidates.append(self._feasibility_edge(float(grid[best]), float(grid[side])))
-            low, high = grid[max(best - 1, 0)], grid[min(best + 1, len(grid) - 1)]
-            candidates.append(self._minimum(float(low), float(high)))
-        scored = list(zip(self._keys(np.array(candidates)), candidates, strict=True))
-        if feasible:
-            scored = [item for item in scored if item[0][0] == 0.0]
-        return min(scored)[1]
+        `_SECTIONS` scales at once); when no scale keeps every limit, the one that exceeds them least. Compiled
+        (`_best_scale`): every line-search trial with moving ends searches its scale."""
+        return float(_best_scale(
+            self._rows, self._ends, self._energy, self._duration, self._bound, self._jerk_weight,
+            self._reference * _GRID,
+        ))
 
     def nearest_feasible_scale(self, scale: float = 1.0) -> float | None:
         """The scale closest to `scale` (within ±1 %) that keeps every limit, None when there is none."""
@@ -151,28 +129,107 @@ class MovingEndsScaling:
             return scale
         for other in (scale * 1.01, scale * 0.99):
             if self._keeps_limits(other):
-                return self._feasibility_edge(other, scale)
+                return float(_feasibility_edge(self._rows, self._ends, self._bound, other, scale))
         return None
 
-    def _feasibility_edge(self, inside: float, outside: float) -> float:
-        """Between a scale that keeps every limit and one that does not: the edge, on the inside (to 17^-5 of
-        the bracket, in log s)."""
-        for _ in range(_REFINE_ROUNDS):
-            scales = inside * (outside / inside) ** (np.arange(1, _SECTIONS + 1) / (_SECTIONS + 1))
-            kept = self._excess(scales) == 0.0
-            first_out = int(np.argmin(kept)) if not kept.all() else _SECTIONS
-            inside = float(scales[first_out - 1]) if first_out > 0 else inside
-            outside = float(scales[first_out]) if first_out < _SECTIONS else outside
-        return inside
 
-    def _minimum(self, low: float, high: float) -> float:
-        """The objective's minimum over [low, high] (unimodal there, in log s), to (1/8)^5 of the bracket."""
-        a, b = np.log(low), np.log(high)
-        for _ in range(_REFINE_ROUNDS):
-            points = np.linspace(a, b, _SECTIONS + 1)
-            best = int(np.argmin(self._objectives(np.exp(points))))
-            a, b = points[max(best - 1, 0)], points[min(best + 1, _SECTIONS)]
-        return float(np.exp((a + b) / 2))
+@njit(cache=True)
+def _scaled_objectives(energy: np.ndarray, duration: float, jerk_weight: float, scales: np.ndarray) -> np.ndarray:
+    """λ·J + (1 − λ)·T at each scale s (G,): J = Σ_k sqrt(E_k(s) / (T·s)), E_k(s) = s^−5 Σ_ij s^(i+j) M_ij,k
+    (energy (3, 3, K)), T·s the duration."""
+    out = np.empty(scales.size)
+    for g in range(scales.size):
+        s = scales[g]
+        scaled_duration = duration * s
+        jerk = 0.0
+        for k in range(energy.shape[2]):
+            value = 0.0
+            for i in range(3):
+                for j in range(3):
+                    value += s ** (i + j) * energy[i, j, k]
+            jerk += np.sqrt(max(value * s**-5.0, 0.0) / scaled_duration)
+        out[g] = jerk_weight * jerk + (1 - jerk_weight) * scaled_duration
+    return out
+
+
+@njit(cache=True)
+def _scaled_excess(rows: np.ndarray, ends: np.ndarray, bound: float, scales: np.ndarray) -> np.ndarray:
+    """The summed excess of the ratios over `bound` at each scale (G,): 0 where a scale keeps every limit."""
+    table = _scaled_maxima(rows, ends, scales)
+    out = np.zeros(scales.size)
+    for kind in range(4):
+        for g in range(scales.size):
+            out[g] += max(table[kind, g] - bound, 0.0)
+    return out
+
+
+@njit(cache=True)
+def _feasibility_edge(rows: np.ndarray, ends: np.ndarray, bound: float, inside: float, outside: float) -> float:
+    """Between a scale that keeps every limit and one that does not: the edge, on the inside (to 17^-5 of the
+    bracket, in log s)."""
+    fractions = np.arange(1, _SECTIONS + 1) / (_SECTIONS + 1)
+    for _ in range(_REFINE_ROUNDS):
+        scales = inside * (outside / inside) ** fractions
+        excess = _scaled_excess(rows, ends, bound, scales)
+        first_out = _SECTIONS
+        for i in range(_SECTIONS):
+            if excess[i] != 0.0:
+                first_out = i
+                break
+        if first_out > 0:
+            inside = scales[first_out - 1]
+        if first_out < _SECTIONS:
+            outside = scales[first_out]
+    return inside
+
+
+@njit(cache=True)
+def _objective_minimum(energy: np.ndarray, duration: float, jerk_weight: float, low: float, high: float) -> float:
+    """The objective's minimum over [low, high] (unimodal there, in log s), to (1/8)^5 of the bracket."""
+    a, b = np.log(low), np.log(high)
+    for _ in range(_REFINE_ROUNDS):
+        points = np.linspace(a, b, _SECTIONS + 1)
+        best = int(np.argmin(_scaled_objectives(energy, duration, jerk_weight, np.exp(points))))
+        a, b = points[max(best - 1, 0)], points[min(best + 1, _SECTIONS)]
+    return float(np.exp((a + b) / 2))
+
+
+@njit(cache=True)
+def _preferred(excess: float, objective: float, scale: float, best: tuple[float, float, float]) -> bool:
+    """Whether (excess, objective, scale) precedes `best` (the least excess, then objective, then scale)."""
+    return (excess, objective, scale) < best
+
+
+@njit(cache=True)
+def _best_scale(
+    rows: np.ndarray, ends: np.ndarray, energy: np.ndarray, duration: float, bound: float, jerk_weight: float,
+    grid: np.ndarray,
+) -> float:
+    """`MovingEndsScaling.best_scale` on its arrays (`grid`: the scales tried first)."""
+    excess = _scaled_excess(rows, ends, bound, grid)
+    objectives = _scaled_objectives(energy, duration, jerk_weight, grid)
+    best = 0
+    for i in range(1, grid.size):
+        if (excess[i], objectives[i]) < (excess[best], objectives[best]):
+            best = i
+    candidates = [grid[best]]
+    feasible = excess[best] == 0.0
+    if feasible:
+        for side in (best - 1, best + 1):
+            if 0 <= side < grid.size and excess[side] != 0.0:
+                candidates.append(_feasibility_edge(rows, ends, bound, grid[best], grid[side]))
+        low, high = grid[max(best - 1, 0)], grid[min(best + 1, grid.size - 1)]
+        candidates.append(_objective_minimum(energy, duration, jerk_weight, low, high))
+    scales = np.array(candidates)
+    scored_excess = _scaled_excess(rows, ends, bound, scales)
+    scored_objectives = _scaled_objectives(energy, duration, jerk_weight, scales)
+    chosen = (np.inf, np.inf, np.inf)
+    for i in range(scales.size):
+        if feasible and scored_excess[i] != 0.0:
+            continue
+        if _preferred(scored_excess[i], scored_objectives[i], scales[i], chosen):
+            chosen = (scored_excess[i], scored_objectives[i], scales[i])
+    return chosen[2]
 
 
 @njit(cache=True)
