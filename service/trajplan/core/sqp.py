@@ -665,7 +665,9 @@ def _hessian_blocks(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The exact Hessian of the Lagrangian's span terms in the scaled variables, per span and joint: blocks
     (S, K, 7, 7) over (h_s, p0, v0, a0, p1, v1, a1) and their variable indices (S, K, 7), −1 where fixed. The
-    jerk term enters through its span energies, weighted by ∂f/∂E_k (its global part is `_global_curvature`)."""
+    jerk term enters through its span energies, weighted by ∂f/∂E_k; its global coupling (`_jerk_curvature`, which
+    the condensed QP keeps) is left out: added to the sparse QP through seven variables (Φ clipped to PSD), the
+    1,000-waypoint path of `bench/long_path.py` still ran to the iteration cap at the same objective (session 19)."""
     terms = current.terms
     energy_weight, _ = _objective_weights(scaling, current)
     n_spans, k = layout.n_spans, layout.dof
