@@ -111,7 +111,7 @@ class MovingEndsScaling:
         return _scaled_objectives(self._energy, self._duration, self._jerk_weight, np.ascontiguousarray(scales, float))
 
     def _keeps_limits(self, scale: float) -> bool:
-        return bool(_scaled_excess(self._rows, self._ends, self._bound, np.array([scale]))[0] == 0.0)
+        return bool(_keeps(self._rows, self._ends, self._bound, scale))
 
     def best_scale(self) -> float:
         """The scale with the least objective among those keeping every limit, found on a geometric grid and
@@ -164,16 +164,27 @@ def _scaled_excess(rows: np.ndarray, ends: np.ndarray, bound: float, scales: np.
 
 
 @njit(cache=True)
+def _keeps(rows: np.ndarray, ends: np.ndarray, bound: float, scale: float) -> bool:
+    """Whether every ratio at `scale` is at most `bound` (`_scaled_excess` is 0 there), stopping at the first row
+    that breaks it."""
+    for kind in range(4):
+        power = scale**kind
+        for i in range(ends[kind], ends[kind + 1]):  # divided as `_scaled_maxima` divides: the same verdict
+            if abs(rows[0, i] + scale * (rows[1, i] + scale * rows[2, i])) / power > bound:
+                return False
+    return True
+
+
+@njit(cache=True)
 def _feasibility_edge(rows: np.ndarray, ends: np.ndarray, bound: float, inside: float, outside: float) -> float:
     """Between a scale that keeps every limit and one that does not: the edge, on the inside (to 17^-5 of the
     bracket, in log s)."""
     fractions = np.arange(1, _SECTIONS + 1) / (_SECTIONS + 1)
     for _ in range(_REFINE_ROUNDS):
         scales = inside * (outside / inside) ** fractions
-        excess = _scaled_excess(rows, ends, bound, scales)
         first_out = _SECTIONS
-        for i in range(_SECTIONS):
-            if excess[i] != 0.0:
+        for i in range(_SECTIONS):  # in order from the inside: the first scale that breaks a limit ends the round
+            if not _keeps(rows, ends, bound, scales[i]):
                 first_out = i
                 break
         if first_out > 0:
