@@ -466,6 +466,7 @@ def _figures(scaling: _Scaling, iterate: _Iterate) -> tuple[dict[str, float], fl
 # order until one lowers the objective (`levelled_intervals`)
 _LEVEL_FRACTIONS = (1.0, 0.5, 0.25)
 _HULL_KIND = kernel.ROW_LIMIT[kernel.HULL_ROWS]  # (R_hull,) each hull row's limit kind, LIMIT_KINDS' order
+_HULL_ROWS_BY_KIND = [np.flatnonzero(kind == _HULL_KIND) for kind in range(4)]  # LIMIT_KINDS' order
 _TIME_ORDER = _HULL_KIND.astype(float)  # (R_hull,) the power of 1/h a row scales with in time (position: 0)
 
 
@@ -1358,7 +1359,8 @@ def _moving_ends_scaling(
         for i in range(3)
     ]
     energy = kernel.energy_products(spans, *states)  # (3, 3, K): M_ij
-    rows = [np.stack([hull[:, :, kind == _HULL_KIND].ravel() for hull in hulls]) for kind in range(4)]
+    stacked = np.stack(hulls)  # (3, S, K, R_hull)
+    rows = [stacked[..., index].reshape(3, -1) for index in _HULL_ROWS_BY_KIND]  # each part's (S, K, r) in order
     # the kernel's position, velocity and acceleration rows are a span's inner ordinates; its end ordinates are the
     # knot states (the positions do not scale: only the rest part has them)
     knots = np.where(scaling.bounded, (knot_positions - scaling.centre) * scaling.row_scale[:, 0], 0.0).ravel()

@@ -13,6 +13,7 @@ interpolation, and the best scale is found by a search on s without solving agai
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from typing import Any
 
@@ -87,7 +88,7 @@ class MovingEndsScaling:
         reference = max(rest[0], np.sqrt(rest[1]), np.cbrt(rest[2]))
         self._reference = float(reference) if reference > 0 else 1.0
         self._rows = np.ascontiguousarray(np.concatenate(hull, axis=1))  # (3, N) every kind's, kind by kind
-        self._ends = np.cumsum([0] + [rows.shape[1] for rows in hull])  # (5,) where each kind's rows end
+        self._ends = np.array(list(itertools.accumulate((rows.shape[1] for rows in hull), initial=0)))  # (5,)
         self._energy = energy
         self._duration = duration
         self._bound = bound
@@ -206,41 +207,37 @@ def _objective_minimum(energy: np.ndarray, duration: float, jerk_weight: float, 
 
 
 @njit(cache=True)
-def _preferred(excess: float, objective: float, scale: float, best: tuple[float, float, float]) -> bool:
-    """Whether (excess, objective, scale) precedes `best` (the least excess, then objective, then scale)."""
-    return (excess, objective, scale) < best
-
-
-@njit(cache=True)
 def _best_scale(
     rows: np.ndarray, ends: np.ndarray, energy: np.ndarray, duration: float, bound: float, jerk_weight: float,
     grid: np.ndarray,
 ) -> float:
-    """`MovingEndsScaling.best_scale` on its arrays (`grid`: the scales tried first)."""
-    excess = _scaled_excess(rows, ends, bound, grid)
+    """`MovingEndsScaling.best_scale` on its arrays (`grid`: the scales tried first). The least excess comes first,
+    so where a grid scale keeps every limit only which ones do matters (`_keeps`, which stops at the first row
+    over its limit); the excess itself is summed only where none does."""
     objectives = _scaled_objectives(energy, duration, jerk_weight, grid)
+    kept = np.array([_keeps(rows, ends, bound, scale) for scale in grid])
+    feasible = bool(kept.any())
+    excess = np.where(kept, 0.0, 1.0) if feasible else _scaled_excess(rows, ends, bound, grid)
     best = 0
     for i in range(1, grid.size):
         if (excess[i], objectives[i]) < (excess[best], objectives[best]):
             best = i
     candidates = [grid[best]]
-    feasible = excess[best] == 0.0
     if feasible:
         for side in (best - 1, best + 1):
-            if 0 <= side < grid.size and excess[side] != 0.0:
+            if 0 <= side < grid.size and not kept[side]:
                 candidates.append(_feasibility_edge(rows, ends, bound, grid[best], grid[side]))
         low, high = grid[max(best - 1, 0)], grid[min(best + 1, grid.size - 1)]
         candidates.append(_objective_minimum(energy, duration, jerk_weight, low, high))
     scales = np.array(candidates)
-    scored_excess = _scaled_excess(rows, ends, bound, scales)
     scored_objectives = _scaled_objectives(energy, duration, jerk_weight, scales)
-    chosen = (np.inf, np.inf, np.inf)
+    if not feasible:  # the grid's least-excess scale, the only candidate
+        return scales[0]
+    chosen = (np.inf, np.inf)
     for i in range(scales.size):
-        if feasible and scored_excess[i] != 0.0:
-            continue
-        if _preferred(scored_excess[i], scored_objectives[i], scales[i], chosen):
-            chosen = (scored_excess[i], scored_objectives[i], scales[i])
-    return chosen[2]
+        if _keeps(rows, ends, bound, scales[i]) and (scored_objectives[i], scales[i]) < chosen:
+            chosen = (scored_objectives[i], scales[i])
+    return chosen[1]
 
 
 @njit(cache=True)
