@@ -89,16 +89,28 @@ def test_condensed_linearisation_matches_finite_differences(n_waypoints: int, kn
         screen = sqp._Screen.create(scaling, current, None, sqp.SolverSettings(screen_threshold=1e-12), None)
         derivatives = sqp._row_derivatives(scaling, current, screen)
         n_knot = 2 * (layout.n_spans - 1) * layout.dof
-        rows, _, _, knot_rows, _ = sqp.condensed_qp.qp_arrays(
+        every_other = np.arange(n_knot) % 2 == 0  # half the knot states held, to check where each one's row goes
+        rows, _, _ = sqp.condensed_qp.qp_arrays(
             current.spans, system.sensitivity, system.offset, layout.free_slot, screen.s_idx, screen.k_idx,
             derivatives, np.zeros(screen.s_idx.size), scaling.velocity, scaling.acceleration, np.zeros(n_u),
-            np.zeros(n_u), np.zeros(n_knot), np.zeros(n_knot), 1.0,
-        )  # the rows DAQP gets: the held hull rows first, then the knot states (in limit units)
+            np.zeros(n_u), np.zeros(n_knot), np.zeros(n_knot), every_other, 1.0,
+        )  # the rows DAQP gets: the held hull rows first, then the held knot states (in limit units)
         expected = screen.sign * hull[screen.s_idx, screen.k_idx, screen.r_idx]
-        assert np.allclose(rows[: screen.s_idx.size, column], expected, rtol=1e-5, atol=1e-6)
+        m = screen.s_idx.size
+        assert np.allclose(rows[:m, column], expected, rtol=1e-5, atol=1e-6)
         if layout.n_spans > 1:
             knot_velocity = velocity / scaling.velocity  # (S − 1, K), knot-major as the layout orders them
-            assert np.allclose(knot_rows[: n_knot // 2, column], knot_velocity.ravel(), rtol=1e-5, atol=1e-6)
+            acceleration = (ahead.accelerations[1:-1] - behind.accelerations[1:-1]) / (2 * step)
+            knot_acceleration = acceleration / scaling.acceleration
+            knot_states = np.concatenate([knot_velocity.ravel(), knot_acceleration.ravel()])
+            assert rows.shape[0] == m + every_other.sum()
+            assert np.allclose(rows[m:, column], knot_states[every_other], rtol=1e-5, atol=1e-6)
+            unit = np.zeros(n_u)
+            unit[column] = 1.0
+            steps = sqp.condensed_qp.knot_steps(
+                system.sensitivity, np.zeros_like(system.offset), scaling.velocity, scaling.acceleration, unit
+            )
+            assert np.allclose(steps, knot_states, rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.parametrize(("n_waypoints", "knots_per_interval"), [(2, 1), (7, 1), (5, 2), (4, 3)])

@@ -270,21 +270,23 @@ def qp_arrays(
     spans: np.ndarray, sensitivity: np.ndarray, offset: np.ndarray, free_slot: np.ndarray,
     row_spans: np.ndarray, row_joints: np.ndarray, row_derivatives: np.ndarray, row_values: np.ndarray,
     velocity_limit: np.ndarray, acceleration_limit: np.ndarray, u_lower: np.ndarray, u_upper: np.ndarray,
-    knot_lower: np.ndarray, knot_upper: np.ndarray, bound: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    knot_lower: np.ndarray, knot_upper: np.ndarray, knot_held: np.ndarray, bound: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """DAQP's rows and bounds over (u, σ) (σ ≥ 0 the elastic slack of the hull rows, priced by the caller):
-    rows (M + n_k, n_u + 1), upper and lower (n_u + 1 + M + n_k,) with the n_u + 1 simple bounds first (u's box
+    rows (M + H, n_u + 1), upper and lower (n_u + 1 + M + H,) with the n_u + 1 simple bounds first (u's box
     `u_lower`/`u_upper`, then σ's), then the M held hull rows (value `row_values` (M,), signed and limit-relative,
-    with `row_derivatives` (M, 7) in the local variables), then the n_k = 2(S − 1)K inner-knot velocity and
-    acceleration bounds (layout order: every velocity, knot-major, then every acceleration; `knot_lower`/
-    `knot_upper` their box in limit units, as the full-space QP has it). Also returns the knot-state rows
-    (n_k, n_u) and offsets (n_k,) in limit units: the knot states' steps are rows · u + offsets."""
+    with `row_derivatives` (M, 7) in the local variables), then the H inner-knot velocity and acceleration bounds
+    that `knot_held` (n_k,) holds, of the n_k = 2(S − 1)K in layout order (every velocity, knot-major, then every
+    acceleration; `knot_lower`/`knot_upper` their box in limit units, as the full-space QP has it): each the knot
+    state's step in limit units, rows · u + offset (`knot_steps`)."""
     n_spans, dof, n_u = spans.size, sensitivity.shape[0], sensitivity.shape[2]
     m = row_spans.size
     n_knot = 2 * (n_spans - 1) * dof
-    rows = np.zeros((m + n_knot, n_u + 1))
-    upper = np.empty(n_u + 1 + m + n_knot)
-    lower = np.empty(n_u + 1 + m + n_knot)
+    slot = np.cumsum(knot_held.astype(np.int64)) - 1  # each held knot state's row after the hull rows
+    n_held = int(slot[-1]) + 1 if n_knot > 0 else 0
+    rows = np.zeros((m + n_held, n_u + 1))
+    upper = np.empty(n_u + 1 + m + n_held)
+    lower = np.empty(n_u + 1 + m + n_held)
     lower[:n_u], upper[:n_u] = u_lower, u_upper
     lower[n_u], upper[n_u] = 0.0, np.inf
     for i in range(m):
@@ -294,21 +296,40 @@ def qp_arrays(
         rows[i, n_u] = -1.0
         upper[n_u + 1 + i] = bound - row_values[i] - along_offset
         lower[n_u + 1 + i] = -np.inf
-    knot_rows = np.zeros((n_knot, n_u))
-    knot_offset = np.zeros(n_knot)
     half = n_knot // 2
     for knot in range(1, n_spans):
         for k in range(dof):
             for c in range(2):
                 index = c * half + (knot - 1) * dof + k
+                if not knot_held[index]:
+                    continue
                 z = 2 * (knot - 1) + c
                 limit = velocity_limit[k] if c == 0 else acceleration_limit[k]
-                knot_rows[index] = sensitivity[k, z] / limit
-                knot_offset[index] = offset[k, z] / limit
-                rows[m + index, :n_u] = knot_rows[index]
-                upper[n_u + 1 + m + index] = knot_upper[index] - knot_offset[index]
-                lower[n_u + 1 + m + index] = knot_lower[index] - knot_offset[index]
-    return rows, upper, lower, knot_rows, knot_offset
+                row = m + slot[index]
+                for j in range(n_u):
+                    rows[row, j] = sensitivity[k, z, j] / limit
+                knot_offset = offset[k, z] / limit
+                upper[n_u + 1 + row] = knot_upper[index] - knot_offset
+                lower[n_u + 1 + row] = knot_lower[index] - knot_offset
+    return rows, upper, lower
+
+
+@njit(cache=True)
+def knot_steps(
+    sensitivity: np.ndarray, offset: np.ndarray, velocity_limit: np.ndarray, acceleration_limit: np.ndarray,
+    step: np.ndarray,
+) -> np.ndarray:
+    """(n_k,): every inner knot's velocity and acceleration step at the QP's solution `step` (n_u,), in limit units
+    and layout order (`qp_arrays`): (X_k u + o_k) / limit."""
+    dof, n_z, _ = sensitivity.shape
+    half = n_z // 2 * dof
+    out = np.empty(2 * half)
+    for k in range(dof):
+        values = np.dot(sensitivity[k], step) + offset[k]  # (n_z,)
+        for z in range(n_z):
+            c = z % 2
+            out[c * half + (z // 2) * dof + k] = values[z] / (velocity_limit[k] if c == 0 else acceleration_limit[k])
+    return out
 
 
 @njit(cache=True)

@@ -1049,16 +1049,14 @@ def _condensed_step(
     row_derivatives = _row_derivatives(scaling, current, screen)
     box_lower, box_upper = _variable_bounds(scaling, layout, current)
     knots = slice(layout.n_spans, layout.n_spans + 2 * (layout.n_spans - 1) * layout.dof)
-    rows, upper, lower, knot_rows, knot_offset = condensed_qp.qp_arrays(
+    held = np.concatenate([screen.knots[1:-1, :, 0].ravel(), screen.knots[1:-1, :, 1].ravel()])
+    rows, upper, lower = condensed_qp.qp_arrays(
         current.spans, system.sensitivity, system.offset, layout.free_slot, screen.s_idx, screen.k_idx,
         row_derivatives, screen.sign * current.hull[screen.s_idx, screen.k_idx, screen.r_idx],
         scaling.velocity, scaling.acceleration, box_lower[layout.u_columns], box_upper[layout.u_columns],
-        box_lower[knots], box_upper[knots], _BOUND,
+        box_lower[knots], box_upper[knots], held, _BOUND,
     )
     n_u, m = system.hessian.shape[0], screen.s_idx.size
-    held = np.concatenate([screen.knots[1:-1, :, 0].ravel(), screen.knots[1:-1, :, 1].ravel()])
-    keep = np.concatenate([np.ones(n_u + 1 + m, dtype=bool), held])
-    rows, upper, lower = rows[np.concatenate([np.ones(m, dtype=bool), held])], upper[keep], lower[keep]
     qp_hessian = np.zeros((n_u + 1, n_u + 1))
     qp_hessian[:-1, :-1] = hessian_u
     qp_hessian[-1, -1] = max(_ELASTIC_CURVATURE * float(np.abs(np.diagonal(hessian_u)).max(initial=0.0)), 1e-8)
@@ -1084,7 +1082,9 @@ def _condensed_step(
         )
     x = np.zeros(layout.n_vars)
     x[layout.u_columns] = step_u
-    x[layout.n_spans : layout.n_spans + knot_offset.size] = knot_rows @ step_u + knot_offset
+    x[knots] = condensed_qp.knot_steps(
+        system.sensitivity, system.offset, scaling.velocity, scaling.acceleration, step_u
+    )
     change = float(system.cost @ step_u + 0.5 * step_u @ hessian_u @ step_u)
     slope = float(system.gradient @ step_u) + system.offset_slope
     largest = float(hull_multiplier.max(initial=0.0))  # clipped at 0 above
