@@ -201,7 +201,8 @@ def test_the_local_steps_and_rows_are_those_of_the_local_maps(n_waypoints: int, 
         for k in range(layout.dof):
             w, o = _local_map(s, k, *args, n_u)
             step = np.empty(7)
-            sqp.condensed_qp._local_step(s, k, *args, u, step)
+            knot_states = sqp.condensed_qp.knot_state_steps(system.sensitivity, system.offset, u)
+            sqp.condensed_qp._local_step(s, k, current.spans, knot_states, layout.free_slot, u, step)
             assert np.allclose(step, w @ u + o, rtol=1e-12, atol=1e-12)
             row = np.zeros(n_u)
             along_offset = sqp.condensed_qp._add_mapped_row(s, k, *args, derivative, row)

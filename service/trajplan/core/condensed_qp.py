@@ -33,9 +33,12 @@ class ContinuityFactor:
         if singular:
             raise np.linalg.LinAlgError(f"the continuity system is singular (pivot {singular} is 0)")
 
-    def solve(self, rhs: np.ndarray, transposed: bool = False) -> np.ndarray:
-        """The solution (n, m) for every column of `rhs` (n, m) at once."""
-        return band_solve(self.lu, self.pivots, np.array(rhs, dtype=float, order="C"), transposed)
+    def solve(self, rhs: np.ndarray, transposed: bool = False, overwrite: bool = False) -> np.ndarray:
+        """The solution (n, m) for every column of `rhs` (n, m) at once; with `overwrite`, in `rhs` itself where it
+        is a C-ordered float array (the sensitivities' right-hand sides: 4 MB at 200 waypoints, not copied)."""
+        if not (overwrite and rhs.dtype == np.float64 and rhs.flags.c_contiguous):
+            rhs = np.array(rhs, dtype=float, order="C")
+        return band_solve(self.lu, self.pivots, rhs, transposed)
 
 
 @njit(cache=True)
@@ -70,12 +73,29 @@ def sensitivity_rhs(
 
 
 @njit(cache=True)
+def knot_state_steps(sensitivity: np.ndarray, offset: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """(K, n_z): every inner knot state's step X_k u + o_k at the independent step `u` (n_u,), true units. Summed
+    in order (not by BLAS, whose order differs): the continuity multipliers follow from these, and rounding there
+    changes later iterates."""
+    dof, n_z, n_u = sensitivity.shape
+    out = np.empty((dof, n_z))
+    for k in range(dof):
+        for z in range(n_z):
+            total = 0.0
+            for j in range(n_u):
+                total += sensitivity[k, z, j] * u[j]
+            out[k, z] = total + offset[k, z]
+    return out
+
+
+@njit(cache=True)
 def _local_step(
-    s: int, k: int, spans: np.ndarray, sensitivity: np.ndarray, offset: np.ndarray, free_slot: np.ndarray,
-    u: np.ndarray, out: np.ndarray,
+    s: int, k: int, spans: np.ndarray, knot_states: np.ndarray, free_slot: np.ndarray, u: np.ndarray,
+    out: np.ndarray,
 ) -> None:
-    """out (7,) = W u + offset of span s and joint k (the local map of the module docstring), without forming W."""
-    n_spans, dof, n_u = spans.size, sensitivity.shape[0], sensitivity.shape[2]
+    """out (7,) = W u + offset of span s and joint k (the local map of the module docstring), without forming W,
+    from `knot_states` (K, n_z) = `knot_state_steps` at u."""
+    n_spans, dof = spans.size, knot_states.shape[0]
     out[:] = 0.0
     out[0] = spans[s] * u[s]
     for end in range(2):
@@ -85,11 +105,7 @@ def _local_step(
             out[1 + 3 * end] = u[n_spans + slot * dof + k]
         if 1 <= knot <= n_spans - 1:
             for c in range(2):
-                z = 2 * (knot - 1) + c
-                total = 0.0
-                for j in range(n_u):
-                    total += sensitivity[k, z, j] * u[j]
-                out[2 + 3 * end + c] = total + offset[k, z]
+                out[2 + 3 * end + c] = knot_states[k, 2 * (knot - 1) + c]
 
 
 @njit(cache=True)
@@ -324,11 +340,11 @@ def knot_steps(
     dof, n_z, _ = sensitivity.shape
     half = n_z // 2 * dof
     out = np.empty(2 * half)
+    values = knot_state_steps(sensitivity, offset, step)  # (K, n_z)
     for k in range(dof):
-        values = np.dot(sensitivity[k], step) + offset[k]  # (n_z,)
         for z in range(n_z):
             c = z % 2
-            out[c * half + (z // 2) * dof + k] = values[z] / (velocity_limit[k] if c == 0 else acceleration_limit[k])
+            out[c * half + (z // 2) * dof + k] = values[k, z] / (velocity_limit[k] if c == 0 else acceleration_limit[k])
     return out
 
 
@@ -344,9 +360,10 @@ def knot_state_residual(
     residual = np.zeros((2 * (n_spans - 1), dof))
     local = np.zeros((n_spans, dof, 7))
     delta = np.empty(7)
+    knot_states = knot_state_steps(sensitivity, offset, step)
     for s in range(n_spans):
         for k in range(dof):
-            _local_step(s, k, spans, sensitivity, offset, free_slot, step, delta)
+            _local_step(s, k, spans, knot_states, free_slot, step, delta)
             for a in range(7):
                 total = local_gradients[s, k, a]
                 for b in range(7):

@@ -1206,7 +1206,7 @@ class _CondensedSystem:
             rhs = condensed_qp.sensitivity_rhs(
                 current.spans, terms.d_state, terms.d_h, terms.rows, row_scale, free_slot, n_u
             )
-            solved = factor.solve(rhs).reshape(2 * (n_spans - 1), k, n_u + 1).transpose(1, 0, 2)
+            solved = factor.solve(rhs, overwrite=True).reshape(2 * (n_spans - 1), k, n_u + 1).transpose(1, 0, 2)
             sensitivity, offset = np.ascontiguousarray(solved[:, :, :n_u]), np.ascontiguousarray(solved[:, :, n_u])
         hessian, cost, gradients, gradient, offset_slope = condensed_qp.reduced_objective(
             current.spans, sensitivity, offset, free_slot, blocks, local_gradients, energy_gradients,
