@@ -108,7 +108,8 @@ def test_condensed_linearisation_matches_finite_differences(n_waypoints: int, kn
             unit = np.zeros(n_u)
             unit[column] = 1.0
             steps = sqp.condensed_qp.knot_steps(
-                system.sensitivity, np.zeros_like(system.offset), scaling.velocity, scaling.acceleration, unit
+                sqp.condensed_qp.knot_state_steps(system.sensitivity, np.zeros_like(system.offset), unit),
+                scaling.velocity, scaling.acceleration,
             )
             assert np.allclose(steps, knot_states, rtol=1e-5, atol=1e-6)
 

@@ -331,16 +331,13 @@ def qp_arrays(
 
 
 @njit(cache=True)
-def knot_steps(
-    sensitivity: np.ndarray, offset: np.ndarray, velocity_limit: np.ndarray, acceleration_limit: np.ndarray,
-    step: np.ndarray,
-) -> np.ndarray:
-    """(n_k,): every inner knot's velocity and acceleration step at the QP's solution `step` (n_u,), in limit units
-    and layout order (`qp_arrays`): (X_k u + o_k) / limit."""
-    dof, n_z, _ = sensitivity.shape
+def knot_steps(knot_states: np.ndarray, velocity_limit: np.ndarray, acceleration_limit: np.ndarray) -> np.ndarray:
+    """(n_k,): the inner knots' velocity and acceleration steps `knot_states` (K, n_z) (`knot_state_steps`) in limit
+    units and layout order (`qp_arrays`)."""
+    dof, n_z = knot_states.shape
     half = n_z // 2 * dof
     out = np.empty(2 * half)
-    values = knot_state_steps(sensitivity, offset, step)  # (K, n_z)
+    values = knot_states
     for k in range(dof):
         for z in range(n_z):
             c = z % 2
@@ -350,17 +347,17 @@ def knot_steps(
 
 @njit(cache=True)
 def knot_state_residual(
-    spans: np.ndarray, sensitivity: np.ndarray, offset: np.ndarray, free_slot: np.ndarray, blocks: np.ndarray,
+    spans: np.ndarray, knot_states: np.ndarray, free_slot: np.ndarray, blocks: np.ndarray,
     local_gradients: np.ndarray, step: np.ndarray, row_spans: np.ndarray, row_joints: np.ndarray,
     row_derivatives: np.ndarray, row_multipliers: np.ndarray,
 ) -> np.ndarray:
     """(n_z, K): the KKT residual g + B Δ + Σ μ ∇row over the knot velocities and accelerations at the QP's
-    solution `step` (n_u,) (without the knot-state bounds): what the continuity multipliers must cancel."""
-    n_spans, dof = spans.size, sensitivity.shape[0]
+    solution `step` (n_u,), whose knot states' steps are `knot_states` (K, n_z) (`knot_state_steps`), without the
+    knot-state bounds: what the continuity multipliers must cancel."""
+    n_spans, dof = spans.size, knot_states.shape[0]
     residual = np.zeros((2 * (n_spans - 1), dof))
     local = np.zeros((n_spans, dof, 7))
     delta = np.empty(7)
-    knot_states = knot_state_steps(sensitivity, offset, step)
     for s in range(n_spans):
         for k in range(dof):
             _local_step(s, k, spans, knot_states, free_slot, step, delta)

@@ -1073,18 +1073,18 @@ def _condensed_step(
     hull_multiplier = np.maximum(dual[n_u + 1 : n_u + 1 + m], 0.0)
     step_multipliers = np.zeros((layout.n_spans, layout.dof, kernel.N_ROWS))
     step_multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] = hull_multiplier * screen.sign
+    knot_states = condensed_qp.knot_state_steps(system.sensitivity, system.offset, step_u)  # (K, n_z)
     if layout.n_spans > 1:
         knot_limit = scaling.inner_knot_state_limits(layout.n_spans - 1)
         knot_multiplier = np.zeros(held.size)
         knot_multiplier[held] = dual[n_u + 1 + m :]
         system.add_continuity_multipliers(
-            step_multipliers, layout, step_u, screen, row_derivatives, hull_multiplier, knot_multiplier / knot_limit
+            step_multipliers, layout, step_u, knot_states, screen, row_derivatives, hull_multiplier,
+            knot_multiplier / knot_limit,
         )
     x = np.zeros(layout.n_vars)
     x[layout.u_columns] = step_u
-    x[knots] = condensed_qp.knot_steps(
-        system.sensitivity, system.offset, scaling.velocity, scaling.acceleration, step_u
-    )
+    x[knots] = condensed_qp.knot_steps(knot_states, scaling.velocity, scaling.acceleration)
     change = float(system.cost @ step_u + 0.5 * step_u @ hessian_u @ step_u)
     slope = float(system.gradient @ step_u) + system.offset_slope
     largest = float(hull_multiplier.max(initial=0.0))  # clipped at 0 above
@@ -1219,17 +1219,17 @@ class _CondensedSystem:
         )
 
     def add_continuity_multipliers(
-        self, out: np.ndarray, layout: _Layout, step: np.ndarray, screen: _Screen, row_derivatives: np.ndarray,
-        hull_multiplier: np.ndarray, knot_multiplier: np.ndarray,
+        self, out: np.ndarray, layout: _Layout, step: np.ndarray, knot_states: np.ndarray, screen: _Screen,
+        row_derivatives: np.ndarray, hull_multiplier: np.ndarray, knot_multiplier: np.ndarray,
     ) -> None:
         """Add to `out` (S, K, R) the multipliers of the C⁴ equations (on their jerk and snap rows), from the KKT
-        conditions over the knot states: Mᵀ y = −(g + HΔ + Σ μ ∇row + bounds' multipliers)."""
+        conditions over the knot states at the QP's solution `step` (its knot states' steps `knot_states` (K, n_z)):
+        Mᵀ y = −(g + HΔ + Σ μ ∇row + bounds' multipliers)."""
         assert self.factor is not None
         k = self.sensitivity.shape[0]
         residual = condensed_qp.knot_state_residual(
-            self.spans, self.sensitivity,
-            self.offset, layout.free_slot, self.blocks, self.local_gradients, step, screen.s_idx, screen.k_idx,
-            row_derivatives, hull_multiplier,
+            self.spans, knot_states, layout.free_slot, self.blocks, self.local_gradients, step, screen.s_idx,
+            screen.k_idx, row_derivatives, hull_multiplier,
         )
         half = knot_multiplier.size // 2
         residual[0::2] += knot_multiplier[:half].reshape(-1, k)
