@@ -337,11 +337,11 @@ def knot_steps(knot_states: np.ndarray, velocity_limit: np.ndarray, acceleration
     dof, n_z = knot_states.shape
     half = n_z // 2 * dof
     out = np.empty(2 * half)
-    values = knot_states
     for k in range(dof):
         for z in range(n_z):
             c = z % 2
-            out[c * half + (z // 2) * dof + k] = values[k, z] / (velocity_limit[k] if c == 0 else acceleration_limit[k])
+            limit = velocity_limit[k] if c == 0 else acceleration_limit[k]
+            out[c * half + (z // 2) * dof + k] = knot_states[k, z] / limit
     return out
 
 
