@@ -229,10 +229,10 @@ def _best_scale(
                 candidates.append(_feasibility_edge(rows, ends, bound, grid[best], grid[side]))
         low, high = grid[max(best - 1, 0)], grid[min(best + 1, grid.size - 1)]
         candidates.append(_objective_minimum(energy, duration, jerk_weight, low, high))
+    if not feasible:  # the grid's least-excess scale, the only candidate
+        return candidates[0]
     scales = np.array(candidates)
     scored_objectives = _scaled_objectives(energy, duration, jerk_weight, scales)
-    if not feasible:  # the grid's least-excess scale, the only candidate
-        return scales[0]
     chosen = (np.inf, np.inf)
     for i in range(scales.size):
         if _keeps(rows, ends, bound, scales[i]) and (scored_objectives[i], scales[i]) < chosen:
@@ -243,8 +243,8 @@ def _best_scale(
 @njit(cache=True)
 def _scaled_maxima(rows: np.ndarray, ends: np.ndarray, scales: np.ndarray) -> np.ndarray:
     """(4, G): for each derivative kind (its rows between `ends[kind]` and `ends[kind + 1]`) and scale s (G,), the
-    largest |rows[0] + s·rows[1] + s²·rows[2]| / s^kind (`MovingEndsScaling._ratio_table`), compiled (the search
-    calls it for every trial point of a line search)."""
+    largest |rows[0] + s·rows[1] + s²·rows[2]| / s^kind (`MovingEndsScaling._ratio_table`, and the search's excess
+    where no grid scale keeps every limit; elsewhere the search asks `_keeps`, which stops at the first row over)."""
     out = np.zeros((4, scales.size))
     for kind in range(4):
         for g in range(scales.size):
