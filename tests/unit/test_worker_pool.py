@@ -535,7 +535,9 @@ def test_startup_objects_are_frozen_and_startup_garbage_collected() -> None:
     try:
         frozen = freeze_startup_objects()
         assert gone() is None  # collected first, not frozen forever
-        assert frozen == gc.get_freeze_count() >= len(alive)
+        # a frozen object that another thread (a test server's) frees leaves the permanent generation, so the
+        # count may drop between the two reads (seen once in CI: 1104512 then 1104510); it never grows
+        assert frozen >= gc.get_freeze_count() >= len(alive)
         assert all(obj is not alive[0] for obj in gc.get_objects())  # out of the collected generations
     finally:
         gc.unfreeze()
