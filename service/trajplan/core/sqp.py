@@ -42,7 +42,7 @@ import piqp
 import scipy.sparse as sp
 from threadpoolctl import threadpool_limits
 
-from trajplan.core import condensed_qp
+from trajplan.core import banded_qp, condensed_qp
 from trajplan.core import span_kernel as kernel
 from trajplan.core.feasibility import LIMIT_KINDS
 from trajplan.core.problem import PlanProblem
@@ -114,6 +114,12 @@ class SolverSettings:
     # plans no longer leave a position range, so the planner no longer retries them on 2 spans an interval, which
     # had planned some of them 2–20 % lower (bench/RESULTS.md, session 14; `bench/early_stop.py --stop hessian`)
     reduced_hessian_up_to: int = 0
+    # Splines of one span per waypoint interval with at least this many spans take the banded condensed QP
+    # (`_banded_step`) instead of the sparse one; 0: never. The 1,000-waypoint path of `bench/long_path.py`: 24 SQP
+    # iterations to 10.31132 in 2.6 s, where the sparse QP ran its 60 to 10.33 in 10.2 s; at 200 waypoints the dense
+    # condensed QP (DAQP) is faster (8 tool paths: the banded one took 1.36× its time, the same iterations and
+    # objectives within 1e-6) (bench/RESULTS.md, session 20)
+    banded_from: int = 201
     # The line search may extend a full step up to this multiple, where the exact Hessian puts the minimum along the
     # step beyond it (`_longer_step`; 1: never)
     longest_step: float = 4.0
@@ -889,6 +895,10 @@ def _solve_qp(
     DAQP) for short paths and sparse (PIQP) for long ones; None when the QP solver fails. `reuse`: what the last
     condensed QP around the same iterate left (its objective and active set)."""
     screen = _Screen.create(scaling, current, multipliers, settings, extra_rows)
+    if settings.banded_from and layout.n_spans >= settings.banded_from and layout.free_knots.size == 0:
+        step = _banded_step(scaling, layout, current, multipliers, screen, reuse)
+        if step is not None:
+            return step
     independent = layout.n_spans + layout.free_knots.size * layout.dof
     condense_below = settings.condense_free_below if layout.free_knots.size else settings.condense_below
     if independent <= condense_below:
@@ -1021,6 +1031,7 @@ class _CondensedReuse:
     hessian_u: np.ndarray | None = None
     held: tuple[_Screen, np.ndarray] | None = None  # the last QP's rows and knot-state bounds
     dual: np.ndarray | None = None
+    banded: _BandedSystem | None = None  # the banded QP's objective (`_banded_step`)
 
 
 def _constraint_keys(layout: _Layout, n_u: int, screen: _Screen, held: np.ndarray) -> np.ndarray:
@@ -1092,6 +1103,169 @@ def _condensed_step(
         x, _variable_scale(scaling, layout, current), slope, change, step_multipliers, largest, screen.active,
         screen.knots, float(step_u @ system.hessian @ step_u),
     )
+
+
+@dataclass(frozen=True)
+class _BandedSystem:
+    """The banded condensed QP's objective around an iterate (`banded_qp`): the truncated sensitivity X (K, n_z,
+    2·REACH + 2) and offset o (K, n_z); the QP's convex Hessian B_θ + δI + G Φ′ Gᵀ as its band (S, 2w + 1), the
+    gradients G (S, K + 1) of T and each E_k and the coefficients Φ′ (K + 1, K + 1); the exact B and Φ (for the
+    exact curvature along the step); the linear term, gradient and offset slope; and what the multipliers are
+    recovered from."""
+
+    sensitivity: np.ndarray
+    offset: np.ndarray
+    band: np.ndarray
+    energy_gradients: np.ndarray
+    coupling: np.ndarray
+    exact_band: np.ndarray
+    jerk_curvature: np.ndarray
+    cost: np.ndarray
+    gradient: np.ndarray
+    offset_slope: float
+    blocks: np.ndarray
+    local_gradients: np.ndarray
+    factor: condensed_qp.ContinuityFactor
+    row_scale: np.ndarray
+
+    @classmethod
+    def create(
+        cls, scaling: _Scaling, current: _Iterate, multipliers: np.ndarray | None, floor: float
+    ) -> _BandedSystem:
+        """The system around `current`; `floor`: δ relative to B's largest |eigenvalue| (the clip floor)."""
+        terms = current.terms
+        n_spans, k = current.energy.shape
+        energy_weight, through_duration = _objective_weights(scaling, current)
+        blocks, local_gradients, energy_gradients = condensed_qp.local_terms(
+            _row_weights(scaling, multipliers, current), terms.dd_h, terms.dd_h_state, terms.energy_dd_h,
+            terms.energy_dd_h_state, terms.energy_dd_state, terms.energy_d_h, terms.energy_d_state, energy_weight,
+        )
+        band, row_scale = kernel.continuity_band(terms.d_state)
+        factor = condensed_qp.ContinuityFactor(band)
+        probes = factor.solve(banded_qp.probe_rhs(current.spans, terms.d_h, terms.rows, row_scale), overwrite=True)
+        sensitivity, offset = banded_qp.truncated_sensitivity(probes, n_spans, k)
+        exact, cost, gradients, gradient, offset_slope = banded_qp.reduced_objective(
+            current.spans, sensitivity, offset, blocks, local_gradients, energy_gradients, through_duration
+        )
+        convex = exact
+        if not banded_qp.positive_definite(exact):
+            values, vectors = np.linalg.eigh(blocks)
+            negative_blocks = (vectors * np.minimum(values, 0.0)[..., None, :]) @ np.swapaxes(vectors, -1, -2)
+            negative = banded_qp.reduced_objective(
+                current.spans, sensitivity, offset, negative_blocks, local_gradients, energy_gradients, 0.0
+            )[0]
+            convex, _ = banded_qp.convexified(exact, negative)
+        convex = convex.copy()
+        convex[:, banded_qp.HALF_WIDTH] += floor * banded_qp.largest_eigenvalue(exact)
+        phi = _jerk_curvature(scaling, current)
+        return cls(
+            sensitivity, offset, convex, gradients, banded_qp.convex_coupling(convex, gradients, phi, _COUPLING_MARGIN),
+            exact, phi, cost, gradient, offset_slope, blocks, local_gradients, factor, row_scale,
+        )
+
+    def model_product(self, u: np.ndarray) -> np.ndarray:
+        """The QP's Hessian times u (S,)."""
+        return banded_qp.band_product(self.band, u) + self.energy_gradients @ (
+            self.coupling @ (self.energy_gradients.T @ u)
+        )
+
+    def exact_curvature(self, u: np.ndarray) -> float:
+        """uᵀ (B + G Φ Gᵀ) u: the reduced Hessian's exact curvature along u, without the convexification."""
+        along = self.energy_gradients.T @ u
+        return float(u @ banded_qp.band_product(self.exact_band, u) + along @ self.jerk_curvature @ along)
+
+
+_COUPLING_MARGIN = 1e-4  # the jerk coupling keeps the QP's Hessian at least this fraction of the convexified B
+_BANDED_LAZY_SLACK = 0.05  # rows with less slack than this at u = 0 (limit units) enter the first interior-point solve
+
+
+def _banded_step(
+    scaling: _Scaling, layout: _Layout, current: _Iterate, multipliers: np.ndarray | None, screen: _Screen,
+    reuse: _CondensedReuse | None = None,
+) -> _Step | None:
+    """The condensed QP of a spline with one span per waypoint interval, banded (`banded_qp`): `_condensed_step`'s
+    QP up to the sensitivities' truncation and the convexification (`_BandedSystem`), solved by the banded interior
+    point. None where the interior point fails (the caller falls back to the sparse QP)."""
+    reuse = reuse or _CondensedReuse()
+    if reuse.banded is None:
+        floor = _CLIP_FLOOR if scaling.problem.at_rest else _CLIP_FLOOR_MOVING
+        reuse.banded = _BandedSystem.create(scaling, current, multipliers, floor)
+    system = reuse.banded
+    n_spans, k = layout.n_spans, layout.dof
+    row_derivatives = _row_derivatives(scaling, current, screen)
+    box_lower, box_upper = _variable_bounds(scaling, layout, current)
+    knots = slice(n_spans, n_spans + 2 * (n_spans - 1) * k)
+    held = np.concatenate([screen.knots[1:-1, :, 0].ravel(), screen.knots[1:-1, :, 1].ravel()])
+    hull_values, along_offset = banded_qp.hull_rows(
+        current.spans, system.sensitivity, system.offset, screen.s_idx, screen.k_idx, row_derivatives
+    )
+    knot_starts, knot_values, knot_offsets = banded_qp.knot_rows(
+        system.sensitivity, system.offset, held, scaling.velocity, scaling.acceleration
+    )
+    m = screen.s_idx.size
+    hull_upper = _BOUND - screen.sign * current.hull[screen.s_idx, screen.k_idx, screen.r_idx] - along_offset
+    starts = np.concatenate([screen.s_idx - 1 - banded_qp.REACH, knot_starts])
+    values = np.concatenate([hull_values, knot_values])
+    row_lower = np.concatenate([np.full(m, -np.inf), box_lower[knots][held] - knot_offsets])
+    row_upper = np.concatenate([hull_upper, box_upper[knots][held] - knot_offsets])
+    elastic = np.concatenate([np.full(m, -1.0), np.zeros(knot_starts.size)])
+    diagonal = float(np.abs(system.band[:, banded_qp.HALF_WIDTH]).max(initial=0.0))
+    sigma_curvature = max(_ELASTIC_CURVATURE * diagonal, 1e-8)
+    solution = _banded_lazy_solution(
+        system, starts, values, elastic, row_lower, row_upper, box_lower[layout.u_columns],
+        box_upper[layout.u_columns], sigma_curvature,
+    )
+    if solution is None:
+        return None
+    step_u = solution.x
+    hull_multiplier = np.maximum(solution.row_multipliers[:m], 0.0)
+    step_multipliers = np.zeros((n_spans, k, kernel.N_ROWS))
+    step_multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] = hull_multiplier * screen.sign
+    knot_states = banded_qp.knot_state_steps(system.sensitivity, system.offset, step_u)
+    knot_limit = scaling.inner_knot_state_limits(n_spans - 1)
+    knot_multiplier = np.zeros(held.size)
+    knot_multiplier[held] = solution.row_multipliers[m:]
+    _add_continuity_multipliers(
+        step_multipliers, layout, system.factor, system.row_scale, current.spans, system.blocks,
+        system.local_gradients, step_u, knot_states, screen, row_derivatives, hull_multiplier,
+        knot_multiplier / knot_limit,
+    )
+    x = np.zeros(layout.n_vars)
+    x[layout.u_columns] = step_u
+    x[knots] = condensed_qp.knot_steps(knot_states, scaling.velocity, scaling.acceleration)
+    change = float(system.cost @ step_u + 0.5 * step_u @ system.model_product(step_u))
+    slope = float(system.gradient @ step_u) + system.offset_slope
+    return _Step(
+        x, _variable_scale(scaling, layout, current), slope, change, step_multipliers,
+        float(hull_multiplier.max(initial=0.0)), screen.active, screen.knots, system.exact_curvature(step_u),
+    )
+
+
+def _banded_lazy_solution(
+    system: _BandedSystem, starts: np.ndarray, values: np.ndarray, elastic: np.ndarray, row_lower: np.ndarray,
+    row_upper: np.ndarray, u_lower: np.ndarray, u_upper: np.ndarray, sigma_curvature: float,
+) -> banded_qp.BandedSolution | None:
+    """The banded QP over every given row, its rows held lazily as `_dense_qp` holds DAQP's: first those with less
+    than `_BANDED_LAZY_SLACK` of slack at u = 0, then, round by round, those the last solution violates."""
+    working = np.minimum(row_upper, -row_lower) < _BANDED_LAZY_SLACK
+    for _ in range(_LAZY_ROUNDS + 1):
+        qp = banded_qp.BandedQp(
+            system.band, system.energy_gradients, system.coupling, system.cost, ELASTIC_PRICE, sigma_curvature, u_lower,
+            u_upper, starts[working], values[working], elastic[working], row_lower[working], row_upper[working],
+        )
+        solution = banded_qp.interior_point(qp)
+        if solution is None:
+            return None
+        row_values = banded_qp.rows_product(starts, values, solution.x) + elastic * solution.sigma
+        violated = ~working & ((row_values > row_upper + _LAZY_TOLERANCE) | (row_values < row_lower - _LAZY_TOLERANCE))
+        if not violated.any():
+            multipliers = np.zeros(starts.size)
+            multipliers[working] = solution.row_multipliers
+            return banded_qp.BandedSolution(
+                solution.x, solution.sigma, multipliers, solution.box_multipliers, solution.iterations
+            )
+        working |= violated
+    return None
 
 
 _LAZY_SLACK = 0.005  # rows with less slack than this at x = 0 (limit units) enter DAQP's first solve
@@ -1222,23 +1396,35 @@ class _CondensedSystem:
         self, out: np.ndarray, layout: _Layout, step: np.ndarray, knot_states: np.ndarray, screen: _Screen,
         row_derivatives: np.ndarray, hull_multiplier: np.ndarray, knot_multiplier: np.ndarray,
     ) -> None:
-        """Add to `out` (S, K, R) the multipliers of the C⁴ equations (on their jerk and snap rows), from the KKT
-        conditions over the knot states at the QP's solution `step` (its knot states' steps `knot_states` (K, n_z)):
-        Mᵀ y = −(g + HΔ + Σ μ ∇row + bounds' multipliers)."""
+        """`_add_continuity_multipliers` of this system."""
         assert self.factor is not None
-        k = self.sensitivity.shape[0]
-        residual = condensed_qp.knot_state_residual(
-            self.spans, knot_states, layout.free_slot, self.blocks, self.local_gradients, step, screen.s_idx,
-            screen.k_idx, row_derivatives, hull_multiplier,
+        _add_continuity_multipliers(
+            out, layout, self.factor, self.row_scale, self.spans, self.blocks, self.local_gradients, step,
+            knot_states, screen, row_derivatives, hull_multiplier, knot_multiplier,
         )
-        half = knot_multiplier.size // 2
-        residual[0::2] += knot_multiplier[:half].reshape(-1, k)
-        residual[1::2] += knot_multiplier[half:].reshape(-1, k)
-        equality = self.row_scale[:, None] * self.factor.solve(-residual, transposed=True)
-        pairs = ((kernel.JERK_END, kernel.JERK_START), (kernel.SNAP_END, kernel.SNAP_START))
-        for q, (end_row, start_row) in enumerate(pairs):
-            out[:-1, :, end_row] += equality[q::2]
-            out[1:, :, start_row] -= equality[q::2]
+
+
+def _add_continuity_multipliers(
+    out: np.ndarray, layout: _Layout, factor: condensed_qp.ContinuityFactor, row_scale: np.ndarray,
+    spans: np.ndarray, blocks: np.ndarray, local_gradients: np.ndarray, step: np.ndarray, knot_states: np.ndarray,
+    screen: _Screen, row_derivatives: np.ndarray, hull_multiplier: np.ndarray, knot_multiplier: np.ndarray,
+) -> None:
+    """Add to `out` (S, K, R) the multipliers of the C⁴ equations (on their jerk and snap rows), from the KKT
+    conditions over the knot states at the QP's solution `step` (its knot states' steps `knot_states` (K, n_z)):
+    Mᵀ y = −(g + HΔ + Σ μ ∇row + bounds' multipliers)."""
+    k = knot_states.shape[0]
+    residual = condensed_qp.knot_state_residual(
+        spans, knot_states, layout.free_slot, blocks, local_gradients, step, screen.s_idx, screen.k_idx,
+        row_derivatives, hull_multiplier,
+    )
+    half = knot_multiplier.size // 2
+    residual[0::2] += knot_multiplier[:half].reshape(-1, k)
+    residual[1::2] += knot_multiplier[half:].reshape(-1, k)
+    equality = row_scale[:, None] * factor.solve(-residual, transposed=True)
+    pairs = ((kernel.JERK_END, kernel.JERK_START), (kernel.SNAP_END, kernel.SNAP_START))
+    for q, (end_row, start_row) in enumerate(pairs):
+        out[:-1, :, end_row] += equality[q::2]
+        out[1:, :, start_row] -= equality[q::2]
 
 
 def _variable_bounds(scaling: _Scaling, layout: _Layout, current: _Iterate) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,724 @@
+"""The condensed QP of a long spline (one span per waypoint interval), kept banded: cost linear in the spans.
+
+`condensed_qp` writes the knot states' steps as Δz_k = X_k u + o_k with X_k (n_z, S) dense. An entry of X_k is the
+response of the C⁴ spline's knot states to one span's step, and it decays geometrically away from that span (by
+about 0.44 a knot: 1.5e-6 of the largest entry 16 knots away, 1.7e-9 at 24, on a 200-waypoint tool path). Here every
+entry more than `REACH` knots from its span is dropped, so X_k is banded, and with it:
+
+- the reduced Hessian B = Σ Wᵀ H W of the span terms: banded, half-width `HALF_WIDTH` = 2·REACH + 2 spans;
+- every hull row and knot-state bound in u: nonzero over at most 2·REACH + 3 consecutive spans.
+
+The truncated columns are found by probing: spans `PERIOD` apart share one right-hand side of the banded
+continuity solve (their responses overlap only where both are below 1e-10 of their largest entry), so the whole
+truncated X costs PERIOD + 1 solves per joint, however long the path.
+
+The QP's Hessian is B convexified, plus the floor δI and the jerk term's global part G Φ′ Gᵀ (`sqp`). The dense
+condensed QP clips the reduced Hessian's eigenvalues; a long tool path's B has 100–300 eigenvalues below 0, too many
+for a low-rank correction, so here only the negative curvature of the span blocks is scaled down, as little as keeps
+B positive definite (`convexified`: banded, no eigenvectors), and Φ is clipped in the metric of that B
+(`convex_coupling`), which touches it only where the sum would be indefinite. `interior_point` solves the QP:
+Mehrotra's predictor-corrector on the normal equations, a banded Cholesky and the rank-(K + 1) part by Woodbury's
+identity.
+
+Every function here takes arrays and returns arrays; `sqp` owns the meaning of the iterate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from scipy.linalg import lapack
+
+from trajplan.core.span_kernel import EQUATION_ROWS
+
+REACH = 16  # knots: a span's step moves the knot states at most this many knots away from it (truncated beyond)
+PERIOD = 2 * REACH + 16  # spans sharing one probe: a neighbour's response is ≥ REACH + 15 knots off (0.44^31)
+HALF_WIDTH = 2 * REACH + 2  # spans: the half-bandwidth of the reduced Hessian and of every product of two rows
+ROW_WIDTH = 2 * REACH + 3  # spans: the columns a row can touch, from `row_start`
+
+
+@njit(cache=True)
+def probe_rhs(
+    spans: np.ndarray, d_h: np.ndarray, rows: np.ndarray, row_scale: np.ndarray
+) -> np.ndarray:
+    """(n_z, K·(PERIOD + 1)): for joint k, column k·(PERIOD + 1) + g is −(scaled ∂c/∂u_j) summed over the spans
+    j ≡ g (mod PERIOD), and the last one −(scaled c), so that the continuity factor's solve gives the probes and o_k.
+    d_h and rows (S, K, R) from the span kernel; row_scale (n_z,) the band's row scaling."""
+    n_spans, dof = spans.size, rows.shape[1]
+    n_z = 2 * (n_spans - 1)
+    width = PERIOD + 1
+    rhs = np.zeros((n_z, dof * width))
+    for knot in range(1, n_spans):
+        for q in range(2):
+            row = 2 * (knot - 1) + q
+            end_row, start_row = EQUATION_ROWS[q, 0], EQUATION_ROWS[q, 1]
+            scale = row_scale[row]
+            for k in range(dof):
+                base = k * width
+                rhs[row, base + (knot - 1) % PERIOD] -= scale * d_h[knot - 1, k, end_row] * spans[knot - 1]
+                rhs[row, base + knot % PERIOD] += scale * d_h[knot, k, start_row] * spans[knot]
+                residual = rows[knot - 1, k, end_row] - rows[knot, k, start_row]
+                rhs[row, base + PERIOD] -= scale * residual
+    return rhs
+
+
+@njit(cache=True)
+def truncated_sensitivity(probes: np.ndarray, n_spans: int, dof: int) -> tuple[np.ndarray, np.ndarray]:
+    """From the solved probes (n_z, K·(PERIOD + 1)): X (K, n_z, 2·REACH + 2), row z (knot m = z // 2 + 1) holding
+    ∂z/∂u_j for j = m − 1 − REACH + t at t (0 outside 0 ≤ j < S), and the offset o (K, n_z)."""
+    n_z = probes.shape[0]
+    width = PERIOD + 1
+    sensitivity = np.zeros((dof, n_z, 2 * REACH + 2))
+    offset = np.empty((dof, n_z))
+    for k in range(dof):
+        for z in range(n_z):
+            first = z // 2 - REACH  # m − 1 − REACH
+            for t in range(2 * REACH + 2):
+                j = first + t
+                if 0 <= j < n_spans:
+                    sensitivity[k, z, t] = probes[z, k * width + j % PERIOD]
+            offset[k, z] = probes[z, k * width + PERIOD]
+    return sensitivity, offset
+
+
+@njit(cache=True)
+def knot_state_steps(sensitivity: np.ndarray, offset: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """(K, n_z): every inner knot state's step X_k u + o_k at the span step `u` (S,), true units."""
+    dof, n_z, width = sensitivity.shape
+    n_u = u.size
+    out = np.empty((dof, n_z))
+    for k in range(dof):
+        for z in range(n_z):
+            first = z // 2 - REACH
+            total = 0.0
+            for t in range(width):
+                j = first + t
+                if 0 <= j < n_u:
+                    total += sensitivity[k, z, t] * u[j]
+            out[k, z] = total + offset[k, z]
+    return out
+
+
+@njit(cache=True)
+def reduced_objective(
+    spans: np.ndarray, sensitivity: np.ndarray, offset: np.ndarray, blocks: np.ndarray,
+    local_gradients: np.ndarray, energy_gradients: np.ndarray, through_duration: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """`condensed_qp.reduced_objective` on the truncated X (no free knot positions): the Hessian B as a band (S,
+    2·HALF_WIDTH + 1), B[i, j] at [i, j − i + HALF_WIDTH]; the linear term (S,); the gradients of T and each E_k
+    (S, K + 1); the objective's gradient (S,) and its change along the offset."""
+    n_spans, dof, n_z = spans.size, sensitivity.shape[0], sensitivity.shape[1]
+    w = HALF_WIDTH
+    band = np.zeros((n_spans, 2 * w + 1))
+    cost = np.zeros(n_spans)
+    gradient = np.zeros(n_spans)
+    gradients = np.zeros((n_spans, dof + 1))
+    offset_slope = 0.0
+    width = sensitivity.shape[2]
+    for s in range(n_spans):
+        gradient[s] += through_duration * spans[s]
+        gradients[s, 0] = spans[s]
+    z_index = np.empty(7, dtype=np.int64)
+    local_offset = np.empty(7)
+    for k in range(dof):
+        coupling = np.zeros((n_z, 7))  # C_k: row za, column zb − za + 3
+        linear = np.zeros(n_z)
+        slope_rows = np.zeros(n_z)
+        energy_rows = np.zeros(n_z)
+        for s in range(n_spans):
+            z_index[:] = -1
+            local_offset[:] = 0.0
+            for end in range(2):
+                knot = s + end
+                if 1 <= knot <= n_spans - 1:
+                    for c in range(2):
+                        z_index[2 + 3 * end + c] = 2 * (knot - 1) + c
+                        local_offset[2 + 3 * end + c] = offset[k, 2 * (knot - 1) + c]
+            block = blocks[s, k]
+            h = spans[s]
+            for a in range(7):
+                block_offset = 0.0
+                for b in range(7):
+                    block_offset += block[a, b] * local_offset[b]
+                g = local_gradients[s, k, a]
+                offset_slope += g * local_offset[a]
+                if z_index[a] >= 0:
+                    za = z_index[a]
+                    linear[za] += block_offset
+                    slope_rows[za] += g
+                    energy_rows[za] += energy_gradients[s, k, a]
+                    for b in range(7):
+                        if z_index[b] >= 0:
+                            coupling[za, z_index[b] - za + 3] += block[a, b]
+                elif a == 0:
+                    cost[s] += h * block_offset
+                    gradient[s] += h * g
+                    gradients[s, 1 + k] += h * energy_gradients[s, k, a]
+                    band[s, w] += h * block[0, 0] * h
+                    for b in range(7):
+                        zb = z_index[b]
+                        if zb >= 0:  # the span against a knot state, both ways
+                            first = zb // 2 - REACH
+                            for t in range(width):
+                                j = first + t
+                                if 0 <= j < n_spans:
+                                    value = h * block[0, b] * sensitivity[k, zb, t]
+                                    band[s, j - s + w] += value
+                                    band[j, s - j + w] += value
+        # Xᵀ C X, upper triangle (j ≥ i) only, then mirrored: Y = C X row by row, then Σ_z X[z]ᵀ Y[z]
+        y_row = np.empty(width + 2)  # columns first − 1 .. first + width
+        for za in range(n_z):
+            first = za // 2 - REACH
+            y_row[:] = 0.0
+            for d in range(-3, 4):
+                zb = za + d
+                if 0 <= zb < n_z:
+                    value = coupling[za, d + 3]
+                    if value != 0.0:
+                        shift = zb // 2 - za // 2  # −1, 0 or 1: zb's columns start that much later
+                        for t in range(width):
+                            y_row[t + shift + 1] += value * sensitivity[k, zb, t]
+            for t in range(width):
+                i = first + t
+                if i < 0 or i >= n_spans:
+                    continue
+                xi = sensitivity[k, za, t]
+                if xi == 0.0:
+                    continue
+                for t2 in range(width + 2):
+                    j = first - 1 + t2
+                    if i <= j < n_spans:
+                        band[i, j - i + w] += xi * y_row[t2]
+            lin, slope, energy = linear[za], slope_rows[za], energy_rows[za]
+            for t in range(width):
+                j = first + t
+                if 0 <= j < n_spans:
+                    x = sensitivity[k, za, t]
+                    cost[j] += x * lin
+                    gradient[j] += x * slope
+                    gradients[j, 1 + k] += x * energy
+    # the span terms went in both ways, X C X above the diagonal only: the upper triangle is whole, copy it below
+    for i in range(n_spans):
+        for d in range(1, w + 1):
+            j = i + d
+            if j < n_spans:
+                band[j, w - d] = band[i, w + d]
+    return band, cost + gradient, gradients, gradient, offset_slope
+
+
+@njit(cache=True)
+def band_product(band: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """B x (n,) for B stored as `reduced_objective`'s band (n, 2w + 1)."""
+    n = x.size
+    w = (band.shape[1] - 1) // 2
+    out = np.zeros(n)
+    for i in range(n):
+        total = 0.0
+        for d in range(-w, w + 1):
+            j = i + d
+            if 0 <= j < n:
+                total += band[i, d + w] * x[j]
+        out[i] = total
+    return out
+
+
+@njit(cache=True)
+def hull_rows(
+    spans: np.ndarray, sensitivity: np.ndarray, offset: np.ndarray, row_spans: np.ndarray, row_joints: np.ndarray,
+    row_derivatives: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each hull row's gradient in u over its `ROW_WIDTH` spans from `row_start` (M, ROW_WIDTH), and its change along
+    the offset (M,): the rows of `condensed_qp.qp_arrays` on the truncated X. row_derivatives (M, 7) in the local
+    variables (h, p0, v0, a0, p1, v1, a1)."""
+    n_spans = spans.size
+    m = row_spans.size
+    values = np.zeros((m, ROW_WIDTH))
+    along_offset = np.zeros(m)
+    for i in range(m):
+        s, k = row_spans[i], row_joints[i]
+        derivative = row_derivatives[i]
+        values[i, REACH + 1] += derivative[0] * spans[s]
+        for end in range(2):
+            knot = s + end
+            if 1 <= knot <= n_spans - 1:
+                for c in range(2):
+                    z = 2 * (knot - 1) + c
+                    d = derivative[2 + 3 * end + c]
+                    for t in range(2 * REACH + 2):
+                        values[i, end + t] += d * sensitivity[k, z, t]
+                    along_offset[i] += d * offset[k, z]
+    return values, along_offset
+
+
+@njit(cache=True)
+def knot_rows(
+    sensitivity: np.ndarray, offset: np.ndarray, knot_held: np.ndarray, velocity_limit: np.ndarray,
+    acceleration_limit: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The held inner-knot velocity and acceleration bounds (`knot_held` (n_k,), layout order as in
+    `condensed_qp.qp_arrays`) as rows in u, limit units: their first span (H,), values (H, ROW_WIDTH) and offsets
+    (H,)."""
+    dof, n_z = sensitivity.shape[0], sensitivity.shape[1]
+    half = n_z // 2 * dof
+    count = 0
+    for index in range(knot_held.size):
+        count += knot_held[index]
+    starts = np.empty(count, dtype=np.int64)
+    values = np.zeros((count, ROW_WIDTH))
+    offsets = np.empty(count)
+    row = 0
+    for index in range(knot_held.size):
+        if not knot_held[index]:
+            continue
+        c, rest = index // half, index % half
+        knot, k = rest // dof + 1, rest % dof
+        z = 2 * (knot - 1) + c
+        limit = velocity_limit[k] if c == 0 else acceleration_limit[k]
+        starts[row] = knot - 1 - REACH
+        for t in range(2 * REACH + 2):
+            values[row, t] = sensitivity[k, z, t] / limit
+        offsets[row] = offset[k, z] / limit
+        row += 1
+    return starts, values, offsets
+
+
+@njit(cache=True)
+def rows_product(starts: np.ndarray, values: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """A x (m,) for the banded rows (`starts` (m,), `values` (m, width))."""
+    m, width = values.shape
+    n = x.size
+    out = np.zeros(m)
+    for i in range(m):
+        total = 0.0
+        for t in range(width):
+            j = starts[i] + t
+            if 0 <= j < n:
+                total += values[i, t] * x[j]
+        out[i] = total
+    return out
+
+
+@njit(cache=True)
+def rows_transposed_product(starts: np.ndarray, values: np.ndarray, y: np.ndarray, n: int) -> np.ndarray:
+    """Aᵀ y (n,) for the banded rows and y (m,)."""
+    m, width = values.shape
+    out = np.zeros(n)
+    for i in range(m):
+        if y[i] == 0.0:
+            continue
+        for t in range(width):
+            j = starts[i] + t
+            if 0 <= j < n:
+                out[j] += values[i, t] * y[i]
+    return out
+
+
+@njit(cache=True)
+def normal_matrix(
+    band: np.ndarray, diagonal: np.ndarray, starts: np.ndarray, values: np.ndarray, weights: np.ndarray
+) -> np.ndarray:
+    """B + diag(diagonal) + Aᵀ diag(weights) A in LAPACK's symmetric lower band storage for pbtrf (w + 1, n), w the
+    band's half-width: entry (i, j), i ≥ j, at [i − j, j]."""
+    n = band.shape[0]
+    w = (band.shape[1] - 1) // 2
+    out = np.zeros((w + 1, n))
+    for j in range(n):
+        for d in range(w + 1):
+            if j + d < n:
+                out[d, j] = band[j + d, w - d]
+        out[0, j] += diagonal[j]
+    m, width = values.shape
+    for r in range(m):
+        weight = weights[r]
+        if weight == 0.0:
+            continue
+        start = starts[r]
+        for t in range(width):
+            i = start + t
+            if i < 0 or i >= n or values[r, t] == 0.0:
+                continue
+            vi = weight * values[r, t]
+            for t2 in range(t + 1):  # j = start + t2 ≤ i
+                j = start + t2
+                if j >= 0:
+                    out[i - j, j] += vi * values[r, t2]
+    return out
+
+
+@dataclass(frozen=True)
+class BandedQp:
+    """min ½ uᵀ(B + U C Uᵀ)u + cᵀu + price·σ + ½ σ_curvature·σ² over u (n,) and the elastic σ ≥ 0, subject to
+    u_lower ≤ u ≤ u_upper and row_lower ≤ A u + elastic·σ ≤ row_upper (±inf where a side is open).
+
+    band (n, 2w + 1): B by diagonals (`reduced_objective`); low_rank (n, q) and coupling (q, q): U and C; rows: A's
+    `starts` (m,) and `values` (m, width), `elastic` (m,) each row's coefficient of σ."""
+
+    band: np.ndarray
+    low_rank: np.ndarray
+    coupling: np.ndarray
+    cost: np.ndarray
+    price: float
+    sigma_curvature: float
+    u_lower: np.ndarray
+    u_upper: np.ndarray
+    starts: np.ndarray
+    values: np.ndarray
+    elastic: np.ndarray
+    row_lower: np.ndarray
+    row_upper: np.ndarray
+
+    @property
+    def half_width(self) -> int:
+        return (self.band.shape[1] - 1) // 2
+
+    def hessian_product(self, u: np.ndarray) -> np.ndarray:
+        """(B + U C Uᵀ) u (n,)."""
+        return band_product(self.band, u) + self.low_rank @ (self.coupling @ (self.low_rank.T @ u))
+
+
+@dataclass(frozen=True)
+class BandedSolution:
+    """x (n,), σ, the rows' multipliers (m,) (positive at the upper side, negative at the lower), the box's (n,),
+    and the interior-point iterations."""
+
+    x: np.ndarray
+    sigma: float
+    row_multipliers: np.ndarray
+    box_multipliers: np.ndarray
+    iterations: int
+
+
+@njit(cache=True)
+def _cholesky(lower: np.ndarray) -> bool:
+    """LAPACK's pbtf2 in place on a symmetric positive definite band in lower storage (w + 1, n): L with L Lᵀ the
+    matrix, in the same storage; False where a pivot is not positive."""
+    kd, n = lower.shape[0] - 1, lower.shape[1]
+    for j in range(n):
+        pivot = lower[0, j]
+        if not pivot > 0.0:
+            return False
+        pivot = np.sqrt(pivot)
+        lower[0, j] = pivot
+        reach = min(kd, n - j - 1)
+        for i in range(1, reach + 1):
+            lower[i, j] /= pivot
+        for col in range(1, reach + 1):
+            factor = lower[col, j]
+            if factor != 0.0:
+                for i in range(col, reach + 1):
+                    lower[i - col, j + col] -= lower[i, j] * factor
+    return True
+
+
+@njit(cache=True)
+def _cholesky_solve(factor: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """(L Lᵀ)⁻¹ rhs (n, p) for `_cholesky`'s factor."""
+    kd, n = factor.shape[0] - 1, factor.shape[1]
+    x = rhs.copy()
+    p = x.shape[1]
+    for j in range(n):
+        reach = min(kd, n - j - 1)
+        for c in range(p):
+            x[j, c] /= factor[0, j]
+            value = x[j, c]
+            if value != 0.0:
+                for i in range(1, reach + 1):
+                    x[j + i, c] -= factor[i, j] * value
+    for j in range(n - 1, -1, -1):
+        reach = min(kd, n - j - 1)
+        for c in range(p):
+            total = x[j, c]
+            for i in range(1, reach + 1):
+                total -= factor[i, j] * x[j + i, c]
+            x[j, c] = total / factor[0, j]
+    return x
+
+
+@njit(cache=True)
+def _step_to_boundary(x: np.ndarray, dx: np.ndarray, alpha: float) -> float:
+    """The largest step ≤ alpha along dx that keeps x ≥ 0."""
+    for i in range(x.size):
+        if dx[i] < 0.0:
+            alpha = min(alpha, -x[i] / dx[i])
+    return alpha
+
+
+@njit(cache=True)
+def _interior_point(
+    band: np.ndarray, gradients: np.ndarray, coupling: np.ndarray, cost: np.ndarray, price: float,
+    sigma_curvature: float, u_lower: np.ndarray, u_upper: np.ndarray, starts: np.ndarray, values: np.ndarray,
+    elastic: np.ndarray, row_lower: np.ndarray, row_upper: np.ndarray, tolerance: float, acceptable: float,
+    max_iterations: int,
+) -> tuple[int, np.ndarray, float, np.ndarray, np.ndarray, int]:
+    """`interior_point`'s loop: (status 0 converged / 1 acceptable / 2 failed, u, σ, the rows' multipliers, the
+    box's, iterations). The inequalities, each g·z ≤ h over z = (u, σ) with its slack and multiplier: the rows' upper
+    and lower sides, the box's, and σ ≥ 0; a side that is open (±inf) is left out (slack 1, multiplier 0)."""
+    n, m, p = cost.size, row_upper.size, gradients.shape[1]
+    w = (band.shape[1] - 1) // 2
+    kd = min(w, n - 1)
+    has = np.zeros((4, max(n, m)), dtype=np.bool_)  # rows up, rows down, box up, box down
+    bounds = np.zeros((4, max(n, m)))
+    sizes = np.array([m, m, n, n])
+    for i in range(m):
+        has[0, i], has[1, i] = np.isfinite(row_upper[i]), np.isfinite(row_lower[i])
+        bounds[0, i], bounds[1, i] = row_upper[i] if has[0, i] else 0.0, row_lower[i] if has[1, i] else 0.0
+    for j in range(n):
+        has[2, j], has[3, j] = np.isfinite(u_upper[j]), np.isfinite(u_lower[j])
+        bounds[2, j], bounds[3, j] = u_upper[j] if has[2, j] else 0.0, u_lower[j] if has[3, j] else 0.0
+    count = 1
+    for f in range(4):
+        for i in range(sizes[f]):
+            count += has[f, i]
+    u = np.zeros(n)
+    sigma = 1.0
+    slack = np.ones((4, max(n, m)))
+    dual = np.zeros((4, max(n, m)))
+    value = rows_product(starts, values, u) + elastic * sigma
+    for f in range(4):
+        for i in range(sizes[f]):
+            if has[f, i]:
+                current = _family_slack(f, i, bounds, value, u)
+                slack[f, i] = max(current, 1.0)
+                dual[f, i] = 1.0
+    sigma_slack, sigma_dual = sigma, max(price, 1.0)  # σ's bound carries the price: its dual residual starts at 0
+    scale = 1.0
+    for j in range(n):
+        scale = max(scale, abs(cost[j]))
+    best_u, best_sigma = u.copy(), sigma
+    best_dual = dual.copy()
+    status = 2
+    primal = np.zeros((4, max(n, m)))
+    weights = np.zeros((4, max(n, m)))
+    for iteration in range(max_iterations + 1):
+        row_dual = dual[0, :m] - dual[1, :m]
+        grad_u = band_product(band, u) + gradients @ (coupling @ (gradients.T @ u)) + cost
+        grad_u += rows_transposed_product(starts, values, row_dual, n) + dual[2, :n] - dual[3, :n]
+        grad_sigma = sigma_curvature * sigma + price + elastic @ row_dual - sigma_dual
+        gap = sigma_slack * sigma_dual
+        primal_norm = abs(sigma_slack - sigma)
+        for f in range(4):
+            for i in range(sizes[f]):
+                if has[f, i]:
+                    primal[f, i] = slack[f, i] - _family_slack(f, i, bounds, value, u)
+                    primal_norm = max(primal_norm, abs(primal[f, i]))
+                    gap += slack[f, i] * dual[f, i]
+        dual_norm = max(np.abs(grad_u).max() if n else 0.0, abs(grad_sigma) / max(1.0, price)) / scale
+        worst = max(primal_norm, dual_norm, gap / scale)
+        if worst <= tolerance:
+            return 0, u, sigma, row_dual, dual[2, :n] - dual[3, :n], iteration
+        if worst <= acceptable:
+            status, best_u, best_sigma, best_dual = 1, u.copy(), sigma, dual.copy()
+        if iteration == max_iterations:
+            break
+        mu = gap / count
+        for f in range(4):
+            for i in range(sizes[f]):
+                weights[f, i] = dual[f, i] / slack[f, i] if has[f, i] else 0.0
+        sigma_weight = sigma_dual / sigma_slack
+        row_weights = weights[0, :m] + weights[1, :m]
+        normal = normal_matrix(band, weights[2, :n] + weights[3, :n], starts, values, row_weights)[: kd + 1].copy()
+        if not _cholesky(normal):
+            break
+        z = _cholesky_solve(normal, gradients)
+        small = np.eye(p) + coupling @ (gradients.T @ z)
+        weighted = row_weights * elastic
+        border = rows_transposed_product(starts, values, weighted, n)
+        corner = sigma_curvature + weighted @ elastic + sigma_weight
+        border_solved = _woodbury(normal, gradients, coupling, z, small, border)
+        schur = corner - border @ border_solved
+        if not schur > 0.0:
+            break
+        steps = np.zeros((2, 4, max(n, m)))
+        sigma_steps = np.zeros((2, 2))
+        du = np.zeros(n)
+        d_sigma, alpha, centring = 0.0, 1.0, 0.0
+        for corrector in range(2):
+            # the complementarity residual: s∘λ (affine), then s∘λ + Δs∘Δλ − centring·μ
+            terms = np.zeros((4, max(n, m)))
+            for f in range(4):
+                for i in range(sizes[f]):
+                    if has[f, i]:
+                        rc = slack[f, i] * dual[f, i]
+                        if corrector:
+                            rc += steps[0, f, i] * steps[1, f, i] - centring * mu
+                        terms[f, i] = weights[f, i] * primal[f, i] - rc / slack[f, i]
+                        steps[1, f, i] = rc  # kept for the dual step below
+            rc_sigma = sigma_slack * sigma_dual
+            if corrector:
+                rc_sigma += sigma_steps[0, 0] * sigma_steps[0, 1] - centring * mu
+            sigma_term = sigma_weight * (sigma_slack - sigma) - rc_sigma / sigma_slack
+            row_term = terms[0, :m] - terms[1, :m]
+            rhs_u = -grad_u - rows_transposed_product(starts, values, row_term, n) - (terms[2, :n] - terms[3, :n])
+            rhs_sigma = -grad_sigma - elastic @ row_term + sigma_term
+            y = _woodbury(normal, gradients, coupling, z, small, rhs_u)
+            d_sigma = (rhs_sigma - border @ y) / schur
+            du = y - border_solved * d_sigma
+            d_value = rows_product(starts, values, du) + elastic * d_sigma
+            alpha_primal, alpha_dual = 1.0, 1.0
+            for f in range(4):
+                for i in range(sizes[f]):
+                    if has[f, i]:
+                        g_step = d_value[i] if f == 0 else (-d_value[i] if f == 1 else (du[i] if f == 2 else -du[i]))
+                        ds = -primal[f, i] - g_step
+                        dl = (-steps[1, f, i] - dual[f, i] * ds) / slack[f, i]
+                        steps[0, f, i], steps[1, f, i] = ds, dl
+                        if ds < 0.0:
+                            alpha_primal = min(alpha_primal, -slack[f, i] / ds)
+                        if dl < 0.0:
+                            alpha_dual = min(alpha_dual, -dual[f, i] / dl)
+            ds_sigma = -(sigma_slack - sigma) + d_sigma
+            dl_sigma = (-rc_sigma - sigma_dual * ds_sigma) / sigma_slack
+            sigma_steps[0, 0], sigma_steps[0, 1] = ds_sigma, dl_sigma
+            if ds_sigma < 0.0:
+                alpha_primal = min(alpha_primal, -sigma_slack / ds_sigma)
+            if dl_sigma < 0.0:
+                alpha_dual = min(alpha_dual, -sigma_dual / dl_sigma)
+            alpha = min(alpha_primal, alpha_dual)
+            if corrector == 0:
+                gap_affine = (sigma_slack + alpha * ds_sigma) * (sigma_dual + alpha * dl_sigma)
+                for f in range(4):
+                    for i in range(sizes[f]):
+                        if has[f, i]:
+                            gap_affine += (slack[f, i] + alpha * steps[0, f, i]) * (dual[f, i] + alpha * steps[1, f, i])
+                centring = (gap_affine / count / mu) ** 3
+        alpha = min(1.0, _STEP_FRACTION * alpha)
+        u = u + alpha * du
+        sigma += alpha * d_sigma
+        value = rows_product(starts, values, u) + elastic * sigma
+        for f in range(4):
+            for i in range(sizes[f]):
+                if has[f, i]:
+                    slack[f, i] += alpha * steps[0, f, i]
+                    dual[f, i] += alpha * steps[1, f, i]
+        sigma_slack += alpha * sigma_steps[0, 0]
+        sigma_dual += alpha * sigma_steps[0, 1]
+    return status, best_u, best_sigma, best_dual[0, :m] - best_dual[1, :m], best_dual[2, :n] - best_dual[3, :n], -1
+
+
+@njit(cache=True)
+def _family_slack(family: int, i: int, bounds: np.ndarray, value: np.ndarray, u: np.ndarray) -> float:
+    """h − g·z of inequality i of a family (rows up, rows down, box up, box down) at the row values and u."""
+    if family == 0:
+        return bounds[0, i] - value[i]
+    if family == 1:
+        return value[i] - bounds[1, i]
+    if family == 2:
+        return bounds[2, i] - u[i]
+    return u[i] - bounds[3, i]
+
+
+@njit(cache=True)
+def _woodbury(
+    factor: np.ndarray, gradients: np.ndarray, coupling: np.ndarray, z: np.ndarray, small: np.ndarray,
+    rhs: np.ndarray,
+) -> np.ndarray:
+    """(N + G C Gᵀ)⁻¹ rhs (n,) from N's Cholesky factor, Z = N⁻¹ G and small = I + C Gᵀ Z."""
+    y = _cholesky_solve(factor, rhs.reshape(-1, 1))[:, 0]
+    return y - z @ np.linalg.solve(small, coupling @ (gradients.T @ y))
+
+
+_IPM_MAX_ITERATIONS = 60
+_STEP_FRACTION = 0.99
+_ACCEPTABLE = 1e-6
+
+
+def interior_point(qp: BandedQp, tolerance: float = 1e-8) -> BandedSolution | None:
+    """Mehrotra's predictor-corrector interior point on `qp` (compiled: `_interior_point`), from u = 0, σ = 1 and
+    unit slacks; None when it does not converge within `_IPM_MAX_ITERATIONS` or its normal equations are not
+    positive definite, unless an iterate came within `_ACCEPTABLE` of every test (then the last such one: near the
+    end the normal equations lose the digits the dual needs). Converged: primal and dual residuals at most
+    `tolerance` (dual relative to s = max(1, |cost|∞), σ's also to the price) and the complementarity gap sᵀλ at
+    most tolerance·s."""
+    status, u, sigma, row_multipliers, box_multipliers, iterations = _interior_point(
+        qp.band, qp.low_rank, qp.coupling, qp.cost, qp.price, qp.sigma_curvature, qp.u_lower, qp.u_upper,
+        qp.starts.astype(np.int64), qp.values, qp.elastic, qp.row_lower, qp.row_upper, tolerance, _ACCEPTABLE,
+        _IPM_MAX_ITERATIONS,
+    )
+    if status == 2:
+        return None
+    return BandedSolution(u, sigma, row_multipliers, box_multipliers, iterations)
+
+
+def lower_band(band: np.ndarray) -> np.ndarray:
+    """LAPACK's symmetric lower band storage (min(w, n − 1) + 1, n), entry (j + d, j) at [d, j], of a band
+    (n, 2w + 1)."""
+    n = band.shape[0]
+    w = (band.shape[1] - 1) // 2
+    reach = min(w, n - 1)  # LAPACK wants at most n − 1 subdiagonals
+    out = np.zeros((reach + 1, n))
+    for d in range(reach + 1):
+        out[d, : n - d] = band[d:, w - d]
+    return out
+
+
+def largest_eigenvalue(band: np.ndarray, iterations: int = 30) -> float:
+    """The largest |eigenvalue| of the symmetric banded matrix, by power iteration from a fixed start (within a few
+    per cent: it sets a floor, relative to it)."""
+    n = band.shape[0]
+    x = np.ones(n) / np.sqrt(n)
+    x[::2] *= -1.0
+    estimate = 0.0
+    for _ in range(iterations):
+        y = band_product(band, x)
+        norm = float(np.linalg.norm(y))
+        if norm == 0.0:
+            return 0.0
+        estimate, x = norm, y / norm
+    return estimate
+
+
+def convex_coupling(band: np.ndarray, gradients: np.ndarray, phi: np.ndarray, margin: float) -> np.ndarray:
+    """Φ′ (p, p) closest to `phi` such that M + G Φ′ Gᵀ ≥ margin·M, for M the positive definite banded `band`
+    (n, 2w + 1) and G = `gradients` (n, p).
+
+    With S = Gᵀ M⁻¹ G = L Lᵀ, the eigenvalues of M⁻¹ (M + G Φ Gᵀ) other than 1 are 1 + eig(Lᵀ Φ L): those below
+    margin − 1 are raised to it, which changes G Φ Gᵀ only along the directions that made the sum indefinite, by as
+    little as the M-metric allows. Where S is singular (G not of full rank) Φ is clipped to positive semidefinite."""
+    factor, info = lapack.dpbtrf(lower_band(band), lower=1)
+    if info != 0:
+        return _psd(phi)
+    m_inverse_g, _ = lapack.dpbtrs(factor, gradients, lower=1)
+    s = gradients.T @ m_inverse_g
+    try:
+        lower = np.linalg.cholesky(0.5 * (s + s.T))
+    except np.linalg.LinAlgError:
+        return _psd(phi)
+    values, vectors = np.linalg.eigh(lower.T @ phi @ lower)
+    if values.min() >= margin - 1.0:
+        return phi
+    clipped = (vectors * np.maximum(values, margin - 1.0)) @ vectors.T
+    inverse = np.linalg.inv(lower)
+    out = inverse.T @ clipped @ inverse
+    return 0.5 * (out + out.T)
+
+
+def _psd(matrix: np.ndarray) -> np.ndarray:
+    values, vectors = np.linalg.eigh(matrix)
+    return (vectors * np.maximum(values, 0.0)) @ vectors.T
+
+
+def positive_definite(band: np.ndarray) -> bool:
+    """Whether the symmetric banded matrix (n, 2w + 1) is positive definite (a banded Cholesky succeeds)."""
+    _, info = lapack.dpbtrf(lower_band(band), lower=1)
+    return info == 0
+
+
+def convexified(band: np.ndarray, negative_band: np.ndarray, steps: int = 10) -> tuple[np.ndarray, float]:
+    """B_θ = B − (1 − θ)·B₋ (n, 2w + 1) for the largest θ in [0, 1] (to 2^−steps) at which it is positive definite,
+    and θ. B₋ is the part of B that the span blocks' negative eigenvalues make (`reduced_objective` of the blocks'
+    negative parts), so B − B₋ = Σ Wᵀ H⁺ W is positive semidefinite: θ = 0 always qualifies (the caller adds the
+    floor), θ = 1 is B itself, and in between only the negative local curvature is scaled down, as little as keeps
+    the sum convex. B is banded and so is B_θ: no eigenvectors (a long tool path's B had 100–300 eigenvalues below
+    0, too many for a low-rank correction)."""
+    if positive_definite(band):
+        return band, 1.0
+    low, high = 0.0, 1.0
+    for _ in range(steps):
+        middle = 0.5 * (low + high)
+        if positive_definite(band - (1.0 - middle) * negative_band):
+            low = middle
+        else:
+            high = middle
+    return band - (1.0 - low) * negative_band, low

@@ -1,0 +1,247 @@
+"""The banded condensed QP (`banded_qp`) against the dense one (`condensed_qp`), whose own tests check it against
+finite differences; its interior point against DAQP; its eigenpairs and coupling against numpy's dense eigh."""
+
+from __future__ import annotations
+
+import daqp
+import numpy as np
+import pytest
+from trajplan.core import banded_qp, condensed_qp, sqp
+from trajplan.core import span_kernel as kernel
+from trajplan.core.paths import random_walk
+from trajplan.core.problem import PlanProblem
+from trajplan.core.robot import load_profile
+
+
+def _iterate(n_waypoints: int, seed: int):  # type: ignore[no-untyped-def]
+    """A random-walk problem at random spans (one span an interval), its scaling and its projected iterate."""
+    profile = load_profile("kinova_gen3_6dof")
+    rng = np.random.default_rng(seed)
+    problem = PlanProblem.create(profile, random_walk(profile, n_waypoints, rng), 0.6)
+    spans = rng.uniform(0.4, 1.2, n_waypoints - 1)
+    scaling = sqp._Scaling(problem)
+    layout = sqp._Layout.create(problem.dof, np.ones(n_waypoints - 1, dtype=int))
+    return scaling, layout, sqp._project(scaling, spans, np.array(problem.waypoints, dtype=float)), rng
+
+
+def _dense_band(band: np.ndarray) -> np.ndarray:
+    n, w = band.shape[0], (band.shape[1] - 1) // 2
+    dense = np.zeros((n, n))
+    for i in range(n):
+        for d in range(-w, w + 1):
+            if 0 <= i + d < n:
+                dense[i, i + d] = band[i, d + w]
+    return dense
+
+
+def _widened(sensitivity: np.ndarray, n_spans: int) -> np.ndarray:
+    """The truncated X (K, n_z, 2·REACH + 2) as the dense (K, n_z, S) it stands for."""
+    dof, n_z, width = sensitivity.shape
+    dense = np.zeros((dof, n_z, n_spans))
+    for z in range(n_z):
+        for t in range(width):
+            j = z // 2 - banded_qp.REACH + t
+            if 0 <= j < n_spans:
+                dense[:, z, j] = sensitivity[:, z, t]
+    return dense
+
+
+def _systems(n_waypoints: int, seed: int):  # type: ignore[no-untyped-def]
+    scaling, layout, current, rng = _iterate(n_waypoints, seed)
+    multipliers = rng.normal(scale=0.3, size=(layout.n_spans, layout.dof, kernel.N_ROWS))
+    dense = sqp._CondensedSystem.create(scaling, layout, current, multipliers)
+    banded = sqp._BandedSystem.create(scaling, current, multipliers, sqp._CLIP_FLOOR)
+    return scaling, layout, current, dense, banded
+
+
+@pytest.mark.parametrize("n_waypoints", [2, 3, 12])
+def test_within_reach_the_banded_objective_is_the_dense_one(n_waypoints: int) -> None:
+    """Up to REACH spans nothing is truncated: X, B, the linear term and the gradients are the dense QP's."""
+    scaling, layout, current, dense, banded = _systems(n_waypoints, n_waypoints)
+    n_spans = layout.n_spans
+    assert np.allclose(_widened(banded.sensitivity, n_spans), dense.sensitivity, rtol=0, atol=1e-12)
+    assert np.allclose(banded.offset, dense.offset, rtol=0, atol=1e-12)
+    gradients = banded.energy_gradients
+    b = _dense_band(banded.exact_band)
+    exact = b + gradients @ banded.jerk_curvature @ gradients.T
+    assert np.allclose(exact, dense.hessian, rtol=1e-10, atol=1e-10 * np.abs(dense.hessian).max())
+    assert np.allclose(banded.cost, dense.cost, rtol=1e-10, atol=1e-12)
+    assert np.allclose(banded.gradient, dense.gradient, rtol=1e-10, atol=1e-12)
+    assert banded.offset_slope == pytest.approx(dense.offset_slope, rel=1e-10, abs=1e-14)
+    u = np.random.default_rng(0).normal(size=n_spans)
+    assert banded.exact_curvature(u) == pytest.approx(float(u @ dense.hessian @ u), rel=1e-9)
+
+
+def test_beyond_reach_only_entries_below_1e5_of_their_span_are_dropped() -> None:
+    """At 80 spans the truncated X is the dense one inside the band, and every entry it drops is below 1e-5 of its
+    span's largest (the response decays by about 0.44 a knot); B is the dense B to the same order."""
+    scaling, layout, current, dense, banded = _systems(81, 5)
+    n_spans = layout.n_spans
+    widened = _widened(banded.sensitivity, n_spans)
+    kept = widened != 0
+    largest = np.broadcast_to(np.abs(dense.sensitivity).max(axis=1, keepdims=True), widened.shape)
+    # inside: exact up to the probes' overlap, spans PERIOD apart (about 1e-10 of the column's largest)
+    assert (np.abs(widened - dense.sensitivity)[kept] <= 1e-9 * largest[kept]).all()
+    assert (np.abs(dense.sensitivity[~kept]) <= 1e-5 * largest[~kept]).all()
+    gradients = banded.energy_gradients
+    b = _dense_band(banded.exact_band)
+    exact = b + gradients @ banded.jerk_curvature @ gradients.T
+    assert np.abs(exact - dense.hessian).max() <= 1e-4 * np.abs(dense.hessian).max()
+
+
+def test_the_banded_rows_are_the_dense_qps_rows() -> None:
+    """Hull rows and knot-state bounds in u, within reach: `condensed_qp.qp_arrays`' rows."""
+    scaling, layout, current, dense, banded = _systems(12, 3)
+    n_spans, k = layout.n_spans, layout.dof
+    screen = sqp._Screen.create(scaling, current, None, sqp.SolverSettings(screen_threshold=0.0), None)
+    derivatives = sqp._row_derivatives(scaling, current, screen)
+    held = np.ones(2 * (n_spans - 1) * k, dtype=bool)
+    zeros = np.zeros(n_spans)
+    knot_box = np.zeros(held.size)
+    rows, _, _ = condensed_qp.qp_arrays(
+        current.spans, dense.sensitivity, dense.offset, layout.free_slot, screen.s_idx, screen.k_idx, derivatives,
+        np.zeros(screen.s_idx.size), scaling.velocity, scaling.acceleration, zeros, zeros, knot_box, knot_box, held,
+        1.0,
+    )
+    values, _ = banded_qp.hull_rows(
+        current.spans, banded.sensitivity, banded.offset, screen.s_idx, screen.k_idx, derivatives
+    )
+    starts, knot_values, offsets = banded_qp.knot_rows(
+        banded.sensitivity, banded.offset, held, scaling.velocity, scaling.acceleration
+    )
+    all_starts = np.concatenate([screen.s_idx - 1 - banded_qp.REACH, starts])
+    all_values = np.concatenate([values, knot_values])
+    for j in range(n_spans):
+        unit = np.zeros(n_spans)
+        unit[j] = 1.0
+        assert np.allclose(banded_qp.rows_product(all_starts, all_values, unit), rows[:, j], rtol=1e-10, atol=1e-12)
+
+
+def _random_qp(seed: int, infeasible: bool = False) -> tuple[banded_qp.BandedQp, np.ndarray, np.ndarray]:
+    """A banded QP (B positive definite, a low-rank part with a negative coefficient, the sum convex), and its dense
+    Hessian and rows."""
+    rng = np.random.default_rng(seed)
+    n, m, w = 90, 240, banded_qp.HALF_WIDTH
+    b = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i, min(n, i + 5)):
+            b[i, j] = b[j, i] = rng.normal(scale=0.2)
+    b += np.diag(2 + rng.random(n))
+    low_rank = rng.normal(size=(n, 2))
+    coupling = np.diag([0.4, -0.001])
+    band = np.zeros((n, 2 * w + 1))
+    for i in range(n):
+        for j in range(max(0, i - w), min(n, i + w + 1)):
+            band[i, j - i + w] = b[i, j]
+    starts = rng.integers(-4, n - 8, m)
+    row_values = np.zeros((m, banded_qp.ROW_WIDTH))
+    for i in range(m):
+        width = int(rng.integers(2, 9))
+        row_values[i, :width] = rng.normal(size=width)
+    elastic = np.where(np.arange(m) < m // 2, -1.0, 0.0)
+    shift = -0.4 if infeasible else 0.05
+    upper = rng.random(m) * 0.5 + np.where(elastic < 0, shift, 0.05)
+    lower = np.where(elastic < 0, -np.inf, -rng.random(m) - 0.2)
+    qp = banded_qp.BandedQp(
+        band, low_rank, coupling, rng.normal(size=n), 1e3, 1e-6, np.full(n, -0.5), np.ones(n), starts, row_values,
+        elastic, lower, upper,
+    )
+    dense_rows = np.zeros((m, n))
+    for i in range(m):
+        for t in range(banded_qp.ROW_WIDTH):
+            if 0 <= starts[i] + t < n:
+                dense_rows[i, starts[i] + t] = row_values[i, t]
+    return qp, b + low_rank @ coupling @ low_rank.T, dense_rows
+
+
+@pytest.mark.parametrize(("seed", "infeasible"), [(1, False), (2, False), (3, True)])
+def test_the_interior_point_solves_what_daqp_solves(seed: int, infeasible: bool) -> None:
+    qp, hessian, rows = _random_qp(seed, infeasible)
+    n, m = qp.cost.size, rows.shape[0]
+    assert np.linalg.eigvalsh(hessian).min() > 0
+    solution = banded_qp.interior_point(qp)
+    assert solution is not None
+    full = np.zeros((n + 1, n + 1))
+    full[:n, :n], full[n, n] = hessian, qp.sigma_curvature
+    cost = np.append(qp.cost, qp.price)
+    x, _, flag, info = daqp.solve(
+        full, cost, np.hstack([rows, qp.elastic[:, None]]), np.concatenate([qp.u_upper, [np.inf], qp.row_upper]),
+        np.concatenate([qp.u_lower, [0.0], qp.row_lower]), np.zeros(n + 1 + m, dtype=np.int32),
+    )
+    assert flag == 1
+    ours = np.append(solution.x, solution.sigma)
+
+    def objective(z: np.ndarray) -> float:
+        return float(0.5 * z @ full @ z + cost @ z)
+
+    assert objective(ours) == pytest.approx(objective(x), rel=1e-7, abs=1e-7)
+    assert np.abs(ours - x).max() <= 1e-4
+    assert (solution.sigma > 1e-3) == infeasible  # the elastic variable relaxes only what cannot be kept
+    lam = np.asarray(info["lam"])
+    assert np.abs(solution.row_multipliers - lam[n + 1 :]).max() <= 1e-3 * max(1.0, np.abs(lam).max())
+
+
+def _banded(dense: np.ndarray, w: int) -> np.ndarray:
+    n = dense.shape[0]
+    band = np.zeros((n, 2 * w + 1))
+    for i in range(n):
+        for j in range(max(0, i - w), min(n, i + w + 1)):
+            band[i, j - i + w] = dense[i, j]
+    return band
+
+
+def test_the_convexified_b_scales_down_only_the_negative_local_curvature() -> None:
+    """B = B₊ + B₋ (B₊ PSD): B itself where it is positive definite, else B₊ + θB₋ for the largest θ (to 2⁻¹⁰) at
+    which the sum still is."""
+    rng = np.random.default_rng(4)
+    n, w = 120, banded_qp.HALF_WIDTH
+    positive = 0.1 * np.eye(n)
+    for i in range(0, n - 5, 3):  # overlapping local PSD blocks, as Σ Wᵀ H⁺ W makes them
+        local = rng.normal(size=(6, 6))
+        positive[i : i + 6, i : i + 6] += local @ local.T
+    negative = np.zeros((n, n))
+    for i in (10, 50, 90):
+        local = rng.normal(size=(4, 1))
+        negative[i : i + 4, i : i + 4] -= 3.0 * local @ local.T
+    mild = positive + 0.01 * negative
+    assert np.linalg.eigvalsh(mild).min() > 0
+    band, theta = banded_qp.convexified(_banded(mild, w), _banded(0.01 * negative, w))
+    assert theta == 1.0 and np.array_equal(band, _banded(mild, w))
+    strong = positive + negative
+    assert np.linalg.eigvalsh(strong).min() < 0
+    band, theta = banded_qp.convexified(_banded(strong, w), _banded(negative, w))
+    assert 0.0 < theta < 1.0
+    assert np.allclose(_dense_band(band), positive + theta * negative, rtol=0, atol=1e-12)
+    assert np.linalg.eigvalsh(positive + theta * negative).min() > 0
+    assert np.linalg.eigvalsh(positive + (theta + 2.0**-9) * negative).min() < 0  # the largest θ, to 2⁻¹⁰
+
+
+def test_the_convex_coupling_keeps_the_hessian_positive_and_changes_only_what_it_must() -> None:
+    rng = np.random.default_rng(6)
+    n, w = 60, banded_qp.HALF_WIDTH
+    dense = np.diag(rng.uniform(1.0, 5.0, n))
+    band = _banded(dense, w)
+    gradients = rng.normal(size=(n, 3))
+    safe = np.diag([0.5, -0.01, 0.2])
+    assert np.array_equal(banded_qp.convex_coupling(band, gradients, safe, 1e-3), safe)
+    unsafe = np.diag([0.5, -10.0, 0.2])
+    assert np.linalg.eigvalsh(dense + gradients @ unsafe @ gradients.T).min() < 0
+    convex = banded_qp.convex_coupling(band, gradients, unsafe, 1e-3)
+    total = dense + gradients @ convex @ gradients.T
+    relative = np.linalg.eigvals(np.linalg.solve(dense, total)).real
+    assert relative.min() == pytest.approx(1e-3, rel=1e-6)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_banded_engine_plans_what_the_dense_one_plans(seed: int) -> None:
+    """The same plans through `banded_from=2` as through the dense condensed QP: 30-waypoint tool paths."""
+    from trajplan.core.planner import plan
+    from trajplan.learn.dataset import tool_path
+
+    profile = load_profile("kinova_gen3_6dof")
+    rng = np.random.default_rng(100 + seed)
+    problem = PlanProblem.create(profile, tool_path(profile, rng, 30)[0], float(rng.uniform(0.1, 0.9)))
+    dense = plan(problem, sqp.SqpSolver(sqp.SolverSettings(banded_from=0)), knots_per_interval=1)
+    banded = plan(problem, sqp.SqpSolver(sqp.SolverSettings(banded_from=2)), knots_per_interval=1)
+    assert banded.status == dense.status == "optimal"
+    assert banded.objective == pytest.approx(dense.objective, rel=2e-5)
