@@ -245,3 +245,29 @@ def test_the_banded_engine_plans_what_the_dense_one_plans(seed: int) -> None:
     banded = plan(problem, sqp.SqpSolver(sqp.SolverSettings(banded_from=2)), knots_per_interval=1)
     assert banded.status == dense.status == "optimal"
     assert banded.objective == pytest.approx(dense.objective, rel=2e-5)
+
+
+def test_a_long_path_is_planned_by_the_banded_qp_by_default(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Above 200 spans a one-span spline takes the banded QP (no dense or sparse one), and its plan converges and
+    passes the planner's independent check."""
+    from trajplan.core.planner import plan
+
+    calls = {"banded": 0, "other": 0}
+    banded, dense, sparse = sqp._banded_step, sqp._condensed_step, sqp._sparse_step
+
+    def counted(kind, function):  # type: ignore[no-untyped-def]
+        def wrapper(*args, **kwargs):  # type: ignore[no-untyped-def]
+            calls[kind] += 1
+            return function(*args, **kwargs)
+
+        return wrapper
+
+    monkeypatch.setattr(sqp, "_banded_step", counted("banded", banded))
+    monkeypatch.setattr(sqp, "_condensed_step", counted("other", dense))
+    monkeypatch.setattr(sqp, "_sparse_step", counted("other", sparse))
+    t = np.linspace(0.0, 1.0, 240)
+    waypoints = np.stack([0.8 * np.sin(2 * np.pi * (t + 0.1 * k)) for k in range(6)], axis=1)
+    problem = PlanProblem.create(load_profile("kinova_gen3_6dof"), waypoints, 0.5)
+    result = plan(problem, sqp.SqpSolver(), knots_per_interval=1)
+    assert result.status == "optimal"
+    assert calls["banded"] >= result.iterations > 3 and calls["other"] == 0

@@ -319,31 +319,29 @@ def rows_transposed_product(starts: np.ndarray, values: np.ndarray, y: np.ndarra
 def normal_matrix(
     band: np.ndarray, diagonal: np.ndarray, starts: np.ndarray, values: np.ndarray, weights: np.ndarray
 ) -> np.ndarray:
-    """B + diag(diagonal) + Aᵀ diag(weights) A in LAPACK's symmetric lower band storage for pbtrf (w + 1, n), w the
-    band's half-width: entry (i, j), i ≥ j, at [i − j, j]."""
+    """B + diag(diagonal) + Aᵀ diag(weights) A, its lower triangle by columns (n, w + 1): entry (j + d, j) at
+    [j, d], w the band's half-width (`_cholesky`'s layout: a column's entries are contiguous)."""
     n = band.shape[0]
     w = (band.shape[1] - 1) // 2
-    out = np.zeros((w + 1, n))
+    out = np.zeros((n, w + 1))
     for j in range(n):
         for d in range(w + 1):
             if j + d < n:
-                out[d, j] = band[j + d, w - d]
-        out[0, j] += diagonal[j]
+                out[j, d] = band[j + d, w - d]
+        out[j, 0] += diagonal[j]
     m, width = values.shape
     for r in range(m):
         weight = weights[r]
         if weight == 0.0:
             continue
         start = starts[r]
-        for t in range(width):
-            i = start + t
-            if i < 0 or i >= n or values[r, t] == 0.0:
+        for t2 in range(width):
+            j = start + t2
+            if j < 0 or j >= n or values[r, t2] == 0.0:
                 continue
-            vi = weight * values[r, t]
-            for t2 in range(t + 1):  # j = start + t2 ≤ i
-                j = start + t2
-                if j >= 0:
-                    out[i - j, j] += vi * values[r, t2]
+            vj = weight * values[r, t2]
+            for t in range(t2, min(width, n - start)):
+                out[j, t - t2] += vj * values[r, t]
     return out
 
 
@@ -392,57 +390,48 @@ class BandedSolution:
 
 @njit(cache=True)
 def _cholesky(lower: np.ndarray) -> bool:
-    """LAPACK's pbtf2 in place on a symmetric positive definite band in lower storage (w + 1, n): L with L Lᵀ the
-    matrix, in the same storage; False where a pivot is not positive."""
-    kd, n = lower.shape[0] - 1, lower.shape[1]
+    """LAPACK's pbtf2 in place on a symmetric positive definite band, its lower triangle by columns (n, kd + 1)
+    (`normal_matrix`): L with L Lᵀ the matrix, in the same layout; False where a pivot is not positive."""
+    n, kd = lower.shape[0], lower.shape[1] - 1
     for j in range(n):
-        pivot = lower[0, j]
+        pivot = lower[j, 0]
         if not pivot > 0.0:
             return False
         pivot = np.sqrt(pivot)
-        lower[0, j] = pivot
+        lower[j, 0] = pivot
         reach = min(kd, n - j - 1)
         for i in range(1, reach + 1):
-            lower[i, j] /= pivot
+            lower[j, i] /= pivot
         for col in range(1, reach + 1):
-            factor = lower[col, j]
+            factor = lower[j, col]
             if factor != 0.0:
                 for i in range(col, reach + 1):
-                    lower[i - col, j + col] -= lower[i, j] * factor
+                    lower[j + col, i - col] -= lower[j, i] * factor
     return True
 
 
 @njit(cache=True)
 def _cholesky_solve(factor: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """(L Lᵀ)⁻¹ rhs (n, p) for `_cholesky`'s factor."""
-    kd, n = factor.shape[0] - 1, factor.shape[1]
+    n, kd = factor.shape[0], factor.shape[1] - 1
     x = rhs.copy()
     p = x.shape[1]
     for j in range(n):
         reach = min(kd, n - j - 1)
         for c in range(p):
-            x[j, c] /= factor[0, j]
+            x[j, c] /= factor[j, 0]
             value = x[j, c]
             if value != 0.0:
                 for i in range(1, reach + 1):
-                    x[j + i, c] -= factor[i, j] * value
+                    x[j + i, c] -= factor[j, i] * value
     for j in range(n - 1, -1, -1):
         reach = min(kd, n - j - 1)
         for c in range(p):
             total = x[j, c]
             for i in range(1, reach + 1):
-                total -= factor[i, j] * x[j + i, c]
-            x[j, c] = total / factor[0, j]
+                total -= factor[j, i] * x[j + i, c]
+            x[j, c] = total / factor[j, 0]
     return x
-
-
-@njit(cache=True)
-def _step_to_boundary(x: np.ndarray, dx: np.ndarray, alpha: float) -> float:
-    """The largest step ≤ alpha along dx that keeps x ≥ 0."""
-    for i in range(x.size):
-        if dx[i] < 0.0:
-            alpha = min(alpha, -x[i] / dx[i])
-    return alpha
 
 
 @njit(cache=True)
@@ -456,6 +445,7 @@ def _interior_point(
     box's, iterations). The inequalities, each g·z ≤ h over z = (u, σ) with its slack and multiplier: the rows' upper
     and lower sides, the box's, and σ ≥ 0; a side that is open (±inf) is left out (slack 1, multiplier 0)."""
     n, m, p = cost.size, row_upper.size, gradients.shape[1]
+    gradients_t = np.ascontiguousarray(gradients.T)
     w = (band.shape[1] - 1) // 2
     kd = min(w, n - 1)
     has = np.zeros((4, max(n, m)), dtype=np.bool_)  # rows up, rows down, box up, box down
@@ -493,7 +483,7 @@ def _interior_point(
     weights = np.zeros((4, max(n, m)))
     for iteration in range(max_iterations + 1):
         row_dual = dual[0, :m] - dual[1, :m]
-        grad_u = band_product(band, u) + gradients @ (coupling @ (gradients.T @ u)) + cost
+        grad_u = band_product(band, u) + gradients @ (coupling @ (gradients_t @ u)) + cost
         grad_u += rows_transposed_product(starts, values, row_dual, n) + dual[2, :n] - dual[3, :n]
         grad_sigma = sigma_curvature * sigma + price + elastic @ row_dual - sigma_dual
         gap = sigma_slack * sigma_dual
@@ -518,15 +508,15 @@ def _interior_point(
                 weights[f, i] = dual[f, i] / slack[f, i] if has[f, i] else 0.0
         sigma_weight = sigma_dual / sigma_slack
         row_weights = weights[0, :m] + weights[1, :m]
-        normal = normal_matrix(band, weights[2, :n] + weights[3, :n], starts, values, row_weights)[: kd + 1].copy()
+        normal = normal_matrix(band, weights[2, :n] + weights[3, :n], starts, values, row_weights)[:, : kd + 1].copy()
         if not _cholesky(normal):
             break
         z = _cholesky_solve(normal, gradients)
-        small = np.eye(p) + coupling @ (gradients.T @ z)
+        small = np.eye(p) + coupling @ (gradients_t @ z)
         weighted = row_weights * elastic
         border = rows_transposed_product(starts, values, weighted, n)
         corner = sigma_curvature + weighted @ elastic + sigma_weight
-        border_solved = _woodbury(normal, gradients, coupling, z, small, border)
+        border_solved = _woodbury(normal, gradients_t, coupling, z, small, border)
         schur = corner - border @ border_solved
         if not schur > 0.0:
             break
@@ -552,7 +542,7 @@ def _interior_point(
             row_term = terms[0, :m] - terms[1, :m]
             rhs_u = -grad_u - rows_transposed_product(starts, values, row_term, n) - (terms[2, :n] - terms[3, :n])
             rhs_sigma = -grad_sigma - elastic @ row_term + sigma_term
-            y = _woodbury(normal, gradients, coupling, z, small, rhs_u)
+            y = _woodbury(normal, gradients_t, coupling, z, small, rhs_u)
             d_sigma = (rhs_sigma - border @ y) / schur
             du = y - border_solved * d_sigma
             d_value = rows_product(starts, values, du) + elastic * d_sigma
@@ -611,12 +601,12 @@ def _family_slack(family: int, i: int, bounds: np.ndarray, value: np.ndarray, u:
 
 @njit(cache=True)
 def _woodbury(
-    factor: np.ndarray, gradients: np.ndarray, coupling: np.ndarray, z: np.ndarray, small: np.ndarray,
+    factor: np.ndarray, gradients_t: np.ndarray, coupling: np.ndarray, z: np.ndarray, small: np.ndarray,
     rhs: np.ndarray,
 ) -> np.ndarray:
-    """(N + G C Gᵀ)⁻¹ rhs (n,) from N's Cholesky factor, Z = N⁻¹ G and small = I + C Gᵀ Z."""
-    y = _cholesky_solve(factor, rhs.reshape(-1, 1))[:, 0]
-    return y - z @ np.linalg.solve(small, coupling @ (gradients.T @ y))
+    """(N + G C Gᵀ)⁻¹ rhs (n,) from N's Cholesky factor, Gᵀ (p, n), Z = N⁻¹ G and small = I + C Gᵀ Z."""
+    y = _cholesky_solve(factor, rhs.reshape(-1, 1)).reshape(-1)
+    return y - z @ np.linalg.solve(small, coupling @ (gradients_t @ y))
 
 
 _IPM_MAX_ITERATIONS = 60

@@ -1175,6 +1175,7 @@ class _BandedSystem:
         return float(u @ banded_qp.band_product(self.exact_band, u) + along @ self.jerk_curvature @ along)
 
 
+_INACTIVE_MULTIPLIER = 1e-7  # relative to the largest: below it an interior point's multiplier is taken as zero
 _COUPLING_MARGIN = 1e-4  # the jerk coupling keeps the QP's Hessian at least this fraction of the convexified B
 _BANDED_LAZY_SLACK = 0.05  # rows with less slack than this at u = 0 (limit units) enter the first interior-point solve
 
@@ -1211,20 +1212,26 @@ def _banded_step(
     elastic = np.concatenate([np.full(m, -1.0), np.zeros(knot_starts.size)])
     diagonal = float(np.abs(system.band[:, banded_qp.HALF_WIDTH]).max(initial=0.0))
     sigma_curvature = max(_ELASTIC_CURVATURE * diagonal, 1e-8)
+    first = np.minimum(row_upper, -row_lower) < _BANDED_LAZY_SLACK
+    if multipliers is not None:  # the rows active in the last QP: most of those the first round would miss
+        first[:m] |= multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] != 0.0
     solution = _banded_lazy_solution(
         system, starts, values, elastic, row_lower, row_upper, box_lower[layout.u_columns],
-        box_upper[layout.u_columns], sigma_curvature,
+        box_upper[layout.u_columns], sigma_curvature, first,
     )
     if solution is None:
         return None
     step_u = solution.x
-    hull_multiplier = np.maximum(solution.row_multipliers[:m], 0.0)
+    # an interior point leaves every inactive row a multiplier of about μ / slack: those are zero, as DAQP has them
+    row_multipliers = solution.row_multipliers
+    row_multipliers = np.where(np.abs(row_multipliers) > _INACTIVE_MULTIPLIER * max(1.0, float(np.abs(row_multipliers).max(initial=0.0))), row_multipliers, 0.0)
+    hull_multiplier = np.maximum(row_multipliers[:m], 0.0)
     step_multipliers = np.zeros((n_spans, k, kernel.N_ROWS))
     step_multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] = hull_multiplier * screen.sign
     knot_states = banded_qp.knot_state_steps(system.sensitivity, system.offset, step_u)
     knot_limit = scaling.inner_knot_state_limits(n_spans - 1)
     knot_multiplier = np.zeros(held.size)
-    knot_multiplier[held] = solution.row_multipliers[m:]
+    knot_multiplier[held] = row_multipliers[m:]
     _add_continuity_multipliers(
         step_multipliers, layout, system.factor, system.row_scale, current.spans, system.blocks,
         system.local_gradients, step_u, knot_states, screen, row_derivatives, hull_multiplier,
@@ -1243,11 +1250,11 @@ def _banded_step(
 
 def _banded_lazy_solution(
     system: _BandedSystem, starts: np.ndarray, values: np.ndarray, elastic: np.ndarray, row_lower: np.ndarray,
-    row_upper: np.ndarray, u_lower: np.ndarray, u_upper: np.ndarray, sigma_curvature: float,
+    row_upper: np.ndarray, u_lower: np.ndarray, u_upper: np.ndarray, sigma_curvature: float, first: np.ndarray,
 ) -> banded_qp.BandedSolution | None:
-    """The banded QP over every given row, its rows held lazily as `_dense_qp` holds DAQP's: first those with less
-    than `_BANDED_LAZY_SLACK` of slack at u = 0, then, round by round, those the last solution violates."""
-    working = np.minimum(row_upper, -row_lower) < _BANDED_LAZY_SLACK
+    """The banded QP over every given row, its rows held lazily as `_dense_qp` holds DAQP's: first those `first`
+    (m,) names, then, round by round, those the last solution violates."""
+    working = first.copy()
     for _ in range(_LAZY_ROUNDS + 1):
         qp = banded_qp.BandedQp(
             system.band, system.energy_gradients, system.coupling, system.cost, ELASTIC_PRICE, sigma_curvature, u_lower,
