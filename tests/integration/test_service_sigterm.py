@@ -25,8 +25,9 @@ def test_sigterm_drains_in_flight_requests_and_exits_zero(served: ServedProcess)
     assert httpx.post(f"{url}/plan", json=REQUEST, timeout=60).status_code == 200
 
     with ThreadPoolExecutor(max_workers=1) as executor:
-        # 400 waypoints: seconds of SQP (stopped at its 10 s deadline at the latest) keep it in flight past the signal.
-        held = executor.submit(httpx.post, f"{url}/plan", json=long_request(400), timeout=60)
+        # 1,000 waypoints: about a second of SQP (stopped at its 10 s deadline at the latest) keeps it in flight past
+        # the signal.
+        held = executor.submit(httpx.post, f"{url}/plan", json=long_request(1000), timeout=60)
 
         def in_flight() -> bool:
             return metric_value(httpx.get(f"{url}/metrics").text, "trajplan_inflight_requests") == 1
@@ -41,7 +42,7 @@ def test_sigterm_drains_in_flight_requests_and_exits_zero(served: ServedProcess)
         response = held.result(60)
 
     assert response.status_code == 200, response.text
-    assert len(response.json()["waypoint_times"]) == 400
+    assert len(response.json()["waypoint_times"]) == 1000
     assert process.wait(60) == 0, "".join(lines)
     log = "".join(lines)
     assert "Traceback" not in log, log

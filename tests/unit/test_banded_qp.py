@@ -271,3 +271,21 @@ def test_a_long_path_is_planned_by_the_banded_qp_by_default(monkeypatch: pytest.
     result = plan(problem, sqp.SqpSolver(), knots_per_interval=1)
     assert result.status == "optimal"
     assert calls["banded"] >= result.iterations > 3 and calls["other"] == 0
+
+
+def test_warm_up_compiles_the_banded_kernels() -> None:
+    """A worker's warm-up reaches the banded QP's compiled kernels, so that the first long path it plans does not
+    compile them (seconds, past a request's deadline: a 400-waypoint request timed out so). A fresh process: in this
+    one other tests have compiled them already."""
+    import subprocess
+    import sys
+
+    script = (
+        "from trajplan.core import banded_qp, sqp\n"
+        "sqp.SqpSolver().warm_up()\n"
+        "names = ['probe_rhs', 'truncated_sensitivity', 'knot_state_steps', 'reduced_objective', 'band_product',\n"
+        "         'hull_rows', 'knot_rows', 'rows_product', '_interior_point']\n"
+        "print(sorted(name for name in names if not getattr(banded_qp, name).signatures))\n"
+    )
+    output = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout
+    assert output.strip().splitlines()[-1] == "[]"

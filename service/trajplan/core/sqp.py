@@ -287,8 +287,8 @@ def _single_threaded_blas() -> None:
 _BLAS_LIMITED = False
 
 
-def _warm_up_cases() -> list[tuple[PlanProblem, int, int]]:
-    """Problems that reach every compiled kernel: (problem, knots per interval, condense_below)."""
+def _warm_up_cases() -> list[tuple[PlanProblem, int, int, int]]:
+    """Problems that reach every compiled kernel: (problem, knots per interval, condense_below, banded_from)."""
     from trajplan.core.end_states import EndStates
     from trajplan.core.robot import JointLimits
 
@@ -297,7 +297,10 @@ def _warm_up_cases() -> list[tuple[PlanProblem, int, int]]:
     waypoints = np.array([[0.0, 0.0], [0.5, -0.3], [1.0, 0.2], [0.4, 0.6]])
     moving = EndStates(0.1 * ones, 0.0 * ones, -0.1 * ones, 0.0 * ones)
     at_rest = PlanProblem("warm-up", waypoints, limits, 0.5)
-    return [(at_rest, 1, 64), (PlanProblem("warm-up", waypoints, limits, 0.5, moving), 2, 64), (at_rest, 2, 0)]
+    return [
+        (at_rest, 1, 64, 0), (PlanProblem("warm-up", waypoints, limits, 0.5, moving), 2, 64, 0), (at_rest, 2, 0, 0),
+        (at_rest, 1, 0, 2),  # the banded QP (`_banded_step`), which long paths take
+    ]
 
 
 class SqpSolver:
@@ -309,12 +312,16 @@ class SqpSolver:
         _single_threaded_blas()
 
     def warm_up(self) -> float:
-        """Compile the engine's kernels (numba), or load them from their on-disk cache, by solving two small
-        problems (condensed and sparse, at rest and moving), so that no request pays for it. Returns the time
+        """Compile the engine's kernels (numba), or load them from their on-disk cache, by solving small problems
+        (condensed, sparse and banded, at rest and moving), so that no request pays for it. Returns the time
         it took [s]: seconds on a fresh install, tenths of a second from the cache."""
         began = time.perf_counter()
-        for problem, knots_per_interval, below in _warm_up_cases():
-            solver = SqpSolver(SolverSettings(max_iterations=3, condense_below=below, condense_free_below=below))
+        for problem, knots_per_interval, below, banded_from in _warm_up_cases():
+            solver = SqpSolver(
+                SolverSettings(
+                    max_iterations=3, condense_below=below, condense_free_below=below, banded_from=banded_from
+                )
+            )
             n_spans = knots_per_interval * (problem.n_waypoints - 1)
             positions = np.repeat(problem.waypoints, knots_per_interval, axis=0)[: n_spans + 1]
             spans = np.full(n_spans, 1.0 / knots_per_interval)
@@ -1224,7 +1231,8 @@ def _banded_step(
     step_u = solution.x
     # an interior point leaves every inactive row a multiplier of about μ / slack: those are zero, as DAQP has them
     row_multipliers = solution.row_multipliers
-    row_multipliers = np.where(np.abs(row_multipliers) > _INACTIVE_MULTIPLIER * max(1.0, float(np.abs(row_multipliers).max(initial=0.0))), row_multipliers, 0.0)
+    largest = max(1.0, float(np.abs(row_multipliers).max(initial=0.0)))
+    row_multipliers = np.where(np.abs(row_multipliers) > _INACTIVE_MULTIPLIER * largest, row_multipliers, 0.0)
     hull_multiplier = np.maximum(row_multipliers[:m], 0.0)
     step_multipliers = np.zeros((n_spans, k, kernel.N_ROWS))
     step_multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] = hull_multiplier * screen.sign
