@@ -283,7 +283,7 @@ def test_warm_up_compiles_the_banded_kernels() -> None:
     script = (
         "from trajplan.core import banded_qp, sqp\n"
         "sqp.SqpSolver().warm_up()\n"
-        "names = ['probe_rhs', 'truncated_sensitivity', 'knot_state_steps', 'reduced_objective', 'band_product',\n"
+        "names = ['truncated_sensitivity', 'knot_state_steps', 'reduced_objective', 'band_product',\n"
         "         'hull_rows', 'knot_rows', 'rows_product', '_interior_point']\n"
         "print(sorted(name for name in names if not getattr(banded_qp, name).signatures))\n"
     )

@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 from scipy.linalg import lapack
 
-from trajplan.core.span_kernel import EQUATION_ROWS
+from trajplan.core.condensed_qp import add_knot_state_terms
 
 REACH = 16  # knots: a span's step moves the knot states at most this many knots away from it (truncated beyond)
 PERIOD = 2 * REACH + 16  # spans sharing one probe: a neighbour's response is ≥ REACH + 15 knots off (0.44^31)
@@ -40,34 +40,10 @@ ROW_WIDTH = 2 * REACH + 3  # spans: the columns a row can touch, from `row_start
 
 
 @njit(cache=True)
-def probe_rhs(
-    spans: np.ndarray, d_h: np.ndarray, rows: np.ndarray, row_scale: np.ndarray
-) -> np.ndarray:
-    """(n_z, K·(PERIOD + 1)): for joint k, column k·(PERIOD + 1) + g is −(scaled ∂c/∂u_j) summed over the spans
-    j ≡ g (mod PERIOD), and the last one −(scaled c), so that the continuity factor's solve gives the probes and o_k.
-    d_h and rows (S, K, R) from the span kernel; row_scale (n_z,) the band's row scaling."""
-    n_spans, dof = spans.size, rows.shape[1]
-    n_z = 2 * (n_spans - 1)
-    width = PERIOD + 1
-    rhs = np.zeros((n_z, dof * width))
-    for knot in range(1, n_spans):
-        for q in range(2):
-            row = 2 * (knot - 1) + q
-            end_row, start_row = EQUATION_ROWS[q, 0], EQUATION_ROWS[q, 1]
-            scale = row_scale[row]
-            for k in range(dof):
-                base = k * width
-                rhs[row, base + (knot - 1) % PERIOD] -= scale * d_h[knot - 1, k, end_row] * spans[knot - 1]
-                rhs[row, base + knot % PERIOD] += scale * d_h[knot, k, start_row] * spans[knot]
-                residual = rows[knot - 1, k, end_row] - rows[knot, k, start_row]
-                rhs[row, base + PERIOD] -= scale * residual
-    return rhs
-
-
-@njit(cache=True)
 def truncated_sensitivity(probes: np.ndarray, n_spans: int, dof: int) -> tuple[np.ndarray, np.ndarray]:
-    """From the solved probes (n_z, K·(PERIOD + 1)): X (K, n_z, 2·REACH + 2), row z (knot m = z // 2 + 1) holding
-    ∂z/∂u_j for j = m − 1 − REACH + t at t (0 outside 0 ≤ j < S), and the offset o (K, n_z)."""
+    """From the solved probes (n_z, K·(PERIOD + 1): `condensed_qp.sensitivity_rhs` with period PERIOD, solved): X
+    (K, n_z, 2·REACH + 2), row z (knot m = z // 2 + 1) holding ∂z/∂u_j for j = m − 1 − REACH + t at t (0 outside
+    0 ≤ j < S), and the offset o (K, n_z)."""
     n_z = probes.shape[0]
     width = PERIOD + 1
     sensitivity = np.zeros((dof, n_z, 2 * REACH + 2))
@@ -138,35 +114,26 @@ def reduced_objective(
                         local_offset[2 + 3 * end + c] = offset[k, 2 * (knot - 1) + c]
             block = blocks[s, k]
             h = spans[s]
-            for a in range(7):
-                block_offset = 0.0
-                for b in range(7):
-                    block_offset += block[a, b] * local_offset[b]
-                g = local_gradients[s, k, a]
-                offset_slope += g * local_offset[a]
-                if z_index[a] >= 0:
-                    za = z_index[a]
-                    linear[za] += block_offset
-                    slope_rows[za] += g
-                    energy_rows[za] += energy_gradients[s, k, a]
-                    for b in range(7):
-                        if z_index[b] >= 0:
-                            coupling[za, z_index[b] - za + 3] += block[a, b]
-                elif a == 0:
-                    cost[s] += h * block_offset
-                    gradient[s] += h * g
-                    gradients[s, 1 + k] += h * energy_gradients[s, k, a]
-                    band[s, w] += h * block[0, 0] * h
-                    for b in range(7):
-                        zb = z_index[b]
-                        if zb >= 0:  # the span against a knot state, both ways
-                            first = zb // 2 - REACH
-                            for t in range(width):
-                                j = first + t
-                                if 0 <= j < n_spans:
-                                    value = h * block[0, b] * sensitivity[k, zb, t]
-                                    band[s, j - s + w] += value
-                                    band[j, s - j + w] += value
+            block_offsets, slope = add_knot_state_terms(
+                block, local_gradients[s, k], energy_gradients[s, k], z_index, local_offset, linear, slope_rows,
+                energy_rows, coupling,
+            )
+            offset_slope += slope
+            # the span's own row (the positions are waypoints: fixed)
+            cost[s] += h * block_offsets[0]
+            gradient[s] += h * local_gradients[s, k, 0]
+            gradients[s, 1 + k] += h * energy_gradients[s, k, 0]
+            band[s, w] += h * block[0, 0] * h
+            for b in range(7):
+                zb = z_index[b]
+                if zb >= 0:  # the span against a knot state, both ways
+                    first = zb // 2 - REACH
+                    for t in range(width):
+                        j = first + t
+                        if 0 <= j < n_spans:
+                            value = h * block[0, b] * sensitivity[k, zb, t]
+                            band[s, j - s + w] += value
+                            band[j, s - j + w] += value
         # Xᵀ C X, upper triangle (j ≥ i) only, then mirrored: Y = C X row by row, then Σ_z X[z]ᵀ Y[z]
         y_row = np.empty(width + 2)  # columns first − 1 .. first + width
         for za in range(n_z):

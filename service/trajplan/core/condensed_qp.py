@@ -44,11 +44,13 @@ class ContinuityFactor:
 @njit(cache=True)
 def sensitivity_rhs(
     spans: np.ndarray, value: np.ndarray, d_h: np.ndarray, rows: np.ndarray, row_scale: np.ndarray,
-    free_slot: np.ndarray, n_u: int,
+    free_slot: np.ndarray, n_u: int, period: int,
 ) -> np.ndarray:
     """(n_z, K·(n_u + 1)): for joint k, columns k·(n_u + 1) .. + n_u − 1 are −(scaled ∂c/∂u) and the last one is
     −(scaled c), so that the factor's solve gives X_k and o_k. value (S, R, 6), d_h and rows (S, K, R) from the
-    span kernel; free_slot (S + 1,): the free knot's index f, −1 for a waypoint."""
+    span kernel; free_slot (S + 1,): the free knot's index f, −1 for a waypoint. Span j's column is j mod `period`:
+    S for the whole X; a shorter period sums the spans that far apart into one column (`banded_qp`'s probes, with
+    n_u = period and no free knots)."""
     n_spans, dof = spans.size, rows.shape[1]
     n_z = 2 * (n_spans - 1)
     width = n_u + 1
@@ -61,8 +63,8 @@ def sensitivity_rhs(
             coefficients = continuity_coefficients(value, knot, q)
             for k in range(dof):
                 base = k * width
-                rhs[row, base + knot - 1] -= scale * d_h[knot - 1, k, end_row] * spans[knot - 1]
-                rhs[row, base + knot] += scale * d_h[knot, k, start_row] * spans[knot]
+                rhs[row, base + (knot - 1) % period] -= scale * d_h[knot - 1, k, end_row] * spans[knot - 1]
+                rhs[row, base + knot % period] += scale * d_h[knot, k, start_row] * spans[knot]
                 for m in range(3):
                     slot = free_slot[knot - 1 + m]
                     if slot >= 0:
@@ -213,6 +215,34 @@ def _banded_product(band: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def add_knot_state_terms(
+    block: np.ndarray, gradient: np.ndarray, energy_gradient: np.ndarray, z_index: np.ndarray,
+    local_offset: np.ndarray, linear: np.ndarray, slope_rows: np.ndarray, energy_rows: np.ndarray,
+    coupling: np.ndarray,
+) -> tuple[np.ndarray, float]:
+    """One span and joint's share of the reduced objective's knot-state rows: its block (7, 7) times the local
+    offset into `linear`, its gradient (7,) into `slope_rows`, its jerk energy's gradient (7,) into `energy_rows`
+    and its block's knot-state entries into the band `coupling` (n_z, 7), C[za, zb] at [za, zb − za + 3], each at
+    the local variables' knot-state indices `z_index` (7,) (−1: none). Returns the block times the local offset
+    (7,) and the gradient along it."""
+    block_offsets = np.zeros(7)
+    slope = 0.0
+    for a in range(7):
+        for b in range(7):
+            block_offsets[a] += block[a, b] * local_offset[b]
+        slope += gradient[a] * local_offset[a]
+        za = z_index[a]
+        if za >= 0:
+            linear[za] += block_offsets[a]
+            slope_rows[za] += gradient[a]
+            energy_rows[za] += energy_gradient[a]
+            for b in range(7):
+                if z_index[b] >= 0:
+                    coupling[za, z_index[b] - za + _COUPLING_BAND] += block[a, b]
+    return block_offsets, slope
+
+
+@njit(cache=True)
 def reduced_objective(
     spans: np.ndarray, sensitivity: np.ndarray, offset: np.ndarray, free_slot: np.ndarray,
     blocks: np.ndarray, local_gradients: np.ndarray, energy_gradients: np.ndarray, through_duration: float,
@@ -245,24 +275,16 @@ def reduced_objective(
         for s in range(n_spans):
             z_index, u_index, u_scale, local_offset = _local_indices(s, k, spans, offset, free_slot)
             block = blocks[s, k]
+            block_offsets, slope = add_knot_state_terms(
+                block, local_gradients[s, k], energy_gradients[s, k], z_index, local_offset, linear, slope_rows,
+                energy_rows, coupling,
+            )
+            offset_slope += slope
             for a in range(7):
-                block_offset = 0.0
-                for b in range(7):
-                    block_offset += block[a, b] * local_offset[b]
-                g = local_gradients[s, k, a]
-                offset_slope += g * local_offset[a]
-                if z_index[a] >= 0:
-                    za = z_index[a]
-                    linear[za] += block_offset
-                    slope_rows[za] += g
-                    energy_rows[za] += energy_gradients[s, k, a]
-                    for b in range(7):
-                        if z_index[b] >= 0:
-                            coupling[za, z_index[b] - za + _COUPLING_BAND] += block[a, b]
-                elif u_index[a] >= 0:
+                if z_index[a] < 0 and u_index[a] >= 0:
                     ua, wa = u_index[a], u_scale[a]
-                    cost[ua] += wa * block_offset
-                    gradient[ua] += wa * g
+                    cost[ua] += wa * block_offsets[a]
+                    gradient[ua] += wa * local_gradients[s, k, a]
                     gradients[ua, 1 + k] += wa * energy_gradients[s, k, a]
                     for b in range(7):
                         if u_index[b] >= 0:

@@ -1149,7 +1149,11 @@ class _BandedSystem:
         )
         band, row_scale = kernel.continuity_band(terms.d_state)
         factor = condensed_qp.ContinuityFactor(band)
-        probes = factor.solve(banded_qp.probe_rhs(current.spans, terms.d_h, terms.rows, row_scale), overwrite=True)
+        rhs = condensed_qp.sensitivity_rhs(
+            current.spans, terms.d_state, terms.d_h, terms.rows, row_scale, np.full(n_spans + 1, -1),
+            banded_qp.PERIOD, banded_qp.PERIOD,
+        )
+        probes = factor.solve(rhs, overwrite=True)
         sensitivity, offset = banded_qp.truncated_sensitivity(probes, n_spans, k)
         exact, cost, gradients, gradient, offset_slope = banded_qp.reduced_objective(
             current.spans, sensitivity, offset, blocks, local_gradients, energy_gradients, through_duration
@@ -1393,7 +1397,7 @@ class _CondensedSystem:
             band, row_scale = kernel.continuity_band(terms.d_state)
             factor = condensed_qp.ContinuityFactor(band)
             rhs = condensed_qp.sensitivity_rhs(
-                current.spans, terms.d_state, terms.d_h, terms.rows, row_scale, free_slot, n_u
+                current.spans, terms.d_state, terms.d_h, terms.rows, row_scale, free_slot, n_u, n_spans
             )
             solved = factor.solve(rhs, overwrite=True).reshape(2 * (n_spans - 1), k, n_u + 1).transpose(1, 0, 2)
             sensitivity, offset = np.ascontiguousarray(solved[:, :, :n_u]), np.ascontiguousarray(solved[:, :, n_u])
