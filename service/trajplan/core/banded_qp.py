@@ -317,8 +317,9 @@ class BandedQp:
     """min ½ uᵀ(B + U C Uᵀ)u + cᵀu + price·σ + ½ σ_curvature·σ² over u (n,) and the elastic σ ≥ 0, subject to
     u_lower ≤ u ≤ u_upper and row_lower ≤ A u + elastic·σ ≤ row_upper (±inf where a side is open).
 
-    band (n, 2w + 1): B by diagonals (`reduced_objective`); low_rank (n, q) and coupling (q, q): U and C; rows: A's
-    `starts` (m,) and `values` (m, width), `elastic` (m,) each row's coefficient of σ."""
+    band (n, 2w + 1): B by diagonals (`reduced_objective`), positive definite; low_rank (n, q) and coupling (q, q):
+    U and C, with B + U C Uᵀ positive definite too (`convex_coupling`); rows: A's `starts` (m,) and `values`
+    (m, width), `elastic` (m,) each row's coefficient of σ."""
 
     band: np.ndarray
     low_rank: np.ndarray
@@ -333,14 +334,6 @@ class BandedQp:
     elastic: np.ndarray
     row_lower: np.ndarray
     row_upper: np.ndarray
-
-    @property
-    def half_width(self) -> int:
-        return (self.band.shape[1] - 1) // 2
-
-    def hessian_product(self, u: np.ndarray) -> np.ndarray:
-        """(B + U C Uᵀ) u (n,)."""
-        return band_product(self.band, u) + self.low_rank @ (self.coupling @ (self.low_rank.T @ u))
 
 
 @dataclass(frozen=True)

@@ -115,10 +115,11 @@ class SolverSettings:
     # had planned some of them 2–20 % lower (bench/RESULTS.md, session 14; `bench/early_stop.py --stop hessian`)
     reduced_hessian_up_to: int = 0
     # Splines of one span per waypoint interval with at least this many spans take the banded condensed QP
-    # (`_banded_step`) instead of the sparse one; 0: never. The 1,000-waypoint path of `bench/long_path.py`: 24 SQP
-    # iterations to 10.31132 in 2.6 s, where the sparse QP ran its 60 to 10.33 in 10.2 s; at 200 waypoints the dense
-    # condensed QP (DAQP) is faster (8 tool paths: the banded one took 1.36× its time, the same iterations and
-    # objectives within 1e-6) (bench/RESULTS.md, session 20)
+    # (`_banded_step`) instead of the sparse one; 0: never. The 1,000-waypoint path of `bench/long_path.py`: 19 SQP
+    # iterations to convergence in 1.2 s, where the sparse QP ran its 60 in 14.5 s; 400-waypoint tool paths: median
+    # 1.0 s against 6.2 s. At 200 waypoints the dense condensed QP stays: the banded one was as fast (8 tool paths,
+    # median ratio 0.94) but ran one of them to the iteration cap outside a position range, where the dense one
+    # converged (its convexification, not the band: bench/RESULTS.md, session 20)
     banded_from: int = 201
     # The line search may extend a full step up to this multiple, where the exact Hessian puts the minimum along the
     # step beyond it (`_longer_step`; 1: never)
