@@ -9,7 +9,7 @@ entry more than `REACH` knots from its span is dropped, so X_k is banded, and wi
 - every hull row and knot-state bound in u: nonzero over at most 2·REACH + 3 consecutive spans.
 
 The truncated columns are found by probing: spans `PERIOD` apart share one right-hand side of the banded
-continuity solve (their responses overlap only where both are below 1e-10 of their largest entry), so the whole
+continuity solve (where their responses overlap, each is about 1e-10 of its largest entry or less), so the whole
 truncated X costs PERIOD + 1 solves per joint, however long the path.
 
 The QP's Hessian is B convexified, plus the floor δI and the jerk term's global part G Φ′ Gᵀ (`sqp`). The dense

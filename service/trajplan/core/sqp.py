@@ -1159,7 +1159,7 @@ class _BandedSystem:
         exact, cost, gradients, gradient, offset_slope = banded_qp.reduced_objective(
             current.spans, sensitivity, offset, blocks, local_gradients, energy_gradients, through_duration
         )
-        convex = exact
+        convex = exact.copy()
         if not banded_qp.positive_definite(exact):
             values, vectors = np.linalg.eigh(blocks)
             negative_blocks = (vectors * np.minimum(values, 0.0)[..., None, :]) @ np.swapaxes(vectors, -1, -2)
@@ -1167,7 +1167,6 @@ class _BandedSystem:
                 current.spans, sensitivity, offset, negative_blocks, local_gradients, energy_gradients, 0.0
             )[0]
             convex, _ = banded_qp.convexified(exact, negative)
-        convex = convex.copy()
         convex[:, banded_qp.HALF_WIDTH] += floor * banded_qp.largest_eigenvalue(exact)
         phi = _jerk_curvature(scaling, current)
         return cls(
