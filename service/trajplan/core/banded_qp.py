@@ -338,13 +338,12 @@ class BandedQp:
 
 @dataclass(frozen=True)
 class BandedSolution:
-    """x (n,), σ, the rows' multipliers (m,) (positive at the upper side, negative at the lower), the box's (n,),
-    and the interior-point iterations."""
+    """x (n,), σ, the rows' multipliers (m,) (positive at the upper side, negative at the lower), and the
+    interior-point iterations."""
 
     x: np.ndarray
     sigma: float
     row_multipliers: np.ndarray
-    box_multipliers: np.ndarray
     iterations: int
 
 
@@ -581,14 +580,14 @@ def interior_point(qp: BandedQp, tolerance: float = 1e-8) -> BandedSolution | No
     end the normal equations lose the digits the dual needs). Converged: primal and dual residuals at most
     `tolerance` (dual relative to s = max(1, |cost|∞), σ's also to the price) and the complementarity gap sᵀλ at
     most tolerance·s."""
-    status, u, sigma, row_multipliers, box_multipliers, iterations = _interior_point(
+    status, u, sigma, row_multipliers, _, iterations = _interior_point(
         qp.band, qp.low_rank, qp.coupling, qp.cost, qp.price, qp.sigma_curvature, qp.u_lower, qp.u_upper,
         qp.starts.astype(np.int64), qp.values, qp.elastic, qp.row_lower, qp.row_upper, tolerance, _ACCEPTABLE,
         _IPM_MAX_ITERATIONS,
     )
     if status == 2:
         return None
-    return BandedSolution(u, sigma, row_multipliers, box_multipliers, iterations)
+    return BandedSolution(u, sigma, row_multipliers, iterations)
 
 
 def lower_band(band: np.ndarray) -> np.ndarray:

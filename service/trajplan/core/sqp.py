@@ -190,6 +190,11 @@ class _Layout:
         free_slot[free] = np.arange(free.size)
         return cls(n_spans, dof, free, local, n_vars, u_columns, free_slot)
 
+    @property
+    def knot_states(self) -> slice:
+        """Where the inner knots' velocities and accelerations sit in the variable vector."""
+        return slice(self.n_spans, self.n_spans + 2 * (self.n_spans - 1) * self.dof)
+
 
 @dataclass(frozen=True)
 class _Iterate:
@@ -1050,6 +1055,11 @@ def _constraint_keys(layout: _Layout, n_u: int, screen: _Screen, held: np.ndarra
     return np.concatenate([np.arange(n_u + 1), n_u + 1 + hull, n_u + 1 + knots])
 
 
+def _elastic_curvature(diagonal: np.ndarray) -> float:
+    """The elastic variable's curvature in a condensed QP whose Hessian has the `diagonal` (n,)."""
+    return max(_ELASTIC_CURVATURE * float(np.abs(diagonal).max(initial=0.0)), 1e-8)
+
+
 def _condensed_step(
     scaling: _Scaling, layout: _Layout, current: _Iterate, multipliers: np.ndarray | None, screen: _Screen,
     reuse: _CondensedReuse | None = None,
@@ -1067,7 +1077,7 @@ def _condensed_step(
     system, hessian_u = reuse.system, reuse.hessian_u
     row_derivatives = _row_derivatives(scaling, current, screen)
     box_lower, box_upper = _variable_bounds(scaling, layout, current)
-    knots = slice(layout.n_spans, layout.n_spans + 2 * (layout.n_spans - 1) * layout.dof)
+    knots = layout.knot_states
     held = np.concatenate([screen.knots[1:-1, :, 0].ravel(), screen.knots[1:-1, :, 1].ravel()])
     rows, upper, lower = condensed_qp.qp_arrays(
         current.spans, system.sensitivity, system.offset, layout.free_slot, screen.s_idx, screen.k_idx,
@@ -1075,10 +1085,10 @@ def _condensed_step(
         scaling.velocity, scaling.acceleration, box_lower[layout.u_columns], box_upper[layout.u_columns],
         box_lower[knots], box_upper[knots], held, _BOUND,
     )
-    n_u, m = system.hessian.shape[0], screen.s_idx.size
+    n_u = system.hessian.shape[0]
     qp_hessian = np.zeros((n_u + 1, n_u + 1))
     qp_hessian[:-1, :-1] = hessian_u
-    qp_hessian[-1, -1] = max(_ELASTIC_CURVATURE * float(np.abs(np.diagonal(hessian_u)).max(initial=0.0)), 1e-8)
+    qp_hessian[-1, -1] = _elastic_curvature(np.diagonal(hessian_u))
     start = None
     if reuse.held is not None and reuse.dual is not None:
         keys, last_keys = (_constraint_keys(layout, n_u, *constraints) for constraints in ((screen, held), reuse.held))
@@ -1089,27 +1099,45 @@ def _condensed_step(
         return None
     step_u, dual = solved[0][:-1], solved[1]
     reuse.held, reuse.dual = (screen, held), dual
-    hull_multiplier = np.maximum(dual[n_u + 1 : n_u + 1 + m], 0.0)
+    knot_states = condensed_qp.knot_state_steps(system.sensitivity, system.offset, step_u)  # (K, n_z)
+    change = float(system.cost @ step_u + 0.5 * step_u @ hessian_u @ step_u)
+    return _condensed_outcome(
+        scaling, layout, current, screen, held, row_derivatives, system, step_u, knot_states, dual[n_u + 1 :],
+        change, float(step_u @ system.hessian @ step_u),
+    )
+
+
+def _condensed_outcome(
+    scaling: _Scaling, layout: _Layout, current: _Iterate, screen: _Screen, held: np.ndarray,
+    row_derivatives: np.ndarray, system: _CondensedSystem | _BandedSystem, step_u: np.ndarray,
+    knot_states: np.ndarray, row_multipliers: np.ndarray, change: float, curvature: float,
+) -> _Step:
+    """The step of a condensed QP's solution `step_u` (n_u,), dense or banded: its knot states' steps
+    `knot_states` (K, n_z), its rows' multipliers (the M held hull rows, then the held knot-state bounds `held`
+    names), the model's change of the objective and the exact curvature along it; the continuity equations'
+    multipliers are recovered from the KKT conditions (`_add_continuity_multipliers`)."""
+    m = screen.s_idx.size
+    hull_multiplier = np.maximum(row_multipliers[:m], 0.0)
     step_multipliers = np.zeros((layout.n_spans, layout.dof, kernel.N_ROWS))
     step_multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] = hull_multiplier * screen.sign
-    knot_states = condensed_qp.knot_state_steps(system.sensitivity, system.offset, step_u)  # (K, n_z)
     if layout.n_spans > 1:
+        assert system.factor is not None
         knot_limit = scaling.inner_knot_state_limits(layout.n_spans - 1)
         knot_multiplier = np.zeros(held.size)
-        knot_multiplier[held] = dual[n_u + 1 + m :]
-        system.add_continuity_multipliers(
-            step_multipliers, layout, step_u, knot_states, screen, row_derivatives, hull_multiplier,
+        knot_multiplier[held] = row_multipliers[m:]
+        _add_continuity_multipliers(
+            step_multipliers, layout, system.factor, system.row_scale, current.spans, system.blocks,
+            system.local_gradients, step_u, knot_states, screen, row_derivatives, hull_multiplier,
             knot_multiplier / knot_limit,
         )
     x = np.zeros(layout.n_vars)
     x[layout.u_columns] = step_u
-    x[knots] = condensed_qp.knot_steps(knot_states, scaling.velocity, scaling.acceleration)
-    change = float(system.cost @ step_u + 0.5 * step_u @ hessian_u @ step_u)
+    x[layout.knot_states] = condensed_qp.knot_steps(knot_states, scaling.velocity, scaling.acceleration)
     slope = float(system.gradient @ step_u) + system.offset_slope
     largest = float(hull_multiplier.max(initial=0.0))  # clipped at 0 above
     return _Step(
         x, _variable_scale(scaling, layout, current), slope, change, step_multipliers, largest, screen.active,
-        screen.knots, float(step_u @ system.hessian @ step_u),
+        screen.knots, curvature,
     )
 
 
@@ -1203,10 +1231,9 @@ def _banded_step(
         floor = _CLIP_FLOOR if scaling.problem.at_rest else _CLIP_FLOOR_MOVING
         reuse.banded = _BandedSystem.create(scaling, current, multipliers, floor)
     system = reuse.banded
-    n_spans, k = layout.n_spans, layout.dof
     row_derivatives = _row_derivatives(scaling, current, screen)
     box_lower, box_upper = _variable_bounds(scaling, layout, current)
-    knots = slice(n_spans, n_spans + 2 * (n_spans - 1) * k)
+    knots = layout.knot_states
     held = np.concatenate([screen.knots[1:-1, :, 0].ravel(), screen.knots[1:-1, :, 1].ravel()])
     hull_values, along_offset = banded_qp.hull_rows(
         current.spans, system.sensitivity, system.offset, screen.s_idx, screen.k_idx, row_derivatives
@@ -1221,10 +1248,9 @@ def _banded_step(
     row_lower = np.concatenate([np.full(m, -np.inf), box_lower[knots][held] - knot_offsets])
     row_upper = np.concatenate([hull_upper, box_upper[knots][held] - knot_offsets])
     elastic = np.concatenate([np.full(m, -1.0), np.zeros(knot_starts.size)])
-    diagonal = float(np.abs(system.band[:, banded_qp.HALF_WIDTH]).max(initial=0.0))
-    sigma_curvature = max(_ELASTIC_CURVATURE * diagonal, 1e-8)
+    sigma_curvature = _elastic_curvature(system.band[:, banded_qp.HALF_WIDTH])
     first = np.minimum(row_upper, -row_lower) < _BANDED_LAZY_SLACK
-    if multipliers is not None:  # the rows active in the last QP: most of those the first round would miss
+    if multipliers is not None:  # and the rows active in the last QP
         first[:m] |= multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] != 0.0
     solution = _banded_lazy_solution(
         system, starts, values, elastic, row_lower, row_upper, box_lower[layout.u_columns],
@@ -1237,26 +1263,11 @@ def _banded_step(
     row_multipliers = solution.row_multipliers
     largest = max(1.0, float(np.abs(row_multipliers).max(initial=0.0)))
     row_multipliers = np.where(np.abs(row_multipliers) > _INACTIVE_MULTIPLIER * largest, row_multipliers, 0.0)
-    hull_multiplier = np.maximum(row_multipliers[:m], 0.0)
-    step_multipliers = np.zeros((n_spans, k, kernel.N_ROWS))
-    step_multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] = hull_multiplier * screen.sign
     knot_states = banded_qp.knot_state_steps(system.sensitivity, system.offset, step_u)
-    knot_limit = scaling.inner_knot_state_limits(n_spans - 1)
-    knot_multiplier = np.zeros(held.size)
-    knot_multiplier[held] = row_multipliers[m:]
-    _add_continuity_multipliers(
-        step_multipliers, layout, system.factor, system.row_scale, current.spans, system.blocks,
-        system.local_gradients, step_u, knot_states, screen, row_derivatives, hull_multiplier,
-        knot_multiplier / knot_limit,
-    )
-    x = np.zeros(layout.n_vars)
-    x[layout.u_columns] = step_u
-    x[knots] = condensed_qp.knot_steps(knot_states, scaling.velocity, scaling.acceleration)
     change = float(system.cost @ step_u + 0.5 * step_u @ system.model_product(step_u))
-    slope = float(system.gradient @ step_u) + system.offset_slope
-    return _Step(
-        x, _variable_scale(scaling, layout, current), slope, change, step_multipliers,
-        float(hull_multiplier.max(initial=0.0)), screen.active, screen.knots, system.exact_curvature(step_u),
+    return _condensed_outcome(
+        scaling, layout, current, screen, held, row_derivatives, system, step_u, knot_states, row_multipliers,
+        change, system.exact_curvature(step_u),
     )
 
 
@@ -1280,9 +1291,7 @@ def _banded_lazy_solution(
         if not violated.any():
             multipliers = np.zeros(starts.size)
             multipliers[working] = solution.row_multipliers
-            return banded_qp.BandedSolution(
-                solution.x, solution.sigma, multipliers, solution.box_multipliers, solution.iterations
-            )
+            return banded_qp.BandedSolution(solution.x, solution.sigma, multipliers, solution.iterations)
         working |= violated
     return None
 
@@ -1409,17 +1418,6 @@ class _CondensedSystem:
         return cls(
             current.spans, sensitivity, offset, reduced, cost, gradient,
             offset_slope, blocks, local_gradients, factor, row_scale,
-        )
-
-    def add_continuity_multipliers(
-        self, out: np.ndarray, layout: _Layout, step: np.ndarray, knot_states: np.ndarray, screen: _Screen,
-        row_derivatives: np.ndarray, hull_multiplier: np.ndarray, knot_multiplier: np.ndarray,
-    ) -> None:
-        """`_add_continuity_multipliers` of this system."""
-        assert self.factor is not None
-        _add_continuity_multipliers(
-            out, layout, self.factor, self.row_scale, self.spans, self.blocks, self.local_gradients, step,
-            knot_states, screen, row_derivatives, hull_multiplier, knot_multiplier,
         )
 
 
