@@ -145,3 +145,67 @@ def test_the_solver_refuses_spans_that_do_not_match_the_counts(gen3: RobotProfil
     problem = PlanProblem.create(gen3, waypoints, 0.5)
     with pytest.raises(ValueError, match="3 spans for 4"):
         solver.solve(problem, np.ones(3), np.zeros((4, 6)), np.array([1, 3]))
+
+
+def _leaving_path(gen3: RobotProfile) -> tuple[PlanProblem, np.ndarray, np.ndarray, np.ndarray]:
+    """The 12-waypoint tool path above whose one-span curve leaves a position range, and its retry's start as
+    the planner makes it: spans (S,), knot positions (S + 1, K) pulled inside the ranges, spans per interval."""
+    rng = np.random.default_rng(19)
+    for _ in range(2):
+        waypoints = tool_path(gen3, rng, 12)[0]
+        jerk_weight = float(rng.uniform(0, 0.95))
+    problem = PlanProblem.create(gen3, waypoints, jerk_weight)
+    start = heuristic_start(problem)
+    counts = planner._next_spans_per_interval(problem, start, np.ones(11, dtype=np.int64))
+    assert counts is not None and counts.max() > 1
+    knot_times, positions = refined_knots(start, waypoints, counts)
+    return problem, np.diff(knot_times), planner._inside_ranges(problem, positions, counts), counts
+
+
+def test_held_positions_solve_the_problem_through_every_knot(gen3: RobotProfile, solver: SqpSolver) -> None:
+    """`hold_positions`: every knot stays where it starts, and the solve is the one-span solve of the problem whose
+    waypoints are all the knots."""
+    problem, spans, positions, counts = _leaving_path(gen3)
+    held = solver.solve(problem, spans, positions, counts, hold_positions=True)
+    assert np.array_equal(held.knot_positions, positions)
+    through_knots = dataclasses.replace(problem, waypoints=positions)
+    one_span = solver.solve(through_knots, spans, positions, np.ones(len(spans), dtype=np.int64))
+    assert held.iterations == one_span.iterations
+    np.testing.assert_allclose(held.spans, one_span.spans, rtol=1e-12)
+    free = solver.solve(problem, spans, positions, counts)
+    inner = np.ones(len(positions), dtype=bool)
+    inner[waypoint_knots(counts)] = False
+    assert np.max(np.abs(free.knot_positions[inner] - positions[inner])) > 1e-3  # free, they move
+
+
+class _RecordingSolver(SqpSolver):
+    """The real solver, recording each solve's spans per interval, `hold_positions`, and knot positions in and out."""
+
+    def __init__(self, settings: sqp.SolverSettings) -> None:
+        super().__init__(settings)
+        self.calls: list[tuple[np.ndarray, bool, np.ndarray, np.ndarray]] = []
+
+    def solve(
+        self, problem: PlanProblem, spans: np.ndarray, knot_positions: np.ndarray, spans_per_interval: np.ndarray,
+        deadline: float | None = None, hold_positions: bool = False,
+    ) -> sqp.SqpOutcome:
+        outcome = super().solve(problem, spans, knot_positions, spans_per_interval, deadline, hold_positions)
+        counts, given = np.asarray(spans_per_interval), np.array(knot_positions)
+        self.calls.append((counts, hold_positions, given, outcome.knot_positions))
+        return outcome
+
+
+@pytest.mark.parametrize("hold_positions_from", [2, 0])
+def test_a_retry_on_enough_spans_holds_its_knots(gen3: RobotProfile, hold_positions_from: int) -> None:
+    """The planner's retry after a range was left holds the knots between waypoints on splines of at least
+    `hold_positions_from` spans (0: never), and the plan passes the independent evaluator either way."""
+    problem, _, _, counts = _leaving_path(gen3)
+    recording = _RecordingSolver(sqp.SolverSettings(hold_positions_from=hold_positions_from))
+    result = plan(problem, recording)
+    check_response(result.to_dict(), problem.waypoints, gen3, problem.jerk_weight)
+    first, *retries = recording.calls
+    assert np.all(first[0] == 1) and not first[1]
+    assert retries and retries[0][0].sum() > len(first[0])
+    for _, held, started, returned in retries:
+        assert held == (hold_positions_from > 0)
+        assert np.array_equal(started, returned) == held

@@ -225,7 +225,9 @@ def _refine(
     """The SQP from `start` with `knots_per_interval` spans in every interval; None: with one, then, until a
     trajectory keeps every limit, with the spans `_next_spans_per_interval` adds (a retry starts with its inner
     knots pulled inside the position ranges); once one keeps them, with `split_pressed`, once more from it with the
-    spans `_pressed_spans_per_interval` adds where it presses a position range. A solve replaces the best when it
+    spans `_pressed_spans_per_interval` adds where it presses a position range. On splines of at least
+    `hold_positions_from` spans, a retry after a range was left holds its knots between waypoints where it starts
+    (free, their positions would take the sparse QP). A solve replaces the best when it
     converged, is no worse, or the best breaks a limit (the start's trajectory is built only for that comparison);
     the pressed retry's only when it is lower.
     Raises DeadlineExceeded (the deadline stopped it first) or InfeasibleProblem when none keeps the limits."""
@@ -235,6 +237,7 @@ def _refine(
     counts: np.ndarray | None = np.full(problem.n_waypoints - 1, knots_per_interval or DEFAULT_KNOTS_PER_INTERVAL)
     pressed = False
     while counts is not None:
+        hold = False
         if np.all(counts == 1):
             knot_times, positions = times_from_intervals(start.intervals), np.array(problem.waypoints, dtype=float)
         elif pressed:  # the plan inside every limit, written on more knots: the SQP can only improve it
@@ -243,7 +246,8 @@ def _refine(
         else:
             knot_times, positions = refined_knots(start.evaluation, problem.waypoints, counts)
             positions = _inside_ranges(problem, positions, counts)
-        outcome = solver.solve(problem, np.diff(knot_times), positions, counts, deadline)
+            hold = knots_per_interval is None and 0 < solver.settings.hold_positions_from <= counts.sum()
+        outcome = solver.solve(problem, np.diff(knot_times), positions, counts, deadline, hold_positions=hold)
         iterations, sqp_ms = iterations + outcome.iterations, sqp_ms + outcome.solve_ms
         reached = evaluate_knots(problem, times_from_intervals(outcome.spans), outcome.knot_positions, counts)
         candidate = _repaired(problem, reached)

@@ -121,6 +121,11 @@ class SolverSettings:
     # median ratio 0.94) but ran one of them to the iteration cap outside a position range, where the dense one
     # converged (its convexification, not the band: bench/RESULTS.md, session 20)
     banded_from: int = 201
+    # The planner's retries on more spans, after a one-span plan left a position range, keep the positions of the
+    # knots between waypoints where they start (`SqpSolver.solve`'s `hold_positions`) on splines of at least this
+    # many spans; 0: never. Free, those positions take the sparse QP there (more than `condense_free_below`
+    # independent variables). See bench/RESULTS.md, session 21, for what holding them costs and saves
+    hold_positions_from: int = 201
     # The line search may extend a full step up to this multiple, where the exact Hessian puts the minimum along the
     # step beyond it (`_longer_step`; 1: never)
     longest_step: float = 4.0
@@ -341,17 +346,21 @@ class SqpSolver:
         knot_positions: np.ndarray,
         spans_per_interval: np.ndarray,
         deadline: float | None = None,
+        hold_positions: bool = False,
     ) -> SqpOutcome:
         """Refine the trajectory through `knot_positions` (S + 1, K) [rad] at `spans` (S,) [s], with
         `spans_per_interval` (I − 1,) of the spans in each waypoint interval (the waypoints are the positions at
         `spline.waypoint_knots` of it). deadline: time.monotonic() [s] after which the best iterate so far is
-        returned (status "deadline"). A solve that stops unconverged outside a limit returns the best iterate that
-        was inside every limit, where there was one."""
+        returned (status "deadline"). `hold_positions`: every knot's position stays as given, the knots between
+        waypoints as if they were waypoints (only the spans and the knot states move: the one-span engine, dense
+        or banded). A solve that stops unconverged outside a limit returns the best iterate that was inside every
+        limit, where there was one."""
         start = time.perf_counter()
         scaling = _Scaling.of(problem)
-        layout = _Layout.create(problem.dof, np.asarray(spans_per_interval))
-        if layout.n_spans != len(spans):
-            raise ValueError(f"{len(spans)} spans for {layout.n_spans} spans per interval in all")
+        counts = np.asarray(spans_per_interval, dtype=np.int64)
+        if counts.sum() != len(spans):
+            raise ValueError(f"{len(spans)} spans for {counts.sum()} spans per interval in all")
+        layout = _Layout.create(problem.dof, np.ones_like(spans, dtype=np.int64) if hold_positions else counts)
         current = _project(scaling, np.maximum(np.asarray(spans, float), MIN_SPAN_S), np.asarray(knot_positions, float))
         inside = current if _inside(current) else None  # the best iterate inside every limit so far
         multipliers: np.ndarray | None = None
