@@ -162,50 +162,83 @@ def _leaving_path(gen3: RobotProfile) -> tuple[PlanProblem, np.ndarray, np.ndarr
     return problem, np.diff(knot_times), planner._inside_ranges(problem, positions, counts), counts
 
 
-def test_held_positions_solve_the_problem_through_every_knot(gen3: RobotProfile, solver: SqpSolver) -> None:
-    """`hold_positions`: every knot stays where it starts, and the solve is the one-span solve of the problem whose
-    waypoints are all the knots."""
-    problem, spans, positions, counts = _leaving_path(gen3)
-    held = solver.solve(problem, spans, positions, counts, hold_positions=True)
-    assert np.array_equal(held.knot_positions, positions)
+def _held_solve(solver: SqpSolver, problem: PlanProblem, spans: np.ndarray, positions: np.ndarray) -> sqp.SqpOutcome:
+    """The one-span solve of the problem whose waypoints are all the knots: the spline with every knot held."""
     through_knots = dataclasses.replace(problem, waypoints=positions)
-    one_span = solver.solve(through_knots, spans, positions, np.ones(len(spans), dtype=np.int64))
-    assert held.iterations == one_span.iterations
-    np.testing.assert_allclose(held.spans, one_span.spans, rtol=1e-12)
-    free = solver.solve(problem, spans, positions, counts)
-    inner = np.ones(len(positions), dtype=bool)
-    inner[waypoint_knots(counts)] = False
-    assert np.max(np.abs(free.knot_positions[inner] - positions[inner])) > 1e-3  # free, they move
+    return solver.solve(through_knots, spans, positions, np.ones(len(spans), dtype=np.int64))
+
+
+def test_least_jerk_positions_keep_the_limits_and_lower_each_joints_jerk(
+    gen3: RobotProfile, solver: SqpSolver
+) -> None:
+    """At the spans of a held solve: the free knots move, the waypoints do not; every limit still holds; no joint's
+    jerk energy rises; and no small move of one free position that keeps the limits lowers a joint's energy further
+    (checked on the projected spline, not on the QP's matrices)."""
+    problem, spans, positions, counts = _leaving_path(gen3)
+    held = _held_solve(solver, problem, spans, positions)
+    scaling = sqp._Scaling.of(problem)
+    before = sqp._project(scaling, held.spans, held.knot_positions)
+    assert sqp._inside(before)
+    free = sqp._Layout.create(problem.dof, counts).free_knots
+    moved = sqp._least_jerk_positions(scaling, before, free)
+    at_waypoint = waypoint_knots(counts)
+    assert np.array_equal(moved[at_waypoint], held.knot_positions[at_waypoint])
+    assert np.abs(moved[free] - before.positions[free]).max() > 1e-3
+    after = sqp._project(scaling, held.spans, moved)
+    assert after.violation <= 1e-5
+    energy, rounding = after.energy.sum(axis=0), 1e-9 * float(before.energy.sum(axis=0).max())
+    assert np.all(energy <= before.energy.sum(axis=0) + rounding)
+    for knot in free:
+        for joint in range(problem.dof):
+            for delta in (-1e-4, 1e-4):
+                nudged = moved.copy()
+                nudged[knot, joint] += delta
+                trial = sqp._project(scaling, held.spans, nudged)
+                if trial.violation <= after.violation:
+                    assert trial.energy[:, joint].sum() >= energy[joint] - rounding
+
+
+def test_alternation_is_no_worse_than_holding_the_knots(gen3: RobotProfile, solver: SqpSolver) -> None:
+    """`alternate`: the solve starts as the held one and keeps only rounds that lower it; the waypoints stay, the
+    result keeps every limit, and it never claims convergence."""
+    problem, spans, positions, counts = _leaving_path(gen3)
+    held = _held_solve(solver, problem, spans, positions)
+    alternated = solver.solve(problem, spans, positions, counts, alternate=True)
+    scaling = sqp._Scaling.of(problem)
+    held_objective = sqp._project(scaling, held.spans, held.knot_positions).objective
+    reached = sqp._project(scaling, alternated.spans, alternated.knot_positions)
+    assert sqp._inside(reached)
+    assert reached.objective < held_objective * (1 - 1e-4)
+    at_waypoint = waypoint_knots(counts)
+    assert np.array_equal(alternated.knot_positions[at_waypoint], problem.waypoints)
+    assert not alternated.converged
+    assert alternated.iterations > held.iterations
 
 
 class _RecordingSolver(SqpSolver):
-    """The real solver, recording each solve's spans per interval, `hold_positions`, and knot positions in and out."""
+    """The real solver, recording each solve's spans per interval and `alternate`."""
 
     def __init__(self, settings: sqp.SolverSettings) -> None:
         super().__init__(settings)
-        self.calls: list[tuple[np.ndarray, bool, np.ndarray, np.ndarray]] = []
+        self.calls: list[tuple[np.ndarray, bool]] = []
 
     def solve(
         self, problem: PlanProblem, spans: np.ndarray, knot_positions: np.ndarray, spans_per_interval: np.ndarray,
-        deadline: float | None = None, hold_positions: bool = False,
+        deadline: float | None = None, alternate: bool = False,
     ) -> sqp.SqpOutcome:
-        outcome = super().solve(problem, spans, knot_positions, spans_per_interval, deadline, hold_positions)
-        counts, given = np.asarray(spans_per_interval), np.array(knot_positions)
-        self.calls.append((counts, hold_positions, given, outcome.knot_positions))
-        return outcome
+        self.calls.append((np.asarray(spans_per_interval), alternate))
+        return super().solve(problem, spans, knot_positions, spans_per_interval, deadline, alternate)
 
 
-@pytest.mark.parametrize("hold_positions_from", [2, 0])
-def test_a_retry_on_enough_spans_holds_its_knots(gen3: RobotProfile, hold_positions_from: int) -> None:
-    """The planner's retry after a range was left holds the knots between waypoints on splines of at least
-    `hold_positions_from` spans (0: never), and the plan passes the independent evaluator either way."""
-    problem, _, _, counts = _leaving_path(gen3)
-    recording = _RecordingSolver(sqp.SolverSettings(hold_positions_from=hold_positions_from))
+@pytest.mark.parametrize("alternate_from", [2, 0])
+def test_a_retry_on_enough_spans_alternates(gen3: RobotProfile, alternate_from: int) -> None:
+    """The planner's retry after a range was left refines the knots between waypoints by alternation on splines of
+    at least `alternate_from` spans (0: never), and the plan passes the independent evaluator either way."""
+    problem, _, _, _ = _leaving_path(gen3)
+    recording = _RecordingSolver(sqp.SolverSettings(alternate_from=alternate_from))
     result = plan(problem, recording)
     check_response(result.to_dict(), problem.waypoints, gen3, problem.jerk_weight)
-    first, *retries = recording.calls
-    assert np.all(first[0] == 1) and not first[1]
-    assert retries and retries[0][0].sum() > len(first[0])
-    for _, held, started, returned in retries:
-        assert held == (hold_positions_from > 0)
-        assert np.array_equal(started, returned) == held
+    (first_counts, first_alternates), *retries = recording.calls
+    assert np.all(first_counts == 1) and not first_alternates
+    assert retries and retries[0][0].sum() > len(first_counts)
+    assert all(alternates == (alternate_from > 0) for _, alternates in retries)

@@ -121,11 +121,11 @@ class SolverSettings:
     # median ratio 0.94) but ran one of them to the iteration cap outside a position range, where the dense one
     # converged (its convexification, not the band: bench/RESULTS.md, session 20)
     banded_from: int = 201
-    # The planner's retries on more spans, after a one-span plan left a position range, keep the positions of the
-    # knots between waypoints where they start (`SqpSolver.solve`'s `hold_positions`) on splines of at least this
-    # many spans; 0: never. Free, those positions take the sparse QP there (more than `condense_free_below`
-    # independent variables). See bench/RESULTS.md, session 21, for what holding them costs and saves
-    hold_positions_from: int = 201
+    # The planner's retries on more spans, after a one-span plan left a position range, refine the positions of the
+    # knots between waypoints by alternation (`SqpSolver.solve`'s `alternate`) on splines of at least this many
+    # spans; 0: never. As QP variables those positions take the sparse QP there (more than `condense_free_below`
+    # independent variables): 2.5–6× the time, for plans 0.01–1.5 % lower (bench/RESULTS.md, session 21)
+    alternate_from: int = 201
     # The line search may extend a full step up to this multiple, where the exact Hessian puts the minimum along the
     # step beyond it (`_longer_step`; 1: never)
     longest_step: float = 4.0
@@ -346,22 +346,31 @@ class SqpSolver:
         knot_positions: np.ndarray,
         spans_per_interval: np.ndarray,
         deadline: float | None = None,
-        hold_positions: bool = False,
+        alternate: bool = False,
     ) -> SqpOutcome:
         """Refine the trajectory through `knot_positions` (S + 1, K) [rad] at `spans` (S,) [s], with
         `spans_per_interval` (I − 1,) of the spans in each waypoint interval (the waypoints are the positions at
         `spline.waypoint_knots` of it). deadline: time.monotonic() [s] after which the best iterate so far is
-        returned (status "deadline"). `hold_positions`: every knot's position stays as given, the knots between
-        waypoints as if they were waypoints (only the spans and the knot states move: the one-span engine, dense
-        or banded). A solve that stops unconverged outside a limit returns the best iterate that was inside every
-        limit, where there was one."""
-        start = time.perf_counter()
-        scaling = _Scaling.of(problem)
+        returned (status "deadline"). A solve that stops unconverged outside a limit returns the best iterate that
+        was inside every limit, where there was one. `alternate`: the positions of the knots between waypoints
+        are no QP variables but refined by alternation (`_alternated`)."""
         counts = np.asarray(spans_per_interval, dtype=np.int64)
         if counts.sum() != len(spans):
             raise ValueError(f"{len(spans)} spans for {counts.sum()} spans per interval in all")
-        layout = _Layout.create(problem.dof, np.ones_like(spans, dtype=np.int64) if hold_positions else counts)
-        current = _project(scaling, np.maximum(np.asarray(spans, float), MIN_SPAN_S), np.asarray(knot_positions, float))
+        layout = _Layout.create(problem.dof, counts)
+        spans, knot_positions = np.asarray(spans, dtype=float), np.asarray(knot_positions, dtype=float)
+        if alternate and layout.free_knots.size:
+            return self._alternated(problem, spans, knot_positions, layout, deadline)
+        return self._solved(problem, spans, knot_positions, layout, deadline)
+
+    def _solved(
+        self, problem: PlanProblem, spans: np.ndarray, knot_positions: np.ndarray, layout: _Layout,
+        deadline: float | None,
+    ) -> SqpOutcome:
+        """`solve` on `layout` (every knot position its `free_knots` do not name is held)."""
+        start = time.perf_counter()
+        scaling = _Scaling.of(problem)
+        current = _project(scaling, np.maximum(spans, MIN_SPAN_S), knot_positions)
         inside = current if _inside(current) else None  # the best iterate inside every limit so far
         multipliers: np.ndarray | None = None
         penalty = 1.0
@@ -425,6 +434,116 @@ class SqpSolver:
                 else np.abs(multipliers[:, :, _POSITION_HULL_ROWS]).sum(axis=2)
             ),
         )
+
+
+    def _alternated(
+        self, problem: PlanProblem, spans: np.ndarray, knot_positions: np.ndarray, layout: _Layout,
+        deadline: float | None,
+    ) -> SqpOutcome:
+        """`solve` with the knots between waypoints (`layout.free_knots`) refined by alternation: the spline is
+        solved with every knot held (the one-span engine: dense or banded, whatever the free knots' count), then,
+        round by round, those knots move to the least jerk that keeps every limit at the spans reached
+        (`_least_jerk_positions`) and the spline is solved again from there, held. A round is kept where it ends
+        inside every limit and lower; the first to gain less than `_ALTERNATION_GAIN` (relative) is the last
+        ("stalled"). Never "converged": the positions' optimality is not proven."""
+        start = time.perf_counter()
+        scaling = _Scaling.of(problem)
+        held = _Layout.create(problem.dof, np.ones(len(spans), dtype=np.int64))
+        outcome = self._solved(problem, spans, knot_positions, held, deadline)
+        iterations, status = outcome.iterations, outcome.return_status
+        best = _project(scaling, outcome.spans, outcome.knot_positions)
+        for _ in range(_ALTERNATION_ROUNDS if _inside(best) else 0):
+            if deadline is not None and time.monotonic() > deadline:
+                status = SolverStatus.DEADLINE
+                break
+            moved = _least_jerk_positions(scaling, best, layout.free_knots)
+            again = self._solved(problem, best.spans, moved, held, deadline)
+            iterations += again.iterations
+            reached = _project(scaling, again.spans, again.knot_positions)
+            if not (_inside(reached) and reached.objective < best.objective):
+                status = SolverStatus.STALLED
+                break
+            gain = 1.0 - reached.objective / best.objective
+            outcome, best, status = again, reached, again.return_status
+            if gain < _ALTERNATION_GAIN:
+                status = SolverStatus.STALLED
+                break
+        else:
+            if _inside(best):
+                status = SolverStatus.MAX_ITERATIONS
+        return SqpOutcome(
+            spans=outcome.spans,
+            knot_positions=outcome.knot_positions,
+            converged=False,
+            iterations=iterations,
+            return_status=status,
+            solve_ms=(time.perf_counter() - start) * 1e3,
+            position_multipliers=outcome.position_multipliers,
+        )
+
+
+# Alternation (`SqpSolver._alternated`): rounds at most, and the relative gain below which a round is the last. On
+# tool paths of 200–1,000 waypoints the first round gained 0.03–2.3 %, the third 0.06–0.08 % (bench/RESULTS.md,
+# session 21)
+_ALTERNATION_ROUNDS = 8
+_ALTERNATION_GAIN = 1e-3
+_POSITION_WINDOW = 240  # free knots one least-jerk QP moves together; more are moved a window at a time
+
+
+def _least_jerk_positions(scaling: _Scaling, iterate: _Iterate, free_knots: np.ndarray) -> np.ndarray:
+    """Knot positions (S + 1, K) [rad]: `iterate`'s, with those at `free_knots` (F,) moved (by at most
+    `MAX_POSITION_STEP`) to each joint's least jerk energy that keeps every limit at the iterate's spans. At fixed
+    spans the knot velocities and accelerations are linear in the positions (the continuity equations), and so is
+    every hull row and knot-state bound, while a joint's energy is quadratic in them: one convex QP per joint
+    (DAQP), exact. Least energy at a fixed duration is the least RMS jerk J; the time T is left to the next solve.
+    More than `_POSITION_WINDOW` free knots are moved a window at a time, the others held."""
+    positions = iterate.positions.copy()
+    for first in range(0, free_knots.size, _POSITION_WINDOW):
+        window = free_knots[first : first + _POSITION_WINDOW]
+        current = iterate if first == 0 else _project(scaling, iterate.spans, positions)
+        positions[window] += _least_jerk_step(scaling, current, window)
+    return positions
+
+
+def _least_jerk_step(scaling: _Scaling, iterate: _Iterate, free_knots: np.ndarray) -> np.ndarray:
+    """`_least_jerk_positions`' step (F, K) [rad] of the positions at `free_knots` (F,), the others held; a joint
+    whose QP fails keeps its positions."""
+    spans, n_spans, dof, n_free = iterate.spans, iterate.spans.size, iterate.positions.shape[1], free_knots.size
+    terms = iterate.terms
+    response = np.zeros((2, n_spans + 1, n_free))  # the knot velocities' and accelerations' response to each
+    zero_ends = np.zeros((2, dof))
+    for first in range(0, n_free, dof):  # one banded solve moves `dof` free knots at once, one in each joint
+        batch = np.arange(first, min(first + dof, n_free))
+        unit = np.zeros((n_spans + 1, dof))
+        unit[free_knots[batch], np.arange(batch.size)] = 1.0
+        velocities, accelerations = kernel.knot_derivatives(spans, unit, zero_ends, zero_ends)
+        response[0][:, batch], response[1][:, batch] = velocities[:, : batch.size], accelerations[:, : batch.size]
+    moved = np.zeros((n_spans + 1, n_free))
+    moved[free_knots, np.arange(n_free)] = 1.0
+    local = np.stack([moved[:-1], response[0, :-1], response[1, :-1], moved[1:], response[0, 1:], response[1, 1:]], 1)
+    flat = local.reshape(-1, n_free)
+    hessian = flat.T @ (terms.energy_dd_state @ local).reshape(-1, n_free)  # (F, F), the same for every joint
+    scale = 1.0 / max(float(np.max(np.diagonal(hessian))), 1e-300)
+    hessian = hessian * scale + 1e-9 * np.eye(n_free)
+    hull_rows = terms.d_state[:, kernel.HULL_ROWS] @ local  # (S, R_hull, F)
+    step = np.zeros((n_free, dof))
+    for k in range(dof):
+        exists = scaling.row_exists[k]
+        rows = np.concatenate([
+            (hull_rows[:, exists] * scaling.row_scale[k, exists][None, :, None]).reshape(-1, n_free),
+            response[0, 1:-1] / scaling.velocity[k], response[1, 1:-1] / scaling.acceleration[k],
+        ])
+        values = np.concatenate([iterate.hull[:, k, exists].ravel(), iterate.knot_ratios[1:-1, k].T.ravel()])
+        reachable = np.abs(values) + MAX_POSITION_STEP * np.abs(rows).sum(axis=1) > _BOUND  # others cannot bind
+        rows, values = rows[reachable], values[reachable]
+        cost = scale * (flat.T @ terms.energy_d_state[:, k].ravel())
+        box = np.full(n_free, MAX_POSITION_STEP)
+        upper = np.maximum(np.concatenate([box, _BOUND - values]), 0.0)
+        lower = np.minimum(np.concatenate([-box, -_BOUND - values]), 0.0)
+        solved = _dense_qp(hessian, cost, rows, upper, lower)
+        if solved is not None:
+            step[:, k] = solved[0]
+    return step
 
 
 _POSITION_HULL_ROWS = np.flatnonzero(kernel.ROW_LIMIT == 0)  # the kernel rows bounded by a position range
