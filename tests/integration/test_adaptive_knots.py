@@ -5,6 +5,7 @@ that splits only the intervals where one span per interval left a position range
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import numpy as np
 import pytest
@@ -213,6 +214,14 @@ def test_alternation_is_no_worse_than_holding_the_knots(gen3: RobotProfile, solv
     assert np.array_equal(alternated.knot_positions[at_waypoint], problem.waypoints)
     assert not alternated.converged
     assert alternated.iterations > held.iterations
+
+
+def test_alternation_honours_the_deadline(gen3: RobotProfile, solver: SqpSolver) -> None:
+    """A deadline already past: no iteration and no round; the start comes back, marked "deadline"."""
+    problem, spans, positions, counts = _leaving_path(gen3)
+    outcome = solver.solve(problem, spans, positions, counts, deadline=time.monotonic() - 1.0, alternate=True)
+    assert outcome.return_status == sqp.SolverStatus.DEADLINE and outcome.iterations == 0
+    assert np.array_equal(outcome.knot_positions, positions)
 
 
 class _RecordingSolver(SqpSolver):

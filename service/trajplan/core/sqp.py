@@ -444,8 +444,8 @@ class SqpSolver:
         solved with every knot held (the one-span engine: dense or banded, whatever the free knots' count), then,
         round by round, those knots move to the least jerk that keeps every limit at the spans reached
         (`_least_jerk_positions`) and the spline is solved again from there, held. A round is kept where it ends
-        inside every limit and lower; the first to gain less than `_ALTERNATION_GAIN` (relative) is the last
-        ("stalled"). Never "converged": the positions' optimality is not proven."""
+        inside every limit and lower; none is solved where the move alone gains less than `_ALTERNATION_GAIN`
+        (relative; "stalled"). Never "converged": the positions' optimality is not proven."""
         start = time.perf_counter()
         scaling = _Scaling.of(problem)
         held = _Layout.create(problem.dof, np.ones(len(spans), dtype=np.int64))
@@ -457,17 +457,16 @@ class SqpSolver:
                 status = SolverStatus.DEADLINE
                 break
             moved = _least_jerk_positions(scaling, best, layout.free_knots)
+            if _project(scaling, best.spans, moved).objective > best.objective * (1.0 - _ALTERNATION_GAIN):
+                status = SolverStatus.STALLED
+                break
             again = self._solved(problem, best.spans, moved, held, deadline)
             iterations += again.iterations
             reached = _project(scaling, again.spans, again.knot_positions)
             if not (_inside(reached) and reached.objective < best.objective):
                 status = SolverStatus.STALLED
                 break
-            gain = 1.0 - reached.objective / best.objective
             outcome, best, status = again, reached, again.return_status
-            if gain < _ALTERNATION_GAIN:
-                status = SolverStatus.STALLED
-                break
         else:
             if _inside(best):
                 status = SolverStatus.MAX_ITERATIONS
@@ -482,9 +481,10 @@ class SqpSolver:
         )
 
 
-# Alternation (`SqpSolver._alternated`): rounds at most, and the relative gain below which a round is the last. On
-# tool paths of 200–1,000 waypoints the first round gained 0.03–2.3 %, the third 0.06–0.08 % (bench/RESULTS.md,
-# session 21)
+# Alternation (`SqpSolver._alternated`): rounds at most, and the relative gain of the least-jerk move alone below
+# which no solve follows it. On tool paths of 200–1,000 waypoints a first round gained 0.03–2.3 % in all, a second
+# 0.06–0.24 %, each costing a solve of 0.1–4 s; the move alone gained 0.2–0.7 % in a first round, 0.03–0.1 % in a
+# second (bench/RESULTS.md, session 21)
 _ALTERNATION_ROUNDS = 8
 _ALTERNATION_GAIN = 1e-3
 _POSITION_WINDOW = 240  # free knots one least-jerk QP moves together; more are moved a window at a time
@@ -522,21 +522,29 @@ def _least_jerk_step(scaling: _Scaling, iterate: _Iterate, free_knots: np.ndarra
     moved[free_knots, np.arange(n_free)] = 1.0
     local = np.stack([moved[:-1], response[0, :-1], response[1, :-1], moved[1:], response[0, 1:], response[1, 1:]], 1)
     flat = local.reshape(-1, n_free)
-    hessian = flat.T @ (terms.energy_dd_state @ local).reshape(-1, n_free)  # (F, F), the same for every joint
+    # a free knot's reach decays by about 0.44 a knot: its far entries are rounding, and sparse the product is cheap
+    flat_sparse = sp.csr_matrix(np.where(np.abs(flat) > 1e-14 * np.abs(flat).max(axis=0), flat, 0.0))
+    hessian = np.asarray(flat_sparse.T @ (terms.energy_dd_state @ local).reshape(-1, n_free))  # (F, F), every joint
     scale = 1.0 / max(float(np.max(np.diagonal(hessian))), 1e-300)
     hessian = hessian * scale + 1e-9 * np.eye(n_free)
-    hull_rows = terms.d_state[:, kernel.HULL_ROWS] @ local  # (S, R_hull, F)
+    hull_rows = terms.d_state[:, kernel.HULL_ROWS] @ local  # (S, R_hull, F) before each joint's row scale
+    knot_rows = response[:, 1:-1]  # (2, S − 1, F) before each joint's limits
+    # how far each row can move within the box, per unit of its scale: a row that cannot reach its bound is left out
+    hull_reach = MAX_POSITION_STEP * np.abs(hull_rows).sum(axis=2)
+    knot_reach = MAX_POSITION_STEP * np.abs(knot_rows).sum(axis=2)
     step = np.zeros((n_free, dof))
     for k in range(dof):
-        exists = scaling.row_exists[k]
+        row_scale = scaling.row_scale[k]
+        hull = iterate.hull[:, k]
+        span, row = np.nonzero(scaling.row_exists[k] & (np.abs(hull) + hull_reach * row_scale > _BOUND))
+        knot_limits = np.array([scaling.velocity[k], scaling.acceleration[k]])[:, None]
+        knot_values = iterate.knot_ratios[1:-1, k].T  # (2, S − 1)
+        kind, knot = np.nonzero(np.abs(knot_values) + knot_reach / knot_limits > _BOUND)
         rows = np.concatenate([
-            (hull_rows[:, exists] * scaling.row_scale[k, exists][None, :, None]).reshape(-1, n_free),
-            response[0, 1:-1] / scaling.velocity[k], response[1, 1:-1] / scaling.acceleration[k],
+            hull_rows[span, row] * row_scale[row][:, None], knot_rows[kind, knot] / knot_limits[kind],
         ])
-        values = np.concatenate([iterate.hull[:, k, exists].ravel(), iterate.knot_ratios[1:-1, k].T.ravel()])
-        reachable = np.abs(values) + MAX_POSITION_STEP * np.abs(rows).sum(axis=1) > _BOUND  # others cannot bind
-        rows, values = rows[reachable], values[reachable]
-        cost = scale * (flat.T @ terms.energy_d_state[:, k].ravel())
+        values = np.concatenate([hull[span, row], knot_values[kind, knot]])
+        cost = scale * (flat_sparse.T @ terms.energy_d_state[:, k].ravel())
         box = np.full(n_free, MAX_POSITION_STEP)
         upper = np.maximum(np.concatenate([box, _BOUND - values]), 0.0)
         lower = np.minimum(np.concatenate([-box, -_BOUND - values]), 0.0)
