@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import StrEnum
 
 import daqp
@@ -470,14 +470,9 @@ class SqpSolver:
         else:
             if _inside(best):
                 status = SolverStatus.MAX_ITERATIONS
-        return SqpOutcome(
-            spans=outcome.spans,
-            knot_positions=outcome.knot_positions,
-            converged=False,
-            iterations=iterations,
-            return_status=status,
+        return replace(
+            outcome, converged=False, iterations=iterations, return_status=status,
             solve_ms=(time.perf_counter() - start) * 1e3,
-            position_multipliers=outcome.position_multipliers,
         )
 
 
