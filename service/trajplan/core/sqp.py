@@ -124,7 +124,8 @@ class SolverSettings:
     # The planner's retries on more spans, after a one-span plan left a position range, refine the positions of the
     # knots between waypoints by alternation (`SqpSolver.solve`'s `alternate`) on splines of at least this many
     # spans; 0: never. As QP variables those positions take the sparse QP there (more than `condense_free_below`
-    # independent variables): 2.5–6× the time, for plans 0.01–1.5 % lower (bench/RESULTS.md, session 21)
+    # independent variables): on seeded tool paths of 200–1,000 waypoints 1.7–6.9× the time, for plans 0.04–1.9 %
+    # lower (bench/RESULTS.md, session 21)
     alternate_from: int = 201
     # The line search may extend a full step up to this multiple, where the exact Hessian puts the minimum along the
     # step beyond it (`_longer_step`; 1: never)
@@ -435,7 +436,6 @@ class SqpSolver:
             ),
         )
 
-
     def _alternated(
         self, problem: PlanProblem, spans: np.ndarray, knot_positions: np.ndarray, layout: _Layout,
         deadline: float | None,
@@ -478,8 +478,8 @@ class SqpSolver:
 
 # Alternation (`SqpSolver._alternated`): rounds at most, and the relative gain of the least-jerk move alone below
 # which no solve follows it. On tool paths of 200–1,000 waypoints a first round gained 0.03–2.3 % in all, a second
-# 0.06–0.24 %, each costing a solve of 0.1–4 s; the move alone gained 0.2–0.7 % in a first round, 0.03–0.1 % in a
-# second (bench/RESULTS.md, session 21)
+# 0.05–0.24 %, each costing a solve of 0.1–4 s; the move alone gained 0.02–0.72 % in a first round, 0.026–0.095 % in
+# a second (bench/RESULTS.md, session 21)
 _ALTERNATION_ROUNDS = 8
 _ALTERNATION_GAIN = 1e-3
 _POSITION_WINDOW = 240  # free knots one least-jerk QP moves together; more are moved a window at a time
@@ -521,7 +521,7 @@ def _least_jerk_step(scaling: _Scaling, iterate: _Iterate, free_knots: np.ndarra
     flat_sparse = sp.csr_matrix(np.where(np.abs(flat) > 1e-14 * np.abs(flat).max(axis=0), flat, 0.0))
     hessian = np.asarray(flat_sparse.T @ (terms.energy_dd_state @ local).reshape(-1, n_free))  # (F, F), every joint
     scale = 1.0 / max(float(np.max(np.diagonal(hessian))), 1e-300)
-    hessian = hessian * scale + 1e-9 * np.eye(n_free)
+    hessian = hessian * scale + 1e-9 * np.eye(n_free)  # DAQP factors it: a ridge keeps it definite
     hull_rows = terms.d_state[:, kernel.HULL_ROWS] @ local  # (S, R_hull, F) before each joint's row scale
     knot_rows = response[:, 1:-1]  # (2, S − 1, F) before each joint's limits
     # how far each row can move within the box, per unit of its scale: a row that cannot reach its bound is left out
