@@ -251,3 +251,19 @@ def test_a_retry_on_enough_spans_alternates(gen3: RobotProfile, alternate_from: 
     assert np.all(first_counts == 1) and not first_alternates
     assert retries and retries[0][0].sum() > len(first_counts)
     assert all(alternates == (alternate_from > 0) for _, alternates in retries)
+
+
+def test_a_200_waypoint_retry_alternates_by_default(gen3: RobotProfile) -> None:
+    """A seeded 200-waypoint tool path whose one-span plan leaves a range (`bench/core_solve.py`'s case 16): its
+    retry has more than 200 spans, so by default it alternates, and the plan passes the independent evaluator."""
+    rng = np.random.default_rng(200)
+    for _ in range(17):
+        waypoints = tool_path(gen3, rng, 200)[0]
+        jerk_weight = float(rng.uniform(0, 0.95))
+    recording = _RecordingSolver(sqp.SolverSettings())
+    result = plan(PlanProblem.create(gen3, waypoints, jerk_weight), recording)
+    check_response(result.to_dict(), waypoints, gen3, jerk_weight)
+    (first_counts, _), *retries = recording.calls
+    assert np.all(first_counts == 1) and retries
+    assert all(counts.sum() >= 201 and alternates for counts, alternates in retries)
+    assert len(result.knots) == retries[0][0].sum() + 2 * 5 + 1  # the retry's plan (clamped quintic knots)
