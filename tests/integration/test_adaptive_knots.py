@@ -253,6 +253,16 @@ def test_a_retry_on_enough_spans_alternates(gen3: RobotProfile, alternate_from: 
     assert all(alternates == (alternate_from > 0) for _, alternates in retries)
 
 
+def test_explicit_knots_on_enough_spans_alternate(gen3: RobotProfile) -> None:
+    """`knots_per_interval` 2 on a 12-waypoint path with `alternate_from=2`: the one solve alternates, and the plan
+    passes the independent evaluator."""
+    problem, _, _, _ = _leaving_path(gen3)
+    recording = _RecordingSolver(sqp.SolverSettings(alternate_from=2))
+    result = plan(problem, recording, knots_per_interval=2)
+    check_response(result.to_dict(), problem.waypoints, gen3, problem.jerk_weight)
+    assert [(counts.tolist(), alternates) for counts, alternates in recording.calls] == [([2] * 11, True)]
+
+
 def test_a_200_waypoint_retry_alternates_by_default(gen3: RobotProfile) -> None:
     """A seeded 200-waypoint tool path whose one-span plan leaves a range (`bench/core_solve.py`'s case 16): its
     retry has more than 200 spans, so by default it alternates, and the plan passes the independent evaluator."""

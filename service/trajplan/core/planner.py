@@ -226,8 +226,8 @@ def _refine(
     trajectory keeps every limit, with the spans `_next_spans_per_interval` adds (a retry starts with its inner
     knots pulled inside the position ranges); once one keeps them, with `split_pressed`, once more from it with the
     spans `_pressed_spans_per_interval` adds where it presses a position range. On splines of at least
-    `alternate_from` spans, a retry after a range was left refines its knots between waypoints by alternation (as
-    QP variables, their positions would take the sparse QP). A solve replaces the best when it
+    `alternate_from` spans, the knots between waypoints are refined by alternation (as QP variables, their
+    positions would take the sparse QP), but for the pressed retry's. A solve replaces the best when it
     converged, is no worse, or the best breaks a limit (the start's trajectory is built only for that comparison);
     the pressed retry's only when it is lower.
     Raises DeadlineExceeded (the deadline stopped it first) or InfeasibleProblem when none keeps the limits."""
@@ -246,7 +246,7 @@ def _refine(
         else:
             knot_times, positions = refined_knots(start.evaluation, problem.waypoints, counts)
             positions = _inside_ranges(problem, positions, counts)
-            alternate = knots_per_interval is None and 0 < solver.settings.alternate_from <= counts.sum()
+            alternate = 0 < solver.settings.alternate_from <= counts.sum()
         outcome = solver.solve(problem, np.diff(knot_times), positions, counts, deadline, alternate=alternate)
         iterations, sqp_ms = iterations + outcome.iterations, sqp_ms + outcome.solve_ms
         reached = evaluate_knots(problem, times_from_intervals(outcome.spans), outcome.knot_positions, counts)

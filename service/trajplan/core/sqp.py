@@ -121,11 +121,13 @@ class SolverSettings:
     # median ratio 0.94) but ran one of them to the iteration cap outside a position range, where the dense one
     # converged (its convexification, not the band: bench/RESULTS.md, session 20)
     banded_from: int = 201
-    # The planner's retries on more spans, after a one-span plan left a position range, refine the positions of the
-    # knots between waypoints by alternation (`SqpSolver.solve`'s `alternate`) on splines of at least this many
-    # spans; 0: never. As QP variables those positions take the sparse QP there (more than `condense_free_below`
-    # independent variables): on seeded tool paths of 200–1,000 waypoints 1.7–6.9× the time, for plans 0.04–1.9 %
-    # lower (bench/RESULTS.md, session 21)
+    # On splines of at least this many spans the planner refines the positions of the knots between waypoints by
+    # alternation (`SqpSolver.solve`'s `alternate`): its retries after a one-span plan left a position range, and
+    # an explicit `knots_per_interval` (not the pressed split's retry); 0: never. As QP variables those positions
+    # take the sparse QP there (more than `condense_free_below` independent variables). Seeded tool paths
+    # (bench/RESULTS.md, session 21): retries at 200–1,000 waypoints 1.7–6.9× faster, plans 0.04–1.9 % higher; 60
+    # waypoints at 4 knots an interval 4.7–10.8 % lower in 0.42–10.6× less time, 120 at 2 6.6–15× faster, from 2.1 %
+    # lower to 2.5 % higher (the sparse QP mostly stopped at its iteration cap)
     alternate_from: int = 201
     # The line search may extend a full step up to this multiple, where the exact Hessian puts the minimum along the
     # step beyond it (`_longer_step`; 1: never)
