@@ -126,8 +126,8 @@ class SolverSettings:
     # an explicit `knots_per_interval` (not the pressed split's retry); 0: never. As QP variables those positions
     # take the sparse QP there (more than `condense_free_below` independent variables). Seeded tool paths
     # (bench/RESULTS.md, session 21): retries at 200–1,000 waypoints 1.7–6.9× faster, plans 0.04–1.9 % higher; 60
-    # waypoints at 4 knots an interval 4.7–10.8 % lower in 0.42–10.6× less time, 120 at 2 6.6–15× faster, from 2.1 %
-    # lower to 2.5 % higher (the sparse QP mostly stopped at its iteration cap)
+    # waypoints at 4 knots an interval 4.7–10.8 % lower (0.40–0.76 s against 0.31–5.63 s), 120 at 2 6.6–15× faster,
+    # from 2.1 % lower to 2.5 % higher (the sparse QP mostly stopped at its iteration cap)
     alternate_from: int = 201
     # The line search may extend a full step up to this multiple, where the exact Hessian puts the minimum along the
     # step beyond it (`_longer_step`; 1: never)
