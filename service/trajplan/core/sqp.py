@@ -505,16 +505,9 @@ def _least_jerk_positions(scaling: _Scaling, iterate: _Iterate, free_knots: np.n
 def _least_jerk_step(scaling: _Scaling, iterate: _Iterate, free_knots: np.ndarray) -> np.ndarray:
     """`_least_jerk_positions`' step (F, K) [rad] of the positions at `free_knots` (F,), the others held; a joint
     whose QP fails keeps its positions."""
-    spans, n_spans, dof, n_free = iterate.spans, iterate.spans.size, iterate.positions.shape[1], free_knots.size
+    n_spans, dof, n_free = iterate.spans.size, iterate.positions.shape[1], free_knots.size
     terms = iterate.terms
-    response = np.zeros((2, n_spans + 1, n_free))  # the knot velocities' and accelerations' response to each
-    zero_ends = np.zeros((2, dof))
-    for first in range(0, n_free, dof):  # one banded solve moves `dof` free knots at once, one in each joint
-        batch = np.arange(first, min(first + dof, n_free))
-        unit = np.zeros((n_spans + 1, dof))
-        unit[free_knots[batch], np.arange(batch.size)] = 1.0
-        velocities, accelerations = kernel.knot_derivatives(spans, unit, zero_ends, zero_ends)
-        response[0][:, batch], response[1][:, batch] = velocities[:, : batch.size], accelerations[:, : batch.size]
+    response = _knot_state_response(iterate.spans, free_knots, dof)
     moved = np.zeros((n_spans + 1, n_free))
     moved[free_knots, np.arange(n_free)] = 1.0
     local = np.stack([moved[:-1], response[0, :-1], response[1, :-1], moved[1:], response[0, 1:], response[1, 1:]], 1)
@@ -549,6 +542,22 @@ def _least_jerk_step(scaling: _Scaling, iterate: _Iterate, free_knots: np.ndarra
         if solved is not None:
             step[:, k] = solved[0]
     return step
+
+
+def _knot_state_response(spans: np.ndarray, free_knots: np.ndarray, dof: int) -> np.ndarray:
+    """(2, S + 1, F): every knot's velocity and acceleration per unit position at each of `free_knots` (F,), the
+    ends held (the interpolation's continuity solve, `kernel.knot_derivatives`, is the same for every joint: one
+    solve moves `dof` free knots at once, one in each joint's column)."""
+    n_free = free_knots.size
+    response = np.zeros((2, spans.size + 1, n_free))
+    zero_ends = np.zeros((2, dof))
+    for first in range(0, n_free, dof):
+        batch = np.arange(first, min(first + dof, n_free))
+        unit = np.zeros((spans.size + 1, dof))
+        unit[free_knots[batch], np.arange(batch.size)] = 1.0
+        velocities, accelerations = kernel.knot_derivatives(spans, unit, zero_ends, zero_ends)
+        response[0][:, batch], response[1][:, batch] = velocities[:, : batch.size], accelerations[:, : batch.size]
+    return response
 
 
 _POSITION_HULL_ROWS = np.flatnonzero(kernel.ROW_LIMIT == 0)  # the kernel rows bounded by a position range
