@@ -1,12 +1,16 @@
 """The condensed QP's lazy rows (`sqp._dense_qp`) give DAQP's answer on every row at once: the same solution and
 multipliers, on seeded QPs whose active rows start far from their bounds, near them, or both; and a re-solve that
-starts from the last QP's active set gives the fresh QP's step."""
+starts from the last QP's active set gives the fresh QP's step; rows left out that the step's linearisation keeps
+inside (`sqp._linearly_kept`, computed as the derivative along the step) leave that step as it is."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import daqp
 import numpy as np
 import pytest
+from trajplan.core import span_kernel as kernel
 from trajplan.core import sqp
 from trajplan.core.paths import random_walk
 from trajplan.core.problem import PlanProblem
@@ -99,3 +103,66 @@ def test_a_re_solve_with_rows_added_gives_the_fresh_qps_step(
     np.testing.assert_allclose(again.x, fresh.x, atol=1e-8)
     assert again.model_change == pytest.approx(fresh.model_change, rel=1e-9, abs=1e-12)
     assert np.array_equal(again.screened, fresh.screened)
+
+
+def _first_step(n_waypoints: int, knots_per_interval: int, seed: int):
+    """A seeded random-walk problem, an iterate on random spans and the first screened QP's step around it."""
+    profile = load_profile("kinova_gen3_6dof")
+    rng = np.random.default_rng(seed)
+    problem = PlanProblem.create(profile, random_walk(profile, n_waypoints, rng), 0.3)
+    n_spans = knots_per_interval * (n_waypoints - 1)
+    positions = np.repeat(problem.waypoints, knots_per_interval, axis=0)[: n_spans + 1].copy()
+    scaling = sqp._Scaling(problem)
+    layout = sqp._Layout.create(problem.dof, np.full(n_waypoints - 1, knots_per_interval))
+    current = sqp._project(scaling, rng.uniform(0.2, 0.6, n_spans), positions)
+    step = sqp._solve_qp(scaling, layout, current, None, sqp.SolverSettings())
+    assert step is not None
+    return rng, scaling, layout, current, step
+
+
+@pytest.mark.parametrize(("n_waypoints", "seed"), [(12, 0), (24, 1), (40, 2)])
+def test_the_rows_linearisation_is_the_derivative_along_the_step(n_waypoints: int, seed: int) -> None:
+    """`sqp._linearised_rows` at a small fraction of the step (linear in it) agrees with the rows of the iterate
+    projected there (finite differences), for every hull row and inner knot state."""
+    _, scaling, layout, current, step = _first_step(n_waypoints, 1, seed)
+    every_row = scaling.row_exists[None].repeat(layout.n_spans, axis=0)
+    every_row[1:, :, kernel._FIRST_JERK_HULL_ROW] = False  # the left span's last jerk row (the iterate holds 0 there)
+    every_knot = np.ones((layout.n_spans + 1, layout.dof, 2), dtype=bool)
+    hull, knots = sqp._linearised_rows(scaling, layout, current, step, every_row, every_knot)
+    alpha = 1e-6
+    moved = sqp._project(scaling, *sqp._stepped(layout, current, step, alpha))
+    s_idx, k_idx, r_idx = np.nonzero(every_row)
+    want_hull = (moved.hull - current.hull)[s_idx, k_idx, r_idx] / alpha
+    have_hull = (hull - current.hull[s_idx, k_idx, r_idx])
+    np.testing.assert_allclose(have_hull, want_hull, atol=1e-4 * np.abs(want_hull).max())
+    inner = current.knot_ratios[1:-1].transpose(2, 0, 1).ravel()
+    want_knots = (moved.knot_ratios[1:-1].transpose(2, 0, 1).ravel() - inner) / alpha
+    np.testing.assert_allclose(knots - inner, want_knots, atol=1e-4 * np.abs(want_knots).max())
+
+
+@pytest.mark.parametrize(("n_waypoints", "knots_per_interval", "seed"), [(12, 1, 0), (24, 1, 1), (40, 1, 2), (8, 2, 3)])
+def test_rows_kept_by_the_linearisation_leave_the_step_as_it_is(
+    n_waypoints: int, knots_per_interval: int, seed: int
+) -> None:
+    """Rows the QP left out whose linearisation holds at its step (`sqp._linearly_kept`): the QP holding them
+    takes the same step, so `_screened_step` need not solve it again. Rows it breaks are not kept."""
+    rng, scaling, layout, current, step = _first_step(n_waypoints, knots_per_interval, seed)
+    left_out = ~step.screened & scaling.row_exists[None]
+    no_knots = np.zeros_like(step.knots_screened)
+    hull, _ = sqp._linearised_rows(scaling, layout, current, step, left_out, no_knots)
+    inside = np.zeros_like(left_out)
+    inside[tuple(np.argwhere(left_out)[np.abs(hull) <= sqp._BOUND].T)] = True
+    chosen = np.zeros_like(left_out)
+    picks = np.argwhere(inside)
+    for s, k, r in picks[rng.choice(len(picks), size=min(20, len(picks)), replace=False)]:
+        chosen[s, k, r] = True
+    assert chosen.any()
+    assert sqp._linearly_kept(scaling, layout, current, step, chosen, no_knots)
+    again = sqp._solve_qp(scaling, layout, current, None, sqp.SolverSettings(), (chosen, no_knots))
+    assert again is not None
+    np.testing.assert_allclose(again.x, step.x, atol=1e-7)
+    # the same rows against a step that moves them further: the longest multiple the linearisation cannot keep
+    values = hull[chosen[left_out]]
+    slopes = values - current.hull[chosen]
+    longer = dataclasses.replace(step, x=step.x * 4.0 / np.abs(slopes).max())
+    assert not sqp._linearly_kept(scaling, layout, current, longer, chosen, no_knots)
