@@ -247,9 +247,10 @@ def test_the_banded_engine_plans_what_the_dense_one_plans(seed: int) -> None:
     assert banded.objective == pytest.approx(dense.objective, rel=2e-5)
 
 
-def test_a_long_path_is_planned_by_the_banded_qp_by_default(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Above 200 spans a one-span spline takes the banded QP (no dense or sparse one), and its plan converges and
-    passes the planner's independent check."""
+@pytest.mark.parametrize("n_waypoints", [160, 240])
+def test_a_long_path_is_planned_by_the_banded_qp_by_default(monkeypatch: pytest.MonkeyPatch, n_waypoints: int) -> None:
+    """From `banded_from` (150) spans a one-span spline takes the banded QP (no dense or sparse one), and its plan
+    converges and passes the planner's independent check."""
     from trajplan.core.planner import plan
 
     calls = {"banded": 0, "other": 0}
@@ -265,7 +266,7 @@ def test_a_long_path_is_planned_by_the_banded_qp_by_default(monkeypatch: pytest.
     monkeypatch.setattr(sqp, "_banded_step", counted("banded", banded))
     monkeypatch.setattr(sqp, "_condensed_step", counted("other", dense))
     monkeypatch.setattr(sqp, "_sparse_step", counted("other", sparse))
-    t = np.linspace(0.0, 1.0, 240)
+    t = np.linspace(0.0, 1.0, n_waypoints)
     waypoints = np.stack([0.8 * np.sin(2 * np.pi * (t + 0.1 * k)) for k in range(6)], axis=1)
     problem = PlanProblem.create(load_profile("kinova_gen3_6dof"), waypoints, 0.5)
     result = plan(problem, sqp.SqpSolver(), knots_per_interval=1)

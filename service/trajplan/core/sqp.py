@@ -115,12 +115,15 @@ class SolverSettings:
     # had planned some of them 2–20 % lower (bench/RESULTS.md, session 14; `bench/early_stop.py --stop hessian`)
     reduced_hessian_up_to: int = 0
     # Splines of one span per waypoint interval with at least this many spans take the banded condensed QP
-    # (`_banded_step`) instead of the sparse one; 0: never. The 1,000-waypoint path of `bench/long_path.py`: 19 SQP
-    # iterations to convergence in 1.2 s, where the sparse QP ran its 60 in 14.5 s; 400-waypoint tool paths: median
-    # 1.0 s against 6.2 s. At 200 waypoints the dense condensed QP stays: the banded one was as fast (8 tool paths,
-    # median ratio 0.94) but ran one of them to the iteration cap outside a position range, where the dense one
-    # converged (its convexification, not the band: bench/RESULTS.md, session 20)
-    banded_from: int = 201
+    # (`_banded_step`) instead of the dense (up to `condense_below`) or sparse one; 0: never. The 1,000-waypoint path
+    # of `bench/long_path.py`: 19 SQP iterations to convergence in 1.2 s, where the sparse QP ran its 60 in 14.5 s;
+    # 400-waypoint tool paths: median 1.0 s against 6.2 s. Against the dense condensed QP (DAQP), 20 tool paths
+    # each, paired in one process (bench/RESULTS.md, session 22): median time ratio 0.91 at 128 waypoints, 0.70 at
+    # 160, 0.61 at 200 (median 280 against 465 ms); plans apart by more than 1e-4 on 4 paths of each length, from
+    # 0.20 % lower to 1.1 % higher at 128, −0.72 to +0.29 % at 160, −1.3 to +0.55 % at 200. Session 20 kept 201 on 8
+    # paths at 200 waypoints (median ratio 0.94); since then a screened QP is no longer solved twice for nothing
+    # (`_linearly_kept`), which saved the banded QP's interior point (no warm start) more than DAQP
+    banded_from: int = 150
     # On splines of at least this many spans the planner refines the positions of the knots between waypoints by
     # alternation (`SqpSolver.solve`'s `alternate`): its retries after a one-span plan left a position range, and
     # an explicit `knots_per_interval` (not the pressed split's retry); 0: never. As QP variables those positions
