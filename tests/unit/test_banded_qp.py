@@ -285,8 +285,54 @@ def test_warm_up_compiles_the_banded_kernels() -> None:
         "from trajplan.core import banded_qp, sqp\n"
         "sqp.SqpSolver().warm_up()\n"
         "names = ['truncated_sensitivity', 'knot_state_steps', 'reduced_objective', 'band_product',\n"
-        "         'hull_rows', 'knot_rows', 'rows_product', '_interior_point']\n"
+        "         'hull_rows', 'knot_rows', 'rows_product', '_interior_point', '_arrowhead_negative_parts']\n"
         "print(sorted(name for name in names if not getattr(banded_qp, name).signatures))\n"
     )
     output = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout
     assert output.strip().splitlines()[-1] == "[]"
+
+
+def _eigh_negative_parts(blocks: np.ndarray) -> np.ndarray:
+    values, vectors = np.linalg.eigh(blocks)
+    return (vectors * np.minimum(values, 0.0)[..., None, :]) @ np.swapaxes(vectors, -1, -2)
+
+
+def test_the_negative_parts_are_numpys_on_a_paths_blocks() -> None:
+    """`negative_parts` (the secular equation of each block's arrowhead form) against numpy's eigh of every block,
+    on the span blocks of a random-walk iterate with random row multipliers: each block has a negative part, and
+    both agree to 1e-13 of its largest entry."""
+    scaling, layout, current, rng = _iterate(60, 4)
+    multipliers = rng.normal(scale=0.3, size=(layout.n_spans, layout.dof, kernel.N_ROWS))
+    terms = current.terms
+    energy_weight, _ = sqp._objective_weights(scaling, current)
+    blocks, _, _ = condensed_qp.local_terms(
+        sqp._row_weights(scaling, multipliers, current), terms.dd_h, terms.dd_h_state, terms.energy_dd_h,
+        terms.energy_dd_h_state, terms.energy_dd_state, terms.energy_d_h, terms.energy_d_state, energy_weight,
+    )
+    want = _eigh_negative_parts(blocks)
+    have = banded_qp.negative_parts(blocks, terms.energy_dd_state)
+    largest = np.abs(blocks).max(axis=(2, 3))
+    assert (np.abs(want).max(axis=(2, 3)) > 1e-12 * largest).all()
+    assert (np.abs(have - want).max(axis=(2, 3)) <= 1e-13 * largest).all()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_negative_parts_of_random_arrowhead_blocks(seed: int) -> None:
+    """Random blocks [[a, bᵀ], [b, w·E]] with E positive semidefinite of rank 3 (as a span's jerk energy: zero on
+    the quadratics), some with a large a (no negative eigenvalue: the part is 0), some with w = 0."""
+    rng = np.random.default_rng(seed)
+    n_spans, dof = 7, 3
+    factor = rng.normal(size=(n_spans, 6, 3))
+    curvature = factor @ np.swapaxes(factor, 1, 2) * np.exp(rng.normal(scale=2.0, size=(n_spans, 1, 1)))
+    weights = np.where(rng.random(dof) < 0.2, 0.0, np.exp(rng.normal(size=dof)))
+    blocks = np.zeros((n_spans, dof, 7, 7))
+    blocks[:, :, 1:, 1:] = curvature[:, None] * weights[None, :, None, None]
+    b = rng.normal(size=(n_spans, dof, 6)) * np.exp(rng.normal(scale=2.0, size=(n_spans, dof, 1)))
+    blocks[:, :, 0, 1:] = blocks[:, :, 1:, 0] = b
+    blocks[:, :, 0, 0] = rng.normal(scale=3.0, size=(n_spans, dof))
+    blocks[0, :, 0, 1:] = blocks[0, :, 1:, 0] = 0.0  # a block that is diagonal in (h, states): negative iff a < 0
+    blocks[1, :, 0, 0] = 1e9 * np.abs(blocks[1]).max()  # ... and positive definite where b is in E's range
+    want = _eigh_negative_parts(blocks)
+    have = banded_qp.negative_parts(blocks, curvature)
+    largest = np.abs(blocks).max(axis=(2, 3))
+    assert (np.abs(have - want).max(axis=(2, 3)) <= 1e-12 * largest).all()

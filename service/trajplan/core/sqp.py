@@ -343,6 +343,8 @@ class SqpSolver:
             positions = np.repeat(problem.waypoints, knots_per_interval, axis=0)[: n_spans + 1]
             spans = np.full(n_spans, 1.0 / knots_per_interval)
             solver.solve(problem, spans, positions, np.full(problem.n_waypoints - 1, knots_per_interval))
+        # the banded QP's convexification, which the small problems' positive definite Hessians do not need
+        banded_qp.negative_parts(np.ones((1, 1, 7, 7)), np.eye(6)[None])
         return time.perf_counter() - began
 
     def solve(
@@ -1368,8 +1370,7 @@ class _BandedSystem:
         )
         convex = exact.copy()
         if not banded_qp.positive_definite(exact):
-            values, vectors = np.linalg.eigh(blocks)
-            negative_blocks = (vectors * np.minimum(values, 0.0)[..., None, :]) @ np.swapaxes(vectors, -1, -2)
+            negative_blocks = banded_qp.negative_parts(blocks, terms.energy_dd_state)
             negative = banded_qp.reduced_objective(
                 current.spans, sensitivity, offset, negative_blocks, local_gradients, energy_gradients, 0.0
             )[0]
