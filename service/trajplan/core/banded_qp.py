@@ -680,8 +680,8 @@ def _arrowhead_negative_parts(blocks: np.ndarray, vectors: np.ndarray) -> np.nda
                 for j in range(6):
                     ci += q[j, i] * block[0, 1 + j]
                     row = 0.0
-                    for l in range(6):
-                        row += block[1 + j, 1 + l] * q[l, i]
+                    for m in range(6):
+                        row += block[1 + j, 1 + m] * q[m, i]
                     di += q[j, i] * row
                 c[i], d[i] = ci, di
                 scale = max(scale, abs(ci), abs(di))
