@@ -121,8 +121,8 @@ class SolverSettings:
     # each, paired in one process (bench/RESULTS.md, session 22): median time ratio 0.91 at 128 waypoints, 0.70 at
     # 160, 0.61 at 200 (median 280 against 465 ms); plans apart by more than 1e-4 on 4 paths of each length, from
     # 0.20 % lower to 1.1 % higher at 128, −0.72 to +0.29 % at 160, −1.3 to +0.55 % at 200. Session 20 kept 201 on 8
-    # paths at 200 waypoints (median ratio 0.94); since then a screened QP is no longer solved twice for nothing
-    # (`_linearly_kept`), which saved the banded QP's interior point (no warm start) more than DAQP
+    # paths at 200 waypoints (median ratio 0.94), before a screened QP was no longer solved twice for nothing
+    # (`_linearly_kept`: 12–14 % of either engine's time on 13 converged 200-waypoint paths)
     banded_from: int = 150
     # On splines of at least this many spans the planner refines the positions of the knots between waypoints by
     # alternation (`SqpSolver.solve`'s `alternate`): its retries after a one-span plan left a position range, and
