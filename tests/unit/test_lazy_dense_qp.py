@@ -71,12 +71,9 @@ def test_a_row_far_from_its_bound_at_the_start_is_found_when_the_step_reaches_it
     assert multipliers[3] == 0.0
 
 
-@pytest.mark.parametrize(("n_waypoints", "knots_per_interval", "seed"), [(12, 1, 0), (24, 1, 1), (40, 1, 2), (8, 2, 3)])
-def test_a_re_solve_with_rows_added_gives_the_fresh_qps_step(
-    n_waypoints: int, knots_per_interval: int, seed: int
-) -> None:
-    """A screened step's re-solve (`sqp._screened_step`: the same iterate, rows added) reuses the condensed
-    objective and starts DAQP from the last QP's active set: its step is the one a QP built afresh takes."""
+def _seeded_iterate(n_waypoints: int, knots_per_interval: int, seed: int):  # type: ignore[no-untyped-def]
+    """A seeded random-walk problem (λ = 0.3), its scaling and layout, and an iterate on random spans (0.2–0.6 s)
+    through the waypoints (the in-between knots at the next waypoint's position)."""
     profile = load_profile("kinova_gen3_6dof")
     rng = np.random.default_rng(seed)
     problem = PlanProblem.create(profile, random_walk(profile, n_waypoints, rng), 0.3)
@@ -84,7 +81,16 @@ def test_a_re_solve_with_rows_added_gives_the_fresh_qps_step(
     positions = np.repeat(problem.waypoints, knots_per_interval, axis=0)[: n_spans + 1].copy()
     scaling = sqp._Scaling(problem)
     layout = sqp._Layout.create(problem.dof, np.full(n_waypoints - 1, knots_per_interval))
-    current = sqp._project(scaling, rng.uniform(0.2, 0.6, n_spans), positions)
+    return rng, scaling, layout, sqp._project(scaling, rng.uniform(0.2, 0.6, n_spans), positions)
+
+
+@pytest.mark.parametrize(("n_waypoints", "knots_per_interval", "seed"), [(12, 1, 0), (24, 1, 1), (40, 1, 2), (8, 2, 3)])
+def test_a_re_solve_with_rows_added_gives_the_fresh_qps_step(
+    n_waypoints: int, knots_per_interval: int, seed: int
+) -> None:
+    """A screened step's re-solve (`sqp._screened_step`: the same iterate, rows added) reuses the condensed
+    objective and starts DAQP from the last QP's active set: its step is the one a QP built afresh takes."""
+    rng, scaling, layout, current = _seeded_iterate(n_waypoints, knots_per_interval, seed)
     settings = sqp.SolverSettings()
     reuse = sqp._CondensedReuse()
     first = sqp._solve_qp(scaling, layout, current, None, settings, None, reuse)
@@ -105,16 +111,9 @@ def test_a_re_solve_with_rows_added_gives_the_fresh_qps_step(
     assert np.array_equal(again.screened, fresh.screened)
 
 
-def _first_step(n_waypoints: int, knots_per_interval: int, seed: int):
-    """A seeded random-walk problem, an iterate on random spans and the first screened QP's step around it."""
-    profile = load_profile("kinova_gen3_6dof")
-    rng = np.random.default_rng(seed)
-    problem = PlanProblem.create(profile, random_walk(profile, n_waypoints, rng), 0.3)
-    n_spans = knots_per_interval * (n_waypoints - 1)
-    positions = np.repeat(problem.waypoints, knots_per_interval, axis=0)[: n_spans + 1].copy()
-    scaling = sqp._Scaling(problem)
-    layout = sqp._Layout.create(problem.dof, np.full(n_waypoints - 1, knots_per_interval))
-    current = sqp._project(scaling, rng.uniform(0.2, 0.6, n_spans), positions)
+def _first_step(n_waypoints: int, knots_per_interval: int, seed: int):  # type: ignore[no-untyped-def]
+    """`_seeded_iterate` and the first screened QP's step around it."""
+    rng, scaling, layout, current = _seeded_iterate(n_waypoints, knots_per_interval, seed)
     step = sqp._solve_qp(scaling, layout, current, None, sqp.SolverSettings())
     assert step is not None
     return rng, scaling, layout, current, step
