@@ -285,7 +285,8 @@ def test_warm_up_compiles_the_banded_kernels() -> None:
         "from trajplan.core import banded_qp, sqp\n"
         "sqp.SqpSolver().warm_up()\n"
         "names = ['truncated_sensitivity', 'knot_state_steps', 'reduced_objective', 'band_product',\n"
-        "         'hull_rows', 'knot_rows', 'rows_product', '_interior_point', '_arrowhead_negative_parts']\n"
+        "         'hull_rows', 'knot_rows', 'rows_product', '_interior_point', '_arrowhead_eigenpairs',\n"
+        "         'negative_band']\n"
         "print(sorted(name for name in names if not getattr(banded_qp, name).signatures))\n"
     )
     output = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout
@@ -297,23 +298,51 @@ def _eigh_negative_parts(blocks: np.ndarray) -> np.ndarray:
     return (vectors * np.minimum(values, 0.0)[..., None, :]) @ np.swapaxes(vectors, -1, -2)
 
 
-def test_the_negative_parts_are_numpys_on_a_paths_blocks() -> None:
-    """`negative_parts` (the secular equation of each block's arrowhead form) against numpy's eigh of every block,
-    on the span blocks of a random-walk iterate with random row multipliers: each block has a negative part, and
-    both agree to 1e-13 of its largest entry."""
-    scaling, layout, current, rng = _iterate(60, 4)
+def _negative_parts(blocks: np.ndarray, state_curvature: np.ndarray) -> np.ndarray:
+    """λ u uᵀ (S, K, 7, 7) from `banded_qp.negative_eigenpairs`."""
+    values, vectors = banded_qp.negative_eigenpairs(blocks, state_curvature)
+    return values[..., None, None] * vectors[..., :, None] * vectors[..., None, :]
+
+
+def _path_blocks(n_waypoints: int, seed: int):  # type: ignore[no-untyped-def]
+    """A random-walk iterate, its banded system and span blocks (random row multipliers)."""
+    scaling, layout, current, rng = _iterate(n_waypoints, seed)
     multipliers = rng.normal(scale=0.3, size=(layout.n_spans, layout.dof, kernel.N_ROWS))
     terms = current.terms
     energy_weight, _ = sqp._objective_weights(scaling, current)
-    blocks, _, _ = condensed_qp.local_terms(
+    blocks, local_gradients, energy_gradients = condensed_qp.local_terms(
         sqp._row_weights(scaling, multipliers, current), terms.dd_h, terms.dd_h_state, terms.energy_dd_h,
         terms.energy_dd_h_state, terms.energy_dd_state, terms.energy_d_h, terms.energy_d_state, energy_weight,
     )
+    system = sqp._BandedSystem.create(scaling, current, multipliers, sqp._CLIP_FLOOR)
+    return current, system, blocks, local_gradients, energy_gradients
+
+
+def test_the_negative_parts_are_numpys_on_a_paths_blocks() -> None:
+    """`negative_eigenpairs` (the secular equation of each block's arrowhead form) against numpy's eigh of every
+    block, on the span blocks of a random-walk iterate with random row multipliers: each block has a negative part,
+    and both agree to 1e-13 of its largest entry."""
+    current, _, blocks, _, _ = _path_blocks(60, 4)
     want = _eigh_negative_parts(blocks)
-    have = banded_qp.negative_parts(blocks, terms.energy_dd_state)
+    have = _negative_parts(blocks, current.terms.energy_dd_state)
     largest = np.abs(blocks).max(axis=(2, 3))
     assert (np.abs(want).max(axis=(2, 3)) > 1e-12 * largest).all()
     assert (np.abs(have - want).max(axis=(2, 3)) <= 1e-13 * largest).all()
+
+
+@pytest.mark.parametrize("n_waypoints", [12, 80])
+def test_the_negative_band_is_the_reduced_objective_of_the_negative_parts(n_waypoints: int) -> None:
+    """`negative_band` (rank one a block) against `reduced_objective` of the blocks' negative parts, within and
+    beyond REACH: the same band to 1e-12 of its largest entry."""
+    current, system, blocks, local_gradients, energy_gradients = _path_blocks(n_waypoints, 6)
+    values, vectors = banded_qp.negative_eigenpairs(blocks, current.terms.energy_dd_state)
+    parts = values[..., None, None] * vectors[..., :, None] * vectors[..., None, :]
+    want = banded_qp.reduced_objective(
+        current.spans, system.sensitivity, system.offset, parts, local_gradients, energy_gradients, 0.0
+    )[0]
+    have = banded_qp.negative_band(current.spans, system.sensitivity, values, vectors)
+    assert np.abs(want).max() > 0.0
+    assert np.abs(have - want).max() <= 1e-12 * np.abs(want).max()
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -333,6 +362,6 @@ def test_the_negative_parts_of_random_arrowhead_blocks(seed: int) -> None:
     blocks[0, :, 0, 1:] = blocks[0, :, 1:, 0] = 0.0  # a block that is diagonal in (h, states): negative iff a < 0
     blocks[1, :, 0, 0] = 1e9 * np.abs(blocks[1]).max()  # ... and positive definite where b is in E's range
     want = _eigh_negative_parts(blocks)
-    have = banded_qp.negative_parts(blocks, curvature)
+    have = _negative_parts(blocks, curvature)
     largest = np.abs(blocks).max(axis=(2, 3))
     assert (np.abs(have - want).max(axis=(2, 3)) <= 1e-12 * largest).all()

@@ -648,27 +648,28 @@ def _psd(matrix: np.ndarray) -> np.ndarray:
     return (vectors * np.maximum(values, 0.0)) @ vectors.T
 
 
-def negative_parts(blocks: np.ndarray, state_curvature: np.ndarray) -> np.ndarray:
-    """Each span block's negative part V min(Λ, 0) Vᵀ (S, K, 7, 7), what `numpy.linalg.eigh` of every block gives,
-    for blocks (S, K, 7, 7) over (h, p0, v0, a0, p1, v1, a1) whose state part is a multiple w_k ≥ 0 of the span's
+def negative_eigenpairs(blocks: np.ndarray, state_curvature: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each span block's negative eigenvalue (S, K) (0 where it has none) and its unit eigenvector (S, K, 7), so
+    that λ u uᵀ is the block's negative part V min(Λ, 0) Vᵀ, what `numpy.linalg.eigh` of every block gives. The
+    blocks (S, K, 7, 7) over (h, p0, v0, a0, p1, v1, a1) have for their state part a multiple w_k ≥ 0 of the span's
     jerk-energy curvature E_s (`state_curvature` (S, 6, 6), positive semidefinite, shared by the joints), as
     `condensed_qp.local_terms` makes them. By Cauchy's interlacing such a block has at most one negative eigenvalue;
     in the basis of E_s's eigenvectors (one 6 × 6 eigendecomposition a span, not K of 7 × 7) the block is an
-    arrowhead matrix, whose least eigenvalue is the root of its secular equation (`_arrowhead_negative_parts`).
+    arrowhead matrix, whose least eigenvalue is the root of its secular equation (`_arrowhead_eigenpairs`).
     The 5,994 blocks of a 1,000-waypoint random walk: 24.8 ms by numpy's eigh of each, 6.2 ms so (3.5 of them the
     6 × 6 eigh), the same parts to 2.2e-15 of each block's largest entry."""
     _, vectors = np.linalg.eigh(state_curvature)
-    return _arrowhead_negative_parts(blocks, vectors)
+    return _arrowhead_eigenpairs(blocks, vectors)
 
 
 @njit(cache=True)
-def _arrowhead_negative_parts(blocks: np.ndarray, vectors: np.ndarray) -> np.ndarray:
-    """`negative_parts` from the eigenvectors (S, 6, 6) of each span's E_s (columns)."""
+def _arrowhead_eigenpairs(blocks: np.ndarray, vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`negative_eigenpairs` from the eigenvectors (S, 6, 6) of each span's E_s (columns)."""
     n_spans, dof = blocks.shape[0], blocks.shape[1]
-    out = np.zeros_like(blocks)
+    values = np.zeros((n_spans, dof))
+    eigenvectors = np.zeros((n_spans, dof, 7))
     c = np.empty(6)
     d = np.empty(6)
-    u = np.empty(7)
     for s in range(n_spans):
         q = vectors[s]
         for k in range(dof):
@@ -690,23 +691,68 @@ def _arrowhead_negative_parts(blocks: np.ndarray, vectors: np.ndarray) -> np.nda
             lam = _least_arrowhead_eigenvalue(a, c, d, scale)
             if lam >= 0.0:
                 continue
-            u[0] = 1.0
             norm = 1.0
             for i in range(6):
                 vi = c[i] / (lam - d[i]) if c[i] != 0.0 else 0.0
                 d[i] = vi  # reused: the eigenvector's part in the basis Q
                 norm += vi * vi
             norm = np.sqrt(norm)
+            u = eigenvectors[s, k]
             u[0] = 1.0 / norm
             for j in range(6):
                 total = 0.0
                 for i in range(6):
                     total += q[j, i] * d[i]
                 u[1 + j] = total / norm
-            for i in range(7):
-                for j in range(7):
-                    out[s, k, i, j] = lam * u[i] * u[j]
-    return out
+            values[s, k] = lam
+    return values, eigenvectors
+
+
+@njit(cache=True)
+def negative_band(
+    spans: np.ndarray, sensitivity: np.ndarray, values: np.ndarray, vectors: np.ndarray
+) -> np.ndarray:
+    """B₋ = Σ Wᵀ (λ u uᵀ) W (S, 2·HALF_WIDTH + 1), `reduced_objective`'s band of the blocks' negative parts from
+    their eigenpairs (`negative_eigenpairs`: values (S, K), vectors (S, K, 7)): each part is of rank one, so its
+    share is λ g gᵀ with g = Wᵀu, the span's variable h·u_h plus the truncated X rows of its inner knot states
+    (S-vector on 2·REACH + 3 spans), rather than the Xᵀ C X a general block needs (measured: 8.9 → 2.6 ms on a
+    1,000-waypoint random walk, 1.66 → 0.51 ms at 200; the same band to 1e-12 of its largest entry)."""
+    n_spans, dof = values.shape
+    width = sensitivity.shape[2]
+    w = HALF_WIDTH
+    band = np.zeros((n_spans, 2 * w + 1))
+    g = np.zeros(width + 2)  # columns s − 1 − REACH .. s + 1 + REACH
+    for s in range(n_spans):
+        base = s - 1 - REACH
+        for k in range(dof):
+            lam = values[s, k]
+            if lam == 0.0:
+                continue
+            u = vectors[s, k]
+            g[:] = 0.0
+            g[s - base] = spans[s] * u[0]
+            for end in range(2):
+                knot = s + end
+                if 1 <= knot <= n_spans - 1:
+                    for c in range(2):
+                        z = 2 * (knot - 1) + c
+                        coefficient = u[2 + 3 * end + c]
+                        offset = z // 2 - REACH - base  # X row z's columns start at z // 2 − REACH
+                        for t in range(width):
+                            g[offset + t] += coefficient * sensitivity[k, z, t]
+            for a in range(width + 2):
+                i = base + a
+                if i < 0 or i >= n_spans or g[a] == 0.0:
+                    continue
+                scaled = lam * g[a]
+                for b in range(a, min(width + 2, n_spans - base)):
+                    band[i, b - a + w] += scaled * g[b]
+    for i in range(n_spans):
+        for d in range(1, w + 1):
+            j = i + d
+            if j < n_spans:
+                band[j, w - d] = band[i, w + d]
+    return band
 
 
 @njit(cache=True)

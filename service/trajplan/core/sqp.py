@@ -344,7 +344,8 @@ class SqpSolver:
             spans = np.full(n_spans, 1.0 / knots_per_interval)
             solver.solve(problem, spans, positions, np.full(problem.n_waypoints - 1, knots_per_interval))
         # the banded QP's convexification, which the small problems' positive definite Hessians do not need
-        banded_qp.negative_parts(np.ones((1, 1, 7, 7)), np.eye(6)[None])
+        values, vectors = banded_qp.negative_eigenpairs(np.ones((1, 1, 7, 7)), np.eye(6)[None])
+        banded_qp.negative_band(np.ones(1), np.zeros((1, 0, 2 * banded_qp.REACH + 2)), values, vectors)
         return time.perf_counter() - began
 
     def solve(
@@ -1370,10 +1371,8 @@ class _BandedSystem:
         )
         convex = exact.copy()
         if not banded_qp.positive_definite(exact):
-            negative_blocks = banded_qp.negative_parts(blocks, terms.energy_dd_state)
-            negative = banded_qp.reduced_objective(
-                current.spans, sensitivity, offset, negative_blocks, local_gradients, energy_gradients, 0.0
-            )[0]
+            values, vectors = banded_qp.negative_eigenpairs(blocks, terms.energy_dd_state)
+            negative = banded_qp.negative_band(current.spans, sensitivity, values, vectors)
             convex, _ = banded_qp.convexified(exact, negative)
         convex[:, banded_qp.HALF_WIDTH] += floor * banded_qp.largest_eigenvalue(exact)
         phi = _jerk_curvature(scaling, current)
