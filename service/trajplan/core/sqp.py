@@ -1395,7 +1395,6 @@ class _BandedSystem:
 
 _INACTIVE_MULTIPLIER = 1e-7  # relative to the largest: below it an interior point's multiplier is taken as zero
 _COUPLING_MARGIN = 1e-4  # the jerk coupling keeps the QP's Hessian at least this fraction of the convexified B
-_BANDED_LAZY_SLACK = 0.05  # rows with less slack than this at u = 0 (limit units) enter the first interior-point solve
 
 
 def _banded_step(
@@ -1428,7 +1427,7 @@ def _banded_step(
     row_upper = np.concatenate([hull_upper, box_upper[knots][held] - knot_offsets])
     elastic = np.concatenate([np.full(m, -1.0), np.zeros(knot_starts.size)])
     sigma_curvature = _elastic_curvature(system.band[:, banded_qp.HALF_WIDTH])
-    first = np.minimum(row_upper, -row_lower) < _BANDED_LAZY_SLACK
+    first = np.minimum(row_upper, -row_lower) < _LAZY_SLACK
     if multipliers is not None:  # and the rows active in the last QP
         first[:m] |= multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] != 0.0
     solution = _banded_lazy_solution(
@@ -1475,7 +1474,11 @@ def _banded_lazy_solution(
     return None
 
 
-_LAZY_SLACK = 0.005  # rows with less slack than this at x = 0 (limit units) enter DAQP's first solve
+# Rows with less slack than this at x = 0 (limit units) enter the first solve, DAQP's or the banded interior point's.
+# The interior point's cost grows with its rows as DAQP's does: against 0.05 there (its value up to session 21), 20 /
+# 10 / 6 tool paths of 200 / 400 / 1,000 waypoints paired in one process took a median 0.92 / 0.82 / 0.79 of the
+# time, with the same iterations and objectives within 3e-5 (bench/RESULTS.md, session 22)
+_LAZY_SLACK = 0.005
 _LAZY_ROUNDS = 8  # rounds of adding the rows a solution violates, before every row is given to DAQP at once
 _LAZY_TOLERANCE = 1e-6  # a row left out counts as kept up to this (DAQP's own primal tolerance)
 
