@@ -285,8 +285,7 @@ def test_warm_up_compiles_the_banded_kernels() -> None:
         "from trajplan.core import banded_qp, sqp\n"
         "sqp.SqpSolver().warm_up()\n"
         "names = ['truncated_sensitivity', 'knot_state_steps', 'reduced_objective', 'band_product',\n"
-        "         'hull_rows', 'knot_rows', 'rows_product', '_interior_point', '_arrowhead_eigenpairs',\n"
-        "         'negative_band']\n"
+        "         'hull_rows', 'knot_rows', 'rows_product', '_interior_point', '_arrowhead_eigenpairs']\n"
         "print(sorted(name for name in names if not getattr(banded_qp, name).signatures))\n"
     )
     output = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout
@@ -340,7 +339,7 @@ def test_the_negative_band_is_the_reduced_objective_of_the_negative_parts(n_wayp
     want = banded_qp.reduced_objective(
         current.spans, system.sensitivity, system.offset, parts, local_gradients, energy_gradients, 0.0
     )[0]
-    have = banded_qp.negative_band(current.spans, system.sensitivity, values, vectors)
+    have = banded_qp.negative_band(current.spans, system.sensitivity, system.offset, values, vectors)
     assert np.abs(want).max() > 0.0
     assert np.abs(have - want).max() <= 1e-12 * np.abs(want).max()
 

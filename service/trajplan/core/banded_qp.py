@@ -708,50 +708,24 @@ def _arrowhead_eigenpairs(blocks: np.ndarray, vectors: np.ndarray) -> tuple[np.n
     return values, eigenvectors
 
 
-@njit(cache=True)
 def negative_band(
-    spans: np.ndarray, sensitivity: np.ndarray, values: np.ndarray, vectors: np.ndarray
+    spans: np.ndarray, sensitivity: np.ndarray, offset: np.ndarray, values: np.ndarray, vectors: np.ndarray
 ) -> np.ndarray:
-    """B₋ = Σ Wᵀ (λ u uᵀ) W (S, 2·HALF_WIDTH + 1), `reduced_objective`'s band of the blocks' negative parts from
-    their eigenpairs (`negative_eigenpairs`: values (S, K), vectors (S, K, 7)): each part is of rank one, so its
-    share is λ g gᵀ with g = Wᵀu, the span's variable h·u_h plus the truncated X rows of its inner knot states
-    (S-vector on 2·REACH + 3 spans), rather than the Xᵀ C X a general block needs (measured: 8.9 → 2.6 ms on a
-    1,000-waypoint random walk, 1.66 → 0.51 ms at 200; the same band to 1e-12 of its largest entry)."""
-    n_spans, dof = values.shape
-    width = sensitivity.shape[2]
+    """B₋ = Σ Wᵀ (λ u uᵀ) W (S, 2·HALF_WIDTH + 1), `reduced_objective`'s band of the blocks' negative parts, from
+    their eigenpairs (`negative_eigenpairs`: values (S, K), vectors (S, K, 7)). Each part has rank one, so its share
+    is λ g gᵀ with g = Wᵀu: the row that `hull_rows` makes of a local gradient u, and the sum is the Aᵀ diag(λ) A of
+    `normal_matrix`. Against the general Xᵀ C X of `reduced_objective`: 8.9 → 2.6 ms on a 1,000-waypoint random
+    walk, 1.66 → 0.51 ms at 200, the same band to 1e-12 of its largest entry."""
+    n_spans = spans.size
     w = HALF_WIDTH
+    s_idx, k_idx = np.nonzero(values)
+    rows, _ = hull_rows(spans, sensitivity, offset, s_idx, k_idx, vectors[s_idx, k_idx])
+    starts = s_idx - 1 - REACH  # `hull_rows`' first column
+    lower = normal_matrix(np.zeros((n_spans, 2 * w + 1)), np.zeros(n_spans), starts, rows, values[s_idx, k_idx])
     band = np.zeros((n_spans, 2 * w + 1))
-    g = np.zeros(width + 2)  # columns s − 1 − REACH .. s + 1 + REACH
-    for s in range(n_spans):
-        base = s - 1 - REACH
-        for k in range(dof):
-            lam = values[s, k]
-            if lam == 0.0:
-                continue
-            u = vectors[s, k]
-            g[:] = 0.0
-            g[s - base] = spans[s] * u[0]
-            for end in range(2):
-                knot = s + end
-                if 1 <= knot <= n_spans - 1:
-                    for c in range(2):
-                        z = 2 * (knot - 1) + c
-                        coefficient = u[2 + 3 * end + c]
-                        offset = z // 2 - REACH - base  # X row z's columns start at z // 2 − REACH
-                        for t in range(width):
-                            g[offset + t] += coefficient * sensitivity[k, z, t]
-            for a in range(width + 2):
-                i = base + a
-                if i < 0 or i >= n_spans or g[a] == 0.0:
-                    continue
-                scaled = lam * g[a]
-                for b in range(a, min(width + 2, n_spans - base)):
-                    band[i, b - a + w] += scaled * g[b]
-    for i in range(n_spans):
-        for d in range(1, w + 1):
-            j = i + d
-            if j < n_spans:
-                band[j, w - d] = band[i, w + d]
+    for d in range(min(w, n_spans - 1) + 1):  # lower[j, d] is entry (j + d, j)
+        band[: n_spans - d, w + d] = lower[: n_spans - d, d]
+        band[d:, w - d] = lower[: n_spans - d, d]
     return band
 
 

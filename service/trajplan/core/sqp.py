@@ -344,8 +344,7 @@ class SqpSolver:
             spans = np.full(n_spans, 1.0 / knots_per_interval)
             solver.solve(problem, spans, positions, np.full(problem.n_waypoints - 1, knots_per_interval))
         # the banded QP's convexification, which the small problems' positive definite Hessians do not need
-        values, vectors = banded_qp.negative_eigenpairs(np.ones((1, 1, 7, 7)), np.eye(6)[None])
-        banded_qp.negative_band(np.ones(1), np.zeros((1, 0, 2 * banded_qp.REACH + 2)), values, vectors)
+        banded_qp.negative_eigenpairs(np.ones((1, 1, 7, 7)), np.eye(6)[None])
         return time.perf_counter() - began
 
     def solve(
@@ -1372,7 +1371,7 @@ class _BandedSystem:
         convex = exact.copy()
         if not banded_qp.positive_definite(exact):
             values, vectors = banded_qp.negative_eigenpairs(blocks, terms.energy_dd_state)
-            negative = banded_qp.negative_band(current.spans, sensitivity, values, vectors)
+            negative = banded_qp.negative_band(current.spans, sensitivity, offset, values, vectors)
             convex, _ = banded_qp.convexified(exact, negative)
         convex[:, banded_qp.HALF_WIDTH] += floor * banded_qp.largest_eigenvalue(exact)
         phi = _jerk_curvature(scaling, current)
