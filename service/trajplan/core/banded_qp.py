@@ -714,8 +714,9 @@ def negative_band(
     """B₋ = Σ Wᵀ (λ u uᵀ) W (S, 2·HALF_WIDTH + 1), `reduced_objective`'s band of the blocks' negative parts, from
     their eigenpairs (`negative_eigenpairs`: values (S, K), vectors (S, K, 7)). Each part has rank one, so its share
     is λ g gᵀ with g = Wᵀu: the row that `hull_rows` makes of a local gradient u, and the sum is the Aᵀ diag(λ) A of
-    `normal_matrix`. Against the general Xᵀ C X of `reduced_objective`: 8.9 → 2.6 ms on a 1,000-waypoint random
-    walk, 1.66 → 0.51 ms at 200, the same band to 1e-12 of its largest entry."""
+    `normal_matrix`. Against the general Xᵀ C X of `reduced_objective`: 8.8 → 3.0 ms on a 1,000-waypoint random
+    walk, 1.74 → 0.55 ms at 200 (`hull_rows` and `normal_matrix` as written out by hand: 2.6 and 0.51 ms), the same
+    band to 1e-12 of its largest entry."""
     n_spans = spans.size
     w = HALF_WIDTH
     s_idx, k_idx = np.nonzero(values)
@@ -740,11 +741,11 @@ def _least_arrowhead_eigenvalue(a: float, c: np.ndarray, d: np.ndarray, scale: f
     for i in range(6):
         top = min(top, d[i])
         norm += c[i] * c[i]
+    if norm == 0.0:  # diagonal: its least eigenvalue a or one of d (rounding of E's zeros), taken as 0
+        return a if a < top else 0.0
     low = min(a, top) - np.sqrt(norm) - 1e-300  # every eigenvalue of the arrowhead is at least this
     high = top
     x = low
-    if norm == 0.0:  # diagonal: its least eigenvalue a or one of d (rounding of E's zeros), taken as 0
-        return a if a < top else 0.0
     for _ in range(100):
         f, slope = a - x, -1.0
         for i in range(6):
@@ -764,8 +765,7 @@ def _least_arrowhead_eigenvalue(a: float, c: np.ndarray, d: np.ndarray, scale: f
         x -= newton
         if not low < x < high:
             x = 0.5 * (low + high)
-    root = x
-    return root if root < top else 0.0
+    return x if x < top else 0.0
 
 
 def positive_definite(band: np.ndarray) -> bool:
