@@ -1476,7 +1476,7 @@ def _banded_lazy_solution(
 # Rows with less slack than this at x = 0 (limit units) enter the first solve, DAQP's or the banded interior point's.
 # The interior point's cost grows with its rows as DAQP's does: against 0.05 there (its value up to session 21), 20 /
 # 10 / 6 tool paths of 200 / 400 / 1,000 waypoints paired in one process took a median 0.92 / 0.82 / 0.79 of the
-# time, with the same iterations and objectives within 3e-5 (bench/RESULTS.md, session 22)
+# time, objectives within 3e-5 (at 1,000 waypoints the same iterations; bench/RESULTS.md, session 22)
 _LAZY_SLACK = 0.005
 _LAZY_ROUNDS = 8  # rounds of adding the rows a solution violates, before every row is given to DAQP at once
 _LAZY_TOLERANCE = 1e-6  # a row left out counts as kept up to this (DAQP's own primal tolerance)
