@@ -750,12 +750,10 @@ def _linearised_rows(
     order of the QP's knot-state variables), as the QP linearises them around `current`."""
     delta = step.x * step.scale  # true units
     s_idx, k_idx, r_idx = np.nonzero(hull_rows)
-    rows = kernel.HULL_ROWS[r_idx]
-    terms = current.terms
     index = layout.local[s_idx, k_idx]  # (M, 6) the variables of each row's span end states, −1 where fixed
-    local = np.where(index >= 0, delta[np.maximum(index, 0)], 0.0)
-    change = terms.d_h[s_idx, k_idx, rows] * delta[s_idx] + np.einsum("mi,mi->m", terms.d_state[s_idx, rows], local)
-    hull = current.hull[s_idx, k_idx, r_idx] + scaling.row_scale[k_idx, r_idx] * change
+    local = np.concatenate([delta[s_idx][:, None], np.where(index >= 0, delta[np.maximum(index, 0)], 0.0)], axis=1)
+    gradients = _hull_row_gradients(scaling, current, s_idx, k_idx, r_idx)
+    hull = current.hull[s_idx, k_idx, r_idx] + np.einsum("mi,mi->m", gradients, local)
     knot_ratios = current.knot_ratios[1:-1].transpose(2, 0, 1).ravel() + step.x[layout.knot_states]
     return hull, knot_ratios[knot_rows[1:-1].transpose(2, 0, 1).ravel()]
 
@@ -1543,11 +1541,18 @@ def _daqp(
 def _row_derivatives(scaling: _Scaling, current: _Iterate, screen: _Screen) -> np.ndarray:
     """(M, 7): each held hull row's gradient in its span's local variables (h, p0, v0, a0, p1, v1, a1), in
     limit units and signed to its bounded side."""
+    return _hull_row_gradients(scaling, current, screen.s_idx, screen.k_idx, screen.r_idx) * screen.sign[:, None]
+
+
+def _hull_row_gradients(
+    scaling: _Scaling, current: _Iterate, s_idx: np.ndarray, k_idx: np.ndarray, r_idx: np.ndarray
+) -> np.ndarray:
+    """(M, 7): the gradient of hull row r_idx (of `kernel.HULL_ROWS`) of span s_idx and joint k_idx (each (M,)) in
+    the span's local variables (h, p0, v0, a0, p1, v1, a1), in limit units."""
     terms = current.terms
-    factor = screen.sign * scaling.row_scale[screen.k_idx, screen.r_idx]
-    s_idx, rows = screen.s_idx, screen.hull_rows
-    local = np.concatenate([terms.d_h[s_idx, screen.k_idx, rows][:, None], terms.d_state[s_idx, rows]], axis=1)
-    return local * factor[:, None]
+    rows = kernel.HULL_ROWS[r_idx]
+    local = np.concatenate([terms.d_h[s_idx, k_idx, rows][:, None], terms.d_state[s_idx, rows]], axis=1)
+    return local * scaling.row_scale[k_idx, r_idx][:, None]
 
 
 @dataclass(frozen=True)
