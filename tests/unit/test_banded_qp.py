@@ -181,6 +181,21 @@ def test_the_interior_point_solves_what_daqp_solves(seed: int, infeasible: bool)
     assert np.abs(solution.row_multipliers - lam[n + 1 :]).max() <= 1e-3 * max(1.0, np.abs(lam).max())
 
 
+def test_centrality_correctors_solve_the_same_qps_in_fewer_iterations(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Gondzio's correctors change the interior point's path, not its solution; over these QPs they save
+    iterations (recorded path QPs, bench/RESULTS.md session 23: 325 → 300 at 200 waypoints, 1,125 → 982 at 1,000)."""
+    qps = [_random_qp(seed, infeasible)[0] for seed, infeasible in [(1, False), (2, False), (3, True), (4, False)]]
+    solved = {}
+    for correctors in (0, 1):
+        monkeypatch.setattr(banded_qp, "_CENTRALITY_CORRECTORS", correctors)
+        solved[correctors] = [banded_qp.interior_point(qp) for qp in qps]
+    for plain, corrected in zip(solved[0], solved[1], strict=True):
+        assert plain is not None and corrected is not None
+        assert np.abs(corrected.x - plain.x).max() <= 1e-5
+        assert corrected.sigma == pytest.approx(plain.sigma, abs=1e-6)
+    assert sum(s.iterations for s in solved[1]) < sum(s.iterations for s in solved[0])
+
+
 def _banded(dense: np.ndarray, w: int) -> np.ndarray:
     n = dense.shape[0]
     band = np.zeros((n, 2 * w + 1))
@@ -285,7 +300,8 @@ def test_warm_up_compiles_the_banded_kernels() -> None:
         "from trajplan.core import banded_qp, sqp\n"
         "sqp.SqpSolver().warm_up()\n"
         "names = ['truncated_sensitivity', 'knot_state_steps', 'reduced_objective', 'band_product',\n"
-        "         'hull_rows', 'knot_rows', 'rows_product', '_interior_point', '_arrowhead_eigenpairs']\n"
+        "         'hull_rows', 'knot_rows', 'rows_product', '_interior_point', '_arrowhead_eigenpairs',\n"
+        "         'largest_eigenvalue']\n"
         "print(sorted(name for name in names if not getattr(banded_qp, name).signatures))\n"
     )
     output = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout

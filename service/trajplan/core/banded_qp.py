@@ -17,8 +17,8 @@ condensed QP clips the reduced Hessian's eigenvalues; a long tool path's B has 1
 for a low-rank correction, so here only the negative curvature of the span blocks is scaled down, as little as keeps
 B positive definite (`convexified`: banded, no eigenvectors), and Φ is clipped in the metric of that B
 (`convex_coupling`), which touches it only where the sum would be indefinite. `interior_point` solves the QP:
-Mehrotra's predictor-corrector on the normal equations, a banded Cholesky and the rank-(K + 1) part by Woodbury's
-identity.
+Mehrotra's predictor-corrector with Gondzio's centrality correctors on the normal equations, a banded Cholesky and
+the rank-(K + 1) part by Woodbury's identity.
 
 Every function here takes arrays and returns arrays; `sqp` owns the meaning of the iterate.
 """
@@ -154,10 +154,9 @@ def reduced_objective(
                 xi = sensitivity[k, za, t]
                 if xi == 0.0:
                     continue
-                for t2 in range(width + 2):
-                    j = first - 1 + t2
-                    if i <= j < n_spans:
-                        band[i, j - i + w] += xi * y_row[t2]
+                # j = first − 1 + t2 from i on (the upper triangle), within the spans
+                for t2 in range(t + 1, min(width + 2, n_spans - first + 1)):
+                    band[i, t2 - t - 1 + w] += xi * y_row[t2]
             lin, slope, energy = linear[za], slope_rows[za], energy_rows[za]
             for t in range(width):
                 j = first + t
@@ -398,7 +397,7 @@ def _interior_point(
     band: np.ndarray, gradients: np.ndarray, coupling: np.ndarray, cost: np.ndarray, price: float,
     sigma_curvature: float, u_lower: np.ndarray, u_upper: np.ndarray, starts: np.ndarray, values: np.ndarray,
     elastic: np.ndarray, row_lower: np.ndarray, row_upper: np.ndarray, tolerance: float, acceptable: float,
-    max_iterations: int,
+    max_iterations: int, correctors: int,
 ) -> tuple[int, np.ndarray, float, np.ndarray, np.ndarray, int]:
     """`interior_point`'s loop: (status 0 converged / 1 acceptable / 2 failed, u, σ, the rows' multipliers, the
     box's, iterations). The inequalities, each g·z ≤ h over z = (u, σ) with its slack and multiplier: the rows' upper
@@ -483,20 +482,47 @@ def _interior_point(
         sigma_steps = np.zeros((2, 2))
         du = np.zeros(n)
         d_sigma, alpha, centring = 0.0, 1.0, 0.0
-        for corrector in range(2):
-            # the complementarity residual: s∘λ (affine), then s∘λ + Δs∘Δλ − centring·μ
+        complementarity = np.zeros((4, max(n, m)))
+        mehrotra = np.zeros((4, max(n, m)))
+        mehrotra_sigma, rc_sigma = 0.0, 0.0
+        kept_steps, kept_sigma_steps, kept_du = steps, sigma_steps, du
+        kept_d_sigma, kept_alpha, trial = 0.0, 0.0, 1.0
+        for corrector in range(2 + correctors):
+            # the complementarity residual: s∘λ (affine), then s∘λ + Δs∘Δλ − centring·μ (Mehrotra), then that less
+            # Gondzio's correction towards [β_min, β_max]·centring·μ at a longer step (each kept where it lengthens
+            # the step)
+            if corrector >= 2:
+                if alpha >= _CORRECTED_ENOUGH:
+                    break
+                kept_steps, kept_sigma_steps, kept_du = steps.copy(), sigma_steps.copy(), du.copy()
+                kept_d_sigma, kept_alpha = d_sigma, alpha
+                trial = min(1.0, _CORRECTOR_REACH * alpha)
+                target = centring * mu
+                for f in range(4):
+                    for i in range(sizes[f]):
+                        if has[f, i]:
+                            product = (slack[f, i] + trial * steps[0, f, i]) * (dual[f, i] + trial * steps[1, f, i])
+                            complementarity[f, i] = mehrotra[f, i] - _centrality_correction(product, target)
+                product = (sigma_slack + trial * sigma_steps[0, 0]) * (sigma_dual + trial * sigma_steps[0, 1])
+                rc_sigma = mehrotra_sigma - _centrality_correction(product, target)
+            else:
+                for f in range(4):
+                    for i in range(sizes[f]):
+                        if has[f, i]:
+                            rc = slack[f, i] * dual[f, i]
+                            if corrector:
+                                rc += steps[0, f, i] * steps[1, f, i] - centring * mu
+                                mehrotra[f, i] = rc
+                            complementarity[f, i] = rc
+                rc_sigma = sigma_slack * sigma_dual
+                if corrector:
+                    rc_sigma += sigma_steps[0, 0] * sigma_steps[0, 1] - centring * mu
+                    mehrotra_sigma = rc_sigma
             terms = np.zeros((4, max(n, m)))
             for f in range(4):
                 for i in range(sizes[f]):
                     if has[f, i]:
-                        rc = slack[f, i] * dual[f, i]
-                        if corrector:
-                            rc += steps[0, f, i] * steps[1, f, i] - centring * mu
-                        terms[f, i] = weights[f, i] * primal[f, i] - rc / slack[f, i]
-                        steps[1, f, i] = rc  # kept for the dual step below
-            rc_sigma = sigma_slack * sigma_dual
-            if corrector:
-                rc_sigma += sigma_steps[0, 0] * sigma_steps[0, 1] - centring * mu
+                        terms[f, i] = weights[f, i] * primal[f, i] - complementarity[f, i] / slack[f, i]
             sigma_term = sigma_weight * (sigma_slack - sigma) - rc_sigma / sigma_slack
             row_term = terms[0, :m] - terms[1, :m]
             rhs_u = -grad_u - rows_transposed_product(starts, values, row_term, n) - (terms[2, :n] - terms[3, :n])
@@ -506,12 +532,13 @@ def _interior_point(
             du = y - border_solved * d_sigma
             d_value = rows_product(starts, values, du) + elastic * d_sigma
             alpha_primal, alpha_dual = 1.0, 1.0
+            steps = np.zeros((2, 4, max(n, m)))
             for f in range(4):
                 for i in range(sizes[f]):
                     if has[f, i]:
                         g_step = d_value[i] if f == 0 else (-d_value[i] if f == 1 else (du[i] if f == 2 else -du[i]))
                         ds = -primal[f, i] - g_step
-                        dl = (-steps[1, f, i] - dual[f, i] * ds) / slack[f, i]
+                        dl = (-complementarity[f, i] - dual[f, i] * ds) / slack[f, i]
                         steps[0, f, i], steps[1, f, i] = ds, dl
                         if ds < 0.0:
                             alpha_primal = min(alpha_primal, -slack[f, i] / ds)
@@ -519,6 +546,7 @@ def _interior_point(
                             alpha_dual = min(alpha_dual, -dual[f, i] / dl)
             ds_sigma = -(sigma_slack - sigma) + d_sigma
             dl_sigma = (-rc_sigma - sigma_dual * ds_sigma) / sigma_slack
+            sigma_steps = np.zeros((2, 2))
             sigma_steps[0, 0], sigma_steps[0, 1] = ds_sigma, dl_sigma
             if ds_sigma < 0.0:
                 alpha_primal = min(alpha_primal, -sigma_slack / ds_sigma)
@@ -532,6 +560,9 @@ def _interior_point(
                         if has[f, i]:
                             gap_affine += (slack[f, i] + alpha * steps[0, f, i]) * (dual[f, i] + alpha * steps[1, f, i])
                 centring = (gap_affine / count / mu) ** 3
+            elif corrector >= 2 and alpha < kept_alpha + _CORRECTOR_GAIN * (trial - kept_alpha):
+                steps, sigma_steps, du, d_sigma, alpha = kept_steps, kept_sigma_steps, kept_du, kept_d_sigma, kept_alpha
+                break
         alpha = min(1.0, _STEP_FRACTION * alpha)
         u = u + alpha * du
         sigma += alpha * d_sigma
@@ -544,6 +575,17 @@ def _interior_point(
         sigma_slack += alpha * sigma_steps[0, 0]
         sigma_dual += alpha * sigma_steps[0, 1]
     return status, best_u, best_sigma, best_dual[0, :m] - best_dual[1, :m], best_dual[2, :n] - best_dual[3, :n], -1
+
+
+@njit(cache=True)
+def _centrality_correction(product: float, target: float) -> float:
+    """How far a complementarity product s·λ lies outside [β_min, β_max]·target (signed, the excess above capped at
+    β_max·target)."""
+    if product < _CENTRAL_LOW * target:
+        return _CENTRAL_LOW * target - product
+    if product > _CENTRAL_HIGH * target:
+        return max(_CENTRAL_HIGH * target - product, -_CENTRAL_HIGH * target)
+    return 0.0
 
 
 @njit(cache=True)
@@ -569,21 +611,30 @@ def _woodbury(
 
 
 _IPM_MAX_ITERATIONS = 60
+# Gondzio's multiple centrality correctors: at most this many a step, each aimed at the step `_CORRECTOR_REACH` times
+# longer, kept where the step grows by `_CORRECTOR_GAIN` of that; none where the step is `_CORRECTED_ENOUGH` already
+_CENTRALITY_CORRECTORS = 1
+_CORRECTOR_REACH = 1.5
+_CORRECTOR_GAIN = 0.1
+_CORRECTED_ENOUGH = 0.95
+_CENTRAL_LOW, _CENTRAL_HIGH = 0.1, 10.0
 _STEP_FRACTION = 0.99
 _ACCEPTABLE = 1e-6
 
 
 def interior_point(qp: BandedQp, tolerance: float = 1e-8) -> BandedSolution | None:
     """Mehrotra's predictor-corrector interior point on `qp` (compiled: `_interior_point`), from u = 0, σ = 1 and
-    unit slacks; None when it does not converge within `_IPM_MAX_ITERATIONS` or its normal equations are not
-    positive definite, unless an iterate came within `_ACCEPTABLE` of every test (then the last such one: near the
-    end the normal equations lose the digits the dual needs). Converged: primal and dual residuals at most
-    `tolerance` (dual relative to s = max(1, |cost|∞), σ's also to the price) and the complementarity gap sᵀλ at
-    most tolerance·s."""
+    unit slacks, with up to `_CENTRALITY_CORRECTORS` of Gondzio's correctors a step (each solve reuses the step's
+    factor: on the banded QPs of a 200- / 1,000-waypoint tool path, 325 → 300 / 1,125 → 982 iterations in all, the
+    steps the same to 2e-5 of their largest entry, bench/RESULTS.md session 23); None when it does not converge
+    within `_IPM_MAX_ITERATIONS` or its normal equations are not positive definite, unless an iterate came within
+    `_ACCEPTABLE` of every test (then the last such one: near the end the normal equations lose the digits the dual
+    needs). Converged: primal and dual residuals at most `tolerance` (dual relative to s = max(1, |cost|∞), σ's also
+    to the price) and the complementarity gap sᵀλ at most tolerance·s."""
     status, u, sigma, row_multipliers, _, iterations = _interior_point(
         qp.band, qp.low_rank, qp.coupling, qp.cost, qp.price, qp.sigma_curvature, qp.u_lower, qp.u_upper,
         qp.starts.astype(np.int64), qp.values, qp.elastic, qp.row_lower, qp.row_upper, tolerance, _ACCEPTABLE,
-        _IPM_MAX_ITERATIONS,
+        _IPM_MAX_ITERATIONS, _CENTRALITY_CORRECTORS,
     )
     if status == 2:
         return None
@@ -602,6 +653,7 @@ def lower_band(band: np.ndarray) -> np.ndarray:
     return out
 
 
+@njit(cache=True)
 def largest_eigenvalue(band: np.ndarray, iterations: int = 30) -> float:
     """The largest |eigenvalue| of the symmetric banded matrix, by power iteration from a fixed start (within a few
     per cent: it sets a floor, relative to it)."""
@@ -611,7 +663,7 @@ def largest_eigenvalue(band: np.ndarray, iterations: int = 30) -> float:
     estimate = 0.0
     for _ in range(iterations):
         y = band_product(band, x)
-        norm = float(np.linalg.norm(y))
+        norm = np.sqrt(np.sum(y * y))
         if norm == 0.0:
             return 0.0
         estimate, x = norm, y / norm
