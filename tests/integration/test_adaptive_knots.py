@@ -230,13 +230,15 @@ class _RecordingSolver(SqpSolver):
     def __init__(self, settings: sqp.SolverSettings) -> None:
         super().__init__(settings)
         self.calls: list[tuple[np.ndarray, bool]] = []
+        self.bring_back: list[bool] = []
 
     def solve(
         self, problem: PlanProblem, spans: np.ndarray, knot_positions: np.ndarray, spans_per_interval: np.ndarray,
-        deadline: float | None = None, alternate: bool = False,
+        deadline: float | None = None, alternate: bool = False, bring_back: bool = True,
     ) -> sqp.SqpOutcome:
         self.calls.append((np.asarray(spans_per_interval), alternate))
-        return super().solve(problem, spans, knot_positions, spans_per_interval, deadline, alternate)
+        self.bring_back.append(bring_back)
+        return super().solve(problem, spans, knot_positions, spans_per_interval, deadline, alternate, bring_back)
 
 
 @pytest.mark.parametrize("alternate_from", [2, 0])
@@ -277,3 +279,22 @@ def test_a_200_waypoint_retry_alternates_by_default(gen3: RobotProfile) -> None:
     assert np.all(first_counts == 1) and retries
     assert all(counts.sum() >= 201 and alternates for counts, alternates in retries)
     assert len(result.knots) == retries[0][0].sum() + 2 * 5 + 1  # the retry's plan (clamped quintic knots)
+
+
+def test_a_retry_that_ends_outside_a_range_moves_its_knots_back_inside(gen3: RobotProfile) -> None:
+    """A seeded 1,000-waypoint tool path (`bench/core_solve.py --lengths 1000`'s case 18, waypoints 0.02 rad from
+    joint limits) whose alternated retries each ended 0.3 % outside a position range with every knot held: it was
+    refused as infeasible, though 3 knots an interval plan it. On the last retry (2 spans everywhere) the
+    least-jerk move brings the held solve's curve back inside, and the plan passes the independent evaluator; the
+    first retry does not move back (the retry on 2 everywhere that follows it planned seeded paths 10–11 % lower)."""
+    rng = np.random.default_rng(1000)
+    for _ in range(19):
+        waypoints = tool_path(gen3, rng, 1000)[0]
+        jerk_weight = float(rng.uniform(0, 0.95))
+    recording = _RecordingSolver(sqp.SolverSettings())
+    result = plan(PlanProblem.create(gen3, waypoints, jerk_weight), recording)
+    check_response(result.to_dict(), waypoints, gen3, jerk_weight)
+    assert [(int(counts.sum()), alternates) for counts, alternates in recording.calls] == [
+        (999, False), (1291, True), (1998, True)
+    ]
+    assert recording.bring_back == [False, False, True]

@@ -247,7 +247,10 @@ def _refine(
             knot_times, positions = refined_knots(start.evaluation, problem.waypoints, counts)
             positions = _inside_ranges(problem, positions, counts)
             alternate = 0 < solver.settings.alternate_from <= counts.sum()
-        outcome = solver.solve(problem, np.diff(knot_times), positions, counts, deadline, alternate=alternate)
+        last = knots_per_interval is not None or bool(np.all(counts >= AUTO_KNOTS_PER_INTERVAL[-1]))
+        outcome = solver.solve(
+            problem, np.diff(knot_times), positions, counts, deadline, alternate=alternate, bring_back=last
+        )
         iterations, sqp_ms = iterations + outcome.iterations, sqp_ms + outcome.solve_ms
         reached = evaluate_knots(problem, times_from_intervals(outcome.spans), outcome.knot_positions, counts)
         candidate = _repaired(problem, reached)

@@ -355,20 +355,22 @@ class SqpSolver:
         spans_per_interval: np.ndarray,
         deadline: float | None = None,
         alternate: bool = False,
+        bring_back: bool = True,
     ) -> SqpOutcome:
         """Refine the trajectory through `knot_positions` (S + 1, K) [rad] at `spans` (S,) [s], with
         `spans_per_interval` (I − 1,) of the spans in each waypoint interval (the waypoints are the positions at
         `spline.waypoint_knots` of it). deadline: time.monotonic() [s] after which the best iterate so far is
         returned (status "deadline"). A solve that stops unconverged outside a limit returns the best iterate that
         was inside every limit, where there was one. `alternate`: the positions of the knots between waypoints
-        are no QP variables but refined by alternation (`_alternated`)."""
+        are no QP variables but refined by alternation (`_alternated`); `bring_back`: where its held solve ends
+        outside a limit, the knots move back inside (off where a retry on more spans follows: it plans lower)."""
         counts = np.asarray(spans_per_interval, dtype=np.int64)
         if counts.sum() != len(spans):
             raise ValueError(f"{len(spans)} spans for {counts.sum()} spans per interval in all")
         layout = _Layout.create(problem.dof, counts)
         spans, knot_positions = np.asarray(spans, dtype=float), np.asarray(knot_positions, dtype=float)
         if alternate and layout.free_knots.size:
-            return self._alternated(problem, spans, knot_positions, layout, deadline)
+            return self._alternated(problem, spans, knot_positions, layout, deadline, bring_back)
         return self._solved(problem, spans, knot_positions, layout, deadline)
 
     def _solved(
@@ -445,32 +447,38 @@ class SqpSolver:
 
     def _alternated(
         self, problem: PlanProblem, spans: np.ndarray, knot_positions: np.ndarray, layout: _Layout,
-        deadline: float | None,
+        deadline: float | None, bring_back: bool,
     ) -> SqpOutcome:
         """`solve` with the knots between waypoints (`layout.free_knots`) refined by alternation: the spline is
         solved with every knot held (the one-span engine: dense or banded, whatever the free knots' count), then,
         round by round, those knots move to the least jerk that keeps every limit at the spans reached
         (`_least_jerk_positions`) and the spline is solved again from there, held. A round is kept where it ends
         inside every limit and lower; none is solved where the move alone gains less than `_ALTERNATION_GAIN`
-        (relative; "stalled"). Never "converged": the positions' optimality is not proven."""
+        (relative; "stalled"). With `bring_back`, where the held solve ended outside a limit, the move brings the
+        rows outside back towards their bounds, and a round is solved where that puts the curve inside (a
+        1,000-waypoint tool path's retries ended 0.3 % outside a range, and the path was refused:
+        bench/RESULTS.md, session 23). Never "converged": the positions' optimality is not proven."""
         start = time.perf_counter()
         scaling = _Scaling.of(problem)
         held = _Layout.create(problem.dof, np.ones(len(spans), dtype=np.int64))
         outcome = self._solved(problem, spans, knot_positions, held, deadline)
         iterations, status = outcome.iterations, outcome.return_status
         best = _project(scaling, outcome.spans, outcome.knot_positions)
-        for _ in range(_ALTERNATION_ROUNDS if _inside(best) else 0):
+        for _ in range(_ALTERNATION_ROUNDS if bring_back or _inside(best) else 0):
             if deadline is not None and time.monotonic() > deadline:
                 status = SolverStatus.DEADLINE
                 break
             moved = _least_jerk_positions(scaling, best, layout.free_knots)
-            if _project(scaling, best.spans, moved).objective > best.objective * (1.0 - _ALTERNATION_GAIN):
-                status = SolverStatus.STALLED
-                break
+            if _inside(best):
+                if _project(scaling, best.spans, moved).objective > best.objective * (1.0 - _ALTERNATION_GAIN):
+                    status = SolverStatus.STALLED
+                    break
+            elif not _inside(_project(scaling, best.spans, moved)):
+                break  # the held solve ended outside a limit, and the move does not bring it back inside
             again = self._solved(problem, best.spans, moved, held, deadline)
             iterations += again.iterations
             reached = _project(scaling, again.spans, again.knot_positions)
-            if not (_inside(reached) and reached.objective < best.objective):
+            if not (_inside(reached) and (reached.objective < best.objective or not _inside(best))):
                 status = SolverStatus.STALLED
                 break
             outcome, best, status = again, reached, again.return_status
@@ -490,11 +498,15 @@ class SqpSolver:
 _ALTERNATION_ROUNDS = 8
 _ALTERNATION_GAIN = 1e-3
 _POSITION_WINDOW = 240  # free knots one least-jerk QP moves together; more are moved a window at a time
+# A row outside its limit is moved back to its bound where the position box lets it move at least this many times
+# its excess (`_least_jerk_step`)
+_MOVE_BACK_REACH = 2.0
 
 
 def _least_jerk_positions(scaling: _Scaling, iterate: _Iterate, free_knots: np.ndarray) -> np.ndarray:
     """Knot positions (S + 1, K) [rad]: `iterate`'s, with those at `free_knots` (F,) moved (by at most
-    `MAX_POSITION_STEP`) to each joint's least jerk energy that keeps every limit at the iterate's spans. At fixed
+    `MAX_POSITION_STEP`) to each joint's least jerk energy that keeps every limit at the iterate's spans (a row
+    outside its limit that the knots can move `_MOVE_BACK_REACH` times its excess: back to its bound). At fixed
     spans the knot velocities and accelerations are linear in the positions (the continuity equations), and so is
     every hull row and knot-state bound, while a joint's energy is quadratic in them: one convex QP per joint
     (DAQP), exact. Least energy at a fixed duration is the least RMS jerk J; the time T is left to the next solve.
@@ -541,11 +553,20 @@ def _least_jerk_step(scaling: _Scaling, iterate: _Iterate, free_knots: np.ndarra
         values = np.concatenate([hull[span, row], knot_values[kind, knot]])
         cost = scale * (flat_sparse.T @ terms.energy_d_state[:, k].ravel())
         box = np.full(n_free, MAX_POSITION_STEP)
-        upper = np.maximum(np.concatenate([box, _BOUND - values]), 0.0)
-        lower = np.minimum(np.concatenate([-box, -_BOUND - values]), 0.0)
-        solved = _dense_qp(hessian, cost, rows, upper, lower)
-        if solved is not None:
-            step[:, k] = solved[0]
+        # a row inside its limit stays inside (or, between the bound and the limit, does not grow); a row outside
+        # that these knots can move well past its bound is brought back to it (from a solve that ended outside a
+        # range: the move may bring the curve inside, which spans alone did not), the others do not grow; where
+        # that QP has no solution, every row outside just does not grow
+        reach = np.concatenate([hull_reach[span, row] * row_scale[row], knot_reach[kind, knot] / knot_limits[kind, 0]])
+        excess = np.abs(values) - _BOUND
+        back = (np.abs(values) > 1.0) & (reach >= _MOVE_BACK_REACH * excess)
+        for required in ([back] if back.any() else []) + [np.zeros_like(back)]:
+            upper = np.concatenate([box, np.where(required, _BOUND - values, np.maximum(_BOUND - values, 0.0))])
+            lower = np.concatenate([-box, np.where(required, -_BOUND - values, np.minimum(-_BOUND - values, 0.0))])
+            solved = _dense_qp(hessian, cost, rows, upper, lower)
+            if solved is not None:
+                step[:, k] = solved[0]
+                break
     return step
 
 
