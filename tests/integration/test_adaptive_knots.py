@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from trajplan.core import planner, sqp
 from trajplan.core.evaluate import evaluate, evaluate_knots, interval_position_ratios, refined_knots
 from trajplan.core.paths import random_walk
-from trajplan.core.planner import plan
+from trajplan.core.planner import PlanResult, plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import RobotProfile
 from trajplan.core.spline import times_from_intervals, waypoint_knots
@@ -265,16 +265,23 @@ def test_explicit_knots_on_enough_spans_alternate(gen3: RobotProfile) -> None:
     assert [(counts.tolist(), alternates) for counts, alternates in recording.calls] == [([2] * 11, True)]
 
 
-def test_a_200_waypoint_retry_alternates_by_default(gen3: RobotProfile) -> None:
-    """A seeded 200-waypoint tool path whose one-span plan leaves a range (`bench/core_solve.py`'s case 16): its
-    retry has more than 200 spans, so by default it alternates, and the plan passes the independent evaluator."""
-    rng = np.random.default_rng(200)
-    for _ in range(17):
-        waypoints = tool_path(gen3, rng, 200)[0]
+def _checked_bench_plan(gen3: RobotProfile, n_waypoints: int, case: int) -> tuple[PlanResult, _RecordingSolver]:
+    """`bench/core_solve.py`'s seeded tool path `case` of `n_waypoints` planned with the planner's choice of knots,
+    the answer checked by the independent evaluator; and the solves it made."""
+    rng = np.random.default_rng(n_waypoints)
+    for _ in range(case + 1):
+        waypoints = tool_path(gen3, rng, n_waypoints)[0]
         jerk_weight = float(rng.uniform(0, 0.95))
     recording = _RecordingSolver(sqp.SolverSettings())
     result = plan(PlanProblem.create(gen3, waypoints, jerk_weight), recording)
     check_response(result.to_dict(), waypoints, gen3, jerk_weight)
+    return result, recording
+
+
+def test_a_200_waypoint_retry_alternates_by_default(gen3: RobotProfile) -> None:
+    """A seeded 200-waypoint tool path whose one-span plan leaves a range (`bench/core_solve.py`'s case 16): its
+    retry has more than 200 spans, so by default it alternates, and the plan passes the independent evaluator."""
+    result, recording = _checked_bench_plan(gen3, 200, 16)
     (first_counts, _), *retries = recording.calls
     assert np.all(first_counts == 1) and retries
     assert all(counts.sum() >= 201 and alternates for counts, alternates in retries)
@@ -287,13 +294,7 @@ def test_a_retry_that_ends_outside_a_range_moves_its_knots_back_inside(gen3: Rob
     refused as infeasible, though 3 knots an interval plan it. On the last retry (2 spans everywhere) the
     least-jerk move brings the held solve's curve back inside, and the plan passes the independent evaluator; the
     first retry does not move back (the retry on 2 everywhere that follows it planned seeded paths 10–11 % lower)."""
-    rng = np.random.default_rng(1000)
-    for _ in range(19):
-        waypoints = tool_path(gen3, rng, 1000)[0]
-        jerk_weight = float(rng.uniform(0, 0.95))
-    recording = _RecordingSolver(sqp.SolverSettings())
-    result = plan(PlanProblem.create(gen3, waypoints, jerk_weight), recording)
-    check_response(result.to_dict(), waypoints, gen3, jerk_weight)
+    _, recording = _checked_bench_plan(gen3, 1000, 18)
     assert [(int(counts.sum()), alternates) for counts, alternates in recording.calls] == [
         (999, False), (1291, True), (1998, True)
     ]
