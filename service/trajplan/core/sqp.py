@@ -559,7 +559,7 @@ def _least_jerk_step(scaling: _Scaling, iterate: _Iterate, free_knots: np.ndarra
         # that QP has no solution, every row outside just does not grow
         reach = np.concatenate([hull_reach[span, row] * row_scale[row], knot_reach[kind, knot] / knot_limits[kind, 0]])
         excess = np.abs(values) - _BOUND
-        back = (np.abs(values) > 1.0) & (reach >= _MOVE_BACK_REACH * excess)
+        back = (np.abs(values) > 1.0 + _INSIDE_TOLERANCE) & (reach >= _MOVE_BACK_REACH * excess)
         for required in ([back] if back.any() else []) + [np.zeros_like(back)]:
             upper = np.concatenate([box, np.where(required, _BOUND - values, np.maximum(_BOUND - values, 0.0))])
             lower = np.concatenate([-box, np.where(required, -_BOUND - values, np.minimum(-_BOUND - values, 0.0))])
