@@ -247,7 +247,7 @@ def _refine(
             knot_times, positions = refined_knots(start.evaluation, problem.waypoints, counts)
             positions = _inside_ranges(problem, positions, counts)
             alternate = 0 < solver.settings.alternate_from <= counts.sum()
-        last = knots_per_interval is not None or bool(np.all(counts >= AUTO_KNOTS_PER_INTERVAL[-1]))
+        last = knots_per_interval is not None or _split_everywhere(counts)
         outcome = solver.solve(
             problem, np.diff(knot_times), positions, counts, deadline, alternate=alternate, bring_back=last
         )
@@ -404,13 +404,17 @@ def _next_spans_per_interval(problem: PlanProblem, reached: Evaluation, counts: 
     on each side (splitting only where the curve must bend back inside keeps the added variables few; measured
     in bench/RESULTS.md, session 7). Otherwise, or when that splits none: 2 in every interval. None when every
     interval has 2 already (AUTO_KNOTS_PER_INTERVAL's last)."""
-    most = AUTO_KNOTS_PER_INTERVAL[-1]
-    everywhere = np.maximum(counts, most)
+    everywhere = np.maximum(counts, AUTO_KNOTS_PER_INTERVAL[-1])
     if np.all(counts == DEFAULT_KNOTS_PER_INTERVAL):
         near = _with_neighbours(interval_position_ratios(problem, reached) > 1.0 + _POSITION_TOLERANCE)
         if near.any():
             return np.where(near, everywhere, counts)
-    return None if np.array_equal(everywhere, counts) else everywhere
+    return None if _split_everywhere(counts) else everywhere
+
+
+def _split_everywhere(counts: np.ndarray) -> bool:
+    """Whether spans per interval `counts` (I − 1,) are the automatic choice's last: its most in every interval."""
+    return bool(np.all(counts >= AUTO_KNOTS_PER_INTERVAL[-1]))
 
 
 def _inside_ranges(
