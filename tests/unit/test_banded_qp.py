@@ -9,8 +9,10 @@ import pytest
 from trajplan.core import banded_qp, condensed_qp, sqp
 from trajplan.core import span_kernel as kernel
 from trajplan.core.paths import random_walk
+from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import load_profile
+from trajplan.learn.dataset import tool_path
 
 
 def _iterate(n_waypoints: int, seed: int):  # type: ignore[no-untyped-def]
@@ -194,6 +196,43 @@ def test_centrality_correctors_solve_the_same_qps_in_fewer_iterations(monkeypatc
         assert np.abs(corrected.x - plain.x).max() <= 1e-5
         assert corrected.sigma == pytest.approx(plain.sigma, abs=1e-6)
     assert sum(s.iterations for s in solved[1]) < sum(s.iterations for s in solved[0])
+
+
+def test_later_lazy_rounds_warm_started_solve_the_same_qps_in_fewer_iterations(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The lazy rounds after the first of a 200-waypoint tool path's banded QPs (`bench/core_solve.py`'s path 19)
+    start from the round before (`interior_point`'s `start`): solved again from the interior point's own start, each
+    has the same solution, and the warm starts took fewer iterations in all (on random QPs, which converge in 9–10
+    iterations from the own start, they do not)."""
+    rng = np.random.default_rng(200)
+    for _ in range(20):
+        waypoints = tool_path(load_profile("kinova_gen3_6dof"), rng, 200)[0]
+        jerk_weight = float(rng.uniform(0, 0.95))
+    rounds: list[tuple[banded_qp.BandedQp, banded_qp.BandedSolution]] = []
+    solve = banded_qp.interior_point
+
+    def recording(qp: banded_qp.BandedQp, tolerance: float = 1e-8, start: banded_qp.BandedSolution | None = None):  # type: ignore[no-untyped-def]
+        solution = solve(qp, tolerance, start)
+        if start is not None and solution is not None:
+            rounds.append((qp, solution))
+        return solution
+
+    monkeypatch.setattr(banded_qp, "interior_point", recording)
+    plan(PlanProblem.create(load_profile("kinova_gen3_6dof"), waypoints, jerk_weight), sqp.SqpSolver())
+    assert len(rounds) >= 5
+    warm_iterations = cold_iterations = 0
+    for qp, warm in rounds:
+        cold = solve(qp)
+        assert cold is not None
+        assert _qp_objective(qp, warm) == pytest.approx(_qp_objective(qp, cold), rel=1e-7, abs=1e-9)
+        assert np.abs(warm.x - cold.x).max() <= 1e-4  # the QPs are degenerate: the interior point's own scatter
+        warm_iterations, cold_iterations = warm_iterations + warm.iterations, cold_iterations + cold.iterations
+    assert warm_iterations < cold_iterations
+
+
+def _qp_objective(qp: banded_qp.BandedQp, solution: banded_qp.BandedSolution) -> float:
+    u, sigma = solution.x, solution.sigma
+    hessian_u = banded_qp.band_product(qp.band, u) + qp.low_rank @ (qp.coupling @ (qp.low_rank.T @ u))
+    return float(0.5 * u @ hessian_u + qp.cost @ u + qp.price * sigma + 0.5 * qp.sigma_curvature * sigma**2)
 
 
 def _banded(dense: np.ndarray, w: int) -> np.ndarray:

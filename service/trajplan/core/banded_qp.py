@@ -397,7 +397,8 @@ def _interior_point(
     band: np.ndarray, gradients: np.ndarray, coupling: np.ndarray, cost: np.ndarray, price: float,
     sigma_curvature: float, u_lower: np.ndarray, u_upper: np.ndarray, starts: np.ndarray, values: np.ndarray,
     elastic: np.ndarray, row_lower: np.ndarray, row_upper: np.ndarray, tolerance: float, acceptable: float,
-    max_iterations: int, correctors: int,
+    max_iterations: int, correctors: int, u_start: np.ndarray, sigma_start: float, row_dual_start: np.ndarray,
+    slack_floor: float,
 ) -> tuple[int, np.ndarray, float, np.ndarray, np.ndarray, int]:
     """`interior_point`'s loop: (status 0 converged / 1 acceptable / 2 failed, u, σ, the rows' multipliers, the
     box's, iterations). The inequalities, each g·z ≤ h over z = (u, σ) with its slack and multiplier: the rows' upper
@@ -419,8 +420,8 @@ def _interior_point(
     for f in range(4):
         for i in range(sizes[f]):
             count += has[f, i]
-    u = np.zeros(n)
-    sigma = 1.0
+    u = u_start.copy()
+    sigma = max(sigma_start, slack_floor)
     slack = np.ones((4, max(n, m)))
     dual = np.zeros((4, max(n, m)))
     value = rows_product(starts, values, u) + elastic * sigma
@@ -428,8 +429,9 @@ def _interior_point(
         for i in range(sizes[f]):
             if has[f, i]:
                 current = _family_slack(f, i, bounds, value, u)
-                slack[f, i] = max(current, 1.0)
-                dual[f, i] = 1.0
+                slack[f, i] = max(current, slack_floor)
+                side = row_dual_start[i] if f == 0 else (-row_dual_start[i] if f == 1 else 0.0)
+                dual[f, i] = max(side, 1.0)
     sigma_slack, sigma_dual = sigma, max(price, 1.0)  # σ's bound carries the price: its dual residual starts at 0
     scale = 1.0
     for j in range(n):
@@ -620,9 +622,12 @@ _CORRECTED_ENOUGH = 0.95
 _CENTRAL_LOW, _CENTRAL_HIGH = 0.1, 10.0
 _STEP_FRACTION = 0.99
 _ACCEPTABLE = 1e-6
+_WARM_SLACK = 0.1  # a warm start's least slack (a cold one's: 1)
 
 
-def interior_point(qp: BandedQp, tolerance: float = 1e-8) -> BandedSolution | None:
+def interior_point(
+    qp: BandedQp, tolerance: float = 1e-8, start: BandedSolution | None = None
+) -> BandedSolution | None:
     """Mehrotra's predictor-corrector interior point on `qp` (compiled: `_interior_point`), from u = 0, σ = 1 and
     unit slacks, with up to `_CENTRALITY_CORRECTORS` of Gondzio's correctors a step (each solve reuses the step's
     factor: on the banded QPs of a 200- / 1,000-waypoint tool path, 325 → 300 / 1,125 → 982 iterations in all, the
@@ -630,11 +635,20 @@ def interior_point(qp: BandedQp, tolerance: float = 1e-8) -> BandedSolution | No
     within `_IPM_MAX_ITERATIONS` or its normal equations are not positive definite, unless an iterate came within
     `_ACCEPTABLE` of every test (then the last such one: near the end the normal equations lose the digits the dual
     needs). Converged: primal and dual residuals at most `tolerance` (dual relative to s = max(1, |cost|∞), σ's also
-    to the price) and the complementarity gap sᵀλ at most tolerance·s."""
+    to the price) and the complementarity gap sᵀλ at most tolerance·s.
+
+    `start`: the solution of the same QP over fewer rows (its multipliers given for these rows, 0 for the rows it
+    lacked), where the interior point starts instead, every slack at least `_WARM_SLACK`, every multiplier at least
+    1 (a later lazy round: the 12 of a 200-waypoint tool path's QPs took 124 iterations so, 138 from the own start;
+    the 36 of a 1,000-waypoint one 585 against 791; bench/RESULTS.md, session 23)."""
+    if start is None:
+        start, slack_floor = BandedSolution(np.zeros(qp.cost.size), 1.0, np.zeros(qp.starts.size), 0), 1.0
+    else:
+        slack_floor = _WARM_SLACK
     status, u, sigma, row_multipliers, _, iterations = _interior_point(
         qp.band, qp.low_rank, qp.coupling, qp.cost, qp.price, qp.sigma_curvature, qp.u_lower, qp.u_upper,
         qp.starts.astype(np.int64), qp.values, qp.elastic, qp.row_lower, qp.row_upper, tolerance, _ACCEPTABLE,
-        _IPM_MAX_ITERATIONS, _CENTRALITY_CORRECTORS,
+        _IPM_MAX_ITERATIONS, _CENTRALITY_CORRECTORS, start.x, start.sigma, start.row_multipliers, slack_floor,
     )
     if status == 2:
         return None

@@ -1472,23 +1472,30 @@ def _banded_lazy_solution(
     row_upper: np.ndarray, u_lower: np.ndarray, u_upper: np.ndarray, sigma_curvature: float, first: np.ndarray,
 ) -> banded_qp.BandedSolution | None:
     """The banded QP over every given row, its rows held lazily as `_dense_qp` holds DAQP's: first those `first`
-    (m,) names, then, round by round, those the last solution violates."""
+    (m,) names, then, round by round, those the last solution violates, each later round started from the last one's
+    solution (paired on the same tool paths: 0.90 of the plan time at 1,000 waypoints, 0.97 at 200, the same
+    iterations; bench/RESULTS.md, session 23)."""
     working = first.copy()
+    start: banded_qp.BandedSolution | None = None
     for _ in range(_LAZY_ROUNDS + 1):
         qp = banded_qp.BandedQp(
             system.band, system.energy_gradients, system.coupling, system.cost, ELASTIC_PRICE, sigma_curvature, u_lower,
             u_upper, starts[working], values[working], elastic[working], row_lower[working], row_upper[working],
         )
-        solution = banded_qp.interior_point(qp)
+        # a later round starts from the last one's solution; where that fails, from the interior point's own start
+        solution = banded_qp.interior_point(qp, start=start)
+        if solution is None and start is not None:
+            solution = banded_qp.interior_point(qp)
         if solution is None:
             return None
+        multipliers = np.zeros(starts.size)
+        multipliers[working] = solution.row_multipliers
         row_values = banded_qp.rows_product(starts, values, solution.x) + elastic * solution.sigma
         violated = ~working & ((row_values > row_upper + _LAZY_TOLERANCE) | (row_values < row_lower - _LAZY_TOLERANCE))
         if not violated.any():
-            multipliers = np.zeros(starts.size)
-            multipliers[working] = solution.row_multipliers
             return banded_qp.BandedSolution(solution.x, solution.sigma, multipliers, solution.iterations)
         working |= violated
+        start = banded_qp.BandedSolution(solution.x, solution.sigma, multipliers[working], solution.iterations)
     return None
 
 
