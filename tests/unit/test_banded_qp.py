@@ -229,6 +229,13 @@ def test_later_lazy_rounds_warm_started_solve_the_same_qps_in_fewer_iterations(m
     assert warm_iterations < cold_iterations
 
 
+def test_a_start_of_another_shape_is_refused() -> None:
+    qp = _random_qp(1)[0]
+    start = banded_qp.BandedSolution(np.zeros(qp.cost.size), 1.0, np.zeros(qp.starts.size - 1), 0)
+    with pytest.raises(ValueError, match="rows, the QP has"):
+        banded_qp.interior_point(qp, start=start)
+
+
 def _qp_objective(qp: banded_qp.BandedQp, solution: banded_qp.BandedSolution) -> float:
     u, sigma = solution.x, solution.sigma
     hessian_u = banded_qp.band_product(qp.band, u) + qp.low_rank @ (qp.coupling @ (qp.low_rank.T @ u))

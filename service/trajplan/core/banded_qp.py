@@ -643,6 +643,9 @@ def interior_point(
     the 36 of a 1,000-waypoint one 585 against 791; bench/RESULTS.md, session 23)."""
     if start is None:
         start, slack_floor = BandedSolution(np.zeros(qp.cost.size), 1.0, np.zeros(qp.starts.size), 0), 1.0
+    elif start.x.shape != qp.cost.shape or start.row_multipliers.shape != qp.starts.shape:
+        raise ValueError(f"a start for {start.x.size} variables and {start.row_multipliers.size} rows, the QP has "
+                         f"{qp.cost.size} and {qp.starts.size}")  # the compiled loop does not check its indices
     else:
         slack_floor = _WARM_SLACK
     status, u, sigma, row_multipliers, _, iterations = _interior_point(
