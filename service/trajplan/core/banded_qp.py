@@ -402,8 +402,9 @@ def _interior_point(
 ) -> tuple[int, np.ndarray, float, np.ndarray, np.ndarray, int]:
     """`interior_point`'s loop, from u_start, σ = max(sigma_start, slack_floor), every slack at least slack_floor
     and every multiplier at least 1 (the rows' at least their side of row_dual_start): (status 0 converged / 1
-    acceptable / 2 failed, u, σ, the rows' multipliers, the box's, iterations). The inequalities, each g·z ≤ h over z = (u, σ) with its slack and multiplier: the rows' upper
-    and lower sides, the box's, and σ ≥ 0; a side that is open (±inf) is left out (slack 1, multiplier 0)."""
+    acceptable / 2 failed, u, σ, the rows' multipliers, the box's, iterations). The inequalities, each g·z ≤ h over
+    z = (u, σ) with its slack and multiplier: the rows' upper and lower sides, the box's, and σ ≥ 0; a side that is
+    open (±inf) is left out (slack 1, multiplier 0)."""
     n, m, p = cost.size, row_upper.size, gradients.shape[1]
     gradients_t = np.ascontiguousarray(gradients.T)
     w = (band.shape[1] - 1) // 2
