@@ -26,9 +26,12 @@ Every function here takes arrays and returns arrays; `sqp` owns the meaning of t
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
+import llvmlite.binding as llvm
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import get_cython_function_address
 from scipy.linalg import lapack
 
 from trajplan.core.condensed_qp import add_knot_state_terms
@@ -346,50 +349,49 @@ class BandedSolution:
     iterations: int
 
 
+# LAPACK's banded Cholesky (dpbtrf) and its solve (dpbtrs), called from the compiled interior point by symbol name:
+# numba links an external function by name when it loads a cached kernel, so the kernels stay on the disk cache (an
+# address baked into the code would not). scipy's LAPACK (OpenBLAS) against the compiled loops that stood here,
+# bands of half-width 34 (bench/RESULTS.md, session 24): the factor 0.084 → 0.058 ms at 200 spans and 0.68 → 0.30 ms
+# at 1,000, a 7-column solve 0.079 → 0.056 and 0.55 → 0.28 ms.
+for _routine in ("dpbtrf", "dpbtrs"):
+    llvm.add_symbol(f"trajplan_{_routine}", get_cython_function_address("scipy.linalg.cython_lapack", _routine))
+_ADDRESS = types.intp  # every Fortran argument is a pointer
+_dpbtrf: Any = types.ExternalFunction("trajplan_dpbtrf", types.void(*[_ADDRESS] * 6))
+_dpbtrs: Any = types.ExternalFunction("trajplan_dpbtrs", types.void(*[_ADDRESS] * 9))
+_LOWER = ord("L")
+
+
 @njit(cache=True)
 def _cholesky(lower: np.ndarray) -> bool:
-    """LAPACK's pbtf2 in place on a symmetric positive definite band, its lower triangle by columns (n, kd + 1)
-    (`normal_matrix`): L with L Lᵀ the matrix, in the same layout; False where a pivot is not positive."""
+    """LAPACK's dpbtrf in place on a symmetric positive definite band, its lower triangle by columns (n, kd + 1)
+    (`normal_matrix`; C-contiguous, it is LAPACK's lower band storage): L with L Lᵀ the matrix, in the same layout;
+    False where a pivot is not positive."""
+    if not lower.flags.c_contiguous:
+        raise ValueError("the band must be C-contiguous: LAPACK reads it through its address")
     n, kd = lower.shape[0], lower.shape[1] - 1
-    for j in range(n):
-        pivot = lower[j, 0]
-        if not pivot > 0.0:
-            return False
-        pivot = np.sqrt(pivot)
-        lower[j, 0] = pivot
-        reach = min(kd, n - j - 1)
-        for i in range(1, reach + 1):
-            lower[j, i] /= pivot
-        for col in range(1, reach + 1):
-            factor = lower[j, col]
-            if factor != 0.0:
-                for i in range(col, reach + 1):
-                    lower[j + col, i - col] -= lower[j, i] * factor
-    return True
+    uplo = np.full(1, _LOWER, dtype=np.uint8)
+    sizes = np.array([n, kd, kd + 1, 0], dtype=np.int32)  # n, kd, ldab, info
+    _dpbtrf(uplo.ctypes.data, sizes[0:].ctypes.data, sizes[1:].ctypes.data, lower.ctypes.data,
+            sizes[2:].ctypes.data, sizes[3:].ctypes.data)
+    return sizes[3] == 0
 
 
 @njit(cache=True)
 def _cholesky_solve(factor: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """(L Lᵀ)⁻¹ rhs (n, p) for `_cholesky`'s factor."""
+    """(L Lᵀ)⁻¹ rhs (n, p) for `_cholesky`'s factor (LAPACK's dpbtrs)."""
+    if not factor.flags.c_contiguous:
+        raise ValueError("the factor must be C-contiguous: LAPACK reads it through its address")
     n, kd = factor.shape[0], factor.shape[1] - 1
-    x = rhs.copy()
-    p = x.shape[1]
-    for j in range(n):
-        reach = min(kd, n - j - 1)
-        for c in range(p):
-            x[j, c] /= factor[j, 0]
-            value = x[j, c]
-            if value != 0.0:
-                for i in range(1, reach + 1):
-                    x[j + i, c] -= factor[j, i] * value
-    for j in range(n - 1, -1, -1):
-        reach = min(kd, n - j - 1)
-        for c in range(p):
-            total = x[j, c]
-            for i in range(1, reach + 1):
-                total -= factor[j, i] * x[j + i, c]
-            x[j, c] = total / factor[j, 0]
-    return x
+    p = rhs.shape[1]
+    solved = np.empty((p, n))  # LAPACK's column-major (n, p)
+    solved[:] = rhs.T
+    sizes = np.array([n, kd, p, kd + 1, n, 0], dtype=np.int32)  # n, kd, nrhs, ldab, ldb, info
+    uplo = np.full(1, _LOWER, dtype=np.uint8)
+    _dpbtrs(uplo.ctypes.data, sizes[0:].ctypes.data, sizes[1:].ctypes.data, sizes[2:].ctypes.data,
+            factor.ctypes.data, sizes[3:].ctypes.data, solved.ctypes.data, sizes[4:].ctypes.data,
+            sizes[5:].ctypes.data)
+    return np.ascontiguousarray(solved.T)
 
 
 @njit(cache=True)
