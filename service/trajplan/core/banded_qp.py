@@ -87,25 +87,30 @@ def reduced_objective(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """`condensed_qp.reduced_objective` on the truncated X (no free knot positions): the Hessian B as a band (S,
     2·HALF_WIDTH + 1), B[i, j] at [i, j − i + HALF_WIDTH]; the linear term (S,); the gradients of T and each E_k
-    (S, K + 1); the objective's gradient (S,) and its change along the offset."""
+    (S, K + 1); the objective's gradient (S,) and its change along the offset.
+
+    The knot-state part Σ_k X_kᵀ C_k X_k is summed knot by knot: the two states of a knot, of every joint, have
+    their columns of X in the same window, so a knot's share is one small matrix product (2K rows; BLAS), and the
+    two spans beside the knot add their cross terms with its states there too. Against one joint's rows at a time
+    (the loop up to session 23): 2.05 → 1.16 ms at 200 spans, 10.6 → 5.9 ms at 1,000, the same band to 1e-14."""
     n_spans, dof, n_z = spans.size, sensitivity.shape[0], sensitivity.shape[1]
     w = HALF_WIDTH
+    width = sensitivity.shape[2]
     band = np.zeros((n_spans, 2 * w + 1))
     cost = np.zeros(n_spans)
     gradient = np.zeros(n_spans)
     gradients = np.zeros((n_spans, dof + 1))
     offset_slope = 0.0
-    width = sensitivity.shape[2]
+    coupling = np.zeros((dof, n_z, 7))  # C_k: row za, column zb − za + 3
+    linear = np.zeros((dof, n_z))
+    slope_rows = np.zeros((dof, n_z))
+    energy_rows = np.zeros((dof, n_z))
+    z_index = np.empty(7, dtype=np.int64)
+    local_offset = np.empty(7)
     for s in range(n_spans):
         gradient[s] += through_duration * spans[s]
         gradients[s, 0] = spans[s]
-    z_index = np.empty(7, dtype=np.int64)
-    local_offset = np.empty(7)
     for k in range(dof):
-        coupling = np.zeros((n_z, 7))  # C_k: row za, column zb − za + 3
-        linear = np.zeros(n_z)
-        slope_rows = np.zeros(n_z)
-        energy_rows = np.zeros(n_z)
         for s in range(n_spans):
             z_index[:] = -1
             local_offset[:] = 0.0
@@ -118,8 +123,8 @@ def reduced_objective(
             block = blocks[s, k]
             h = spans[s]
             block_offsets, slope = add_knot_state_terms(
-                block, local_gradients[s, k], energy_gradients[s, k], z_index, local_offset, linear, slope_rows,
-                energy_rows, coupling,
+                block, local_gradients[s, k], energy_gradients[s, k], z_index, local_offset, linear[k],
+                slope_rows[k], energy_rows[k], coupling[k],
             )
             offset_slope += slope
             # the span's own row (the positions are waypoints: fixed)
@@ -127,48 +132,60 @@ def reduced_objective(
             gradient[s] += h * local_gradients[s, k, 0]
             gradients[s, 1 + k] += h * energy_gradients[s, k, 0]
             band[s, w] += h * block[0, 0] * h
-            for b in range(7):
-                zb = z_index[b]
-                if zb >= 0:  # the span against a knot state, both ways
-                    first = zb // 2 - REACH
+    # knot q's share, its columns first .. first + width − 1: Xᵀ (C X) from its 2K rows (row 2k + c: joint k, state
+    # c), C X being the rows' band of 7 applied to the neighbouring rows of X, a window one column wider each side
+    states = np.zeros((width, 2 * dof))  # the knot's rows of X, transposed
+    coupled = np.zeros((2 * dof, width + 2))  # (C X) of those rows, columns first − 1 .. first + width
+    product = np.empty((width, width + 2))
+    cross = np.empty(width)
+    for q in range(n_z // 2):
+        first = q - REACH
+        coupled[:] = 0.0
+        for k in range(dof):
+            for c in range(2):
+                za = 2 * q + c
+                row = 2 * k + c
+                for t in range(width):
+                    states[t, row] = sensitivity[k, za, t]
+                for d in range(-3, 4):
+                    zb = za + d
+                    if 0 <= zb < n_z:
+                        value = coupling[k, za, d + 3]
+                        if value != 0.0:
+                            shift = zb // 2 - q  # −1, 0 or 1: zb's columns start that much later
+                            for t in range(width):
+                                coupled[row, t + shift + 1] += value * sensitivity[k, zb, t]
+                lin, slope, energy = linear[k, za], slope_rows[k, za], energy_rows[k, za]
+                for t in range(width):
+                    j = first + t
+                    if 0 <= j < n_spans:
+                        x = sensitivity[k, za, t]
+                        cost[j] += x * lin
+                        gradient[j] += x * slope
+                        gradients[j, 1 + k] += x * energy
+        np.dot(states, coupled, product)  # [t, t2]: B[first + t, first − 1 + t2]
+        # the spans q (the knot is its right end) and q + 1 (its left) against the knot's states, both ways:
+        # e_s Vᵀ + V e_sᵀ with V = Σ h_s·block[0, state]·X[state], at t_s = s − first
+        for side in range(2):
+            s = q + side
+            t_s = REACH + side
+            h = spans[s]
+            cross[:] = 0.0
+            for k in range(dof):
+                for c in range(2):
+                    coefficient = h * blocks[s, k, 0, 5 + c - 3 * side]
                     for t in range(width):
-                        j = first + t
-                        if 0 <= j < n_spans:
-                            value = h * block[0, b] * sensitivity[k, zb, t]
-                            band[s, j - s + w] += value
-                            band[j, s - j + w] += value
-        # Xᵀ C X, upper triangle (j ≥ i) only, then mirrored: Y = C X row by row, then Σ_z X[z]ᵀ Y[z]
-        y_row = np.empty(width + 2)  # columns first − 1 .. first + width
-        for za in range(n_z):
-            first = za // 2 - REACH
-            y_row[:] = 0.0
-            for d in range(-3, 4):
-                zb = za + d
-                if 0 <= zb < n_z:
-                    value = coupling[za, d + 3]
-                    if value != 0.0:
-                        shift = zb // 2 - za // 2  # −1, 0 or 1: zb's columns start that much later
-                        for t in range(width):
-                            y_row[t + shift + 1] += value * sensitivity[k, zb, t]
-            for t in range(width):
-                i = first + t
-                if i < 0 or i >= n_spans:
-                    continue
-                xi = sensitivity[k, za, t]
-                if xi == 0.0:
-                    continue
-                # j = first − 1 + t2 from i on (the upper triangle), within the spans
+                        cross[t] += coefficient * sensitivity[k, 2 * q + c, t]
+            for t2 in range(t_s + 1, width + 1):
+                product[t_s, t2] += cross[t2 - 1]
+            for t in range(t_s + 1):
+                product[t, t_s + 1] += cross[t]
+        for t in range(width):  # the upper triangle (j ≥ i), within the spans
+            i = first + t
+            if 0 <= i < n_spans:
                 for t2 in range(t + 1, min(width + 2, n_spans - first + 1)):
-                    band[i, t2 - t - 1 + w] += xi * y_row[t2]
-            lin, slope, energy = linear[za], slope_rows[za], energy_rows[za]
-            for t in range(width):
-                j = first + t
-                if 0 <= j < n_spans:
-                    x = sensitivity[k, za, t]
-                    cost[j] += x * lin
-                    gradient[j] += x * slope
-                    gradients[j, 1 + k] += x * energy
-    # the span terms went in both ways, X C X above the diagonal only: the upper triangle is whole, copy it below
+                    band[i, t2 - t - 1 + w] += product[t, t2]
+    # the upper triangle is whole: copy it below
     for i in range(n_spans):
         for d in range(1, w + 1):
             j = i + d
