@@ -858,10 +858,23 @@ def _least_arrowhead_eigenvalue(a: float, c: np.ndarray, d: np.ndarray, scale: f
     return x if x < top else 0.0
 
 
+@njit(cache=True)
 def positive_definite(band: np.ndarray) -> bool:
     """Whether the symmetric banded matrix (n, 2w + 1) is positive definite (a banded Cholesky succeeds)."""
-    _, info = lapack.dpbtrf(lower_band(band), lower=1)
-    return info == 0
+    return _positive_definite_less(band, band, 0.0)
+
+
+@njit(cache=True)
+def _positive_definite_less(band: np.ndarray, part: np.ndarray, factor: float) -> bool:
+    """Whether band − factor·part (both (n, 2w + 1), symmetric) is positive definite, without forming it."""
+    n = band.shape[0]
+    w = (band.shape[1] - 1) // 2
+    kd = min(w, n - 1)  # LAPACK wants at most n − 1 subdiagonals
+    lower = np.zeros((n, kd + 1))  # `_cholesky`'s layout: entry (j + d, j) at [j, d]
+    for j in range(n):
+        for d in range(min(kd, n - 1 - j) + 1):
+            lower[j, d] = band[j + d, w - d] - factor * part[j + d, w - d]
+    return _cholesky(lower)
 
 
 def convexified(band: np.ndarray, negative_band: np.ndarray, steps: int = 10) -> tuple[np.ndarray, float]:
@@ -876,7 +889,7 @@ def convexified(band: np.ndarray, negative_band: np.ndarray, steps: int = 10) ->
     low, high = 0.0, 1.0
     for _ in range(steps):
         middle = 0.5 * (low + high)
-        if positive_definite(band - (1.0 - middle) * negative_band):
+        if _positive_definite_less(band, negative_band, 1.0 - middle):
             low = middle
         else:
             high = middle
