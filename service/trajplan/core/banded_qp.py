@@ -647,7 +647,7 @@ _WARM_SLACK = 0.1  # a warm start's least slack (a cold one's: 1)
 
 
 def interior_point(
-    qp: BandedQp, tolerance: float = 1e-8, start: BandedSolution | None = None
+    qp: BandedQp, tolerance: float = 1e-8, start: BandedSolution | None = None, duals: np.ndarray | None = None
 ) -> BandedSolution | None:
     """Mehrotra's predictor-corrector interior point on `qp` (compiled: `_interior_point`), from u = 0, σ = 1 and
     unit slacks, with up to `_CENTRALITY_CORRECTORS` of Gondzio's correctors a step (each solve reuses the step's
@@ -661,9 +661,16 @@ def interior_point(
     `start`: the solution of the same QP over fewer rows (its multipliers given for these rows, 0 for the rows it
     lacked), where the interior point starts instead, every slack at least `_WARM_SLACK`, every multiplier at least
     1 (a later lazy round: the 12 of a 200-waypoint tool path's QPs took 124 iterations so, 138 from the own start;
-    the 36 of a 1,000-waypoint one 585 against 791; bench/RESULTS.md, session 23)."""
+    the 36 of a 1,000-waypoint one 585 against 791; bench/RESULTS.md, session 23).
+
+    `duals` (m,), without a start: the multipliers the rows are expected to take (the last SQP iteration's QP's),
+    each row's starting multiplier at least that (else 1), from u = 0 and unit slacks as without it (the first
+    lazy round: 8.3 % fewer iterations over 20 tool paths of 200 waypoints, bench/RESULTS.md, session 24)."""
     if start is None:
-        start, slack_floor = BandedSolution(np.zeros(qp.cost.size), 1.0, np.zeros(qp.starts.size), 0), 1.0
+        prior = np.zeros(qp.starts.size) if duals is None else duals
+        if prior.shape != qp.starts.shape:
+            raise ValueError(f"{prior.size} duals for {qp.starts.size} rows")
+        start, slack_floor = BandedSolution(np.zeros(qp.cost.size), 1.0, prior, 0), 1.0
     elif start.x.shape != qp.cost.shape or start.row_multipliers.shape != qp.starts.shape:
         raise ValueError(f"a start for {start.x.size} variables and {start.row_multipliers.size} rows, the QP has "
                          f"{qp.cost.size} and {qp.starts.size}")  # the compiled loop does not check its indices

@@ -1446,11 +1446,13 @@ def _banded_step(
     elastic = np.concatenate([np.full(m, -1.0), np.zeros(knot_starts.size)])
     sigma_curvature = _elastic_curvature(system.band[:, banded_qp.HALF_WIDTH])
     first = np.minimum(row_upper, -row_lower) < _LAZY_SLACK
+    duals = np.zeros(starts.size)  # the hull rows' multipliers in the last QP (≥ 0: each row has one side)
     if multipliers is not None:  # and the rows active in the last QP
+        duals[:m] = np.maximum(multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] * screen.sign, 0.0)
         first[:m] |= multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] != 0.0
     solution = _banded_lazy_solution(
         system, starts, values, elastic, row_lower, row_upper, box_lower[layout.u_columns],
-        box_upper[layout.u_columns], sigma_curvature, first,
+        box_upper[layout.u_columns], sigma_curvature, first, duals,
     )
     if solution is None:
         return None
@@ -1470,11 +1472,13 @@ def _banded_step(
 def _banded_lazy_solution(
     system: _BandedSystem, starts: np.ndarray, values: np.ndarray, elastic: np.ndarray, row_lower: np.ndarray,
     row_upper: np.ndarray, u_lower: np.ndarray, u_upper: np.ndarray, sigma_curvature: float, first: np.ndarray,
+    duals: np.ndarray,
 ) -> banded_qp.BandedSolution | None:
     """The banded QP over every given row, its rows held lazily as `_dense_qp` holds DAQP's: first those `first`
-    (m,) names, then, round by round, those the last solution violates, each later round started from the last one's
-    solution (paired on the same tool paths: 0.90 of the plan time at 1,000 waypoints, 0.97 at 200, the same
-    iterations; bench/RESULTS.md, session 23)."""
+    (m,) names, from the multipliers `duals` (m,) the rows had in the last QP (`banded_qp.interior_point`'s duals),
+    then, round by round, those the last solution violates, each later round started from the last one's solution
+    (paired on the same tool paths: 0.90 of the plan time at 1,000 waypoints, 0.97 at 200, the same iterations;
+    bench/RESULTS.md, session 23)."""
     working = first.copy()
     start: banded_qp.BandedSolution | None = None
     for _ in range(_LAZY_ROUNDS + 1):
@@ -1482,9 +1486,13 @@ def _banded_lazy_solution(
             system.band, system.energy_gradients, system.coupling, system.cost, ELASTIC_PRICE, sigma_curvature, u_lower,
             u_upper, starts[working], values[working], elastic[working], row_lower[working], row_upper[working],
         )
-        # a later round starts from the last one's solution; where that fails, from the interior point's own start
-        solution = banded_qp.interior_point(qp, start=start)
-        if solution is None and start is not None:
+        # the first round starts from the last QP's multipliers (`duals`), a later one from the last round's solution;
+        # where that fails, from the interior point's own start
+        if start is None and _FIRST_ROUND_DUALS:
+            solution = banded_qp.interior_point(qp, duals=duals[working])
+        else:
+            solution = banded_qp.interior_point(qp, start=start)
+        if solution is None and (start is not None or _FIRST_ROUND_DUALS):
             solution = banded_qp.interior_point(qp)
         if solution is None:
             return None
@@ -1504,6 +1512,7 @@ def _banded_lazy_solution(
 # 10 / 6 tool paths of 200 / 400 / 1,000 waypoints paired in one process took a median 0.92 / 0.82 / 0.79 of the
 # time, objectives within 3e-5 (at 1,000 waypoints the same iterations; bench/RESULTS.md, session 22)
 _LAZY_SLACK = 0.005
+_FIRST_ROUND_DUALS = True  # the banded QP's first lazy round starts from the last QP's multipliers
 _LAZY_ROUNDS = 8  # rounds of adding the rows a solution violates, before every row is given to DAQP at once
 _LAZY_TOLERANCE = 1e-6  # a row left out counts as kept up to this (DAQP's own primal tolerance)
 
