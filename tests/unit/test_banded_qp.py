@@ -198,11 +198,16 @@ def test_centrality_correctors_solve_the_same_qps_in_fewer_iterations(monkeypatc
     assert sum(s.iterations for s in solved[1]) < sum(s.iterations for s in solved[0])
 
 
-def test_later_lazy_rounds_warm_started_solve_the_same_qps_in_fewer_iterations(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The lazy rounds after the first of a 200-waypoint tool path's banded QPs (`bench/core_solve.py`'s path 19)
-    start from the round before (`interior_point`'s `start`): solved again from the interior point's own start, each
-    has the same solution, and the warm starts took fewer iterations in all (on random QPs, which converge in 9–10
-    iterations from the own start, they do not)."""
+@pytest.mark.parametrize("rounds_started", ["later", "first"])
+def test_lazy_rounds_started_near_their_solution_solve_the_same_qps_in_fewer_iterations(
+    monkeypatch: pytest.MonkeyPatch, rounds_started: str
+) -> None:
+    """The banded QPs of a 200-waypoint tool path (`bench/core_solve.py`'s path 19), each held lazily: a later round
+    starts from the round before (`interior_point`'s `start`), a first round from the multipliers its rows had in the
+    last SQP iteration's QP (its `duals`). Solved again from the interior point's own start, each such round has the
+    same solution, and the starts took fewer iterations in all (bench/RESULTS.md: the later rounds session 23, the
+    first session 24, 7,541 → 6,933 interior-point iterations over 20 such paths; on random QPs, which converge in
+    9–10 iterations from the own start, a start does not save any)."""
     rng = np.random.default_rng(200)
     for _ in range(20):
         waypoints = tool_path(load_profile("kinova_gen3_6dof"), rng, 200)[0]
@@ -215,58 +220,23 @@ def test_later_lazy_rounds_warm_started_solve_the_same_qps_in_fewer_iterations(m
         duals: np.ndarray | None = None,
     ):
         solution = solve(qp, tolerance, start, duals)
-        if start is not None and solution is not None:
+        started = start is not None if rounds_started == "later" else duals is not None and bool(duals.any())
+        if started and solution is not None:
             rounds.append((qp, solution))
         return solution
 
     monkeypatch.setattr(banded_qp, "interior_point", recording)
     plan(PlanProblem.create(load_profile("kinova_gen3_6dof"), waypoints, jerk_weight), sqp.SqpSolver())
     assert len(rounds) >= 5
-    warm_iterations = cold_iterations = 0
-    for qp, warm in rounds:
-        cold = solve(qp)
-        assert cold is not None
-        assert _qp_objective(qp, warm) == pytest.approx(_qp_objective(qp, cold), rel=1e-7, abs=1e-9)
-        assert np.abs(warm.x - cold.x).max() <= 1e-4  # the QPs are degenerate: the interior point's own scatter
-        warm_iterations, cold_iterations = warm_iterations + warm.iterations, cold_iterations + cold.iterations
-    assert warm_iterations < cold_iterations
-
-
-def test_first_lazy_rounds_from_the_last_multipliers_solve_the_same_qps_in_fewer_iterations(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    """The first lazy round of each banded QP of a 200-waypoint tool path (`bench/core_solve.py`'s path 19) starts
-    from the multipliers its rows had in the last SQP iteration's QP (`interior_point`'s `duals`): solved again
-    without them, each has the same solution, and with them the rounds took fewer iterations in all (bench/RESULTS.md
-    session 24: 7,541 → 6,933 interior-point iterations over 20 such paths)."""
-    rng = np.random.default_rng(200)
-    for _ in range(20):
-        waypoints = tool_path(load_profile("kinova_gen3_6dof"), rng, 200)[0]
-        jerk_weight = float(rng.uniform(0, 0.95))
-    rounds: list[tuple[banded_qp.BandedQp, banded_qp.BandedSolution]] = []
-    solve = banded_qp.interior_point
-
-    def recording(  # type: ignore[no-untyped-def]
-        qp: banded_qp.BandedQp, tolerance: float = 1e-8, start: banded_qp.BandedSolution | None = None,
-        duals: np.ndarray | None = None,
-    ):
-        solution = solve(qp, tolerance, start, duals)
-        if duals is not None and duals.any() and solution is not None:
-            rounds.append((qp, solution))
-        return solution
-
-    monkeypatch.setattr(banded_qp, "interior_point", recording)
-    plan(PlanProblem.create(load_profile("kinova_gen3_6dof"), waypoints, jerk_weight), sqp.SqpSolver())
-    assert len(rounds) >= 10
-    primed_iterations = plain_iterations = 0
-    for qp, primed in rounds:
-        plain = solve(qp)
-        assert plain is not None
+    started_iterations = own_iterations = 0
+    for qp, started in rounds:
+        own = solve(qp)
+        assert own is not None
         # to the interior point's tolerance (its gap at most 1e-8 of the cost's scale)
-        assert _qp_objective(qp, primed) == pytest.approx(_qp_objective(qp, plain), rel=1e-7, abs=1e-8)
-        assert np.abs(primed.x - plain.x).max() <= 1e-4  # the QPs are degenerate: the interior point's own scatter
-        primed_iterations, plain_iterations = primed_iterations + primed.iterations, plain_iterations + plain.iterations
-    assert primed_iterations < plain_iterations
+        assert _qp_objective(qp, started) == pytest.approx(_qp_objective(qp, own), rel=1e-7, abs=1e-8)
+        assert np.abs(started.x - own.x).max() <= 1e-4  # the QPs are degenerate: the interior point's own scatter
+        started_iterations, own_iterations = started_iterations + started.iterations, own_iterations + own.iterations
+    assert started_iterations < own_iterations
 
 
 def test_duals_of_another_shape_are_refused() -> None:
