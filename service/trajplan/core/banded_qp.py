@@ -17,8 +17,8 @@ condensed QP clips the reduced Hessian's eigenvalues; a long tool path's B has 1
 for a low-rank correction, so here only the negative curvature of the span blocks is scaled down, as little as keeps
 B positive definite (`convexified`: banded, no eigenvectors), and Φ is clipped in the metric of that B
 (`convex_coupling`), which touches it only where the sum would be indefinite. `interior_point` solves the QP:
-Mehrotra's predictor-corrector with Gondzio's centrality correctors on the normal equations, a banded Cholesky and
-the rank-(K + 1) part by Woodbury's identity.
+Mehrotra's predictor-corrector with Gondzio's centrality correctors on the normal equations, LAPACK's banded Cholesky
+(called from the compiled loop) and the rank-(K + 1) part by Woodbury's identity.
 
 Every function here takes arrays and returns arrays; `sqp` owns the meaning of the iterate.
 """
