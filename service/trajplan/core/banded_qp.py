@@ -92,7 +92,7 @@ def reduced_objective(
     The knot-state part Σ_k X_kᵀ C_k X_k is summed knot by knot: the two states of a knot, of every joint, have
     their columns of X in the same window, so a knot's share is one small matrix product (2K rows; BLAS), and the
     two spans beside the knot add their cross terms with its states there too. Against one joint's rows at a time
-    (the loop up to session 23): 2.05 → 1.16 ms at 200 spans, 10.6 → 5.9 ms at 1,000, the same band to 1e-14."""
+    (the loop up to session 23): 2.05 → 1.16 ms at 200 spans, 10.6 → 5.9 ms at 1,000, the same band to 7.7e-14."""
     n_spans, dof, n_z = spans.size, sensitivity.shape[0], sensitivity.shape[1]
     w = HALF_WIDTH
     width = sensitivity.shape[2]
@@ -665,7 +665,7 @@ def interior_point(
 
     `duals` (m,), without a start: the multipliers the rows are expected to take (the last SQP iteration's QP's),
     each row's starting multiplier at least that (else 1), from u = 0 and unit slacks as without it (the first
-    lazy round: 8.3 % fewer iterations over 20 tool paths of 200 waypoints, bench/RESULTS.md, session 24)."""
+    lazy round: 8.1 % fewer iterations over 20 tool paths of 200 waypoints, bench/RESULTS.md, session 24)."""
     if start is None:
         prior = np.zeros(qp.starts.size) if duals is None else duals
         if prior.shape != qp.starts.shape:

@@ -1478,7 +1478,8 @@ def _banded_lazy_solution(
     (m,) names, from the multipliers `duals` (m,) the rows had in the last QP (`banded_qp.interior_point`'s duals),
     then, round by round, those the last solution violates, each later round started from the last one's solution
     (paired on the same tool paths: 0.90 of the plan time at 1,000 waypoints, 0.97 at 200, the same iterations;
-    bench/RESULTS.md, session 23)."""
+    bench/RESULTS.md, session 23; the first round's start: 8.1 % / 5.7 % fewer interior-point iterations at 200 /
+    1,000 waypoints, session 24)."""
     working = first.copy()
     start: banded_qp.BandedSolution | None = None
     for _ in range(_LAZY_ROUNDS + 1):
@@ -1488,11 +1489,12 @@ def _banded_lazy_solution(
         )
         # the first round starts from the last QP's multipliers (`duals`), a later one from the last round's solution;
         # where that fails, from the interior point's own start
-        if start is None and _FIRST_ROUND_DUALS:
+        primed = start is not None or bool(duals[working].any())
+        if start is None:
             solution = banded_qp.interior_point(qp, duals=duals[working])
         else:
             solution = banded_qp.interior_point(qp, start=start)
-        if solution is None and (start is not None or _FIRST_ROUND_DUALS):
+        if solution is None and primed:
             solution = banded_qp.interior_point(qp)
         if solution is None:
             return None
@@ -1512,7 +1514,6 @@ def _banded_lazy_solution(
 # 10 / 6 tool paths of 200 / 400 / 1,000 waypoints paired in one process took a median 0.92 / 0.82 / 0.79 of the
 # time, objectives within 3e-5 (at 1,000 waypoints the same iterations; bench/RESULTS.md, session 22)
 _LAZY_SLACK = 0.005
-_FIRST_ROUND_DUALS = True  # the banded QP's first lazy round starts from the last QP's multipliers
 _LAZY_ROUNDS = 8  # rounds of adding the rows a solution violates, before every row is given to DAQP at once
 _LAZY_TOLERANCE = 1e-6  # a row left out counts as kept up to this (DAQP's own primal tolerance)
 
