@@ -363,7 +363,7 @@ def test_warm_up_compiles_the_banded_kernels() -> None:
         "sqp.SqpSolver().warm_up()\n"
         "names = ['truncated_sensitivity', 'knot_state_steps', 'reduced_objective', 'band_product',\n"
         "         'hull_rows', 'knot_rows', 'rows_product', '_interior_point', '_arrowhead_eigenpairs',\n"
-        "         'largest_eigenvalue', 'positive_definite']\n"
+        "         'largest_eigenvalue', 'positive_definite', '_positive_definite_solve']\n"
         "print(sorted(name for name in names if not getattr(banded_qp, name).signatures))\n"
     )
     output = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout

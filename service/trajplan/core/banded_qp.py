@@ -32,7 +32,6 @@ import llvmlite.binding as llvm
 import numpy as np
 from numba import njit, types
 from numba.extending import get_cython_function_address
-from scipy.linalg import lapack
 
 from trajplan.core.condensed_qp import add_knot_state_terms
 
@@ -686,18 +685,6 @@ def interior_point(
     return BandedSolution(u, sigma, row_multipliers, iterations)
 
 
-def lower_band(band: np.ndarray) -> np.ndarray:
-    """LAPACK's symmetric lower band storage (min(w, n − 1) + 1, n), entry (j + d, j) at [d, j], of a band
-    (n, 2w + 1)."""
-    n = band.shape[0]
-    w = (band.shape[1] - 1) // 2
-    reach = min(w, n - 1)  # LAPACK wants at most n − 1 subdiagonals
-    out = np.zeros((reach + 1, n))
-    for d in range(reach + 1):
-        out[d, : n - d] = band[d:, w - d]
-    return out
-
-
 @njit(cache=True)
 def largest_eigenvalue(band: np.ndarray, iterations: int = 30) -> float:
     """The largest |eigenvalue| of the symmetric banded matrix, by power iteration from a fixed start (within a few
@@ -722,10 +709,9 @@ def convex_coupling(band: np.ndarray, gradients: np.ndarray, phi: np.ndarray, ma
     With S = Gᵀ M⁻¹ G = L Lᵀ, the eigenvalues of M⁻¹ (M + G Φ Gᵀ) other than 1 are 1 + eig(Lᵀ Φ L): those below
     margin − 1 are raised to it, which changes G Φ Gᵀ only along the directions that made the sum indefinite, by as
     little as the M-metric allows. Where S is singular (G not of full rank) Φ is clipped to positive semidefinite."""
-    factor, info = lapack.dpbtrf(lower_band(band), lower=1)
-    if info != 0:
+    positive, m_inverse_g = _positive_definite_solve(band, np.ascontiguousarray(gradients))
+    if not positive:
         return _psd(phi)
-    m_inverse_g, _ = lapack.dpbtrs(factor, gradients, lower=1)
     s = gradients.T @ m_inverse_g
     try:
         lower = np.linalg.cholesky(0.5 * (s + s.T))
@@ -874,14 +860,31 @@ def positive_definite(band: np.ndarray) -> bool:
 @njit(cache=True)
 def _positive_definite_less(band: np.ndarray, part: np.ndarray, factor: float) -> bool:
     """Whether band − factor·part (both (n, 2w + 1), symmetric) is positive definite, without forming it."""
+    return _cholesky(_lower_columns(band, part, factor))
+
+
+@njit(cache=True)
+def _positive_definite_solve(band: np.ndarray, rhs: np.ndarray) -> tuple[bool, np.ndarray]:
+    """M⁻¹ rhs (n, p) for the symmetric banded M (n, 2w + 1), and whether M is positive definite (else rhs as it
+    is)."""
+    lower = _lower_columns(band, band, 0.0)
+    if not _cholesky(lower):
+        return False, rhs.copy()
+    return True, _cholesky_solve(lower, rhs)
+
+
+@njit(cache=True)
+def _lower_columns(band: np.ndarray, part: np.ndarray, factor: float) -> np.ndarray:
+    """The lower triangle of band − factor·part (both (n, 2w + 1)) in `_cholesky`'s layout (n, kd + 1), entry
+    (j + d, j) at [j, d], kd = min(w, n − 1) (LAPACK wants at most n − 1 subdiagonals)."""
     n = band.shape[0]
     w = (band.shape[1] - 1) // 2
-    kd = min(w, n - 1)  # LAPACK wants at most n − 1 subdiagonals
-    lower = np.zeros((n, kd + 1))  # `_cholesky`'s layout: entry (j + d, j) at [j, d]
+    kd = min(w, n - 1)
+    lower = np.zeros((n, kd + 1))
     for j in range(n):
         for d in range(min(kd, n - 1 - j) + 1):
             lower[j, d] = band[j + d, w - d] - factor * part[j + d, w - d]
-    return _cholesky(lower)
+    return lower
 
 
 def convexified(band: np.ndarray, negative_band: np.ndarray, steps: int = 10) -> tuple[np.ndarray, float]:
