@@ -1448,8 +1448,9 @@ def _banded_step(
     first = np.minimum(row_upper, -row_lower) < _LAZY_SLACK
     duals = np.zeros(starts.size)  # the hull rows' multipliers in the last QP (≥ 0: each row has one side)
     if multipliers is not None:  # and the rows active in the last QP
-        duals[:m] = np.maximum(multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] * screen.sign, 0.0)
-        first[:m] |= multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] != 0.0
+        last = multipliers[screen.s_idx, screen.k_idx, screen.hull_rows]
+        duals[:m] = np.maximum(last * screen.sign, 0.0)
+        first[:m] |= last != 0.0
     solution = _banded_lazy_solution(
         system, starts, values, elastic, row_lower, row_upper, box_lower[layout.u_columns],
         box_upper[layout.u_columns], sigma_curvature, first, duals,
