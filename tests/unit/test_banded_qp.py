@@ -157,11 +157,15 @@ def _random_qp(seed: int, infeasible: bool = False) -> tuple[banded_qp.BandedQp,
 
 
 @pytest.mark.parametrize(("seed", "infeasible"), [(1, False), (2, False), (3, True)])
-def test_the_interior_point_solves_what_daqp_solves(seed: int, infeasible: bool) -> None:
+@pytest.mark.parametrize("held", ["all", "half", "none"])
+def test_the_interior_point_solves_what_daqp_solves(seed: int, infeasible: bool, held: str) -> None:
+    """Every row held from the start, or only some (each other one joins where an iterate breaks it): the solution
+    over every row, as DAQP's."""
     qp, hessian, rows = _random_qp(seed, infeasible)
     n, m = qp.cost.size, rows.shape[0]
     assert np.linalg.eigvalsh(hessian).min() > 0
-    solution = banded_qp.interior_point(qp)
+    held_rows = {"all": np.ones(m, dtype=bool), "half": np.arange(m) % 2 == 0, "none": np.zeros(m, dtype=bool)}[held]
+    solution = banded_qp.interior_point(qp, held=held_rows)
     assert solution is not None
     full = np.zeros((n + 1, n + 1))
     full[:n, :n], full[n, n] = hessian, qp.sigma_curvature
@@ -198,40 +202,54 @@ def test_centrality_correctors_solve_the_same_qps_in_fewer_iterations(monkeypatc
     assert sum(s.iterations for s in solved[1]) < sum(s.iterations for s in solved[0])
 
 
-@pytest.mark.parametrize("rounds_started", ["later", "first"])
-def test_lazy_rounds_started_near_their_solution_solve_the_same_qps_in_fewer_iterations(
-    monkeypatch: pytest.MonkeyPatch, rounds_started: str
-) -> None:
-    """The banded QPs of a 200-waypoint tool path (`bench/core_solve.py`'s path 19), each held lazily: a later round
-    starts from the round before (`interior_point`'s `start`), a first round from the multipliers its rows had in the
-    last SQP iteration's QP (its `duals`). Solved again from the interior point's own start, each such round has the
-    same solution, and the starts took fewer iterations in all (bench/RESULTS.md: the later rounds session 23, the
-    first session 24, 7,541 → 6,933 interior-point iterations over 20 such paths; on random QPs, which converge in
-    9–10 iterations from the own start, a start does not save any)."""
+def _recorded_lazy_qps(monkeypatch: pytest.MonkeyPatch) -> list[tuple[banded_qp.BandedQp, np.ndarray, np.ndarray]]:
+    """The banded QPs of a 200-waypoint tool path (`bench/core_solve.py`'s path 19) as the SQP gives them to the
+    interior point: each with the rows it holds from the start and the multipliers it starts from."""
     rng = np.random.default_rng(200)
     for _ in range(20):
         waypoints = tool_path(load_profile("kinova_gen3_6dof"), rng, 200)[0]
         jerk_weight = float(rng.uniform(0, 0.95))
-    rounds: list[tuple[banded_qp.BandedQp, banded_qp.BandedSolution]] = []
+    recorded: list[tuple[banded_qp.BandedQp, np.ndarray, np.ndarray]] = []
     solve = banded_qp.interior_point
 
     def recording(  # type: ignore[no-untyped-def]
-        qp: banded_qp.BandedQp, tolerance: float = 1e-8, start: banded_qp.BandedSolution | None = None,
-        duals: np.ndarray | None = None,
+        qp: banded_qp.BandedQp, tolerance: float = 1e-8, duals: np.ndarray | None = None,
+        held: np.ndarray | None = None,
     ):
-        solution = solve(qp, tolerance, start, duals)
-        started = start is not None if rounds_started == "later" else duals is not None and bool(duals.any())
-        if started and solution is not None:
-            rounds.append((qp, solution))
-        return solution
+        if duals is not None and held is not None:
+            recorded.append((qp, duals.copy(), held.copy()))
+        return solve(qp, tolerance, duals, held)
 
     monkeypatch.setattr(banded_qp, "interior_point", recording)
     plan(PlanProblem.create(load_profile("kinova_gen3_6dof"), waypoints, jerk_weight), sqp.SqpSolver())
-    assert len(rounds) >= 5
+    monkeypatch.setattr(banded_qp, "interior_point", solve)
+    assert len(recorded) >= 10
+    return recorded
+
+
+def test_rows_held_as_they_break_solve_a_paths_qps_over_every_row(monkeypatch: pytest.MonkeyPatch) -> None:
+    """On a path's QPs, the rows the SQP holds from the start (a few of the thousands it screens) and the others
+    joining where an iterate breaks them: the same solution as with every row held, and every row kept."""
+    for qp, duals, held in _recorded_lazy_qps(monkeypatch):
+        assert 0 < held.sum() < 0.2 * held.size  # most rows are left out
+        lazy, every = banded_qp.interior_point(qp, duals=duals, held=held), banded_qp.interior_point(qp)
+        assert lazy is not None and every is not None
+        assert _qp_objective(qp, lazy) == pytest.approx(_qp_objective(qp, every), rel=1e-7, abs=1e-8)
+        row_values = banded_qp.rows_product(qp.starts, qp.values, lazy.x) + qp.elastic * lazy.sigma
+        assert np.all(row_values <= qp.row_upper + 1e-6) and np.all(row_values >= qp.row_lower - 1e-6)
+
+
+def test_the_last_multipliers_solve_the_same_qps_in_fewer_iterations(monkeypatch: pytest.MonkeyPatch) -> None:
+    """On a path's QPs, the interior point started from the multipliers the rows had in the last SQP iteration's
+    QP (`duals`) and from its own start: the same solutions, and the started ones took fewer iterations in all
+    (bench/RESULTS.md, session 24: 7,541 → 6,933 over 20 such paths; on random QPs, which converge in 9–10
+    iterations from the own start, a start does not save any)."""
     started_iterations = own_iterations = 0
-    for qp, started in rounds:
-        own = solve(qp)
-        assert own is not None
+    for qp, duals, held in _recorded_lazy_qps(monkeypatch):
+        if not duals.any():
+            continue
+        started, own = banded_qp.interior_point(qp, duals=duals, held=held), banded_qp.interior_point(qp, held=held)
+        assert started is not None and own is not None
         # to the interior point's tolerance (its gap at most 1e-8 of the cost's scale)
         assert _qp_objective(qp, started) == pytest.approx(_qp_objective(qp, own), rel=1e-7, abs=1e-8)
         assert np.abs(started.x - own.x).max() <= 1e-4  # the QPs are degenerate: the interior point's own scatter
@@ -245,11 +263,10 @@ def test_duals_of_another_shape_are_refused() -> None:
         banded_qp.interior_point(qp, duals=np.zeros(qp.starts.size + 1))
 
 
-def test_a_start_of_another_shape_is_refused() -> None:
+def test_held_flags_of_another_shape_are_refused() -> None:
     qp = _random_qp(1)[0]
-    start = banded_qp.BandedSolution(np.zeros(qp.cost.size), 1.0, np.zeros(qp.starts.size - 1), 0)
-    with pytest.raises(ValueError, match="rows, the QP has"):
-        banded_qp.interior_point(qp, start=start)
+    with pytest.raises(ValueError, match="held flags for"):
+        banded_qp.interior_point(qp, held=np.ones(qp.starts.size - 1, dtype=bool))
 
 
 def _qp_objective(qp: banded_qp.BandedQp, solution: banded_qp.BandedSolution) -> float:

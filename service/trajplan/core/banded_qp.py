@@ -413,20 +413,25 @@ def _cholesky_solve(factor: np.ndarray, rhs: np.ndarray) -> np.ndarray:
 @njit(cache=True)
 def _interior_point(
     band: np.ndarray, gradients: np.ndarray, coupling: np.ndarray, cost: np.ndarray, price: float,
-    sigma_curvature: float, u_lower: np.ndarray, u_upper: np.ndarray, starts: np.ndarray, values: np.ndarray,
-    elastic: np.ndarray, row_lower: np.ndarray, row_upper: np.ndarray, tolerance: float, acceptable: float,
-    max_iterations: int, correctors: int, u_start: np.ndarray, sigma_start: float, row_dual_start: np.ndarray,
-    slack_floor: float,
+    sigma_curvature: float, u_lower: np.ndarray, u_upper: np.ndarray, all_starts: np.ndarray, all_values: np.ndarray,
+    all_elastic: np.ndarray, all_lower: np.ndarray, all_upper: np.ndarray, tolerance: float, acceptable: float,
+    max_iterations: int, correctors: int, all_dual_start: np.ndarray, held_start: np.ndarray, check_at: float,
+    hold_tolerance: float,
 ) -> tuple[int, np.ndarray, float, np.ndarray, np.ndarray, int]:
-    """`interior_point`'s loop, from u_start, σ = max(sigma_start, slack_floor), every slack at least slack_floor
-    and every multiplier at least 1 (the rows' at least their side of row_dual_start): (status 0 converged / 1
-    acceptable / 2 failed, u, σ, the rows' multipliers, the box's, iterations). The inequalities, each g·z ≤ h over
-    z = (u, σ) with its slack and multiplier: the rows' upper and lower sides, the box's, and σ ≥ 0; a side that is
-    open (±inf) is left out (slack 1, multiplier 0)."""
-    n, m, p = cost.size, row_upper.size, gradients.shape[1]
+    """`interior_point`'s loop over the M rows, from u = 0, σ = 1, unit slacks and every multiplier at least 1 (a
+    row's at least its side of all_dual_start (M,)): (status 0 converged / 1 acceptable / 2 failed, u, σ, the rows'
+    multipliers (M,), the box's, iterations). The inequalities, each g·z ≤ h over z = (u, σ) with its slack and
+    multiplier: the held rows' upper and lower sides, the box's, and σ ≥ 0; a side that is open (±inf) is left
+    out. The rows `held_start` (M,) names are held from the start; any other that an iterate within `check_at` of
+    every test breaks by more than `hold_tolerance` is held from that iterate on (`_broken_rows`, `_with_rows`)."""
+    n, total, p = cost.size, all_upper.size, gradients.shape[1]
     gradients_t = np.ascontiguousarray(gradients.T)
     w = (band.shape[1] - 1) // 2
     kd = min(w, n - 1)
+    held = np.nonzero(held_start)[0]
+    starts, values, elastic = all_starts[held], all_values[held], all_elastic[held]
+    row_lower, row_upper = all_lower[held], all_upper[held]
+    m = held.size
     has = np.zeros((4, max(n, m)), dtype=np.bool_)  # rows up, rows down, box up, box down
     bounds = np.zeros((4, max(n, m)))
     sizes = np.array([m, m, n, n])
@@ -440,16 +445,16 @@ def _interior_point(
     for f in range(4):
         for i in range(sizes[f]):
             count += has[f, i]
-    u = u_start.copy()
-    sigma = max(sigma_start, slack_floor)
+    u = np.zeros(n)
+    sigma = 1.0
     slack = np.ones((4, max(n, m)))
     dual = np.zeros((4, max(n, m)))
     value = rows_product(starts, values, u) + elastic * sigma
+    row_dual_start = all_dual_start[held]
     for f in range(4):
         for i in range(sizes[f]):
             if has[f, i]:
-                current = _family_slack(f, i, bounds, value, u)
-                slack[f, i] = max(current, slack_floor)
+                slack[f, i] = max(_family_slack(f, i, bounds, value, u), 1.0)
                 side = row_dual_start[i] if f == 0 else (-row_dual_start[i] if f == 1 else 0.0)
                 dual[f, i] = max(side, 1.0)
     sigma_slack, sigma_dual = sigma, max(price, 1.0)  # σ's bound carries the price: its dual residual starts at 0
@@ -461,7 +466,15 @@ def _interior_point(
     status = 2
     primal = np.zeros((4, max(n, m)))
     weights = np.zeros((4, max(n, m)))
-    for iteration in range(max_iterations + 1):
+    watched = ~held_start  # the rows left out, each with its room at the reference point (`_broken_rows`)
+    room = np.full(total, -np.inf)
+    norms = np.zeros(total)
+    for i in range(total):
+        if watched[i]:
+            norms[i] = np.abs(all_values[i]).sum()
+    reference_u, reference_sigma = u.copy(), np.array([sigma])
+    iteration = 0
+    while True:
         row_dual = dual[0, :m] - dual[1, :m]
         grad_u = band_product(band, u) + gradients @ (coupling @ (gradients_t @ u)) + cost
         grad_u += rows_transposed_product(starts, values, row_dual, n) + dual[2, :n] - dual[3, :n]
@@ -476,12 +489,31 @@ def _interior_point(
                     gap += slack[f, i] * dual[f, i]
         dual_norm = max(np.abs(grad_u).max() if n else 0.0, abs(grad_sigma) / max(1.0, price)) / scale
         worst = max(primal_norm, dual_norm, gap / scale)
+        if worst <= check_at:
+            broken = _broken_rows(all_starts, all_values, all_elastic, all_lower, all_upper, watched, u, sigma,
+                                  hold_tolerance, room, norms, reference_u, reference_sigma)
+            if broken.size:
+                # the broken rows join (their slacks and multipliers about the central path), and the iteration
+                # goes on from this iterate
+                held = np.concatenate((held, broken))
+                starts, values, elastic = all_starts[held], all_values[held], all_elastic[held]
+                row_lower, row_upper = all_lower[held], all_upper[held]
+                has, bounds, slack, dual, added = _with_rows(
+                    has, bounds, slack, dual, m, n, row_lower[m:], row_upper[m:],
+                    rows_product(starts[m:], values[m:], u) + elastic[m:] * sigma, gap / count,
+                )
+                m, count, status = held.size, count + added, 2
+                sizes[0], sizes[1] = m, m
+                value = rows_product(starts, values, u) + elastic * sigma
+                primal, weights = np.zeros((4, max(n, m))), np.zeros((4, max(n, m)))
+                continue
         if worst <= tolerance:
-            return 0, u, sigma, row_dual, dual[2, :n] - dual[3, :n], iteration
+            return 0, u, sigma, _scattered(row_dual, held, total), dual[2, :n] - dual[3, :n], iteration
         if worst <= acceptable:
             status, best_u, best_sigma, best_dual = 1, u.copy(), sigma, dual.copy()
         if iteration == max_iterations:
             break
+        iteration += 1
         mu = gap / count
         for f in range(4):
             for i in range(sizes[f]):
@@ -596,7 +628,100 @@ def _interior_point(
                     dual[f, i] += alpha * steps[1, f, i]
         sigma_slack += alpha * sigma_steps[0, 0]
         sigma_dual += alpha * sigma_steps[0, 1]
-    return status, best_u, best_sigma, best_dual[0, :m] - best_dual[1, :m], best_dual[2, :n] - best_dual[3, :n], -1
+    if status == 2:
+        return 2, u, sigma, np.zeros(total), np.zeros(n), -1
+    best_rows = _scattered(best_dual[0, :m] - best_dual[1, :m], held, total)
+    return status, best_u, best_sigma, best_rows, best_dual[2, :n] - best_dual[3, :n], -1
+
+
+@njit(cache=True)
+def _scattered(row_values: np.ndarray, held: np.ndarray, total: int) -> np.ndarray:
+    """The held rows' values (h,) in place among all `total` rows, 0 at the others."""
+    out = np.zeros(total)
+    out[held] = row_values
+    return out
+
+
+@njit(cache=True)
+def _broken_rows(
+    starts: np.ndarray, values: np.ndarray, elastic: np.ndarray, row_lower: np.ndarray, row_upper: np.ndarray,
+    watched: np.ndarray, u: np.ndarray, sigma: float, tolerance: float, room: np.ndarray, norms: np.ndarray,
+    reference_u: np.ndarray, reference_sigma: np.ndarray,
+) -> np.ndarray:
+    """The `watched` rows (M,) whose value A u + elastic·σ lies more than `tolerance` outside its bounds; they are
+    no longer watched. A row's value has moved from the reference point (reference_u, reference_sigma[0]) by at most
+    `norms` (its ‖A_i‖₁) × max|u − reference_u| + |elastic_i|·|σ − σ_ref|: only the rows whose `room` there (the
+    distance to the nearer bound) is within that are evaluated. Where those are more than an eighth of the rows,
+    every watched row is evaluated instead and the reference moves to (u, σ), rooms and all (in place)."""
+    total, width = values.shape
+    n = u.size
+    moved_sigma = abs(sigma - reference_sigma[0])
+    # moved[s + width − 1]: max |u − reference_u| over the spans s … s + width − 1 (a row's window from its start s)
+    moved = np.zeros(n + width)
+    for j in range(n):
+        change = abs(u[j] - reference_u[j])
+        for s in range(j, j + width):
+            moved[s] = max(moved[s], change)
+    reach = np.empty(total)
+    near = 0
+    for i in range(total):
+        if watched[i]:
+            s = min(max(starts[i] + width - 1, 0), n + width - 1)
+            reach[i] = norms[i] * moved[s] + abs(elastic[i]) * moved_sigma
+            near += room[i] <= reach[i]
+    refresh = near > total // 8
+    if refresh:
+        reference_u[:] = u
+        reference_sigma[0] = sigma
+    broken = []
+    padded = np.zeros(n + 2 * width)  # u with `width` zeros each side: a row's window is one contiguous slice
+    padded[width : width + n] = u
+    for i in range(total):
+        if not watched[i] or (not refresh and room[i] > reach[i]):
+            continue
+        row = elastic[i] * sigma
+        for t in range(width):
+            row += values[i, t] * padded[starts[i] + width + t]
+        if refresh:
+            room[i] = min(row_upper[i] - row, row - row_lower[i])
+        if row > row_upper[i] + tolerance or row < row_lower[i] - tolerance:
+            broken.append(i)
+            watched[i] = False
+    return np.array(broken, dtype=np.int64)
+
+
+@njit(cache=True)
+def _with_rows(
+    has: np.ndarray, bounds: np.ndarray, slack: np.ndarray, dual: np.ndarray, m: int, n: int,
+    added_lower: np.ndarray, added_upper: np.ndarray, added_values: np.ndarray, mu: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """The interior point's per-inequality arrays (4, max(n, m)) grown by the a rows that join as rows m … m + a − 1:
+    their bounds added_lower and added_upper (a,) and their values added_values (a,) at the iterate. Each side with
+    a bound takes the slack max(its own, `_ADDED_SLACK`) and the multiplier max(μ, `_ADDED_MU`) / slack. Returns the
+    grown has, bounds, slack and dual, and the sides added."""
+    a = added_values.size
+    size = max(n, m + a)
+    grown = [np.zeros((4, size)), np.ones((4, size)), np.zeros((4, size))]
+    old = [bounds, slack, dual]
+    for g in range(3):
+        grown[g][:, : old[g].shape[1]] = old[g]
+    new_has = np.zeros((4, size), dtype=np.bool_)
+    new_has[:, : has.shape[1]] = has
+    new_bounds, new_slack, new_dual = grown
+    sides = 0
+    for r in range(a):
+        i = m + r
+        new_has[0, i], new_has[1, i] = np.isfinite(added_upper[r]), np.isfinite(added_lower[r])
+        for f in range(2):
+            if not new_has[f, i]:
+                continue
+            bound = added_upper[r] if f == 0 else added_lower[r]
+            new_bounds[f, i] = bound
+            own = bound - added_values[r] if f == 0 else added_values[r] - bound
+            new_slack[f, i] = max(own, _ADDED_SLACK)
+            new_dual[f, i] = max(mu, _ADDED_MU) / new_slack[f, i]
+            sides += 1
+    return new_has, new_bounds, new_slack, new_dual, sides
 
 
 @njit(cache=True)
@@ -642,11 +767,20 @@ _CORRECTED_ENOUGH = 0.95
 _CENTRAL_LOW, _CENTRAL_HIGH = 0.1, 10.0
 _STEP_FRACTION = 0.99
 _ACCEPTABLE = 1e-6
-_WARM_SLACK = 0.1  # a warm start's least slack (a cold one's: 1)
+# A row left out is held once an iterate within this of every test breaks it (from the first iterates on: the
+# interior point's own tests start near 1 at u = 0). Over the recorded QPs of 5 tool paths of 200 waypoints and
+# one of 1,000 (bench/RESULTS.md, session 25): 871 / 986 interior-point iterations at 10, 954 / 1,013 at 1 and 1,089 /
+# 1,057 at 0.1, against 884 / 973 at every iterate, whose tests of the rows left out cost more than they saved
+_HOLD_CHECK_AT = 10.0
+_HOLD_TOLERANCE = 1e-6  # a row left out counts as kept up to this (DAQP's own primal tolerance)
+# A row that joins takes the slack max(its own, this) and the multiplier max(μ, _ADDED_MU) / slack: about the
+# central path at the iterate (0.01 / 1e-3 and 1 / 0.1 took 1–3 % more iterations on the same QPs)
+_ADDED_SLACK = 0.1
+_ADDED_MU = 1e-2
 
 
 def interior_point(
-    qp: BandedQp, tolerance: float = 1e-8, start: BandedSolution | None = None, duals: np.ndarray | None = None
+    qp: BandedQp, tolerance: float = 1e-8, duals: np.ndarray | None = None, held: np.ndarray | None = None
 ) -> BandedSolution | None:
     """Mehrotra's predictor-corrector interior point on `qp` (compiled: `_interior_point`), from u = 0, σ = 1 and
     unit slacks, with up to `_CENTRALITY_CORRECTORS` of Gondzio's correctors a step (each solve reuses the step's
@@ -657,28 +791,26 @@ def interior_point(
     needs). Converged: primal and dual residuals at most `tolerance` (dual relative to s = max(1, |cost|∞), σ's also
     to the price) and the complementarity gap sᵀλ at most tolerance·s.
 
-    `start`: the solution of the same QP over fewer rows (its multipliers given for these rows, 0 for the rows it
-    lacked), where the interior point starts instead, every slack at least `_WARM_SLACK`, every multiplier at least
-    1 (a later lazy round: the 12 of a 200-waypoint tool path's QPs took 124 iterations so, 138 from the own start;
-    the 36 of a 1,000-waypoint one 585 against 791; bench/RESULTS.md, session 23).
+    `duals` (m,): the multipliers the rows are expected to take (the last SQP iteration's QP's), each row's
+    starting multiplier at least that (else 1; 8.1 % fewer iterations over 20 tool paths of 200 waypoints,
+    bench/RESULTS.md, session 24).
 
-    `duals` (m,), without a start: the multipliers the rows are expected to take (the last SQP iteration's QP's),
-    each row's starting multiplier at least that (else 1), from u = 0 and unit slacks as without it (the first
-    lazy round: 8.1 % fewer iterations over 20 tool paths of 200 waypoints, bench/RESULTS.md, session 24)."""
-    if start is None:
-        prior = np.zeros(qp.starts.size) if duals is None else duals
-        if prior.shape != qp.starts.shape:
-            raise ValueError(f"{prior.size} duals for {qp.starts.size} rows")
-        start, slack_floor = BandedSolution(np.zeros(qp.cost.size), 1.0, prior, 0), 1.0
-    elif start.x.shape != qp.cost.shape or start.row_multipliers.shape != qp.starts.shape:
-        raise ValueError(f"a start for {start.x.size} variables and {start.row_multipliers.size} rows, the QP has "
-                         f"{qp.cost.size} and {qp.starts.size}")  # the compiled loop does not check its indices
-    else:
-        slack_floor = _WARM_SLACK
+    `held` (m,): the rows the iteration holds from the start (None: all). Each other row joins the iteration at the
+    first iterate within `_HOLD_CHECK_AT` of every test that breaks it by more than `_HOLD_TOLERANCE`, and the
+    iteration goes on from there, so a converged solution keeps every row. A solution that stopped at `_ACCEPTABLE`
+    may break a row left out: the caller checks. Only rows near their bound are tested at an iterate
+    (`_broken_rows`), so the rows left out cost little while they stay out."""
+    m = qp.starts.size
+    prior = np.zeros(m) if duals is None else duals
+    if prior.shape != (m,):
+        raise ValueError(f"{prior.size} duals for {m} rows")
+    held = np.ones(m, dtype=np.bool_) if held is None else held
+    if held.shape != (m,):
+        raise ValueError(f"{held.size} held flags for {m} rows")  # the compiled loop does not check its indices
     status, u, sigma, row_multipliers, _, iterations = _interior_point(
         qp.band, qp.low_rank, qp.coupling, qp.cost, qp.price, qp.sigma_curvature, qp.u_lower, qp.u_upper,
         qp.starts.astype(np.int64), qp.values, qp.elastic, qp.row_lower, qp.row_upper, tolerance, _ACCEPTABLE,
-        _IPM_MAX_ITERATIONS, _CENTRALITY_CORRECTORS, start.x, start.sigma, start.row_multipliers, slack_floor,
+        _IPM_MAX_ITERATIONS, _CENTRALITY_CORRECTORS, prior, held.astype(np.bool_), _HOLD_CHECK_AT, _HOLD_TOLERANCE,
     )
     if status == 2:
         return None

@@ -1475,39 +1475,25 @@ def _banded_lazy_solution(
     row_upper: np.ndarray, u_lower: np.ndarray, u_upper: np.ndarray, sigma_curvature: float, first: np.ndarray,
     duals: np.ndarray,
 ) -> banded_qp.BandedSolution | None:
-    """The banded QP over every given row, its rows held lazily as `_dense_qp` holds DAQP's: first those `first`
-    (m,) names, from the multipliers `duals` (m,) the rows had in the last QP (`banded_qp.interior_point`'s duals),
-    then, round by round, those the last solution violates, each later round started from the last one's solution
-    (paired on the same tool paths: 0.90 of the plan time at 1,000 waypoints, 0.97 at 200, the same iterations;
-    bench/RESULTS.md, session 23; the first round's start: 8.1 % / 5.7 % fewer interior-point iterations at 200 /
-    1,000 waypoints, session 24)."""
-    working = first.copy()
-    start: banded_qp.BandedSolution | None = None
-    for _ in range(_LAZY_ROUNDS + 1):
-        qp = banded_qp.BandedQp(
-            system.band, system.energy_gradients, system.coupling, system.cost, ELASTIC_PRICE, sigma_curvature, u_lower,
-            u_upper, starts[working], values[working], elastic[working], row_lower[working], row_upper[working],
-        )
-        # the first round starts from the last QP's multipliers (`duals`), a later one from the last round's solution;
-        # where that fails, from the interior point's own start
-        primed = start is not None or bool(duals[working].any())
-        if start is None:
-            solution = banded_qp.interior_point(qp, duals=duals[working])
-        else:
-            solution = banded_qp.interior_point(qp, start=start)
-        if solution is None and primed:
-            solution = banded_qp.interior_point(qp)
-        if solution is None:
-            return None
-        multipliers = np.zeros(starts.size)
-        multipliers[working] = solution.row_multipliers
+    """The banded QP over every given row, its rows held lazily: those `first` (m,) names from the start, from the
+    multipliers `duals` (m,) the rows had in the last QP (`banded_qp.interior_point`'s duals; where that start fails,
+    from the interior point's own), and each other row from the iterate that breaks it on (`interior_point`'s
+    `held`). Held so, against rounds of solves that each add the rows the last solution broke (sessions 21–24), the
+    recorded QPs of 5 tool paths of 200 waypoints took 868 interior-point iterations instead of 1,332, those of a
+    1,000-waypoint path 986 instead of 1,251 (bench/RESULTS.md, session 25). A solution that breaks a row all the
+    same (an interior point stopped at its acceptable tolerance) is solved again with every row held."""
+    qp = banded_qp.BandedQp(
+        system.band, system.energy_gradients, system.coupling, system.cost, ELASTIC_PRICE, sigma_curvature, u_lower,
+        u_upper, starts, values, elastic, row_lower, row_upper,
+    )
+    solution = banded_qp.interior_point(qp, duals=duals, held=first)
+    if solution is None and duals.any():
+        solution = banded_qp.interior_point(qp, held=first)
+    if solution is not None:
         row_values = banded_qp.rows_product(starts, values, solution.x) + elastic * solution.sigma
-        violated = ~working & ((row_values > row_upper + _LAZY_TOLERANCE) | (row_values < row_lower - _LAZY_TOLERANCE))
-        if not violated.any():
-            return banded_qp.BandedSolution(solution.x, solution.sigma, multipliers, solution.iterations)
-        working |= violated
-        start = banded_qp.BandedSolution(solution.x, solution.sigma, multipliers[working], solution.iterations)
-    return None
+        if np.all((row_values <= row_upper + _LAZY_TOLERANCE) & (row_values >= row_lower - _LAZY_TOLERANCE)):
+            return solution
+    return banded_qp.interior_point(qp)
 
 
 # Rows with less slack than this at x = 0 (limit units) enter the first solve, DAQP's or the banded interior point's.
