@@ -472,7 +472,8 @@ def _interior_point(
     for i in range(total):
         if watched[i]:
             norms[i] = np.abs(all_values[i]).sum()
-    reference_u, reference_sigma = u.copy(), np.array([sigma])
+    reference = np.array([sigma, -np.inf])  # σ at the reference point, and the least room per unit of movement
+    reference_u = u.copy()
     iteration = 0
     while True:
         row_dual = dual[0, :m] - dual[1, :m]
@@ -491,7 +492,7 @@ def _interior_point(
         worst = max(primal_norm, dual_norm, gap / scale)
         if worst <= check_at:
             broken = _broken_rows(all_starts, all_values, all_elastic, all_lower, all_upper, watched, u, sigma,
-                                  hold_tolerance, room, norms, reference_u, reference_sigma)
+                                  hold_tolerance, room, norms, reference_u, reference)
             if broken.size:
                 # the broken rows join (their slacks and multipliers about the central path), and the iteration
                 # goes on from this iterate
@@ -646,16 +647,22 @@ def _scattered(row_values: np.ndarray, held: np.ndarray, total: int) -> np.ndarr
 def _broken_rows(
     starts: np.ndarray, values: np.ndarray, elastic: np.ndarray, row_lower: np.ndarray, row_upper: np.ndarray,
     watched: np.ndarray, u: np.ndarray, sigma: float, tolerance: float, room: np.ndarray, norms: np.ndarray,
-    reference_u: np.ndarray, reference_sigma: np.ndarray,
+    reference_u: np.ndarray, reference: np.ndarray,
 ) -> np.ndarray:
     """The `watched` rows (M,) whose value A u + elastic·σ lies more than `tolerance` outside its bounds; they are
-    no longer watched. A row's value has moved from the reference point (reference_u, reference_sigma[0]) by at most
-    `norms` (its ‖A_i‖₁) × max|u − reference_u| + |elastic_i|·|σ − σ_ref|: only the rows whose `room` there (the
-    distance to the nearer bound) is within that are evaluated. Where those are more than an eighth of the rows,
-    every watched row is evaluated instead and the reference moves to (u, σ), rooms and all (in place)."""
+    no longer watched. A row's value has moved from the reference point (reference_u, σ_ref = reference[0]) by at
+    most `norms` (its ‖A_i‖₁) × max|u − reference_u| over its window + |elastic_i|·|σ − σ_ref|: only the rows whose
+    `room` there (the distance to the nearer bound) is within that are evaluated, and none where every move is below
+    reference[1], the least room per unit of movement. Where those rows are more than an eighth of all, every
+    watched row is evaluated instead and the reference moves to (u, σ), rooms and all (in place)."""
     total, width = values.shape
     n = u.size
-    moved_sigma = abs(sigma - reference_sigma[0])
+    moved_sigma = abs(sigma - reference[0])
+    largest_move = moved_sigma
+    for j in range(n):
+        largest_move = max(largest_move, abs(u[j] - reference_u[j]))
+    if largest_move < reference[1]:
+        return np.empty(0, dtype=np.int64)
     # moved[s + width − 1]: max |u − reference_u| over the spans s … s + width − 1 (a row's window from its start s)
     moved = np.zeros(n + width)
     for j in range(n):
@@ -672,7 +679,7 @@ def _broken_rows(
     refresh = near > total // 8
     if refresh:
         reference_u[:] = u
-        reference_sigma[0] = sigma
+        reference[0], reference[1] = sigma, np.inf
     broken = []
     padded = np.zeros(n + 2 * width)  # u with `width` zeros each side: a row's window is one contiguous slice
     padded[width : width + n] = u
@@ -682,11 +689,12 @@ def _broken_rows(
         row = elastic[i] * sigma
         for t in range(width):
             row += values[i, t] * padded[starts[i] + width + t]
-        if refresh:
-            room[i] = min(row_upper[i] - row, row - row_lower[i])
         if row > row_upper[i] + tolerance or row < row_lower[i] - tolerance:
             broken.append(i)
             watched[i] = False
+        elif refresh:
+            room[i] = min(row_upper[i] - row, row - row_lower[i])
+            reference[1] = min(reference[1], room[i] / (norms[i] + abs(elastic[i])))
     return np.array(broken, dtype=np.int64)
 
 
