@@ -257,6 +257,44 @@ def test_the_last_multipliers_solve_the_same_qps_in_fewer_iterations(monkeypatch
     assert started_iterations < own_iterations
 
 
+def test_a_held_solution_that_breaks_a_row_left_out_is_solved_again_with_every_row(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """`sqp._banded_lazy_solution` returns only solutions that keep every row: where the interior point left a
+    broken row out (here: rows never tested, `_HOLD_CHECK_AT` below every test), the QP is solved again with every
+    row held."""
+    qp, _, _ = _random_qp(2)
+    system = sqp._BandedSystem.__new__(sqp._BandedSystem)
+    for name, value in (("band", qp.band), ("energy_gradients", qp.low_rank), ("coupling", qp.coupling),
+                        ("cost", qp.cost)):
+        object.__setattr__(system, name, value)
+    held = np.zeros(qp.starts.size, dtype=bool)
+    calls: list[np.ndarray | None] = []
+    solve = banded_qp.interior_point
+
+    def recording(  # type: ignore[no-untyped-def]
+        qp: banded_qp.BandedQp, tolerance: float = 1e-8, duals: np.ndarray | None = None,
+        held: np.ndarray | None = None,
+    ):
+        calls.append(held)
+        return solve(qp, tolerance, duals, held)
+
+    monkeypatch.setattr(banded_qp, "_HOLD_CHECK_AT", -1.0)
+    monkeypatch.setattr(banded_qp, "interior_point", recording)
+    solution = sqp._banded_lazy_solution(
+        system, qp.starts, qp.values, qp.elastic, qp.row_lower, qp.row_upper, qp.u_lower, qp.u_upper,
+        qp.sigma_curvature, held, np.zeros(qp.starts.size),
+    )
+    assert solution is not None
+    assert len(calls) == 2 and calls[0] is held and calls[1] is None
+    row_values = banded_qp.rows_product(qp.starts, qp.values, solution.x) + qp.elastic * solution.sigma
+    assert np.all(row_values <= qp.row_upper + 1e-6) and np.all(row_values >= qp.row_lower - 1e-6)
+    unheld = solve(qp, held=held)
+    assert unheld is not None
+    unheld_values = banded_qp.rows_product(qp.starts, qp.values, unheld.x) + qp.elastic * unheld.sigma
+    assert np.any(unheld_values > qp.row_upper + 1e-6)  # no row held or tested: the first solve breaks rows
+
+
 def test_duals_of_another_shape_are_refused() -> None:
     qp = _random_qp(1)[0]
     with pytest.raises(ValueError, match="duals for"):
