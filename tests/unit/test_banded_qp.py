@@ -260,39 +260,58 @@ def test_the_last_multipliers_solve_the_same_qps_in_fewer_iterations(monkeypatch
 def test_a_held_solution_that_breaks_a_row_left_out_is_solved_again_with_every_row(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """`sqp._banded_lazy_solution` returns only solutions that keep every row: where the interior point left a
-    broken row out (here: rows never tested, `_HOLD_CHECK_AT` below every test), the QP is solved again with every
-    row held."""
+    """`sqp._banded_lazy_solution` returns only solutions that keep every row: where the interior point stopped at
+    its acceptable tolerance with a broken row left out (here: the first solve, its rows never tested, stopped after
+    3 iterations), the QP is solved again with every row held."""
     qp, _, _ = _random_qp(2)
     system = sqp._BandedSystem.__new__(sqp._BandedSystem)
     for name, value in (("band", qp.band), ("energy_gradients", qp.low_rank), ("coupling", qp.coupling),
                         ("cost", qp.cost)):
         object.__setattr__(system, name, value)
     held = np.zeros(qp.starts.size, dtype=bool)
-    calls: list[np.ndarray | None] = []
+    calls: list[tuple[np.ndarray | None, banded_qp.BandedSolution | None]] = []
     solve = banded_qp.interior_point
 
     def recording(  # type: ignore[no-untyped-def]
         qp: banded_qp.BandedQp, tolerance: float = 1e-8, duals: np.ndarray | None = None,
         held: np.ndarray | None = None,
     ):
-        calls.append(held)
-        return solve(qp, tolerance, duals, held)
+        with monkeypatch.context() as patch:
+            if held is not None:
+                for name, value in (("_HOLD_CHECK_AT", -1.0), ("_ACCEPTABLE", 1e9), ("_IPM_MAX_ITERATIONS", 3)):
+                    patch.setattr(banded_qp, name, value)
+            solution = solve(qp, tolerance, duals, held)
+        calls.append((held, solution))
+        return solution
 
-    monkeypatch.setattr(banded_qp, "_HOLD_CHECK_AT", -1.0)
     monkeypatch.setattr(banded_qp, "interior_point", recording)
     solution = sqp._banded_lazy_solution(
         system, qp.starts, qp.values, qp.elastic, qp.row_lower, qp.row_upper, qp.u_lower, qp.u_upper,
         qp.sigma_curvature, held, np.zeros(qp.starts.size),
     )
-    assert solution is not None
-    assert len(calls) == 2 and calls[0] is held and calls[1] is None
+    assert [held_rows is held for held_rows, _ in calls] == [True, False]
+    first = calls[0][1]
+    assert first is not None and not first.converged
+    first_values = banded_qp.rows_product(qp.starts, qp.values, first.x) + qp.elastic * first.sigma
+    assert np.any(first_values > qp.row_upper + 1e-6)
+    assert solution is not None and solution.converged
     row_values = banded_qp.rows_product(qp.starts, qp.values, solution.x) + qp.elastic * solution.sigma
     assert np.all(row_values <= qp.row_upper + 1e-6) and np.all(row_values >= qp.row_lower - 1e-6)
-    unheld = solve(qp, held=held)
-    assert unheld is not None
-    unheld_values = banded_qp.rows_product(qp.starts, qp.values, unheld.x) + qp.elastic * unheld.sigma
-    assert np.any(unheld_values > qp.row_upper + 1e-6)  # no row held or tested: the first solve breaks rows
+
+
+def test_a_converged_solution_tests_every_row_left_out() -> None:
+    """Whatever `_HOLD_CHECK_AT`, the converged iterate tests the rows left out: a converged solution keeps every
+    row, so the caller need not test them again."""
+    qp, _, _ = _random_qp(2)
+    for check_at in (-1.0, 10.0):
+        solution = banded_qp._interior_point(
+            qp.band, qp.low_rank, qp.coupling, qp.cost, qp.price, qp.sigma_curvature, qp.u_lower, qp.u_upper,
+            qp.starts.astype(np.int64), qp.values, qp.elastic, qp.row_lower, qp.row_upper, 1e-8, 1e-6, 60, 1,
+            np.zeros(qp.starts.size), np.zeros(qp.starts.size, dtype=bool), check_at, 1e-6,
+        )
+        assert solution[0] == 0
+        row_values = banded_qp.rows_product(qp.starts, qp.values, solution[1]) + qp.elastic * solution[2]
+        assert np.all(row_values <= qp.row_upper + 1e-6) and np.all(row_values >= qp.row_lower - 1e-6)
 
 
 def test_duals_of_another_shape_are_refused() -> None:

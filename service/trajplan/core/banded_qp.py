@@ -356,13 +356,15 @@ class BandedQp:
 
 @dataclass(frozen=True)
 class BandedSolution:
-    """x (n,), σ, the rows' multipliers (m,) (positive at the upper side, negative at the lower), and the
-    interior-point iterations."""
+    """x (n,), σ, the rows' multipliers (m,) (positive at the upper side, negative at the lower), the
+    interior-point iterations (−1 where it stopped at the acceptable tolerance), and whether it converged: then
+    every row left out was tested at the solution too (`interior_point`'s `held`)."""
 
     x: np.ndarray
     sigma: float
     row_multipliers: np.ndarray
     iterations: int
+    converged: bool
 
 
 # LAPACK's banded Cholesky (dpbtrf) and its solve (dpbtrs), called from the compiled interior point by symbol name:
@@ -423,7 +425,8 @@ def _interior_point(
     multipliers (M,), the box's, iterations). The inequalities, each g·z ≤ h over z = (u, σ) with its slack and
     multiplier: the held rows' upper and lower sides, the box's, and σ ≥ 0; a side that is open (±inf) is left
     out. The rows `held_start` (M,) names are held from the start; any other that an iterate within `check_at` of
-    every test breaks by more than `hold_tolerance` is held from that iterate on (`_broken_rows`, `_with_rows`)."""
+    every test, or the converged one, breaks by more than `hold_tolerance` is held from that iterate on
+    (`_broken_rows`, `_with_rows`)."""
     n, total, p = cost.size, all_upper.size, gradients.shape[1]
     gradients_t = np.ascontiguousarray(gradients.T)
     w = (band.shape[1] - 1) // 2
@@ -490,7 +493,7 @@ def _interior_point(
                     gap += slack[f, i] * dual[f, i]
         dual_norm = max(np.abs(grad_u).max() if n else 0.0, abs(grad_sigma) / max(1.0, price)) / scale
         worst = max(primal_norm, dual_norm, gap / scale)
-        if worst <= check_at:
+        if worst <= check_at or worst <= tolerance:
             broken = _broken_rows(all_starts, all_values, all_elastic, all_lower, all_upper, watched, u, sigma,
                                   hold_tolerance, room, norms, reference_u, reference)
             if broken.size:
@@ -806,7 +809,7 @@ def interior_point(
     `held` (m,): the rows the iteration holds from the start (None: all). Each other row joins the iteration at the
     first iterate within `_HOLD_CHECK_AT` of every test that breaks it by more than `_HOLD_TOLERANCE`, and the
     iteration goes on from there, so a converged solution keeps every row. A solution that stopped at `_ACCEPTABLE`
-    may break a row left out: the caller checks. Only rows near their bound are tested at an iterate
+    (not `converged`) may break a row left out: the caller checks. Only rows near their bound are tested at an iterate
     (`_broken_rows`), so the rows left out cost little while they stay out."""
     m = qp.starts.size
     prior = np.zeros(m) if duals is None else duals
@@ -822,7 +825,7 @@ def interior_point(
     )
     if status == 2:
         return None
-    return BandedSolution(u, sigma, row_multipliers, iterations)
+    return BandedSolution(u, sigma, row_multipliers, iterations, status == 0)
 
 
 @njit(cache=True)

@@ -343,8 +343,10 @@ class SqpSolver:
             positions = np.repeat(problem.waypoints, knots_per_interval, axis=0)[: n_spans + 1]
             spans = np.full(n_spans, 1.0 / knots_per_interval)
             solver.solve(problem, spans, positions, np.full(problem.n_waypoints - 1, knots_per_interval))
-        # the banded QP's convexification, which the small problems' positive definite Hessians do not need
+        # the banded QP's convexification, which the small problems' positive definite Hessians do not need, and the
+        # test of a solution that stopped at the acceptable tolerance (`_banded_lazy_solution`), which theirs do not
         banded_qp.negative_eigenpairs(np.ones((1, 1, 7, 7)), np.eye(6)[None])
+        banded_qp.rows_product(np.zeros(1, dtype=np.int64), np.zeros((1, banded_qp.ROW_WIDTH)), np.zeros(1))
         return time.perf_counter() - began
 
     def solve(
@@ -1489,10 +1491,13 @@ def _banded_lazy_solution(
     solution = banded_qp.interior_point(qp, duals=duals, held=first)
     if solution is None and duals.any():
         solution = banded_qp.interior_point(qp, held=first)
-    if solution is not None:
-        row_values = banded_qp.rows_product(starts, values, solution.x) + elastic * solution.sigma
-        if np.all((row_values <= row_upper + _LAZY_TOLERANCE) & (row_values >= row_lower - _LAZY_TOLERANCE)):
-            return solution
+    if solution is None:
+        return banded_qp.interior_point(qp)
+    if solution.converged:  # every row left out was tested at the solution
+        return solution
+    row_values = banded_qp.rows_product(starts, values, solution.x) + elastic * solution.sigma
+    if np.all((row_values <= row_upper + _LAZY_TOLERANCE) & (row_values >= row_lower - _LAZY_TOLERANCE)):
+        return solution
     return banded_qp.interior_point(qp)
 
 
