@@ -502,13 +502,13 @@ def _interior_point(
                 held = np.concatenate((held, broken))
                 starts, values, elastic = all_starts[held], all_values[held], all_elastic[held]
                 row_lower, row_upper = all_lower[held], all_upper[held]
+                added_values = rows_product(starts[m:], values[m:], u) + elastic[m:] * sigma
                 has, bounds, slack, dual, added = _with_rows(
-                    has, bounds, slack, dual, m, n, row_lower[m:], row_upper[m:],
-                    rows_product(starts[m:], values[m:], u) + elastic[m:] * sigma, gap / count,
+                    has, bounds, slack, dual, m, n, row_lower[m:], row_upper[m:], added_values, gap / count
                 )
+                value = np.concatenate((value, added_values))  # the held rows' values at u, as before
                 m, count, status = held.size, count + added, 2
                 sizes[0], sizes[1] = m, m
-                value = rows_product(starts, values, u) + elastic * sigma
                 primal, weights = np.zeros((4, max(n, m))), np.zeros((4, max(n, m)))
                 continue
         if worst <= tolerance:
