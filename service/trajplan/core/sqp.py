@@ -50,7 +50,7 @@ from trajplan.core.spline import waypoint_knots
 from trajplan.core.time_scaling import MovingEndsScaling, best_time_scale
 
 MIN_SPAN_S = 1e-3
-MAX_STEP_GROWTH = 1.0  # a span may grow by this fraction of itself per iteration, and shrink by half
+MAX_STEP_GROWTH = 1.0  # a span may grow by this fraction of itself per iteration, and shrink by half (banded: to 2/3)
 MAX_POSITION_STEP = 0.5  # rad, per iteration, for a knot position that is no waypoint
 ELASTIC_PRICE = 1e4
 # The elastic variable's curvature in the dense QP, relative to the largest diagonal entry of the clipped Hessian.
@@ -785,13 +785,38 @@ def _stepped(layout: _Layout, current: _Iterate, step: _Step, alpha: float) -> t
     """Spans (S,) and knot positions (S + 1, K) a fraction `alpha` along `step`."""
     n_spans = layout.n_spans
     delta = step.x * step.scale
-    spans = np.maximum(current.spans + alpha * delta[:n_spans], MIN_SPAN_S)
+    if step.reciprocal_shrink:
+        spans = np.maximum(current.spans * _span_factors(alpha * step.x[:n_spans]), MIN_SPAN_S)
+    else:
+        spans = np.maximum(current.spans + alpha * delta[:n_spans], MIN_SPAN_S)
     positions = current.positions.copy()
     if layout.free_knots.size:
         positions[layout.free_knots] += alpha * delta[n_spans + 2 * (n_spans - 1) * layout.dof :].reshape(
             -1, layout.dof
         )
     return spans, positions
+
+
+def _span_factors(u: np.ndarray) -> np.ndarray:
+    """Each span's factor (S,) at the scaled span step `u` (S,) (a fraction of the span): 1 + u where the span
+    grows, 1 / (1 − u) where it shrinks. Both agree with the QP's linearisation to first order. The term of a hull
+    row that goes as 1/h (the knots' displacement over the span, most of a velocity row) is then exactly linear in a
+    shrinking span's u, so a row the QP holds at its bound is not carried past it by that term's curvature. Along
+    1 + u a span halved in one step took such a row from its linearised 1.0 to 1.3, the time scale that repairs it
+    cost more than the step gained, and the line search halved the step (a 200-waypoint tool path: 12 of its 19
+    steps). The banded QP's steps take it (`_Step.reciprocal_shrink`): 200-waypoint tool paths, paired, median time
+    ratio 0.87 on two sets of 20, plans 0.46–2.5 % lower on 5 and 0.18–0.71 % higher on 2 (stalled ones), the
+    others the same; 400: 0.81. The shorter paths' QPs do not: their position rows, linear in h through h·v, become
+    curved, and 6 of 160 tool paths of 24–36 waypoints ended 0.1–47 % higher, none lower (bench/RESULTS.md,
+    session 26)."""
+    return np.where(u < 0.0, 1.0 / (1.0 - np.minimum(u, 0.0)), 1.0 + u)
+
+
+def _shrink_curvature(span_gradient: np.ndarray, u: np.ndarray) -> float:
+    """The objective's second derivative along the step that `_span_factors`' curve adds to the QP's xᵀHx: a
+    shrinking span moves by u + u²·α + … (scaled), so 2 Σ g u² over those spans, `span_gradient` (S,) ∂f/∂u."""
+    shrinking = u < 0.0
+    return 2.0 * float(span_gradient[shrinking] @ (u[shrinking] ** 2))
 
 
 def _project(scaling: _Scaling, spans: np.ndarray, positions: np.ndarray) -> _Iterate:
@@ -843,6 +868,8 @@ class _Step:
     screened: np.ndarray  # (S, K, R_hull) the hull rows this QP held
     knots_screened: np.ndarray  # (S + 1, K, 2) the knot velocity and acceleration bounds it held
     curvature: float  # xᵀ H x with the exact (not convexified) Hessian of the Lagrangian (sparse: its span terms)
+    # the banded QP's step: its shrinking spans move along 1 / (1 − αu) (`_span_factors`), the others' along 1 + αu
+    reciprocal_shrink: bool = False
 
 
 def _variable_scale(scaling: _Scaling, layout: _Layout, current: _Iterate) -> np.ndarray:
@@ -1337,9 +1364,12 @@ def _condensed_outcome(
     x[layout.knot_states] = condensed_qp.knot_steps(knot_states, scaling.velocity, scaling.acceleration)
     slope = float(system.gradient @ step_u) + system.offset_slope
     largest = float(hull_multiplier.max(initial=0.0))  # clipped at 0 above
+    banded = isinstance(system, _BandedSystem)
+    if banded:
+        curvature += _shrink_curvature(system.gradient[: layout.n_spans], step_u[: layout.n_spans])
     return _Step(
         x, _variable_scale(scaling, layout, current), slope, change, step_multipliers, largest, screen.active,
-        screen.knots, curvature,
+        screen.knots, curvature, reciprocal_shrink=banded,
     )
 
 
