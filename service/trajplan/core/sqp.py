@@ -805,8 +805,8 @@ def _span_factors(u: np.ndarray) -> np.ndarray:
     1 + u a span halved in one step took such a row from its linearised 1.0 to 1.3, the time scale that repairs it
     cost more than the step gained, and the line search halved the step (a 200-waypoint tool path: 12 of its 19
     steps). The banded QP's steps take it (`_Step.reciprocal_shrink`): 200-waypoint tool paths, paired, median time
-    ratio 0.87 on two sets of 20, plans 0.46–2.5 % lower on 5 and 0.18–0.71 % higher on 2 (stalled ones), the
-    others the same; 400: 0.81. The shorter paths' QPs do not: their position rows, linear in h through h·v, become
+    ratio 0.87 on two sets of 20, plans 0.18–2.5 % lower on 5 and 0.18–0.71 % higher on 2 (all stalled), the
+    others within 0.09 %; 400: 0.81. The shorter paths' QPs do not: their position rows, linear in h through h·v, become
     curved, and 6 of 160 tool paths of 24–36 waypoints ended 0.1–47 % higher, none lower (bench/RESULTS.md,
     session 26)."""
     return np.where(u < 0.0, 1.0 / (1.0 - np.minimum(u, 0.0)), 1.0 + u)
