@@ -299,3 +299,32 @@ def test_a_retry_that_ends_outside_a_range_moves_its_knots_back_inside(gen3: Rob
         (999, False), (1291, True), (1998, True)
     ]
     assert recording.bring_back == [False, False, True]
+
+
+def test_the_least_jerk_move_brings_a_knot_outside_its_range_back_inside(gen3: RobotProfile) -> None:
+    """What the last retry's `bring_back` relies on (`sqp._least_jerk_positions`): a 12-waypoint random walk on 2 spans
+    an interval, every limit kept, with the in-between knot nearest a finite joint limit pushed 5 mrad past it; at
+    the same spans the move brings that row back to its bound (the rows are linear in the positions there) and
+    keeps every other limit."""
+    problem = PlanProblem.create(gen3, random_walk(gen3, 12, np.random.default_rng(0)), 0.3)
+    scaling = sqp._Scaling(problem)
+    layout = sqp._Layout.create(problem.dof, np.full(problem.n_waypoints - 1, 2))
+    waypoints = np.array(problem.waypoints, dtype=float)
+    spans = np.repeat(np.asarray(heuristic_start(problem).intervals, dtype=float) * 0.75, 2)  # slower: inside
+    positions = np.empty((2 * problem.n_waypoints - 1, problem.dof))
+    positions[::2], positions[1::2] = waypoints, 0.5 * (waypoints[:-1] + waypoints[1:])
+    assert sqp._inside(sqp._project(scaling, spans, positions))
+    finite = np.isfinite(scaling.joint_lower) & np.isfinite(scaling.joint_upper)  # not the continuous joints
+    lower, upper = np.where(finite, scaling.joint_lower, -1.0), np.where(finite, scaling.joint_upper, 1.0)
+    centre, half_range = 0.5 * (lower + upper), 0.5 * (upper - lower)
+    free = layout.free_knots
+    nearness = np.where(finite, np.abs(positions[free] - centre) / half_range, -1.0)
+    slot, joint = np.unravel_index(np.argmax(nearness), nearness.shape)
+    knot = free[slot]
+    side = np.sign(positions[knot, joint] - centre[joint])
+    positions[knot, joint] = centre[joint] + side * (half_range[joint] + 0.005)
+    outside = sqp._project(scaling, spans, positions)
+    assert outside.maxima[0] > 1.0 + 1e-4 and outside.maxima[1:].max() < 1.0
+    moved = sqp._least_jerk_positions(scaling, outside, free)
+    assert sqp._inside(sqp._project(scaling, spans, moved))
+    assert side * (moved[knot, joint] - positions[knot, joint]) < -0.005  # the knot itself moved back

@@ -50,7 +50,8 @@ from trajplan.core.spline import waypoint_knots
 from trajplan.core.time_scaling import MovingEndsScaling, best_time_scale
 
 MIN_SPAN_S = 1e-3
-MAX_STEP_GROWTH = 1.0  # a span may grow by this fraction of itself per iteration, and shrink by half (banded: to 2/3)
+MAX_STEP_GROWTH = 1.0  # a span may grow by this fraction of itself per iteration, and shrink by half (or to 2/3:
+# `_span_factors`)
 MAX_POSITION_STEP = 0.5  # rad, per iteration, for a knot position that is no waypoint
 ELASTIC_PRICE = 1e4
 # The elastic variable's curvature in the dense QP, relative to the largest diagonal entry of the clipped Hessian.
@@ -143,6 +144,13 @@ class SolverSettings:
     # path 61 → 30 iterations), the objective at most 0.038 / 0.014 / 0.006 % higher, on 2 / 2 / 5 paths
     # (bench/RESULTS.md, session 13; `python bench/early_stop.py --stop stall` measures it); the others end as before.
     stall_tolerance: float | None = 1e-4
+    # The banded QP's steps shrink their spans along 1 / (1 − αu) (`_span_factors`) on splines of at most this many
+    # spans, along 1 + αu above (and off the banded QP); 0: never. Tool paths, paired against 1 + αu (bench/RESULTS.md,
+    # session 26): median time ratio 0.87 at 200 waypoints (two sets of 20), 0.81 at 400 (6); at 1,000 (20) the
+    # median 4.85 → 4.17 s, but 3 plans 10–12 % higher: their retries on the intervals that left a range now ended
+    # inside every limit, where before they went on to the retry on 2 spans everywhere, which plans lower. 600 lies
+    # between the lengths measured (400-waypoint retries reach about 530 spans) and is not tuned
+    shrink_curve_up_to: int = 600
 
 
 @dataclass(frozen=True)
@@ -804,11 +812,11 @@ def _span_factors(u: np.ndarray) -> np.ndarray:
     shrinking span's u, so a row the QP holds at its bound is not carried past it by that term's curvature. Along
     1 + u a span halved in one step took such a row from its linearised 1.0 to 1.3, the time scale that repairs it
     cost more than the step gained, and the line search halved the step (a 200-waypoint tool path: 12 of its 19
-    steps). The banded QP's steps take it (`_Step.reciprocal_shrink`): 200-waypoint tool paths, paired, median time
-    ratio 0.87 on two sets of 20, plans 0.18–2.5 % lower on 5 and 0.18–0.71 % higher on 2 (all stalled), the
-    others within 0.09 %; 400: 0.81. The shorter paths' QPs do not: their position rows, linear in h through h·v, become
-    curved, and 6 of 160 tool paths of 24–36 waypoints ended 0.1–47 % higher, none lower (bench/RESULTS.md,
-    session 26)."""
+    steps). The banded QP's steps take it up to `SolverSettings.shrink_curve_up_to` spans (`_Step.reciprocal_shrink`):
+    200-waypoint tool paths, paired, median time ratio 0.87 on two sets of 20, plans 0.18–2.5 % lower on 5 and
+    0.18–0.71 % higher on 2 (all stalled), the others within 0.09 %; 400: 0.81. The shorter paths' QPs do not: their
+    position rows, linear in h through h·v, become curved, and 6 of 160 tool paths of 24–36 waypoints ended 0.1–47 %
+    higher, none lower (bench/RESULTS.md, session 26)."""
     return np.where(u < 0.0, 1.0 / (1.0 - np.minimum(u, 0.0)), 1.0 + u)
 
 
@@ -868,7 +876,8 @@ class _Step:
     screened: np.ndarray  # (S, K, R_hull) the hull rows this QP held
     knots_screened: np.ndarray  # (S + 1, K, 2) the knot velocity and acceleration bounds it held
     curvature: float  # xᵀ H x with the exact (not convexified) Hessian of the Lagrangian (sparse: its span terms)
-    # the banded QP's step: its shrinking spans move along 1 / (1 − αu) (`_span_factors`), the others' along 1 + αu
+    # its shrinking spans move along 1 / (1 − αu) (`_span_factors`; the banded QP's, `shrink_curve_up_to`), or
+    # every span along 1 + αu
     reciprocal_shrink: bool = False
 
 
@@ -1138,7 +1147,8 @@ def _solve_qp(
     condensed QP around the same iterate left (its objective and active set)."""
     screen = _Screen.create(scaling, current, multipliers, settings, extra_rows)
     if settings.banded_from and layout.n_spans >= settings.banded_from and layout.free_knots.size == 0:
-        step = _banded_step(scaling, layout, current, multipliers, screen, reuse)
+        reciprocal = layout.n_spans <= settings.shrink_curve_up_to
+        step = _banded_step(scaling, layout, current, multipliers, screen, reuse, reciprocal)
         if step is not None:
             return step
     independent = layout.n_spans + layout.free_knots.size * layout.dof
@@ -1339,12 +1349,13 @@ def _condensed_step(
 def _condensed_outcome(
     scaling: _Scaling, layout: _Layout, current: _Iterate, screen: _Screen, held: np.ndarray,
     row_derivatives: np.ndarray, system: _CondensedSystem | _BandedSystem, step_u: np.ndarray,
-    knot_states: np.ndarray, row_multipliers: np.ndarray, change: float, curvature: float,
+    knot_states: np.ndarray, row_multipliers: np.ndarray, change: float, curvature: float, reciprocal: bool = False,
 ) -> _Step:
     """The step of a condensed QP's solution `step_u` (n_u,), dense or banded: its knot states' steps
     `knot_states` (K, n_z), its rows' multipliers (the M held hull rows, then the held knot-state bounds `held`
-    names), the model's change of the objective and the exact curvature along it; the continuity equations'
-    multipliers are recovered from the KKT conditions (`_add_continuity_multipliers`)."""
+    names), the model's change of the objective and the exact curvature along it (`reciprocal`: the step shrinks its
+    spans along 1 / (1 − αu), whose own curvature is added); the continuity equations' multipliers are recovered from
+    the KKT conditions (`_add_continuity_multipliers`)."""
     m = screen.s_idx.size
     hull_multiplier = np.maximum(row_multipliers[:m], 0.0)
     step_multipliers = np.zeros((layout.n_spans, layout.dof, kernel.N_ROWS))
@@ -1364,12 +1375,11 @@ def _condensed_outcome(
     x[layout.knot_states] = condensed_qp.knot_steps(knot_states, scaling.velocity, scaling.acceleration)
     slope = float(system.gradient @ step_u) + system.offset_slope
     largest = float(hull_multiplier.max(initial=0.0))  # clipped at 0 above
-    banded = isinstance(system, _BandedSystem)
-    if banded:
+    if reciprocal:
         curvature += _shrink_curvature(system.gradient[: layout.n_spans], step_u[: layout.n_spans])
     return _Step(
         x, _variable_scale(scaling, layout, current), slope, change, step_multipliers, largest, screen.active,
-        screen.knots, curvature, reciprocal_shrink=banded,
+        screen.knots, curvature, reciprocal_shrink=reciprocal,
     )
 
 
@@ -1449,11 +1459,12 @@ _COUPLING_MARGIN = 1e-4  # the jerk coupling keeps the QP's Hessian at least thi
 
 def _banded_step(
     scaling: _Scaling, layout: _Layout, current: _Iterate, multipliers: np.ndarray | None, screen: _Screen,
-    reuse: _CondensedReuse | None = None,
+    reuse: _CondensedReuse | None = None, reciprocal: bool = True,
 ) -> _Step | None:
     """The condensed QP of a spline with one span per waypoint interval, banded (`banded_qp`): `_condensed_step`'s
     QP up to the sensitivities' truncation and the convexification (`_BandedSystem`), solved by the banded interior
-    point. None where the interior point fails (the caller falls back to the sparse QP)."""
+    point; with `reciprocal` its shrinking spans move along 1 / (1 − αu). None where the interior point fails (the
+    caller falls back to the sparse QP)."""
     reuse = reuse or _CondensedReuse()
     if reuse.banded is None:
         floor = _CLIP_FLOOR if scaling.problem.at_rest else _CLIP_FLOOR_MOVING
@@ -1498,7 +1509,7 @@ def _banded_step(
     change = float(system.cost @ step_u + 0.5 * step_u @ system.model_product(step_u))
     return _condensed_outcome(
         scaling, layout, current, screen, held, row_derivatives, system, step_u, knot_states, row_multipliers,
-        change, system.exact_curvature(step_u),
+        change, system.exact_curvature(step_u), reciprocal,
     )
 
 
