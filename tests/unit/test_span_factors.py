@@ -71,6 +71,10 @@ def test_the_banded_steps_full_step_breaks_the_velocity_rows_far_less(seed: int)
     linear = worst_velocity(dataclasses.replace(step, reciprocal_shrink=False))
     assert linear > 1.3
     assert reciprocal - 1.0 < 0.6 * (linear - 1.0)
+    # above `shrink_curve_up_to` spans the banded step keeps 1 + αu
+    capped = sqp._solve_qp(scaling, layout, current, None, sqp.SolverSettings(shrink_curve_up_to=layout.n_spans - 1))
+    assert capped is not None and not capped.reciprocal_shrink
+    np.testing.assert_allclose(capped.x, step.x, rtol=0, atol=1e-9 * np.abs(step.x).max())
 
 
 def test_a_dense_qps_step_moves_its_spans_along_one_plus_u() -> None:

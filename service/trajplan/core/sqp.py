@@ -146,10 +146,10 @@ class SolverSettings:
     stall_tolerance: float | None = 1e-4
     # The banded QP's steps shrink their spans along 1 / (1 − αu) (`_span_factors`) on splines of at most this many
     # spans, along 1 + αu above (and off the banded QP); 0: never. Tool paths, paired against 1 + αu (bench/RESULTS.md,
-    # session 26): median time ratio 0.87 at 200 waypoints (two sets of 20), 0.81 at 400 (6); at 1,000 (20) the
+    # session 26): median time ratio 0.87 at 200 waypoints (two sets of 20), 0.80 at 400 (20); at 1,000 (20) the
     # median 4.85 → 4.17 s, but 3 plans 10–12 % higher: their retries on the intervals that left a range now ended
     # inside every limit, where before they went on to the retry on 2 spans everywhere, which plans lower. 600 lies
-    # between the lengths measured (400-waypoint retries reach about 530 spans) and is not tuned
+    # between the lengths measured (400-waypoint retries on split intervals reach 443–535 spans) and is not tuned
     shrink_curve_up_to: int = 600
 
 
@@ -814,7 +814,7 @@ def _span_factors(u: np.ndarray) -> np.ndarray:
     cost more than the step gained, and the line search halved the step (a 200-waypoint tool path: 12 of its 19
     steps). The banded QP's steps take it up to `SolverSettings.shrink_curve_up_to` spans (`_Step.reciprocal_shrink`):
     200-waypoint tool paths, paired, median time ratio 0.87 on two sets of 20, plans 0.18–2.5 % lower on 5 and
-    0.18–0.71 % higher on 2 (all stalled), the others within 0.09 %; 400: 0.81. The shorter paths' QPs do not: their
+    0.18–0.71 % higher on 2 (all stalled), the others within 0.09 %; 400: 0.80. The shorter paths' QPs do not: their
     position rows, linear in h through h·v, become curved, and 6 of 160 tool paths of 24–36 waypoints ended 0.1–47 %
     higher, none lower (bench/RESULTS.md, session 26)."""
     return np.where(u < 0.0, 1.0 / (1.0 - np.minimum(u, 0.0)), 1.0 + u)
@@ -1529,17 +1529,26 @@ def _banded_lazy_solution(
         system.band, system.energy_gradients, system.coupling, system.cost, ELASTIC_PRICE, sigma_curvature, u_lower,
         u_upper, starts, values, elastic, row_lower, row_upper,
     )
-    solution = banded_qp.interior_point(qp, duals=duals, held=first)
+    tolerance = _BANDED_QP_TOLERANCE
+    solution = banded_qp.interior_point(qp, tolerance, duals=duals, held=first)
     if solution is None and duals.any():
-        solution = banded_qp.interior_point(qp, held=first)
+        solution = banded_qp.interior_point(qp, tolerance, held=first)
     if solution is None:
-        return banded_qp.interior_point(qp)
+        return banded_qp.interior_point(qp, tolerance)
     if solution.converged:  # every row left out was tested at the solution
         return solution
     row_values = banded_qp.rows_product(starts, values, solution.x) + elastic * solution.sigma
     if np.all((row_values <= row_upper + _LAZY_TOLERANCE) & (row_values >= row_lower - _LAZY_TOLERANCE)):
         return solution
-    return banded_qp.interior_point(qp)
+    return banded_qp.interior_point(qp, tolerance)
+
+
+# The banded interior point's tolerance in the SQP (its primal and dual residuals and gap, `interior_point`): 1e-6,
+# DAQP's primal tolerance and the interior point's acceptable level, where up to session 25 it was 1e-8. Paired on
+# the same tool paths (bench/RESULTS.md, session 26): median time ratio 0.947 and 0.973 at 200 waypoints (20 + 20),
+# 0.968 at 400 (8) and 0.951 at 1,000 (6), the same SQP iterations on all but 4 of the 54 paths; the plans within
+# 3.3e-4 but one 1,000-waypoint path, which converged in 31 iterations instead of stalling at 51, 0.24 % higher
+_BANDED_QP_TOLERANCE = 1e-6
 
 
 # Rows with less slack than this at x = 0 (limit units) enter the first solve, DAQP's or the banded interior point's.
