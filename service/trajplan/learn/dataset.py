@@ -93,22 +93,24 @@ def ground_truth_solver(**changes: Any) -> dict[str, Any]:
     range is retried on more spans, and that retry's engine is part of what a dataset is. No banded QP
     (`banded_from` 0): it takes one-span splines of more than 200 spans, longer than any stored dataset's paths (at
     most 128 waypoints), so it would change none of their plans, but a dataset's settings name its engine. Retries
-    keep their knot positions as QP variables (`alternate_from` 0), as when the datasets were made."""
+    keep their knot positions as QP variables (`alternate_from` 0), as when the datasets were made; and with no
+    banded QP no banded step's span curve either (`shrink_curve_up_to` 0)."""
     return asdict(
         SolverSettings(
             **{
                 "stall_tolerance": None, "condense_below": 100, "condense_free_below": 64, "banded_from": 0,
-                "alternate_from": 0, **changes,
+                "alternate_from": 0, "shrink_curve_up_to": 0, **changes,
             }
         )
     )
 
 
 # The value each solver option added since datasets were first stored had before it existed (None: no slow-phase
-# stall; 0: no banded reduced Hessian, no banded QP, no alternation), so that a stored dataset's settings still
-# match when it is continued.
+# stall; 0: no banded reduced Hessian, no banded QP, no alternation, no banded span curve), so that a stored
+# dataset's settings still match when it is continued.
 _SOLVER_BEFORE_ITS_OPTIONS: dict[str, Any] = {
-    "stall_tolerance": None, "reduced_hessian_up_to": 0, "banded_from": 0, "alternate_from": 0
+    "stall_tolerance": None, "reduced_hessian_up_to": 0, "banded_from": 0, "alternate_from": 0,
+    "shrink_curve_up_to": 0,
 }
 
 
