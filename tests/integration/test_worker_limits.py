@@ -17,7 +17,9 @@ import httpx
 import pytest
 from service_harness import REQUEST, RunningServer, long_request, metric_value, settings, wait_until
 
-LONG = long_request(24) | {"timeout_ms": 60_000}  # 24 waypoints: long when long_plan_waypoints is 10
+# long when long_plan_waypoints is 10. 96 waypoints plan in about 55 ms, so plan A is still running when the test
+# stops its worker; 24 (10 ms) once finished first, in a full run beside two benchmark processes
+LONG = long_request(96) | {"timeout_ms": 60_000}
 
 
 def plan(server: RunningServer, request: dict = REQUEST) -> httpx.Response:
