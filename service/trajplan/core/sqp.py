@@ -1459,7 +1459,7 @@ _COUPLING_MARGIN = 1e-4  # the jerk coupling keeps the QP's Hessian at least thi
 
 def _banded_step(
     scaling: _Scaling, layout: _Layout, current: _Iterate, multipliers: np.ndarray | None, screen: _Screen,
-    reuse: _CondensedReuse | None = None, reciprocal: bool = True,
+    reuse: _CondensedReuse | None = None, reciprocal: bool = False,
 ) -> _Step | None:
     """The condensed QP of a spline with one span per waypoint interval, banded (`banded_qp`): `_condensed_step`'s
     QP up to the sensitivities' truncation and the convexification (`_BandedSystem`), solved by the banded interior
