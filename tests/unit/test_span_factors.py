@@ -51,8 +51,8 @@ def test_the_shrink_curvature_is_the_objectives_second_derivative_along_the_curv
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_the_banded_steps_full_step_breaks_the_velocity_rows_far_less(seed: int) -> None:
     """The first banded QP's step on a 200-waypoint random walk from the heuristic start halves some spans' lengths
-    (its trust region): along 1 + u that took its held velocity rows 32–56 % past their limits (seeds 0–2), along
-    the reciprocal 2–19 %."""
+    (its trust region): along 1 + u that took its held velocity rows 33–56 % past their limits (seeds 0–2), along
+    the reciprocal 4–19 %."""
     profile = load_profile("kinova_gen3_6dof")
     problem = PlanProblem.create(profile, random_walk(profile, 200, np.random.default_rng(seed)), 0.3)
     scaling = sqp._Scaling(problem)

@@ -50,8 +50,8 @@ from trajplan.core.spline import waypoint_knots
 from trajplan.core.time_scaling import MovingEndsScaling, best_time_scale
 
 MIN_SPAN_S = 1e-3
-MAX_STEP_GROWTH = 1.0  # a span may grow by this fraction of itself per iteration, and shrink by half (or to 2/3:
-# `_span_factors`)
+# A span may grow by this fraction of itself per iteration, and shrink by half (to 2/3 along `_span_factors`' curve)
+MAX_STEP_GROWTH = 1.0
 MAX_POSITION_STEP = 0.5  # rad, per iteration, for a knot position that is no waypoint
 ELASTIC_PRICE = 1e4
 # The elastic variable's curvature in the dense QP, relative to the largest diagonal entry of the clipped Hessian.
@@ -812,11 +812,11 @@ def _span_factors(u: np.ndarray) -> np.ndarray:
     shrinking span's u, so a row the QP holds at its bound is not carried past it by that term's curvature. Along
     1 + u a span halved in one step took such a row from its linearised 1.0 to 1.3, the time scale that repairs it
     cost more than the step gained, and the line search halved the step (a 200-waypoint tool path: 12 of its 19
-    steps). The banded QP's steps take it up to `SolverSettings.shrink_curve_up_to` spans (`_Step.reciprocal_shrink`):
-    200-waypoint tool paths, paired, median time ratio 0.87 on two sets of 20, plans 0.18–2.5 % lower on 5 and
-    0.18–0.71 % higher on 2 (all stalled), the others within 0.09 %; 400: 0.80. The shorter paths' QPs do not: their
-    position rows, linear in h through h·v, become curved, and 6 of 160 tool paths of 24–36 waypoints ended 0.1–47 %
-    higher, none lower (bench/RESULTS.md, session 26)."""
+    steps). The banded QP's steps take it up to `SolverSettings.shrink_curve_up_to` spans (`_Step.reciprocal_shrink`;
+    the figures there): on 200-waypoint tool paths plans 0.18–2.5 % lower on 5 of 40 and 0.18–0.71 % higher on 2 (all
+    stalled), the others within 0.09 %. The shorter paths' QPs do not: their position rows, linear in h through h·v,
+    become curved, and 6 of 160 tool paths of 24–36 waypoints ended 0.1–47 % higher, none lower by more than 0.1 %
+    (bench/RESULTS.md, session 26)."""
     return np.where(u < 0.0, 1.0 / (1.0 - np.minimum(u, 0.0)), 1.0 + u)
 
 
