@@ -189,6 +189,37 @@ def test_the_span_kernel_matches_the_bezier_maths_and_its_own_derivatives() -> N
     assert np.allclose(terms.energy_d_h, (ahead.energy - behind.energy) / (2 * step), rtol=1e-5, atol=1e-5)
 
 
+def test_the_held_rows_gradients_are_the_kernels_rows_differentiated() -> None:
+    """kernel.row_gradients (M, 7) against central differences of the rows themselves in h and in each end state,
+    times each row's limit scale and sign, for rows of every kind on random spans and states."""
+    rng = np.random.default_rng(11)
+    n_spans, dof = 5, 3
+    spans, states = rng.uniform(0.2, 1.5, n_spans), rng.normal(size=(n_spans, dof, 6))
+    terms = kernel.span_terms(spans, states)
+    n_hull = kernel.HULL_ROWS.size
+    row_scale = rng.uniform(0.5, 2.0, (dof, n_hull))
+    s_idx, k_idx, r_idx = rng.integers(0, n_spans, 40), rng.integers(0, dof, 40), rng.integers(0, n_hull, 40)
+    sign = rng.choice([-1.0, 1.0], 40)
+    gradients = kernel.row_gradients(terms.d_h, terms.d_state, row_scale, s_idx, k_idx, r_idx, sign)
+    step = 1e-6
+    expected = np.empty((40, 7))
+    for m, (s, k, i) in enumerate(zip(s_idx, k_idx, r_idx, strict=True)):
+        row = kernel.HULL_ROWS[i]
+        ahead, behind = spans.copy(), spans.copy()
+        ahead[s] += step
+        behind[s] -= step
+        expected[m, 0] = (kernel.span_terms(ahead, states).rows[s, k, row]
+                          - kernel.span_terms(behind, states).rows[s, k, row]) / (2 * step)
+        for j in range(6):
+            up, down = states.copy(), states.copy()
+            up[s, k, j] += step
+            down[s, k, j] -= step
+            expected[m, 1 + j] = (kernel.span_terms(spans, up).rows[s, k, row]
+                                  - kernel.span_terms(spans, down).rows[s, k, row]) / (2 * step)
+        expected[m] *= row_scale[k, i] * sign[m]
+    assert np.allclose(gradients, expected, rtol=1e-5, atol=1e-5)
+
+
 @pytest.mark.parametrize(("n_waypoints", "knots_per_interval"), [(2, 1), (7, 1), (5, 2), (4, 3)])
 def test_the_local_steps_and_rows_are_those_of_the_local_maps(n_waypoints: int, knots_per_interval: int) -> None:
     """W u + o and dᵀW, dᵀo, accumulated without forming W (`_local_step`, `_add_mapped_row`), against the

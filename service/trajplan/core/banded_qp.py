@@ -106,6 +106,7 @@ def reduced_objective(
     energy_rows = np.zeros((dof, n_z))
     z_index = np.empty(7, dtype=np.int64)
     local_offset = np.empty(7)
+    block_offsets = np.empty(7)
     for s in range(n_spans):
         gradient[s] += through_duration * spans[s]
         gradients[s, 0] = spans[s]
@@ -121,9 +122,9 @@ def reduced_objective(
                         local_offset[2 + 3 * end + c] = offset[k, 2 * (knot - 1) + c]
             block = blocks[s, k]
             h = spans[s]
-            block_offsets, slope = add_knot_state_terms(
+            slope = add_knot_state_terms(
                 block, local_gradients[s, k], energy_gradients[s, k], z_index, local_offset, linear[k],
-                slope_rows[k], energy_rows[k], coupling[k],
+                slope_rows[k], energy_rows[k], coupling[k], block_offsets,
             )
             offset_slope += slope
             # the span's own row (the positions are waypoints: fixed)

@@ -172,15 +172,19 @@ def local_terms(
 
 @njit(cache=True)
 def _local_indices(
-    s: int, k: int, spans: np.ndarray, offset: np.ndarray, free_slot: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Where span s's local variables (h, p0, v0, a0, p1, v1, a1) of joint k sit: each one's knot-state index
-    (−1 if none), its u index with its scale (a span: h_s; a free position: 1; else −1 and 0), its offset."""
+    s: int, k: int, spans: np.ndarray, offset: np.ndarray, free_slot: np.ndarray, z_index: np.ndarray,
+    u_index: np.ndarray, u_scale: np.ndarray, local_offset: np.ndarray,
+) -> None:
+    """Where span s's local variables (h, p0, v0, a0, p1, v1, a1) of joint k sit, written into the (7,) arrays
+    given: each one's knot-state index `z_index` (−1 if none), its u index `u_index` with its scale `u_scale` (a
+    span: h_s; a free position: 1; else −1 and 0), its offset `local_offset`. Filled in place: the reduced
+    objective asks for them once per span and joint, and four new arrays each time were a third of its time at
+    12 waypoints."""
     n_spans, dof = spans.size, offset.shape[0]
-    z_index = np.full(7, -1, dtype=np.int64)
-    u_index = np.full(7, -1, dtype=np.int64)
-    u_scale = np.zeros(7)
-    local_offset = np.zeros(7)
+    z_index[:] = -1
+    u_index[:] = -1
+    u_scale[:] = 0.0
+    local_offset[:] = 0.0
     u_index[0], u_scale[0] = s, spans[s]
     for end in range(2):
         knot = s + end
@@ -191,7 +195,6 @@ def _local_indices(
             for c in range(2):
                 z_index[2 + 3 * end + c] = 2 * (knot - 1) + c
                 local_offset[2 + 3 * end + c] = offset[k, 2 * (knot - 1) + c]
-    return z_index, u_index, u_scale, local_offset
 
 
 # A span's knot-state variables are its two knots' velocities and accelerations: 2(s − 1) … 2s + 1
@@ -218,14 +221,14 @@ def _banded_product(band: np.ndarray, x: np.ndarray) -> np.ndarray:
 def add_knot_state_terms(
     block: np.ndarray, gradient: np.ndarray, energy_gradient: np.ndarray, z_index: np.ndarray,
     local_offset: np.ndarray, linear: np.ndarray, slope_rows: np.ndarray, energy_rows: np.ndarray,
-    coupling: np.ndarray,
-) -> tuple[np.ndarray, float]:
+    coupling: np.ndarray, block_offsets: np.ndarray,
+) -> float:
     """One span and joint's share of the reduced objective's knot-state rows: its block (7, 7) times the local
     offset into `linear`, its gradient (7,) into `slope_rows`, its jerk energy's gradient (7,) into `energy_rows`
     and its block's knot-state entries into the band `coupling` (n_z, 7), C[za, zb] at [za, zb − za + 3], each at
-    the local variables' knot-state indices `z_index` (7,) (−1: none). Returns the block times the local offset
-    (7,) and the gradient along it."""
-    block_offsets = np.zeros(7)
+    the local variables' knot-state indices `z_index` (7,) (−1: none). Writes the block times the local offset
+    into `block_offsets` (7,) and returns the gradient along it."""
+    block_offsets[:] = 0.0
     slope = 0.0
     for a in range(7):
         for b in range(7):
@@ -239,7 +242,7 @@ def add_knot_state_terms(
             for b in range(7):
                 if z_index[b] >= 0:
                     coupling[za, z_index[b] - za + _COUPLING_BAND] += block[a, b]
-    return block_offsets, slope
+    return slope
 
 
 @njit(cache=True)
@@ -267,17 +270,19 @@ def reduced_objective(
     for s in range(n_spans):
         gradient[s] += through_duration * spans[s]
         gradients[s, 0] = spans[s]
+    z_index, u_index = np.empty(7, dtype=np.int64), np.empty(7, dtype=np.int64)
+    u_scale, local_offset, block_offsets = np.empty(7), np.empty(7), np.empty(7)
     for k in range(dof):
         coupling = np.zeros((n_z, 2 * _COUPLING_BAND + 1))  # row za, column zb − za + band
         linear = np.zeros(n_z)  # Σ B o over the knot-state rows
         slope_rows = np.zeros(n_z)
         energy_rows = np.zeros(n_z)
         for s in range(n_spans):
-            z_index, u_index, u_scale, local_offset = _local_indices(s, k, spans, offset, free_slot)
+            _local_indices(s, k, spans, offset, free_slot, z_index, u_index, u_scale, local_offset)
             block = blocks[s, k]
-            block_offsets, slope = add_knot_state_terms(
+            slope = add_knot_state_terms(
                 block, local_gradients[s, k], energy_gradients[s, k], z_index, local_offset, linear, slope_rows,
-                energy_rows, coupling,
+                energy_rows, coupling, block_offsets,
             )
             offset_slope += slope
             for a in range(7):
@@ -371,11 +376,13 @@ def knot_steps(knot_states: np.ndarray, velocity_limit: np.ndarray, acceleration
 def knot_state_residual(
     spans: np.ndarray, knot_states: np.ndarray, free_slot: np.ndarray, blocks: np.ndarray,
     local_gradients: np.ndarray, step: np.ndarray, row_spans: np.ndarray, row_joints: np.ndarray,
-    row_derivatives: np.ndarray, row_multipliers: np.ndarray,
+    row_derivatives: np.ndarray, row_multipliers: np.ndarray, bound_multipliers: np.ndarray,
 ) -> np.ndarray:
-    """(n_z, K): the KKT residual g + B Δ + Σ μ ∇row over the knot velocities and accelerations at the QP's
-    solution `step` (n_u,), whose knot states' steps are `knot_states` (K, n_z) (`knot_state_steps`), without the
-    knot-state bounds: what the continuity multipliers must cancel."""
+    """(n_z, K): the KKT residual g + B Δ + Σ μ ∇row + the knot-state bounds' multipliers over the knot
+    velocities and accelerations at the QP's solution `step` (n_u,), whose knot states' steps are `knot_states`
+    (K, n_z) (`knot_state_steps`): what the continuity multipliers must cancel. bound_multipliers (n_z·K,): in
+    the QP's knot-state order (every inner knot's velocities, knot-major, then their accelerations), in true
+    units."""
     n_spans, dof = spans.size, knot_states.shape[0]
     residual = np.zeros((2 * (n_spans - 1), dof))
     local = np.zeros((n_spans, dof, 7))
@@ -397,6 +404,10 @@ def knot_state_residual(
                 for c in range(2):
                     for k in range(dof):
                         residual[2 * (knot - 1) + c, k] += local[s, k, 2 + 3 * end + c]
+    half = bound_multipliers.size // 2
+    for z in range(residual.shape[0]):
+        for k in range(dof):
+            residual[z, k] += bound_multipliers[(z % 2) * half + (z // 2) * dof + k]
     return residual
 
 

@@ -570,3 +570,22 @@ def screened_rows(
                     extra_knots.shape[0] > 0 and extra_knots[knot, k, c]
                 )
     return active, knots, s_idx, k_idx, r_idx, sign
+
+
+@njit(cache=True)
+def row_gradients(
+    d_h: np.ndarray, d_state: np.ndarray, row_scale: np.ndarray, s_idx: np.ndarray, k_idx: np.ndarray,
+    r_idx: np.ndarray, sign: np.ndarray,
+) -> np.ndarray:
+    """(M, 7): the gradient of hull row r_idx (of `HULL_ROWS`) of span s_idx and joint k_idx (each (M,)) in the
+    span's local variables (h, p0, v0, a0, p1, v1, a1), times its limit scale `row_scale` (K, R_hull) and its
+    `sign` (M,) (ones: unsigned). d_h (S, K, R) and d_state (S, R, 6) as in SpanTerms."""
+    out = np.empty((s_idx.size, 7))
+    for m in range(s_idx.size):
+        s, k, i = s_idx[m], k_idx[m], r_idx[m]
+        row = HULL_ROWS[i]
+        scale = row_scale[k, i]
+        out[m, 0] = d_h[s, k, row] * scale * sign[m]
+        for j in range(6):
+            out[m, 1 + j] = d_state[s, row, j] * scale * sign[m]
+    return out

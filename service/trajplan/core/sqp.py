@@ -229,6 +229,8 @@ class _Iterate:
     energy: np.ndarray  # (S, K) each span's jerk energy [rad²/s⁵]
     objective: float
     jerk_rms: np.ndarray  # (K,) sqrt(E_k / T + ε)
+    duration: float  # T = Σ spans [s]
+    energy_total: np.ndarray  # (K,) E_k, each joint's jerk energy over every span [rad²/s⁵]
     violation: float  # l1 sum of every hull row and knot state beyond its bound
     knot_ratios: np.ndarray  # (S + 1, K, 2) every knot's velocity and acceleration over its limit
     # (6,) the largest |hull row| per limit kind (position, velocity, acceleration, jerk), then the largest knot
@@ -255,6 +257,8 @@ class _Scaling:
         )  # (4, K)
         kinds = kernel.ROW_LIMIT[kernel.HULL_ROWS]
         self.row_scale = inverse[kinds].T  # (K, R_hull)
+        self.kernel_row_scale = np.ones((len(bounded), kernel.N_ROWS))  # (K, R): the hull rows' scale, 1 elsewhere
+        self.kernel_row_scale[:, kernel.HULL_ROWS] = self.row_scale
         exists = (kinds != 0)[None, :] | bounded[:, None]
         self.row_exists = np.ascontiguousarray(np.broadcast_to(exists, self.row_scale.shape))
         self.velocity, self.acceleration, self.jerk = limits.velocity, limits.acceleration, limits.jerk
@@ -655,8 +659,7 @@ def _figures(scaling: _Scaling, iterate: _Iterate) -> tuple[dict[str, float], fl
     position, *moving = _limit_maxima(iterate)
     waypoint_ratio = float(np.max(np.abs(scaling.waypoint_rows), initial=0.0))
     ratios = dict(zip(LIMIT_KINDS, [max(position, waypoint_ratio), *moving], strict=True))
-    duration = float(iterate.spans.sum())
-    return ratios, duration, float(np.sqrt(iterate.energy.sum(axis=0) / duration).sum())
+    return ratios, iterate.duration, float(np.sqrt(iterate.energy_total / iterate.duration).sum())
 
 
 # How far fast mode's levelling moves each interval towards the time its own tightest limit allows, tried in this
@@ -783,7 +786,10 @@ def _linearised_rows(
     s_idx, k_idx, r_idx = np.nonzero(hull_rows)
     index = layout.local[s_idx, k_idx]  # (M, 6) the variables of each row's span end states, −1 where fixed
     local = np.concatenate([delta[s_idx][:, None], np.where(index >= 0, delta[np.maximum(index, 0)], 0.0)], axis=1)
-    gradients = _hull_row_gradients(scaling, current, s_idx, k_idx, r_idx)
+    terms = current.terms
+    gradients = kernel.row_gradients(
+        terms.d_h, terms.d_state, scaling.row_scale, s_idx, k_idx, r_idx, np.ones(s_idx.size)
+    )
     hull = current.hull[s_idx, k_idx, r_idx] + np.einsum("mi,mi->m", gradients, local)
     knot_ratios = current.knot_ratios[1:-1].transpose(2, 0, 1).ravel() + step.x[layout.knot_states]
     return hull, knot_ratios[knot_rows[1:-1].transpose(2, 0, 1).ravel()]
@@ -854,12 +860,13 @@ def _iterate(
         spans, positions, velocities, accelerations, scaling.centre, scaling.row_scale, scaling.row_exists,
         scaling.velocity, scaling.acceleration, _BOUND,
     )
-    jerk_rms = np.sqrt(energy.sum(axis=0) / duration + _SQRT_EPS)
+    energy_total = energy.sum(axis=0)
+    jerk_rms = np.sqrt(energy_total / duration + _SQRT_EPS)
     lam = scaling.jerk_weight
     objective = float(lam * jerk_rms.sum() + (1 - lam) * duration)
     return _Iterate(
-        spans, positions, velocities, accelerations, states, hull, energy, objective, jerk_rms, float(excess),
-        knot_ratios, maxima,
+        spans, positions, velocities, accelerations, states, hull, energy, objective, jerk_rms, duration,
+        energy_total, float(excess), knot_ratios, maxima,
     )
 
 
@@ -890,9 +897,9 @@ def _variable_scale(scaling: _Scaling, layout: _Layout, current: _Iterate) -> np
 def _objective_weights(scaling: _Scaling, current: _Iterate) -> tuple[np.ndarray, float]:
     """∂f/∂E_k (K,) and ∂f/∂h through T alone, for f = λ Σ sqrt(E_k/T) + (1 − λ) T."""
     lam = scaling.jerk_weight
-    duration = float(current.spans.sum())
+    duration = current.duration
     energy_weight = lam / (2 * duration * current.jerk_rms)
-    ratio = current.energy.sum(axis=0) / duration
+    ratio = current.energy_total / duration
     through_duration = (1 - lam) - lam * float(np.sum(ratio / (2 * duration * current.jerk_rms)))
     return energy_weight, through_duration
 
@@ -913,9 +920,7 @@ def _row_weights(scaling: _Scaling, multipliers: np.ndarray | None, current: _It
     """Multipliers (S, K, R) mapped to the unscaled kernel rows (hull rows carry their limit scale)."""
     if multipliers is None:
         return np.zeros((*current.energy.shape, kernel.N_ROWS))
-    weights = multipliers.copy()
-    weights[:, :, kernel.HULL_ROWS] *= scaling.row_scale[None]
-    return weights
+    return multipliers * scaling.kernel_row_scale
 
 
 def _hessian_blocks(
@@ -979,7 +984,7 @@ def _jerk_curvature(scaling: _Scaling, current: _Iterate) -> np.ndarray:
     φ = λ Σ sqrt(E_k/T + ε) + (1 − λ) T. Returns Φ (K + 1, K + 1), φ's exact Hessian in (T, E_1..E_K), so that
     this part is D Φ Dᵀ with D the gradients of T and each E_k."""
     return condensed_qp.jerk_curvature(
-        scaling.jerk_weight, float(current.spans.sum()), current.energy.sum(axis=0), current.jerk_rms
+        scaling.jerk_weight, current.duration, current.energy_total, current.jerk_rms
     )
 
 
@@ -1608,7 +1613,8 @@ def _daqp(
     around a new iterate starts empty: starting it from the last SQP iteration's active rows was no faster (median
     1.03× the time on 6 tool paths of 48 waypoints in session 8; 1.015× at 48 and 0.935× at 200 waypoints with the
     lazy rows, session 15)."""
-    sense = np.where(start > 0, 1, np.where(start < 0, 3, 0)).astype(np.int32)
+    sense = (start != 0).astype(np.int32)  # DAQP's flags: 1 active (upper side), 3 active at the lower side
+    sense[start < 0] = 3
     arguments = (hessian, cost, np.ascontiguousarray(rows), upper, lower, sense)
     x, _, exitflag, info = daqp.solve(*arguments)
     if exitflag < 0:  # a degenerate active set cycles: proximal iterations resolve it (measured on 48 waypoints)
@@ -1621,18 +1627,10 @@ def _daqp(
 def _row_derivatives(scaling: _Scaling, current: _Iterate, screen: _Screen) -> np.ndarray:
     """(M, 7): each held hull row's gradient in its span's local variables (h, p0, v0, a0, p1, v1, a1), in
     limit units and signed to its bounded side."""
-    return _hull_row_gradients(scaling, current, screen.s_idx, screen.k_idx, screen.r_idx) * screen.sign[:, None]
-
-
-def _hull_row_gradients(
-    scaling: _Scaling, current: _Iterate, s_idx: np.ndarray, k_idx: np.ndarray, r_idx: np.ndarray
-) -> np.ndarray:
-    """(M, 7): the gradient of hull row r_idx (of `kernel.HULL_ROWS`) of span s_idx and joint k_idx (each (M,)) in
-    the span's local variables (h, p0, v0, a0, p1, v1, a1), in limit units."""
     terms = current.terms
-    rows = kernel.HULL_ROWS[r_idx]
-    local = np.concatenate([terms.d_h[s_idx, k_idx, rows][:, None], terms.d_state[s_idx, rows]], axis=1)
-    return local * scaling.row_scale[k_idx, r_idx][:, None]
+    return kernel.row_gradients(
+        terms.d_h, terms.d_state, scaling.row_scale, screen.s_idx, screen.k_idx, screen.r_idx, screen.sign
+    )
 
 
 @dataclass(frozen=True)
@@ -1695,14 +1693,10 @@ def _add_continuity_multipliers(
     """Add to `out` (S, K, R) the multipliers of the C⁴ equations (on their jerk and snap rows), from the KKT
     conditions over the knot states at the QP's solution `step` (its knot states' steps `knot_states` (K, n_z)):
     Mᵀ y = −(g + HΔ + Σ μ ∇row + bounds' multipliers)."""
-    k = knot_states.shape[0]
     residual = condensed_qp.knot_state_residual(
         spans, knot_states, layout.free_slot, blocks, local_gradients, step, screen.s_idx, screen.k_idx,
-        row_derivatives, hull_multiplier,
+        row_derivatives, hull_multiplier, knot_multiplier,
     )
-    half = knot_multiplier.size // 2
-    residual[0::2] += knot_multiplier[:half].reshape(-1, k)
-    residual[1::2] += knot_multiplier[half:].reshape(-1, k)
     equality = row_scale[:, None] * factor.solve(-residual, transposed=True)
     pairs = ((kernel.JERK_END, kernel.JERK_START), (kernel.SNAP_END, kernel.SNAP_START))
     for q, (end_row, start_row) in enumerate(pairs):
@@ -1846,6 +1840,6 @@ def _time_scale(scaling: _Scaling, iterate: _Iterate) -> float:
     below the smallest scale that keeps every velocity, acceleration and jerk row inside."""
     ratios = _limit_maxima(iterate)[1:]
     feasible = max(ratios[0] / _BOUND, np.sqrt(ratios[1] / _BOUND), np.cbrt(ratios[2] / _BOUND)) * (1 + 1e-12)
-    best = best_time_scale(float(iterate.jerk_rms.sum()), float(iterate.spans.sum()), scaling.jerk_weight)
+    best = best_time_scale(float(iterate.jerk_rms.sum()), iterate.duration, scaling.jerk_weight)
     shortest = MIN_SPAN_S / float(iterate.spans.min())  # no span below the minimum (a path that does not move)
     return float(max(feasible, best, shortest))
