@@ -178,8 +178,8 @@ def _local_indices(
     """Where span s's local variables (h, p0, v0, a0, p1, v1, a1) of joint k sit, written into the (7,) arrays
     given: each one's knot-state index `z_index` (−1 if none), its u index `u_index` with its scale `u_scale` (a
     span: h_s; a free position: 1; else −1 and 0), its offset `local_offset`. Filled in place: the reduced
-    objective asks for them once per span and joint, and four new arrays each time were a third of its time at
-    12 waypoints."""
+    objective asks for them once per span and joint, and these four new arrays each time, with the one
+    `add_knot_state_terms` made, were more than a quarter of its time (12 waypoints: 38.4 → 27.5 µs a call)."""
     n_spans, dof = spans.size, offset.shape[0]
     z_index[:] = -1
     u_index[:] = -1
