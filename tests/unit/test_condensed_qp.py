@@ -189,6 +189,103 @@ def test_the_span_kernel_matches_the_bezier_maths_and_its_own_derivatives() -> N
     assert np.allclose(terms.energy_d_h, (ahead.energy - behind.energy) / (2 * step), rtol=1e-5, atol=1e-5)
 
 
+@pytest.mark.parametrize(("n_waypoints", "knots_per_interval"), [(2, 1), (7, 1), (5, 2)])
+def test_the_step_multipliers_solve_the_transposed_continuity_system(n_waypoints: int, knots_per_interval: int) -> None:
+    """condensed_qp.step_multipliers: the held hull rows' multipliers clipped at 0 and signed at their rows, and the
+    C⁴ equations' multipliers y on their jerk and snap rows with Aᵀ (y / row_scale) = −r, A the continuity band's
+    matrix written out densely and solved by numpy, r the KKT residual with the knot-state bounds' multipliers in
+    units of their limits."""
+    scaling, layout, current, system = _condensed(n_waypoints, 7 * n_waypoints, knots_per_interval)
+    rng = np.random.default_rng(n_waypoints)
+    screen = sqp._Screen.create(scaling, current, None, sqp.SolverSettings(screen_threshold=0.3), None)
+    m, n_u = screen.s_idx.size, layout.u_columns.size
+    n_knot = 2 * (layout.n_spans - 1) * layout.dof
+    held = rng.random(n_knot) < 0.5
+    row_multipliers = rng.normal(size=m + int(held.sum()))
+    step_u = 0.1 * rng.normal(size=n_u)
+    knot_states = sqp.condensed_qp.knot_state_steps(system.sensitivity, system.offset, step_u)
+    derivatives = sqp._row_derivatives(scaling, current, screen)
+    limit = scaling.inner_knot_state_limits(layout.n_spans - 1)
+    factor = system.factor
+    out, hull_multiplier = sqp.condensed_qp.step_multipliers(
+        kernel.N_ROWS, screen.s_idx, screen.k_idx, screen.hull_rows, screen.sign, row_multipliers, held, limit,
+        np.zeros((0, 0)) if factor is None else factor.lu, np.zeros(0, dtype=np.int64) if factor is None else
+        factor.pivots, system.row_scale, current.spans, system.blocks, system.local_gradients, step_u, knot_states,
+        layout.free_slot, derivatives,
+    )
+    assert np.array_equal(hull_multiplier, np.maximum(row_multipliers[:m], 0.0))
+    assert np.array_equal(out[screen.s_idx, screen.k_idx, screen.hull_rows], hull_multiplier * screen.sign)
+    if factor is None:
+        assert not out[..., kernel.N_ROWS - 4 :].any()
+        return
+    bounds = np.zeros(n_knot)
+    bounds[held] = row_multipliers[m:]
+    residual = sqp.condensed_qp.knot_state_residual(
+        current.spans, knot_states, layout.free_slot, system.blocks, system.local_gradients, step_u, screen.s_idx,
+        screen.k_idx, derivatives, hull_multiplier, bounds / limit,
+    )
+    y = np.empty_like(residual)  # (n_z, K): knot m's jerk equation at 2(m − 1), its snap equation at 2(m − 1) + 1
+    y[0::2], y[1::2] = out[:-1, :, kernel.JERK_END], out[:-1, :, kernel.SNAP_END]
+    assert np.allclose(out[1:, :, kernel.JERK_START], -y[0::2]) and np.allclose(out[1:, :, kernel.SNAP_START], -y[1::2])
+    band, _ = kernel.continuity_band(current.terms.d_state)
+    n = band.shape[1]
+    dense = np.zeros((n, n))
+    for j in range(n):
+        for i in range(max(0, j - 3), min(n, j + 4)):
+            dense[i, j] = band[6 + i - j, j]
+    expected = np.linalg.solve(dense.T, -residual) * system.row_scale[:, None]
+    assert np.allclose(y, expected, rtol=1e-8, atol=1e-10 * np.abs(expected).max())
+
+
+def test_the_fused_condensed_objective_is_its_parts_to_the_last_bit() -> None:
+    """condensed_qp.condensed_objective against local_terms, the continuity factor, sensitivity_rhs and
+    reduced_objective called one by one (the engine took them so before they were fused)."""
+    scaling, layout, current, _ = _condensed(9, 4, 2)
+    rng = np.random.default_rng(4)
+    terms = current.terms
+    weights = rng.normal(size=(layout.n_spans, layout.dof, kernel.N_ROWS))
+    energy_weight = rng.uniform(0.1, 1.0, layout.dof)
+    n_u, n_spans, dof = layout.u_columns.size, layout.n_spans, layout.dof
+    fused = sqp.condensed_qp.condensed_objective(
+        current.spans, terms.d_state, terms.d_h, terms.rows, weights, terms.dd_h, terms.dd_h_state,
+        terms.energy_dd_h, terms.energy_dd_h_state, terms.energy_dd_state, terms.energy_d_h, terms.energy_d_state,
+        energy_weight, layout.free_slot, n_u, 0.3,
+    )
+    parts = sqp.condensed_qp.local_terms(
+        weights, terms.dd_h, terms.dd_h_state, terms.energy_dd_h, terms.energy_dd_h_state, terms.energy_dd_state,
+        terms.energy_d_h, terms.energy_d_state, energy_weight,
+    )
+    band, row_scale = kernel.continuity_band(terms.d_state)
+    factor = sqp.condensed_qp.ContinuityFactor(band)
+    rhs = sqp.condensed_qp.sensitivity_rhs(
+        current.spans, terms.d_state, terms.d_h, terms.rows, row_scale, layout.free_slot, n_u, n_spans
+    )
+    solved = factor.solve(rhs).reshape(2 * (n_spans - 1), dof, n_u + 1).transpose(1, 0, 2)
+    sensitivity, offset = np.ascontiguousarray(solved[:, :, :n_u]), np.ascontiguousarray(solved[:, :, n_u])
+    objective = sqp.condensed_qp.reduced_objective(current.spans, sensitivity, offset, layout.free_slot, *parts, 0.3)
+    expected = (*parts, factor.lu, factor.pivots, 0, row_scale, sensitivity, offset, *objective)
+    assert len(fused) == len(expected)
+    for got, want in zip(fused, expected, strict=True):
+        assert np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("n_spans", [1, 5, 11, 40])
+def test_a_trial_points_objective_is_numpys_to_the_last_bit(n_spans: int) -> None:
+    """span_kernel.trial_point: span_hull's values, and the energy totals, jerk RMS and objective as numpy sums
+    them (the iterate took them so before they were compiled)."""
+    scaling, _, current, _ = _condensed(n_spans + 1, n_spans)
+    hull_args = (current.spans, current.positions, current.velocities, current.accelerations, scaling.centre,
+                 scaling.row_scale, scaling.row_exists, scaling.velocity, scaling.acceleration, 1.0)
+    duration = float(current.spans.sum())
+    got = kernel.trial_point(*hull_args, duration, 0.4, 1e-10)
+    hull = kernel.span_hull(*hull_args)
+    energy_total = hull[2].sum(axis=0)
+    jerk_rms = np.sqrt(energy_total / duration + 1e-10)
+    expected = (*hull, energy_total, jerk_rms, float(0.4 * jerk_rms.sum() + (1 - 0.4) * duration))
+    for value, want in zip(got, expected, strict=True):
+        assert np.array_equal(value, want)
+
+
 def test_the_held_rows_gradients_are_the_kernels_rows_differentiated() -> None:
     """kernel.row_gradients (M, 7) against central differences of the rows themselves in h and in each end state,
     times each row's limit scale and sign, for rows of every kind on random spans and states."""

@@ -20,7 +20,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from trajplan.core.span_kernel import EQUATION_ROWS, band_factor, band_solve, continuity_coefficients
+from trajplan.core.span_kernel import (
+    EQUATION_ROWS,
+    band_factor,
+    band_solve,
+    continuity_band,
+    continuity_coefficients,
+)
 
 
 class ContinuityFactor:
@@ -28,10 +34,21 @@ class ContinuityFactor:
     pivoting), for solves with it and its transpose."""
 
     def __init__(self, band: np.ndarray) -> None:
-        self.lu = np.array(band, dtype=float, order="C")
-        self.pivots, singular = band_factor(self.lu)
+        lu = np.array(band, dtype=float, order="C")
+        pivots, singular = band_factor(lu)
+        self._take(lu, pivots, singular)
+
+    @classmethod
+    def of_factors(cls, lu: np.ndarray, pivots: np.ndarray, singular: int) -> ContinuityFactor:
+        """The factor `band_factor` already made (in `lu`, with its `pivots` and first zero pivot `singular`)."""
+        factor = cls.__new__(cls)
+        factor._take(lu, pivots, singular)
+        return factor
+
+    def _take(self, lu: np.ndarray, pivots: np.ndarray, singular: int) -> None:
         if singular:
             raise np.linalg.LinAlgError(f"the continuity system is singular (pivot {singular} is 0)")
+        self.lu, self.pivots = lu, pivots
 
     def solve(self, rhs: np.ndarray, transposed: bool = False, overwrite: bool = False) -> np.ndarray:
         """The solution (n, m) for every column of `rhs` (n, m) at once; with `overwrite`, in `rhs` itself where it
@@ -39,6 +56,50 @@ class ContinuityFactor:
         if not (overwrite and rhs.dtype == np.float64 and rhs.flags.c_contiguous):
             rhs = np.array(rhs, dtype=float, order="C")
         return band_solve(self.lu, self.pivots, rhs, transposed)
+
+
+@njit(cache=True)
+def condensed_objective(
+    spans: np.ndarray, d_state: np.ndarray, d_h: np.ndarray, rows: np.ndarray, weights: np.ndarray,
+    dd_h: np.ndarray, dd_h_state: np.ndarray, energy_dd_h: np.ndarray, energy_dd_h_state: np.ndarray,
+    energy_dd_state: np.ndarray, energy_d_h: np.ndarray, energy_d_state: np.ndarray, energy_weight: np.ndarray,
+    free_slot: np.ndarray, n_u: int, through_duration: float,
+) -> tuple[
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+    np.ndarray, np.ndarray, np.ndarray, float,
+]:
+    """The condensed QP's objective around an iterate in one compiled call: `local_terms`, the continuity band
+    (`span_kernel.continuity_band`) and its LU, the sensitivities X (K, n_z, n_u) and offsets o (K, n_z) from
+    `sensitivity_rhs`, and `reduced_objective`. Returns (blocks, local_gradients, energy_gradients, lu, pivots,
+    first zero pivot (0: none), row_scale, X, o, hessian, cost, gradients, gradient, offset_slope); with one span
+    the factor's arrays are empty and X, o have no rows. The kernel's arrays as in SpanTerms; the steps are those
+    of the separate calls, so the results are the same to the last bit."""
+    blocks, local_gradients, energy_gradients = local_terms(
+        weights, dd_h, dd_h_state, energy_dd_h, energy_dd_h_state, energy_dd_state, energy_d_h, energy_d_state,
+        energy_weight,
+    )
+    n_spans, dof = spans.size, rows.shape[1]
+    n_z = 2 * (n_spans - 1)
+    lu, pivots, singular, row_scale = np.zeros((0, 0)), np.zeros(0, dtype=np.int64), 0, np.zeros(0)
+    sensitivity, offset = np.zeros((dof, n_z, n_u)), np.zeros((dof, n_z))
+    if n_spans > 1:
+        lu, row_scale = continuity_band(d_state)
+        pivots, singular = band_factor(lu)
+        if singular:
+            return (blocks, local_gradients, energy_gradients, lu, pivots, singular, row_scale, sensitivity, offset,
+                    np.zeros((n_u, n_u)), np.zeros(n_u), np.zeros((n_u, dof + 1)), np.zeros(n_u), 0.0)
+        solved = band_solve(lu, pivots, sensitivity_rhs(spans, d_state, d_h, rows, row_scale, free_slot, n_u,
+                                                        n_spans), False)
+        for z in range(n_z):  # solved (n_z, K·(n_u + 1)): joint k's X columns, then its offset
+            for k in range(dof):
+                for j in range(n_u):
+                    sensitivity[k, z, j] = solved[z, k * (n_u + 1) + j]
+                offset[k, z] = solved[z, k * (n_u + 1) + n_u]
+    hessian, cost, gradients, gradient, offset_slope = reduced_objective(
+        spans, sensitivity, offset, free_slot, blocks, local_gradients, energy_gradients, through_duration
+    )
+    return (blocks, local_gradients, energy_gradients, lu, pivots, singular, row_scale, sensitivity, offset,
+            hessian, cost, gradients, gradient, offset_slope)
 
 
 @njit(cache=True)
@@ -409,6 +470,53 @@ def knot_state_residual(
         for k in range(dof):
             residual[z, k] += bound_multipliers[(z % 2) * half + (z // 2) * dof + k]
     return residual
+
+
+@njit(cache=True)
+def step_multipliers(
+    n_rows: int, s_idx: np.ndarray, k_idx: np.ndarray, hull_rows: np.ndarray, sign: np.ndarray,
+    row_multipliers: np.ndarray, held: np.ndarray, knot_limit: np.ndarray, lu: np.ndarray, pivots: np.ndarray,
+    row_scale: np.ndarray, spans: np.ndarray, blocks: np.ndarray, local_gradients: np.ndarray, step: np.ndarray,
+    knot_states: np.ndarray, free_slot: np.ndarray, row_derivatives: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """A condensed QP's multipliers on the kernel rows (S, K, `n_rows`), signed, and its held hull rows' own (M,),
+    clipped at 0. row_multipliers: the M held hull rows' (at span s_idx, joint k_idx, kernel row hull_rows, bounded
+    on the side `sign`), then the knot-state bounds' that `held` (n_z·K,) names, in units of their limits
+    `knot_limit` (n_z·K,). The C⁴ equations' multipliers (on their jerk and snap rows) come from the KKT conditions
+    over the knot states, Mᵀ y = −(g + HΔ + Σ μ ∇row + bounds' multipliers) (`knot_state_residual`), solved with
+    the continuity factor (`lu`, `pivots`, `row_scale`; empty for one span) transposed. The other arrays as
+    `knot_state_residual` takes them."""
+    n_spans, dof = spans.size, knot_states.shape[0]
+    m = s_idx.size
+    hull_multiplier = np.empty(m)
+    for i in range(m):
+        value = row_multipliers[i]
+        hull_multiplier[i] = value if value >= 0.0 or np.isnan(value) else 0.0  # np.maximum(value, 0.0)
+    out = np.zeros((n_spans, dof, n_rows))
+    for i in range(m):
+        out[s_idx[i], k_idx[i], hull_rows[i]] = hull_multiplier[i] * sign[i]
+    if n_spans == 1:
+        return out, hull_multiplier
+    bound_multipliers = np.zeros(held.size)
+    taken = m
+    for i in range(held.size):
+        if held[i]:
+            bound_multipliers[i] = row_multipliers[taken]
+            taken += 1
+    for i in range(held.size):
+        bound_multipliers[i] = bound_multipliers[i] / knot_limit[i]
+    residual = knot_state_residual(
+        spans, knot_states, free_slot, blocks, local_gradients, step, s_idx, k_idx, row_derivatives,
+        hull_multiplier, bound_multipliers,
+    )
+    solved = band_solve(lu, pivots, -residual, True)
+    for z in range(solved.shape[0]):
+        end_row, start_row = EQUATION_ROWS[z % 2, 0], EQUATION_ROWS[z % 2, 1]
+        for k in range(dof):
+            equality = row_scale[z] * solved[z, k]
+            out[z // 2, k, end_row] += equality
+            out[z // 2 + 1, k, start_row] -= equality
+    return out, hull_multiplier
 
 
 @njit(cache=True)

@@ -589,3 +589,30 @@ def row_gradients(
         for j in range(6):
             out[m, 1 + j] = d_state[s, row, j] * scale * sign[m]
     return out
+
+
+@njit(cache=True)
+def trial_point(
+    spans: np.ndarray, positions: np.ndarray, velocities: np.ndarray, accelerations: np.ndarray,
+    centre: np.ndarray, row_scale: np.ndarray, row_exists: np.ndarray, velocity_limit: np.ndarray,
+    acceleration_limit: np.ndarray, bound: float, duration: float, jerk_weight: float, epsilon: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray, np.ndarray, float]:
+    """`span_hull` and the objective it gives in one compiled call: its six values, then each joint's jerk energy
+    over every span E_k (K,), sqrt(E_k / T + `epsilon`) (K,) and λ Σ sqrt(E_k / T + ε) + (1 − λ) T, for the
+    `duration` T = Σ spans [s] and the `jerk_weight` λ. The sums run in numpy's order for these shapes (over the
+    spans one after another; over K < 8 joints likewise), so the figures are numpy's to the last bit."""
+    states, hull, energy, knot_ratios, maxima, excess = span_hull(
+        spans, positions, velocities, accelerations, centre, row_scale, row_exists, velocity_limit,
+        acceleration_limit, bound,
+    )
+    n_spans, dof = energy.shape
+    energy_total = np.zeros(dof)
+    for s in range(n_spans):
+        for k in range(dof):
+            energy_total[k] += energy[s, k]
+    jerk_rms = np.sqrt(energy_total / duration + epsilon)
+    jerk = 0.0
+    for k in range(dof):
+        jerk += jerk_rms[k]
+    objective = jerk_weight * jerk + (1 - jerk_weight) * duration
+    return states, hull, energy, knot_ratios, maxima, excess, energy_total, jerk_rms, objective

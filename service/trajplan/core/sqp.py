@@ -856,14 +856,10 @@ def _iterate(
     """Hull rows, span energies, knot-state ratios, objective and violation of the knot states (S + 1, K) on
     `spans` (S,)."""
     duration = float(spans.sum())
-    states, hull, energy, knot_ratios, maxima, excess = kernel.span_hull(
+    states, hull, energy, knot_ratios, maxima, excess, energy_total, jerk_rms, objective = kernel.trial_point(
         spans, positions, velocities, accelerations, scaling.centre, scaling.row_scale, scaling.row_exists,
-        scaling.velocity, scaling.acceleration, _BOUND,
+        scaling.velocity, scaling.acceleration, _BOUND, duration, scaling.jerk_weight, _SQRT_EPS,
     )
-    energy_total = energy.sum(axis=0)
-    jerk_rms = np.sqrt(energy_total / duration + _SQRT_EPS)
-    lam = scaling.jerk_weight
-    objective = float(lam * jerk_rms.sum() + (1 - lam) * duration)
     return _Iterate(
         spans, positions, velocities, accelerations, states, hull, energy, objective, jerk_rms, duration,
         energy_total, float(excess), knot_ratios, maxima,
@@ -1351,6 +1347,10 @@ def _condensed_step(
     )
 
 
+_NO_FACTOR = np.zeros((0, 0))  # `condensed_qp.step_multipliers`' stand-ins for a one-span spline's factor
+_NO_PIVOTS = np.zeros(0, dtype=np.int64)
+
+
 def _condensed_outcome(
     scaling: _Scaling, layout: _Layout, current: _Iterate, screen: _Screen, held: np.ndarray,
     row_derivatives: np.ndarray, system: _CondensedSystem | _BandedSystem, step_u: np.ndarray,
@@ -1360,21 +1360,15 @@ def _condensed_outcome(
     `knot_states` (K, n_z), its rows' multipliers (the M held hull rows, then the held knot-state bounds `held`
     names), the model's change of the objective and the exact curvature along it (`reciprocal`: the step shrinks its
     spans along 1 / (1 − αu), whose own curvature is added); the continuity equations' multipliers are recovered from
-    the KKT conditions (`_add_continuity_multipliers`)."""
-    m = screen.s_idx.size
-    hull_multiplier = np.maximum(row_multipliers[:m], 0.0)
-    step_multipliers = np.zeros((layout.n_spans, layout.dof, kernel.N_ROWS))
-    step_multipliers[screen.s_idx, screen.k_idx, screen.hull_rows] = hull_multiplier * screen.sign
-    if layout.n_spans > 1:
-        assert system.factor is not None
-        knot_limit = scaling.inner_knot_state_limits(layout.n_spans - 1)
-        knot_multiplier = np.zeros(held.size)
-        knot_multiplier[held] = row_multipliers[m:]
-        _add_continuity_multipliers(
-            step_multipliers, layout, system.factor, system.row_scale, current.spans, system.blocks,
-            system.local_gradients, step_u, knot_states, screen, row_derivatives, hull_multiplier,
-            knot_multiplier / knot_limit,
-        )
+    the KKT conditions (`condensed_qp.step_multipliers`)."""
+    factor = system.factor
+    assert factor is not None or layout.n_spans == 1
+    step_multipliers, hull_multiplier = condensed_qp.step_multipliers(
+        kernel.N_ROWS, screen.s_idx, screen.k_idx, screen.hull_rows, screen.sign, row_multipliers, held,
+        scaling.inner_knot_state_limits(layout.n_spans - 1), _NO_FACTOR if factor is None else factor.lu,
+        _NO_PIVOTS if factor is None else factor.pivots, system.row_scale, current.spans, system.blocks,
+        system.local_gradients, step_u, knot_states, layout.free_slot, row_derivatives,
+    )
     x = np.zeros(layout.n_vars)
     x[layout.u_columns] = step_u
     x[layout.knot_states] = condensed_qp.knot_steps(knot_states, scaling.velocity, scaling.acceleration)
@@ -1586,10 +1580,14 @@ def _dense_qp(
     n, m = hessian.shape[0], rows.shape[0]
     row_upper, row_lower = upper[n:], lower[n:]
     working = np.minimum(row_upper, -row_lower) < _LAZY_SLACK  # (m,) the rows DAQP holds
-    multipliers = np.zeros(n + m) if start is None else start.copy()  # the last round's, over every bound and row
-    working |= multipliers[n:] != 0
+    if start is None:
+        multipliers = np.zeros(n + m)  # the last round's, over every bound and row
+    else:
+        multipliers = start.copy()
+        working |= multipliers[n:] != 0
+    held = np.ones(n + m, dtype=bool)  # every bound, then the working rows
     for _ in range(_LAZY_ROUNDS):
-        held = np.concatenate([np.ones(n, dtype=bool), working])
+        held[n:] = working
         solved = _daqp(hessian, cost, rows[working], upper[held], lower[held], multipliers[held])
         if solved is None:
             return None
@@ -1656,52 +1654,23 @@ class _CondensedSystem:
     def create(
         cls, scaling: _Scaling, layout: _Layout, current: _Iterate, multipliers: np.ndarray | None
     ) -> _CondensedSystem:
-        n_spans, k = layout.n_spans, layout.dof
         terms = current.terms
         free_slot, n_u = layout.free_slot, layout.u_columns.size
         energy_weight, through_duration = _objective_weights(scaling, current)
-        blocks, local_gradients, energy_gradients = condensed_qp.local_terms(
-            _row_weights(scaling, multipliers, current), terms.dd_h, terms.dd_h_state, terms.energy_dd_h,
-            terms.energy_dd_h_state, terms.energy_dd_state, terms.energy_d_h, terms.energy_d_state, energy_weight,
+        (
+            blocks, local_gradients, energy_gradients, lu, pivots, singular, row_scale, sensitivity, offset, hessian,
+            cost, gradients, gradient, offset_slope,
+        ) = condensed_qp.condensed_objective(
+            current.spans, terms.d_state, terms.d_h, terms.rows, _row_weights(scaling, multipliers, current),
+            terms.dd_h, terms.dd_h_state, terms.energy_dd_h, terms.energy_dd_h_state, terms.energy_dd_state,
+            terms.energy_d_h, terms.energy_d_state, energy_weight, free_slot, n_u, through_duration,
         )
-        factor, row_scale = None, np.zeros(0)
-        sensitivity, offset = np.zeros((k, 0, n_u)), np.zeros((k, 0))
-        if n_spans > 1:
-            band, row_scale = kernel.continuity_band(terms.d_state)
-            factor = condensed_qp.ContinuityFactor(band)
-            rhs = condensed_qp.sensitivity_rhs(
-                current.spans, terms.d_state, terms.d_h, terms.rows, row_scale, free_slot, n_u, n_spans
-            )
-            solved = factor.solve(rhs, overwrite=True).reshape(2 * (n_spans - 1), k, n_u + 1).transpose(1, 0, 2)
-            sensitivity, offset = np.ascontiguousarray(solved[:, :, :n_u]), np.ascontiguousarray(solved[:, :, n_u])
-        hessian, cost, gradients, gradient, offset_slope = condensed_qp.reduced_objective(
-            current.spans, sensitivity, offset, free_slot, blocks, local_gradients, energy_gradients,
-            through_duration,
-        )
+        factor = condensed_qp.ContinuityFactor.of_factors(lu, pivots, singular) if layout.n_spans > 1 else None
         reduced = hessian + gradients @ _jerk_curvature(scaling, current) @ gradients.T
         return cls(
             current.spans, sensitivity, offset, reduced, cost, gradient,
             offset_slope, blocks, local_gradients, factor, row_scale,
         )
-
-
-def _add_continuity_multipliers(
-    out: np.ndarray, layout: _Layout, factor: condensed_qp.ContinuityFactor, row_scale: np.ndarray,
-    spans: np.ndarray, blocks: np.ndarray, local_gradients: np.ndarray, step: np.ndarray, knot_states: np.ndarray,
-    screen: _Screen, row_derivatives: np.ndarray, hull_multiplier: np.ndarray, knot_multiplier: np.ndarray,
-) -> None:
-    """Add to `out` (S, K, R) the multipliers of the C⁴ equations (on their jerk and snap rows), from the KKT
-    conditions over the knot states at the QP's solution `step` (its knot states' steps `knot_states` (K, n_z)):
-    Mᵀ y = −(g + HΔ + Σ μ ∇row + bounds' multipliers)."""
-    residual = condensed_qp.knot_state_residual(
-        spans, knot_states, layout.free_slot, blocks, local_gradients, step, screen.s_idx, screen.k_idx,
-        row_derivatives, hull_multiplier, knot_multiplier,
-    )
-    equality = row_scale[:, None] * factor.solve(-residual, transposed=True)
-    pairs = ((kernel.JERK_END, kernel.JERK_START), (kernel.SNAP_END, kernel.SNAP_START))
-    for q, (end_row, start_row) in enumerate(pairs):
-        out[:-1, :, end_row] += equality[q::2]
-        out[1:, :, start_row] -= equality[q::2]
 
 
 def _variable_bounds(scaling: _Scaling, layout: _Layout, current: _Iterate) -> tuple[np.ndarray, np.ndarray]:
