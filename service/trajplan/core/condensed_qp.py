@@ -520,6 +520,56 @@ def step_multipliers(
 
 
 @njit(cache=True)
+def step_box(
+    spans: np.ndarray, knot_ratios: np.ndarray, free_positions: np.ndarray, joint_lower: np.ndarray,
+    joint_upper: np.ndarray, min_span: float, growth: float, position_step: float, bound: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The box of a QP's scaled step (n,) over its variables in the engine's order (each span's relative step,
+    the inner knots' velocities then accelerations over their limits, knot-major, then each free knot position's
+    step): a span moves by −0.5 … `growth` of itself and stays above `min_span` [s]; a knot state stays within
+    ±`bound` of its limit from its ratio now (`knot_ratios` (S + 1, K, 2)); a free position (F, K) [rad] stays in
+    its joint's range (`joint_lower`, `joint_upper` (K,), ±inf where open) and moves at most `position_step`.
+    Every side contains 0 (the step may stay where it is)."""
+    n_spans, dof = spans.size, knot_ratios.shape[1]
+    n_inner = n_spans - 1
+    n_free = free_positions.shape[0]
+    n = n_spans + 2 * n_inner * dof + n_free * dof
+    lower, upper = np.empty(n), np.empty(n)
+    for s in range(n_spans):
+        shrink = (min_span - spans[s]) / spans[s]
+        lower[s] = min(max(-0.5, shrink), 0.0)
+        upper[s] = max(growth, 0.0)
+    i = n_spans
+    for c in range(2):
+        for knot in range(1, n_inner + 1):
+            for k in range(dof):
+                ratio = knot_ratios[knot, k, c]
+                lower[i] = min(-bound - ratio, 0.0)
+                upper[i] = max(bound - ratio, 0.0)
+                i += 1
+    for f in range(n_free):
+        for k in range(dof):
+            lower[i] = min(max(joint_lower[k] - free_positions[f, k], -position_step), 0.0)
+            upper[i] = max(min(joint_upper[k] - free_positions[f, k], position_step), 0.0)
+            i += 1
+    return lower, upper
+
+
+@njit(cache=True)
+def hold_broken_rows(
+    values: np.ndarray, upper: np.ndarray, lower: np.ndarray, working: np.ndarray, tolerance: float
+) -> bool:
+    """Mark in `working` (m,) every row not in it whose value (m,) breaks its bounds (m,) by more than `tolerance`;
+    whether any did (a lazy round's test: the rows it left out that the solution violates join the next one)."""
+    broke = False
+    for i in range(values.size):
+        if not working[i] and (values[i] > upper[i] + tolerance or values[i] < lower[i] - tolerance):
+            working[i] = True
+            broke = True
+    return broke
+
+
+@njit(cache=True)
 def jerk_curvature(jerk_weight: float, duration: float, energy: np.ndarray, rms: np.ndarray) -> np.ndarray:
     """φ's exact Hessian (K + 1, K + 1) in (T, E_1..E_K) for φ = λ Σ sqrt(E_k/T + ε) + (1 − λ) T, at the duration
     T [s], the joints' jerk energies E (K,) and rms = sqrt(E/T + ε) (K,)."""

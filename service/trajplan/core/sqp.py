@@ -1065,6 +1065,12 @@ class _Screen:
         )
         return cls(active, s_idx, k_idx, r_idx, kernel.HULL_ROWS[r_idx], sign, knots)
 
+    @property
+    def held_knot_states(self) -> np.ndarray:
+        """(2(S − 1)K,) which of the QP's knot-state variables it holds, in their order: the inner knots'
+        velocities, then their accelerations, each knot-major."""
+        return self.knots[1:-1].transpose(2, 0, 1).ravel()
+
 
 @dataclass(frozen=True)
 class _QpData:
@@ -1318,7 +1324,7 @@ def _condensed_step(
     row_derivatives = _row_derivatives(scaling, current, screen)
     box_lower, box_upper = _variable_bounds(scaling, layout, current)
     knots = layout.knot_states
-    held = np.concatenate([screen.knots[1:-1, :, 0].ravel(), screen.knots[1:-1, :, 1].ravel()])
+    held = screen.held_knot_states
     rows, upper, lower = condensed_qp.qp_arrays(
         current.spans, system.sensitivity, system.offset, layout.free_slot, screen.s_idx, screen.k_idx,
         row_derivatives, screen.sign * current.hull[screen.s_idx, screen.k_idx, screen.r_idx],
@@ -1472,7 +1478,7 @@ def _banded_step(
     row_derivatives = _row_derivatives(scaling, current, screen)
     box_lower, box_upper = _variable_bounds(scaling, layout, current)
     knots = layout.knot_states
-    held = np.concatenate([screen.knots[1:-1, :, 0].ravel(), screen.knots[1:-1, :, 1].ravel()])
+    held = screen.held_knot_states
     hull_values, along_offset = banded_qp.hull_rows(
         current.spans, system.sensitivity, system.offset, screen.s_idx, screen.k_idx, row_derivatives
     )
@@ -1594,11 +1600,8 @@ def _dense_qp(
         x, held_multipliers = solved
         multipliers[:] = 0.0
         multipliers[held] = held_multipliers
-        values = rows @ x
-        violated = ~working & ((values > row_upper + _LAZY_TOLERANCE) | (values < row_lower - _LAZY_TOLERANCE))
-        if not violated.any():
+        if not condensed_qp.hold_broken_rows(rows @ x, row_upper, row_lower, working, _LAZY_TOLERANCE):
             return x, multipliers
-        working |= violated
     return _daqp(hessian, cost, rows, upper, lower, multipliers)
 
 
@@ -1674,19 +1677,11 @@ class _CondensedSystem:
 
 
 def _variable_bounds(scaling: _Scaling, layout: _Layout, current: _Iterate) -> tuple[np.ndarray, np.ndarray]:
-    """Box of the scaled step (n,): a trust region on the spans, the limits on knot states."""
-    n_spans, n_knot_states = layout.n_spans, 2 * (layout.n_spans - 1) * layout.dof
-    lower, upper = np.empty(layout.n_vars), np.empty(layout.n_vars)
-    np.maximum(-0.5, (MIN_SPAN_S - current.spans) / current.spans, out=lower[:n_spans])
-    upper[:n_spans] = MAX_STEP_GROWTH
-    ratios = current.knot_ratios[1:-1].transpose(2, 0, 1).ravel()  # inner velocities, then accelerations
-    np.subtract(-_BOUND, ratios, out=lower[n_spans : n_spans + n_knot_states])
-    np.subtract(_BOUND, ratios, out=upper[n_spans : n_spans + n_knot_states])
-    if layout.free_knots.size:
-        positions = current.positions[layout.free_knots]
-        lower[n_spans + n_knot_states :] = np.maximum(scaling.joint_lower - positions, -MAX_POSITION_STEP).ravel()
-        upper[n_spans + n_knot_states :] = np.minimum(scaling.joint_upper - positions, MAX_POSITION_STEP).ravel()
-    return np.minimum(lower, 0.0, out=lower), np.maximum(upper, 0.0, out=upper)
+    """Box of the scaled step (n,): a trust region on the spans, the limits on knot states (`condensed_qp.step_box`)."""
+    return condensed_qp.step_box(
+        current.spans, current.knot_ratios, current.positions[layout.free_knots], scaling.joint_lower,
+        scaling.joint_upper, MIN_SPAN_S, MAX_STEP_GROWTH, MAX_POSITION_STEP, _BOUND,
+    )
 
 
 def _line_search(
