@@ -286,6 +286,25 @@ def test_a_trial_points_objective_is_numpys_to_the_last_bit(n_spans: int) -> Non
         assert np.array_equal(value, want)
 
 
+def test_the_objective_weights_and_missed_rows_are_numpys_to_the_last_bit() -> None:
+    """condensed_qp.objective_weights against f's derivatives written in numpy (∂f/∂E_k = λ / (2T rms_k),
+    ∂f/∂T = (1 − λ) − λ Σ E_k/T / (2T rms_k)); span_kernel.missed_rows against numpy's masks."""
+    rng = np.random.default_rng(3)
+    for dof in (1, 6, 7):
+        energy, duration, lam = rng.uniform(0.0, 50.0, dof), float(rng.uniform(0.5, 9.0)), float(rng.uniform(0, 1))
+        rms = np.sqrt(energy / duration + 1e-10)
+        weight, through = sqp.condensed_qp.objective_weights(lam, duration, energy, rms)
+        assert np.array_equal(weight, lam / (2 * duration * rms))
+        assert through == (1 - lam) - lam * float(np.sum(energy / duration / (2 * duration * rms)))
+    hull, knots = rng.uniform(-1.3, 1.3, (5, 3, kernel.HULL_ROWS.size)), rng.uniform(-1.3, 1.3, (6, 3, 2))
+    screened, knots_screened = rng.random(hull.shape) < 0.5, rng.random(knots.shape) < 0.5
+    missed, missed_knots, found = kernel.missed_rows(hull, screened, knots, knots_screened)
+    assert np.array_equal(missed, (np.abs(hull) > 1.0) & ~screened)
+    assert np.array_equal(missed_knots, (np.abs(knots) > 1.0) & ~knots_screened)
+    assert found == bool(missed.any() or missed_knots.any())
+    assert not kernel.missed_rows(hull, np.ones_like(screened), knots, np.ones_like(knots_screened))[2]
+
+
 def test_the_held_rows_gradients_are_the_kernels_rows_differentiated() -> None:
     """kernel.row_gradients (M, 7) against central differences of the rows themselves in h and in each end state,
     times each row's limit scale and sign, for rows of every kind on random spans and states."""

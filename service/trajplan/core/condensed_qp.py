@@ -570,6 +570,22 @@ def hold_broken_rows(
 
 
 @njit(cache=True)
+def objective_weights(
+    jerk_weight: float, duration: float, energy_total: np.ndarray, jerk_rms: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """∂f/∂E_k (K,) and ∂f/∂h through T alone, for f = λ Σ sqrt(E_k/T + ε) + (1 − λ) T at the duration T [s], the
+    joints' jerk energies E (K,) and rms = sqrt(E/T + ε) (K,). Summed over the joints one after another, as numpy
+    sums fewer than 8 values."""
+    twice = 2 * duration
+    energy_weight = np.empty(jerk_rms.size)
+    total = 0.0
+    for k in range(jerk_rms.size):
+        energy_weight[k] = jerk_weight / (twice * jerk_rms[k])
+        total += (energy_total[k] / duration) / (twice * jerk_rms[k])
+    return energy_weight, (1 - jerk_weight) - jerk_weight * total
+
+
+@njit(cache=True)
 def jerk_curvature(jerk_weight: float, duration: float, energy: np.ndarray, rms: np.ndarray) -> np.ndarray:
     """φ's exact Hessian (K + 1, K + 1) in (T, E_1..E_K) for φ = λ Σ sqrt(E_k/T + ε) + (1 − λ) T, at the duration
     T [s], the joints' jerk energies E (K,) and rms = sqrt(E/T + ε) (K,)."""

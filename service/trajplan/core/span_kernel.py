@@ -616,3 +616,27 @@ def trial_point(
         jerk += jerk_rms[k]
     objective = jerk_weight * jerk + (1 - jerk_weight) * duration
     return states, hull, energy, knot_ratios, maxima, excess, energy_total, jerk_rms, objective
+
+
+@njit(cache=True)
+def missed_rows(
+    hull: np.ndarray, screened: np.ndarray, knot_ratios: np.ndarray, knots_screened: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The hull rows (S, K, R_hull) and knot states (S + 1, K, 2) outside their limits (|ratio| > 1) that a QP did
+    not hold (`screened`, `knots_screened`, the same shapes), and whether there is any."""
+    missed = np.zeros(hull.shape, dtype=np.bool_)
+    missed_knots = np.zeros(knot_ratios.shape, dtype=np.bool_)
+    found = False
+    for s in range(hull.shape[0]):
+        for k in range(hull.shape[1]):
+            for i in range(hull.shape[2]):
+                if abs(hull[s, k, i]) > 1.0 and not screened[s, k, i]:
+                    missed[s, k, i] = True
+                    found = True
+    for knot in range(knot_ratios.shape[0]):
+        for k in range(knot_ratios.shape[1]):
+            for c in range(2):
+                if abs(knot_ratios[knot, k, c]) > 1.0 and not knots_screened[knot, k, c]:
+                    missed_knots[knot, k, c] = True
+                    found = True
+    return missed, missed_knots, found

@@ -753,10 +753,10 @@ def _screened_step(
         trial = _project(scaling, *_stepped(layout, current, step, 1.0))
         if attempt == 3 or trial.maxima.max() <= 1.0:  # every row inside its limit: none was missed
             return step, trial
-        missed = (np.abs(trial.hull) > 1.0) & ~step.screened
-        missed_knots = (np.abs(trial.knot_ratios) > 1.0) & ~step.knots_screened
-        if not (missed.any() or missed_knots.any()) or _linearly_kept(scaling, layout, current, step, missed,
-                                                                       missed_knots):
+        missed, missed_knots, any_missed = kernel.missed_rows(
+            trial.hull, step.screened, trial.knot_ratios, step.knots_screened
+        )
+        if not any_missed or _linearly_kept(scaling, layout, current, step, missed, missed_knots):
             return step, trial
         extra = (missed, missed_knots) if extra is None else (extra[0] | missed, extra[1] | missed_knots)
     raise AssertionError("unreachable")
@@ -892,12 +892,9 @@ def _variable_scale(scaling: _Scaling, layout: _Layout, current: _Iterate) -> np
 
 def _objective_weights(scaling: _Scaling, current: _Iterate) -> tuple[np.ndarray, float]:
     """∂f/∂E_k (K,) and ∂f/∂h through T alone, for f = λ Σ sqrt(E_k/T) + (1 − λ) T."""
-    lam = scaling.jerk_weight
-    duration = current.duration
-    energy_weight = lam / (2 * duration * current.jerk_rms)
-    ratio = current.energy_total / duration
-    through_duration = (1 - lam) - lam * float(np.sum(ratio / (2 * duration * current.jerk_rms)))
-    return energy_weight, through_duration
+    return condensed_qp.objective_weights(
+        scaling.jerk_weight, current.duration, current.energy_total, current.jerk_rms
+    )
 
 
 def _gradient(scaling: _Scaling, layout: _Layout, current: _Iterate) -> np.ndarray:
