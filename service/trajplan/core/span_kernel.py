@@ -640,3 +640,27 @@ def missed_rows(
                     missed_knots[knot, k, c] = True
                     found = True
     return missed, missed_knots, found
+
+
+@njit(cache=True)
+def projected_point(
+    spans: np.ndarray, positions: np.ndarray, end_velocities: np.ndarray, end_accelerations: np.ndarray,
+    centre: np.ndarray, row_scale: np.ndarray, row_exists: np.ndarray, velocity_limit: np.ndarray,
+    acceleration_limit: np.ndarray, bound: float, duration: float, jerk_weight: float, epsilon: float,
+) -> tuple[
+    int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray,
+    np.ndarray, float,
+]:
+    """`knot_derivatives` and `trial_point` in one compiled call (a trial point of the line search is both): the
+    LU's first zero pivot (1-based; 0 when the continuity system is regular, and only then are the rest
+    meaningful), the knot velocities and accelerations (S + 1, K), then `trial_point`'s nine values."""
+    velocities, accelerations, singular = _knot_derivatives(spans, positions, end_velocities, end_accelerations)
+    if singular:  # the inner knots' states were not solved for
+        velocities[:] = 0.0
+        accelerations[:] = 0.0
+    states, hull, energy, knot_ratios, maxima, excess, energy_total, jerk_rms, objective = trial_point(
+        spans, positions, velocities, accelerations, centre, row_scale, row_exists, velocity_limit,
+        acceleration_limit, bound, duration, jerk_weight, epsilon,
+    )
+    return (singular, velocities, accelerations, states, hull, energy, knot_ratios, maxima, excess, energy_total,
+            jerk_rms, objective)

@@ -834,11 +834,23 @@ def _shrink_curvature(span_gradient: np.ndarray, u: np.ndarray) -> float:
 
 
 def _project(scaling: _Scaling, spans: np.ndarray, positions: np.ndarray) -> _Iterate:
-    """The iterate at `spans` whose knot states are those of the interpolating spline through `positions`."""
-    velocities, accelerations = kernel.knot_derivatives(
-        spans, positions, scaling.end_velocities, scaling.end_accelerations
+    """The iterate at `spans` whose knot states are those of the interpolating spline through `positions`.
+    Raises np.linalg.LinAlgError where the continuity system is singular."""
+    spans, positions = np.ascontiguousarray(spans, dtype=float), np.ascontiguousarray(positions, dtype=float)
+    duration = float(spans.sum())
+    (
+        singular, velocities, accelerations, states, hull, energy, knot_ratios, maxima, excess, energy_total,
+        jerk_rms, objective,
+    ) = kernel.projected_point(
+        spans, positions, scaling.end_velocities, scaling.end_accelerations, scaling.centre, scaling.row_scale,
+        scaling.row_exists, scaling.velocity, scaling.acceleration, _BOUND, duration, scaling.jerk_weight, _SQRT_EPS,
     )
-    return _iterate(scaling, spans, positions, velocities, accelerations)
+    if singular:
+        raise np.linalg.LinAlgError(f"the continuity system is singular (pivot {singular} is 0)")
+    return _Iterate(
+        spans, positions, velocities, accelerations, states, hull, energy, objective, jerk_rms, duration,
+        energy_total, float(excess), knot_ratios, maxima,
+    )
 
 
 def _time_scaled(scaling: _Scaling, iterate: _Iterate, factor: float) -> _Iterate:
