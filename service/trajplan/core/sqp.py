@@ -33,8 +33,10 @@ from __future__ import annotations
 
 import functools
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from enum import StrEnum
+from typing import Any
 
 import daqp
 import numpy as np
@@ -838,19 +840,13 @@ def _project(scaling: _Scaling, spans: np.ndarray, positions: np.ndarray) -> _It
     Raises np.linalg.LinAlgError where the continuity system is singular."""
     spans, positions = np.ascontiguousarray(spans, dtype=float), np.ascontiguousarray(positions, dtype=float)
     duration = float(spans.sum())
-    (
-        singular, velocities, accelerations, states, hull, energy, knot_ratios, maxima, excess, energy_total,
-        jerk_rms, objective,
-    ) = kernel.projected_point(
+    singular, velocities, accelerations, *figures = kernel.projected_point(
         spans, positions, scaling.end_velocities, scaling.end_accelerations, scaling.centre, scaling.row_scale,
         scaling.row_exists, scaling.velocity, scaling.acceleration, _BOUND, duration, scaling.jerk_weight, _SQRT_EPS,
     )
     if singular:
         raise np.linalg.LinAlgError(f"the continuity system is singular (pivot {singular} is 0)")
-    return _Iterate(
-        spans, positions, velocities, accelerations, states, hull, energy, objective, jerk_rms, duration,
-        energy_total, float(excess), knot_ratios, maxima,
-    )
+    return _iterate_of(spans, positions, velocities, accelerations, duration, figures)
 
 
 def _time_scaled(scaling: _Scaling, iterate: _Iterate, factor: float) -> _Iterate:
@@ -868,12 +864,22 @@ def _iterate(
     """Hull rows, span energies, knot-state ratios, objective and violation of the knot states (S + 1, K) on
     `spans` (S,)."""
     duration = float(spans.sum())
-    states, hull, energy, knot_ratios, maxima, excess, energy_total, jerk_rms, objective = kernel.trial_point(
+    figures = kernel.trial_point(
         spans, positions, velocities, accelerations, scaling.centre, scaling.row_scale, scaling.row_exists,
         scaling.velocity, scaling.acceleration, _BOUND, duration, scaling.jerk_weight, _SQRT_EPS,
     )
+    return _iterate_of(spans, positions, velocities, accelerations, duration, figures)
+
+
+def _iterate_of(
+    spans: np.ndarray, positions: np.ndarray, velocities: np.ndarray, accelerations: np.ndarray, duration: float,
+    figures: Sequence[Any],
+) -> _Iterate:
+    """The iterate of knot states (S + 1, K) on `spans` (S,) of `duration` [s] from `kernel.trial_point`'s nine
+    values (`figures`)."""
+    states, hull, energy, knot_ratios, maxima, excess, energy_total, jerk_rms, objective = figures
     return _Iterate(
-        spans, positions, velocities, accelerations, states, hull, energy, objective, jerk_rms, duration,
+        spans, positions, velocities, accelerations, states, hull, energy, float(objective), jerk_rms, duration,
         energy_total, float(excess), knot_ratios, maxima,
     )
 
