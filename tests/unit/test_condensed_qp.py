@@ -207,13 +207,14 @@ def test_the_step_multipliers_solve_the_transposed_continuity_system(n_waypoints
     derivatives = sqp._row_derivatives(scaling, current, screen)
     limit = scaling.inner_knot_state_limits(layout.n_spans - 1)
     factor = system.factor
-    out, hull_multiplier = sqp.condensed_qp.step_multipliers(
+    out, hull_multiplier, largest = sqp.condensed_qp.step_multipliers(
         kernel.N_ROWS, screen.s_idx, screen.k_idx, screen.hull_rows, screen.sign, row_multipliers, held, limit,
         np.zeros((0, 0)) if factor is None else factor.lu, np.zeros(0, dtype=np.int64) if factor is None else
         factor.pivots, system.row_scale, current.spans, system.blocks, system.local_gradients, step_u, knot_states,
         layout.free_slot, derivatives,
     )
     assert np.array_equal(hull_multiplier, np.maximum(row_multipliers[:m], 0.0))
+    assert largest == hull_multiplier.max(initial=0.0)
     assert np.array_equal(out[screen.s_idx, screen.k_idx, screen.hull_rows], hull_multiplier * screen.sign)
     if factor is None:
         assert not out[..., kernel.N_ROWS - 4 :].any()
@@ -284,6 +285,42 @@ def test_a_trial_points_objective_is_numpys_to_the_last_bit(n_spans: int) -> Non
     expected = (*hull, energy_total, jerk_rms, float(0.4 * jerk_rms.sum() + (1 - 0.4) * duration))
     for value, want in zip(got, expected, strict=True):
         assert np.array_equal(value, want)
+
+
+@pytest.mark.parametrize(("n_spans", "jerk_weight"), [(1, 0.4), (11, 0.0), (11, 0.7), (40, 0.95)])
+def test_a_time_scaled_trial_point_is_the_scaled_states_evaluated(n_spans: int, jerk_weight: float) -> None:
+    """span_kernel.time_scaled_point: the factor by its definition (the least scale inside the velocity,
+    acceleration and jerk bound, or λJ/s³ + (1 − λ)Ts's minimiser where larger), and every figure, scaled, against
+    `trial_point` of the scaled spans and knot states (the same up to rounding)."""
+    scaling, _, current, _ = _condensed(n_spans + 1, n_spans)
+    bound, epsilon = 1.0 - 2e-6, 1e-10
+    duration = float(current.spans.sum())
+    point = (current.spans, current.positions, current.velocities, current.accelerations, scaling.centre,
+             scaling.row_scale, scaling.row_exists, scaling.velocity, scaling.acceleration, bound)
+    states, hull, energy, knot_ratios, maxima, _, _, jerk_rms, _ = kernel.trial_point(
+        *point, duration, jerk_weight, epsilon
+    )
+    factor, *scaled = kernel.time_scaled_point(
+        current.spans, current.velocities, current.accelerations, states, hull, energy, knot_ratios, maxima,
+        jerk_rms, duration, jerk_weight, epsilon, bound, 1e-3,
+    )
+    velocity, acceleration = max(maxima[1], maxima[4]), max(maxima[2], maxima[5])
+    feasible = max(velocity / bound, np.sqrt(acceleration / bound), np.cbrt(maxima[3] / bound)) * (1 + 1e-12)
+    best = (3 * jerk_weight * jerk_rms.sum() / ((1 - jerk_weight) * duration)) ** 0.25 if jerk_weight else 0.0
+    assert factor == pytest.approx(max(feasible, best), rel=1e-14)
+    assert abs(factor - 1.0) > 1e-12
+    spans = current.spans * factor
+    velocities, accelerations = current.velocities / factor, current.accelerations / factor**2
+    expected = (spans, velocities, accelerations, *kernel.trial_point(
+        spans, current.positions, velocities, accelerations, *point[4:], float(spans.sum()), jerk_weight, epsilon
+    ), float(spans.sum()))
+    assert len(scaled) == len(expected)
+    for got, want in zip(scaled, expected, strict=True):
+        want = np.asarray(want)
+        assert np.allclose(got, want, rtol=1e-12, atol=1e-12 * max(float(np.abs(want).max()), 1.0))
+    moving = kernel.ROW_LIMIT[kernel.HULL_ROWS] > 0  # the hull rows that time scaling moves
+    limited = max(np.abs(scaled[4][..., moving]).max(), np.abs(scaled[6]).max())
+    assert limited <= bound * (1 + 1e-12) and (best > feasible or limited >= bound * (1 - 1e-9))
 
 
 def test_the_objective_weights_and_missed_rows_are_numpys_to_the_last_bit() -> None:

@@ -434,6 +434,22 @@ def knot_steps(knot_states: np.ndarray, velocity_limit: np.ndarray, acceleration
 
 
 @njit(cache=True)
+def full_step(
+    step_u: np.ndarray, n_spans: int, knot_states: np.ndarray, velocity_limit: np.ndarray,
+    acceleration_limit: np.ndarray,
+) -> np.ndarray:
+    """The step in the QP's variable order (`sqp._Layout`: the S spans, the inner knots' velocities and
+    accelerations in limit units, the free positions) from the condensed step `step_u` (S + F·K,: the spans, then
+    the free positions) and its knot states' steps (K, n_z) (`knot_state_steps`; `knot_steps` orders them)."""
+    knots = knot_steps(knot_states, velocity_limit, acceleration_limit)
+    out = np.empty(step_u.size + knots.size)
+    out[:n_spans] = step_u[:n_spans]
+    out[n_spans : n_spans + knots.size] = knots
+    out[n_spans + knots.size :] = step_u[n_spans:]
+    return out
+
+
+@njit(cache=True)
 def knot_state_residual(
     spans: np.ndarray, knot_states: np.ndarray, free_slot: np.ndarray, blocks: np.ndarray,
     local_gradients: np.ndarray, step: np.ndarray, row_spans: np.ndarray, row_joints: np.ndarray,
@@ -478,25 +494,28 @@ def step_multipliers(
     row_multipliers: np.ndarray, held: np.ndarray, knot_limit: np.ndarray, lu: np.ndarray, pivots: np.ndarray,
     row_scale: np.ndarray, spans: np.ndarray, blocks: np.ndarray, local_gradients: np.ndarray, step: np.ndarray,
     knot_states: np.ndarray, free_slot: np.ndarray, row_derivatives: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """A condensed QP's multipliers on the kernel rows (S, K, `n_rows`), signed, and its held hull rows' own (M,),
-    clipped at 0. row_multipliers: the M held hull rows' (at span s_idx, joint k_idx, kernel row hull_rows, bounded
-    on the side `sign`), then the knot-state bounds' that `held` (n_z·K,) names, in units of their limits
-    `knot_limit` (n_z·K,). The C⁴ equations' multipliers (on their jerk and snap rows) come from the KKT conditions
-    over the knot states, Mᵀ y = −(g + HΔ + Σ μ ∇row + bounds' multipliers) (`knot_state_residual`), solved with
-    the continuity factor (`lu`, `pivots`, `row_scale`; empty for one span) transposed. The other arrays as
-    `knot_state_residual` takes them."""
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """A condensed QP's multipliers on the kernel rows (S, K, `n_rows`), signed, its held hull rows' own (M,),
+    clipped at 0, and the largest of those (0 for none). row_multipliers: the M held hull rows' (at span s_idx,
+    joint k_idx, kernel row hull_rows, bounded on the side `sign`), then the knot-state bounds' that `held`
+    (n_z·K,) names, in units of their limits `knot_limit` (n_z·K,). The C⁴ equations' multipliers (on their jerk
+    and snap rows) come from the KKT conditions over the knot states, Mᵀ y = −(g + HΔ + Σ μ ∇row + bounds'
+    multipliers) (`knot_state_residual`), solved with the continuity factor (`lu`, `pivots`, `row_scale`; empty
+    for one span) transposed. The other arrays as `knot_state_residual` takes them."""
     n_spans, dof = spans.size, knot_states.shape[0]
     m = s_idx.size
     hull_multiplier = np.empty(m)
+    largest = 0.0
     for i in range(m):
         value = row_multipliers[i]
         hull_multiplier[i] = value if value >= 0.0 or np.isnan(value) else 0.0  # np.maximum(value, 0.0)
+        if hull_multiplier[i] > largest or np.isnan(value):  # numpy's max(initial=0.0): NaN wins
+            largest = hull_multiplier[i]
     out = np.zeros((n_spans, dof, n_rows))
     for i in range(m):
         out[s_idx[i], k_idx[i], hull_rows[i]] = hull_multiplier[i] * sign[i]
     if n_spans == 1:
-        return out, hull_multiplier
+        return out, hull_multiplier, largest
     bound_multipliers = np.zeros(held.size)
     taken = m
     for i in range(held.size):
@@ -516,7 +535,7 @@ def step_multipliers(
             equality = row_scale[z] * solved[z, k]
             out[z // 2, k, end_row] += equality
             out[z // 2 + 1, k, start_row] -= equality
-    return out, hull_multiplier
+    return out, hull_multiplier, largest
 
 
 @njit(cache=True)
@@ -553,6 +572,75 @@ def step_box(
             upper[i] = max(min(joint_upper[k] - free_positions[f, k], position_step), 0.0)
             i += 1
     return lower, upper
+
+
+@njit(cache=True)
+def elastic_curvature(diagonal: np.ndarray, relative: float, least: float) -> float:
+    """The elastic variable's curvature in a QP whose Hessian has the `diagonal` (n,): `relative` × its largest
+    |entry|, at least `least`."""
+    largest = 0.0
+    for i in range(diagonal.size):
+        largest = max(largest, abs(diagonal[i]))
+    return max(relative * largest, least)
+
+
+@njit(cache=True)
+def elastic_qp(
+    hessian: np.ndarray, cost: np.ndarray, relative: float, least: float, price: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The dense QP's Hessian (n + 1, n + 1) and cost (n + 1,) over (u, σ): `hessian` (n, n) and `cost` (n,) with
+    the elastic σ uncoupled, its curvature `elastic_curvature` of the Hessian's diagonal, its price `price`."""
+    n = cost.size
+    out = np.zeros((n + 1, n + 1))
+    out[:n, :n] = hessian
+    out[n, n] = elastic_curvature(np.diag(hessian), relative, least)
+    priced = np.empty(n + 1)
+    priced[:n] = cost
+    priced[n] = price
+    return out, priced
+
+
+@njit(cache=True)
+def lazy_round(
+    rows: np.ndarray, upper: np.ndarray, lower: np.ndarray, multipliers: np.ndarray, working: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One lazy round's DAQP arguments: of the m `rows` (m, n) those `working` (m,) holds, the bounds (n + W,) of
+    the n simple bounds and those W rows (`upper`, `lower` (n + m,): the bounds', then the rows'), and DAQP's start
+    flags (n + W,) from `multipliers` (n + m,): 1 active at the upper side (> 0), 3 at the lower (< 0), 0 not."""
+    m, n = rows.shape
+    held = 0
+    for i in range(m):
+        held += working[i]
+    held_rows = np.empty((held, n))
+    held_upper, held_lower = np.empty(n + held), np.empty(n + held)
+    sense = np.zeros(n + held, dtype=np.int32)
+    slot = 0
+    for i in range(n + m):
+        if i >= n:
+            if not working[i - n]:
+                continue
+            held_rows[slot - n] = rows[i - n]
+        held_upper[slot], held_lower[slot] = upper[i], lower[i]
+        value = multipliers[i]
+        sense[slot] = 1 if value > 0.0 else (3 if value < 0.0 else 0)
+        slot += 1
+    return held_rows, held_upper, held_lower, sense
+
+
+@njit(cache=True)
+def scatter_held(multipliers: np.ndarray, held_multipliers: np.ndarray, working: np.ndarray) -> None:
+    """Write a lazy round's multipliers (n + W,) of the simple bounds and the W `working` rows into `multipliers`
+    (n + m,), every row left out at 0 (in place)."""
+    m = working.size
+    n = multipliers.size - m
+    multipliers[:n] = held_multipliers[:n]
+    slot = n
+    for i in range(m):
+        if working[i]:
+            multipliers[n + i] = held_multipliers[slot]
+            slot += 1
+        else:
+            multipliers[n + i] = 0.0
 
 
 @njit(cache=True)

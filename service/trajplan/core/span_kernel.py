@@ -619,6 +619,96 @@ def trial_point(
 
 
 @njit(cache=True)
+def time_scaled_point(
+    spans: np.ndarray, velocities: np.ndarray, accelerations: np.ndarray, states: np.ndarray, hull: np.ndarray,
+    energy: np.ndarray, knot_ratios: np.ndarray, maxima: np.ndarray, jerk_rms: np.ndarray, duration: float,
+    jerk_weight: float, epsilon: float, bound: float, min_span: float,
+) -> tuple[
+    float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float,
+    np.ndarray, np.ndarray, float, float,
+]:
+    """A trial point at rest (`trial_point`'s figures of it: states (S, K, 6), hull (S, K, R_hull), energy (S, K),
+    knot_ratios (S + 1, K, 2), maxima (6,), jerk_rms (K,), on `spans` (S,) [s] of `duration` T with the knot
+    velocities and accelerations (S + 1, K)) scaled uniformly in time by its best factor s: the least that keeps
+    every velocity, acceleration and jerk row within `bound` and no span below `min_span` [s], or, where larger,
+    (3λJ / ((1 − λ)T))^¼, which minimises λ·J/s³ + (1 − λ)·T·s. Returns s, then, where |s − 1| > 1e-12, the
+    scaled point's spans, knot velocities and accelerations, `trial_point`'s nine figures and its duration
+    (elsewhere the point needs no scaling, and only s is meant). Every span × s keeps the path and divides a
+    quantity of time order r (a hull row of kind r, a knot velocity r = 1, acceleration 2, the jerk energy 5) by
+    s^r, so the figures are scaled, not evaluated again from the scaled states: the same up to rounding."""
+    n_spans, dof, n_hull = hull.shape
+    velocity = max(maxima[1], maxima[4])
+    acceleration = max(maxima[2], maxima[5])
+    feasible = max(velocity / bound, np.sqrt(acceleration / bound), np.cbrt(maxima[3] / bound)) * (1 + 1e-12)
+    jerk = 0.0
+    for k in range(dof):
+        jerk += jerk_rms[k]
+    best = 0.0
+    if jerk_weight != 0.0 and jerk != 0.0:
+        best = (3 * jerk_weight * jerk / ((1 - jerk_weight) * duration)) ** 0.25
+    factor = max(feasible, best, min_span / spans.min())
+    energy_total = np.zeros(dof)
+    if abs(factor - 1.0) <= 1e-12:  # the point as it is: only the factor is meant
+        return (factor, spans, velocities, accelerations, states, hull, energy, knot_ratios, maxima, 0.0,
+                energy_total, jerk_rms, 0.0, duration)
+    powers = np.array([1.0, factor, factor * factor, factor * factor * factor])  # s^r for the hull kinds r
+    fifth = powers[2] * powers[3]
+    scaled_spans = spans * factor
+    scaled_duration = 0.0
+    for s in range(n_spans):
+        scaled_duration += scaled_spans[s]
+    scaled_velocities = velocities / factor
+    scaled_accelerations = accelerations / powers[2]
+    scaled_states = np.empty_like(states)
+    scaled_hull = np.empty_like(hull)
+    scaled_energy = np.empty_like(energy)
+    scaled_maxima = np.zeros(6)
+    for s in range(n_spans):
+        for k in range(dof):
+            for j in range(6):
+                scaled_states[s, k, j] = states[s, k, j] / powers[STATE_ORDERS[j]]
+            for i in range(n_hull):
+                kind = _HULL_KINDS[i]
+                value = hull[s, k, i] / powers[kind]
+                scaled_hull[s, k, i] = value
+                scaled_maxima[kind] = max(scaled_maxima[kind], abs(value))
+            scaled_energy[s, k] = energy[s, k] / fifth
+            energy_total[k] += scaled_energy[s, k]
+    scaled_ratios = np.empty_like(knot_ratios)
+    for knot in range(n_spans + 1):
+        for k in range(dof):
+            for c in range(2):
+                ratio = knot_ratios[knot, k, c] / powers[1 + c]
+                scaled_ratios[knot, k, c] = ratio
+                scaled_maxima[4 + c] = max(scaled_maxima[4 + c], abs(ratio))
+    scaled_rms = np.sqrt(energy_total / scaled_duration + epsilon)
+    scaled_jerk = 0.0
+    for k in range(dof):
+        scaled_jerk += scaled_rms[k]
+    objective = jerk_weight * scaled_jerk + (1 - jerk_weight) * scaled_duration
+    return (factor, scaled_spans, scaled_velocities, scaled_accelerations, scaled_states, scaled_hull, scaled_energy,
+            scaled_ratios, scaled_maxima, _excess(scaled_hull, scaled_ratios, bound), energy_total, scaled_rms,
+            objective, scaled_duration)
+
+
+@njit(cache=True)
+def _excess(hull: np.ndarray, knot_ratios: np.ndarray, bound: float) -> float:
+    """The l1 excess over `bound` of every hull row (S, K, R_hull) and knot ratio (S + 1, K, 2), as `span_hull`
+    sums it (hull rows span by span, then each joint's knot velocities and accelerations)."""
+    n_spans, dof, n_hull = hull.shape
+    excess = 0.0
+    for s in range(n_spans):
+        for k in range(dof):
+            for i in range(n_hull):
+                excess += max(abs(hull[s, k, i]) - bound, 0.0)
+    for k in range(dof):
+        for c in range(2):
+            for knot in range(n_spans + 1):
+                excess += max(abs(knot_ratios[knot, k, c]) - bound, 0.0)
+    return excess
+
+
+@njit(cache=True)
 def missed_rows(
     hull: np.ndarray, screened: np.ndarray, knot_ratios: np.ndarray, knots_screened: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, bool]:

@@ -49,7 +49,7 @@ from trajplan.core import span_kernel as kernel
 from trajplan.core.feasibility import LIMIT_KINDS
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import waypoint_knots
-from trajplan.core.time_scaling import MovingEndsScaling, best_time_scale
+from trajplan.core.time_scaling import MovingEndsScaling
 
 MIN_SPAN_S = 1e-3
 # A span may grow by this fraction of itself per iteration, and shrink by half (to 2/3 along `_span_factors`' curve)
@@ -61,6 +61,7 @@ ELASTIC_PRICE = 1e4
 # conditioned that 55–60 % of them cycled at 48 waypoints and were solved again with proximal iterations (measured,
 # 30 tool paths each, `bench/RESULTS.md` session 8): 1e-6 relative made every one solve at the first try.
 _ELASTIC_CURVATURE = 1e-6
+_ELASTIC_LEAST = 1e-8  # ... and at least this
 # Rows are imposed on [−(1 − δ), 1 − δ]: a solution accepted at the primal tolerance still keeps every limit.
 _BOUND = 1.0 - 2e-6
 _CONDENSE_AT_MOST = 600  # the dense fallback when the sparse QP fails, up to this many independent variables
@@ -696,7 +697,7 @@ def levelled_intervals(
         spans = current.spans * relative**fraction
         if problem.at_rest:
             trial = _project(scaling, spans, current.positions)
-            trial = _time_scaled(scaling, trial, _time_scale(scaling, trial))
+            trial = _time_scaled(scaling, trial)
         else:
             factor = _moving_ends_scaling(scaling, spans, current.positions, 1.0).best_scale()
             trial = _project(scaling, spans * factor, current.positions)
@@ -846,28 +847,6 @@ def _project(scaling: _Scaling, spans: np.ndarray, positions: np.ndarray) -> _It
     )
     if singular:
         raise np.linalg.LinAlgError(f"the continuity system is singular (pivot {singular} is 0)")
-    return _iterate_of(spans, positions, velocities, accelerations, duration, figures)
-
-
-def _time_scaled(scaling: _Scaling, iterate: _Iterate, factor: float) -> _Iterate:
-    """`iterate` (at rest at both ends) with every span × factor: the same path, knot velocities / factor,
-    accelerations / factor²."""
-    return _iterate(
-        scaling, iterate.spans * factor, iterate.positions, iterate.velocities / factor,
-        iterate.accelerations / factor**2,
-    )
-
-
-def _iterate(
-    scaling: _Scaling, spans: np.ndarray, positions: np.ndarray, velocities: np.ndarray, accelerations: np.ndarray
-) -> _Iterate:
-    """Hull rows, span energies, knot-state ratios, objective and violation of the knot states (S + 1, K) on
-    `spans` (S,)."""
-    duration = float(spans.sum())
-    figures = kernel.trial_point(
-        spans, positions, velocities, accelerations, scaling.centre, scaling.row_scale, scaling.row_exists,
-        scaling.velocity, scaling.acceleration, _BOUND, duration, scaling.jerk_weight, _SQRT_EPS,
-    )
     return _iterate_of(spans, positions, velocities, accelerations, duration, figures)
 
 
@@ -1316,11 +1295,6 @@ def _constraint_keys(layout: _Layout, n_u: int, screen: _Screen, held: np.ndarra
     return np.concatenate([np.arange(n_u + 1), n_u + 1 + hull, n_u + 1 + knots])
 
 
-def _elastic_curvature(diagonal: np.ndarray) -> float:
-    """The elastic variable's curvature in a condensed QP whose Hessian has the `diagonal` (n,)."""
-    return max(_ELASTIC_CURVATURE * float(np.abs(diagonal).max(initial=0.0)), 1e-8)
-
-
 def _condensed_step(
     scaling: _Scaling, layout: _Layout, current: _Iterate, multipliers: np.ndarray | None, screen: _Screen,
     reuse: _CondensedReuse | None = None,
@@ -1347,15 +1321,15 @@ def _condensed_step(
         box_lower[knots], box_upper[knots], held, _BOUND,
     )
     n_u = system.hessian.shape[0]
-    qp_hessian = np.zeros((n_u + 1, n_u + 1))
-    qp_hessian[:-1, :-1] = hessian_u
-    qp_hessian[-1, -1] = _elastic_curvature(np.diagonal(hessian_u))
     start = None
     if reuse.held is not None and reuse.dual is not None:
         keys, last_keys = (_constraint_keys(layout, n_u, *constraints) for constraints in ((screen, held), reuse.held))
         found = np.minimum(np.searchsorted(last_keys, keys), last_keys.size - 1)
         start = np.where(last_keys[found] == keys, reuse.dual[found], 0.0)
-    solved = _dense_qp(qp_hessian, np.append(system.cost, ELASTIC_PRICE), rows, upper, lower, start)
+    qp_hessian, qp_cost = condensed_qp.elastic_qp(
+        hessian_u, system.cost, _ELASTIC_CURVATURE, _ELASTIC_LEAST, ELASTIC_PRICE
+    )
+    solved = _dense_qp(qp_hessian, qp_cost, rows, upper, lower, start)
     if solved is None:
         return None
     step_u, dual = solved[0][:-1], solved[1]
@@ -1384,17 +1358,14 @@ def _condensed_outcome(
     the KKT conditions (`condensed_qp.step_multipliers`)."""
     factor = system.factor
     assert factor is not None or layout.n_spans == 1
-    step_multipliers, hull_multiplier = condensed_qp.step_multipliers(
+    step_multipliers, _, largest = condensed_qp.step_multipliers(
         kernel.N_ROWS, screen.s_idx, screen.k_idx, screen.hull_rows, screen.sign, row_multipliers, held,
         scaling.inner_knot_state_limits(layout.n_spans - 1), _NO_FACTOR if factor is None else factor.lu,
         _NO_PIVOTS if factor is None else factor.pivots, system.row_scale, current.spans, system.blocks,
         system.local_gradients, step_u, knot_states, layout.free_slot, row_derivatives,
     )
-    x = np.zeros(layout.n_vars)
-    x[layout.u_columns] = step_u
-    x[layout.knot_states] = condensed_qp.knot_steps(knot_states, scaling.velocity, scaling.acceleration)
+    x = condensed_qp.full_step(step_u, layout.n_spans, knot_states, scaling.velocity, scaling.acceleration)
     slope = float(system.gradient @ step_u) + system.offset_slope
-    largest = float(hull_multiplier.max(initial=0.0))  # clipped at 0 above
     if reciprocal:
         curvature += _shrink_curvature(system.gradient[: layout.n_spans], step_u[: layout.n_spans])
     return _Step(
@@ -1507,7 +1478,9 @@ def _banded_step(
     row_lower = np.concatenate([np.full(m, -np.inf), box_lower[knots][held] - knot_offsets])
     row_upper = np.concatenate([hull_upper, box_upper[knots][held] - knot_offsets])
     elastic = np.concatenate([np.full(m, -1.0), np.zeros(knot_starts.size)])
-    sigma_curvature = _elastic_curvature(system.band[:, banded_qp.HALF_WIDTH])
+    sigma_curvature = condensed_qp.elastic_curvature(
+        system.band[:, banded_qp.HALF_WIDTH], _ELASTIC_CURVATURE, _ELASTIC_LEAST
+    )
     first = np.minimum(row_upper, -row_lower) < _LAZY_SLACK
     duals = np.zeros(starts.size)  # the hull rows' multipliers in the last QP (≥ 0: each row has one side)
     if multipliers is not None:  # and the rows active in the last QP
@@ -1599,39 +1572,33 @@ def _dense_qp(
     the QPs of 12 / 24 / 48 / 96 / 200-waypoint plans replayed (0.65× at 24 waypoints with 2 spans), in 1.2–1.8
     rounds a QP where 0.2 took 1.05–1.4 (session 17)."""
     n, m = hessian.shape[0], rows.shape[0]
-    row_upper, row_lower = upper[n:], lower[n:]
-    working = np.minimum(row_upper, -row_lower) < _LAZY_SLACK  # (m,) the rows DAQP holds
+    working = np.minimum(upper[n:], -lower[n:]) < _LAZY_SLACK  # (m,) the rows DAQP holds
     if start is None:
         multipliers = np.zeros(n + m)  # the last round's, over every bound and row
     else:
         multipliers = start.copy()
         working |= multipliers[n:] != 0
-    held = np.ones(n + m, dtype=bool)  # every bound, then the working rows
     for _ in range(_LAZY_ROUNDS):
-        held[n:] = working
-        solved = _daqp(hessian, cost, rows[working], upper[held], lower[held], multipliers[held])
+        solved = _daqp(hessian, cost, *condensed_qp.lazy_round(rows, upper, lower, multipliers, working))
         if solved is None:
             return None
         x, held_multipliers = solved
-        multipliers[:] = 0.0
-        multipliers[held] = held_multipliers
-        if not condensed_qp.hold_broken_rows(rows @ x, row_upper, row_lower, working, _LAZY_TOLERANCE):
+        condensed_qp.scatter_held(multipliers, held_multipliers, working)
+        if not condensed_qp.hold_broken_rows(rows @ x, upper[n:], lower[n:], working, _LAZY_TOLERANCE):
             return x, multipliers
-    return _daqp(hessian, cost, rows, upper, lower, multipliers)
+    return _daqp(hessian, cost, *condensed_qp.lazy_round(rows, upper, lower, multipliers, np.ones(m, dtype=bool)))
 
 
 def _daqp(
     hessian: np.ndarray, cost: np.ndarray, rows: np.ndarray, upper: np.ndarray, lower: np.ndarray,
-    start: np.ndarray,
+    sense: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """One DAQP solve: x and the multipliers of the simple bounds then the rows; None when it fails. The working set
-    starts at the bounds and rows whose multiplier in `start` is nonzero (negative: at the lower side). The first QP
-    around a new iterate starts empty: starting it from the last SQP iteration's active rows was no faster (median
-    1.03× the time on 6 tool paths of 48 waypoints in session 8; 1.015× at 48 and 0.935× at 200 waypoints with the
-    lazy rows, session 15)."""
-    sense = (start != 0).astype(np.int32)  # DAQP's flags: 1 active (upper side), 3 active at the lower side
-    sense[start < 0] = 3
-    arguments = (hessian, cost, np.ascontiguousarray(rows), upper, lower, sense)
+    starts at the bounds and rows `sense` (int32) flags: 1 active (upper side), 3 active at the lower side
+    (`condensed_qp.lazy_round` makes them from multipliers). The first QP around a new iterate starts empty: starting
+    it from the last SQP iteration's active rows was no faster (median 1.03× the time on 6 tool paths of 48 waypoints
+    in session 8; 1.015× at 48 and 0.935× at 200 waypoints with the lazy rows, session 15)."""
+    arguments = (hessian, cost, rows, upper, lower, sense)
     x, _, exitflag, info = daqp.solve(*arguments)
     if exitflag < 0:  # a degenerate active set cycles: proximal iterations resolve it (measured on 48 waypoints)
         x, _, exitflag, info = daqp.solve(*arguments, eps_prox=1e-6)
@@ -1749,7 +1716,7 @@ def _trial(
     penalty: float,
 ) -> _Iterate:
     """The projected iterate a fraction `alpha` along `step` (`projected` when already made), then scaled in time
-    by `_time_scale`. With moving ends the scale is searched on the trajectory's three parts (`time_scaling`) and
+    by `_time_scaled`. With moving ends the scale is searched on the trajectory's three parts (`time_scaling`) and
     the knots interpolated again; that scaled iterate replaces the unscaled one only where it lowers the merit
     f + `penalty`·violation (far outside the limits the least-violating scale can cost more than it saves)."""
     trial = projected if projected is not None else _project(scaling, *_stepped(layout, current, step, alpha))
@@ -1761,8 +1728,7 @@ def _trial(
         rescaled = _project(scaling, trial.spans * factor, trial.positions)
         merits = [x.objective + penalty * x.violation for x in (rescaled, trial)]
         return rescaled if merits[0] <= merits[1] else trial
-    factor = _time_scale(scaling, trial)
-    return _time_scaled(scaling, trial, factor) if abs(factor - 1.0) > 1e-12 else trial
+    return _time_scaled(scaling, trial)
 
 
 def moving_ends_scaling(problem: PlanProblem, knot_times: np.ndarray, knot_positions: np.ndarray) -> MovingEndsScaling:
@@ -1813,12 +1779,17 @@ def _moving_ends_scaling(
     return MovingEndsScaling.from_parts(scaling.problem, rows, energy, float(spans.sum()), bound)
 
 
-def _time_scale(scaling: _Scaling, iterate: _Iterate) -> float:
-    """The uniform time scale s that minimises the objective along the one direction the per-span Hessian
-    models worst (every span × s): λ·J/s³ + (1 − λ)·T·s is least at s = (3λJ / ((1 − λ)T))^¼, and s may not go
-    below the smallest scale that keeps every velocity, acceleration and jerk row inside."""
-    ratios = _limit_maxima(iterate)[1:]
-    feasible = max(ratios[0] / _BOUND, np.sqrt(ratios[1] / _BOUND), np.cbrt(ratios[2] / _BOUND)) * (1 + 1e-12)
-    best = best_time_scale(float(iterate.jerk_rms.sum()), iterate.duration, scaling.jerk_weight)
-    shortest = MIN_SPAN_S / float(iterate.spans.min())  # no span below the minimum (a path that does not move)
-    return float(max(feasible, best, shortest))
+def _time_scaled(scaling: _Scaling, iterate: _Iterate) -> _Iterate:
+    """`iterate` (at rest at both ends) with every span × s, the uniform time scale that minimises the objective
+    along the one direction the per-span Hessian models worst: λ·J/s³ + (1 − λ)·T·s is least at
+    s = (3λJ / ((1 − λ)T))^¼, and s may not go below the smallest scale that keeps every velocity, acceleration
+    and jerk row inside, nor put a span below the minimum (a path that does not move). The same path: knot
+    velocities / s, accelerations / s², its figures scaled (`kernel.time_scaled_point`)."""
+    factor, spans, velocities, accelerations, *figures, duration = kernel.time_scaled_point(
+        iterate.spans, iterate.velocities, iterate.accelerations, iterate.states, iterate.hull, iterate.energy,
+        iterate.knot_ratios, iterate.maxima, iterate.jerk_rms, iterate.duration, scaling.jerk_weight, _SQRT_EPS,
+        _BOUND, MIN_SPAN_S,
+    )
+    if abs(factor - 1.0) <= 1e-12:
+        return iterate
+    return _iterate_of(spans, iterate.positions, velocities, accelerations, duration, figures)
