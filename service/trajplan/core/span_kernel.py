@@ -65,7 +65,7 @@ HULL_ROWS = np.flatnonzero(ROW_LIMIT >= 0)  # rows bounded by a limit
 JERK_START, JERK_END, SNAP_START, SNAP_END = N_ROWS - 4, N_ROWS - 3, N_ROWS - 2, N_ROWS - 1
 
 
-@dataclass(frozen=True)
+@dataclass  # not frozen: made once per QP, and a frozen dataclass's fields cost 0.1 µs each to set
 class SpanTerms:
     """The kernel evaluated on S spans and K joints.
 

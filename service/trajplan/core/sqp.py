@@ -218,7 +218,7 @@ class _Layout:
         return slice(self.n_spans, self.n_spans + 2 * (self.n_spans - 1) * self.dof)
 
 
-@dataclass(frozen=True)
+@dataclass  # not frozen: made tens of times a plan, and a frozen dataclass's fields cost 0.1 µs each to set
 class _Iterate:
     """A point on the interpolation manifold with its hull rows, span energies, objective and violation; the
     kernel's derivatives (`terms`) are evaluated when a QP is built around it, not for every trial point."""
@@ -863,7 +863,7 @@ def _iterate_of(
     )
 
 
-@dataclass(frozen=True)
+@dataclass  # not frozen, as `_Iterate`
 class _Step:
     """A QP step in the scaled variables: x (n,) with the per-variable `scale`, and what the next QP reuses."""
 
@@ -1033,7 +1033,7 @@ _NO_FLAGS = np.zeros((0, 0, 0))  # `kernel.screened_rows`' stand-in for no multi
 _NO_MASK = np.zeros((0, 0, 0), dtype=bool)  # ... and for no rows added
 
 
-@dataclass(frozen=True)
+@dataclass  # not frozen, as `_Iterate`
 class _Screen:
     """The hull rows a QP holds: those near activity (≥ `screen_threshold` of their limit), active in the last
     QP, or `extra` (left out before and then driven outside by the step). active (S, K, R_hull); the rest (M,)
@@ -1616,7 +1616,7 @@ def _row_derivatives(scaling: _Scaling, current: _Iterate, screen: _Screen) -> n
     )
 
 
-@dataclass(frozen=True)
+@dataclass  # not frozen, as `_Iterate`
 class _CondensedSystem:
     """The condensed QP's objective around an iterate (`condensed_qp`): the sensitivity X (K, n_z, n_u) and
     offset o (K, n_z) of the knot states, the exact reduced Hessian (n_u, n_u; the QP clips it), the linear term `cost`
