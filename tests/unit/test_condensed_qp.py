@@ -409,3 +409,30 @@ def test_the_band_factor_is_lapacks(n_spans: int) -> None:
     assert info == 0 and singular == 0
     assert np.array_equal(our_pivots, pivots)
     assert np.allclose(ours, lu, rtol=1e-12, atol=1e-12 * np.abs(lu).max())
+
+
+def test_a_lazy_rounds_arguments_and_the_elastic_qp_are_numpys() -> None:
+    """condensed_qp.lazy_round against numpy's masks (the working rows, the bounds of the simple bounds and those
+    rows, DAQP's start flags 1 / 3 / 0 from the multipliers' signs), scatter_held as its inverse (the rows left out
+    at 0), and elastic_qp against the bordered Hessian and priced cost written in numpy."""
+    rng = np.random.default_rng(5)
+    n, m = 4, 9
+    rows, upper, lower = rng.normal(size=(m, n)), rng.normal(size=n + m), rng.normal(size=n + m)
+    multipliers = rng.choice([-1.5, 0.0, 2.0], n + m)
+    working = rng.random(m) < 0.5
+    held_rows, held_upper, held_lower, sense = sqp.condensed_qp.lazy_round(rows, upper, lower, multipliers, working)
+    held = np.concatenate([np.ones(n, dtype=bool), working])
+    assert np.array_equal(held_rows, rows[working])
+    assert np.array_equal(held_upper, upper[held]) and np.array_equal(held_lower, lower[held])
+    assert sense.dtype == np.int32
+    assert np.array_equal(sense, np.where(multipliers[held] > 0, 1, np.where(multipliers[held] < 0, 3, 0)))
+    scattered = np.full(n + m, np.nan)
+    sqp.condensed_qp.scatter_held(scattered, multipliers[held], working)
+    assert np.array_equal(scattered, np.where(held, multipliers, 0.0))
+    hessian, cost = rng.normal(size=(n, n)), rng.normal(size=n)
+    bordered, priced = sqp.condensed_qp.elastic_qp(hessian, cost, 1e-6, 1e-8, 1e4)
+    want = np.zeros((n + 1, n + 1))
+    want[:n, :n] = hessian
+    want[n, n] = max(1e-6 * float(np.abs(np.diagonal(hessian)).max()), 1e-8)
+    assert np.array_equal(bordered, want) and np.array_equal(priced, np.append(cost, 1e4))
+    assert sqp.condensed_qp.elastic_qp(1e-9 * hessian, cost, 1e-6, 1e-8, 1e4)[0][n, n] == 1e-8
