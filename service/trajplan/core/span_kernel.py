@@ -21,6 +21,7 @@ import numpy as np
 from numba import njit
 
 from trajplan.core.spline import JERK_GRAM, hull_ordinates, span_bezier
+from trajplan.core.time_scaling import best_time_scale
 
 STATE_ORDERS = np.array([0, 1, 2, 0, 1, 2])
 # Which ordinates are rows of the hull constraints. Position and velocity/acceleration ordinates at the span ends
@@ -643,10 +644,7 @@ def time_scaled_point(
     jerk = 0.0
     for k in range(dof):
         jerk += jerk_rms[k]
-    best = 0.0
-    if jerk_weight != 0.0 and jerk != 0.0:
-        best = (3 * jerk_weight * jerk / ((1 - jerk_weight) * duration)) ** 0.25
-    factor = max(feasible, best, min_span / spans.min())
+    factor = max(feasible, best_time_scale(jerk, duration, jerk_weight), min_span / spans.min())
     energy_total = np.zeros(dof)
     if abs(factor - 1.0) <= 1e-12:  # the point as it is: only the factor is meant
         return (factor, spans, velocities, accelerations, states, hull, energy, knot_ratios, maxima, 0.0,

@@ -49,7 +49,7 @@ from trajplan.core import span_kernel as kernel
 from trajplan.core.feasibility import LIMIT_KINDS
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import waypoint_knots
-from trajplan.core.time_scaling import MovingEndsScaling
+from trajplan.core.time_scaling import MovingEndsScaling, best_time_scale
 
 MIN_SPAN_S = 1e-3
 # A span may grow by this fraction of itself per iteration, and shrink by half (to 2/3 along `_span_factors`' curve)
@@ -362,6 +362,7 @@ class SqpSolver:
         # test of a solution that stopped at the acceptable tolerance (`_banded_lazy_solution`), which theirs do not
         banded_qp.negative_eigenpairs(np.ones((1, 1, 7, 7)), np.eye(6)[None])
         banded_qp.rows_product(np.zeros(1, dtype=np.int64), np.zeros((1, banded_qp.ROW_WIDTH)), np.zeros(1))
+        best_time_scale(1.0, 1.0, 0.5)  # compiled, and called from Python by the warm start and the evaluation too
         return time.perf_counter() - began
 
     def solve(

@@ -258,9 +258,11 @@ def _scaled_maxima(rows: np.ndarray, ends: np.ndarray, scales: np.ndarray) -> np
     return out
 
 
+@njit(cache=True)
 def best_time_scale(jerk: float, duration: float, jerk_weight: float) -> float:
     """The uniform time scale s minimising λ·J/s³ + (1 − λ)·T·s, ignoring the limits: (3λJ / ((1 − λ)T))^¼
-    (0 when λ or J is 0). jerk J [rad/s³], duration T [s] of the unscaled trajectory."""
+    (0 when λ or J is 0). jerk J [rad/s³], duration T [s] of the unscaled trajectory. Compiled: the engine's
+    kernel calls it too (`span_kernel.time_scaled_point`)."""
     if jerk_weight == 0.0 or jerk == 0.0:
         return 0.0
     return float((3 * jerk_weight * jerk / ((1 - jerk_weight) * duration)) ** 0.25)
