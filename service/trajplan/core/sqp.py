@@ -856,7 +856,7 @@ def _iterate_of(
     figures: Sequence[Any],
 ) -> _Iterate:
     """The iterate of knot states (S + 1, K) on `spans` (S,) of `duration` [s] from `kernel.trial_point`'s nine
-    values (`figures`)."""
+    values (`figures`; `kernel.time_scaled_point` returns the same nine, scaled)."""
     states, hull, energy, knot_ratios, maxima, excess, energy_total, jerk_rms, objective = figures
     return _Iterate(
         spans, positions, velocities, accelerations, states, hull, energy, float(objective), jerk_rms, duration,
