@@ -486,7 +486,6 @@ def span_hull(
     hull = np.zeros((n_spans, dof, n_hull))
     energy = np.zeros((n_spans, dof))
     maxima = np.zeros(6)
-    excess = 0.0
     for s in range(n_spans):
         powers = _powers(spans[s])
         for k in range(dof):
@@ -506,7 +505,6 @@ def span_hull(
                 hull[s, k, i] = value
                 kind = _HULL_KINDS[i]
                 maxima[kind] = max(maxima[kind], abs(value))
-                excess += max(abs(value) - bound, 0.0)
             total = 0.0
             for i in range(6):
                 for j in range(6):
@@ -518,13 +516,11 @@ def span_hull(
             ratio = velocities[knot, k] / velocity_limit[k]
             knot_ratios[knot, k, 0] = ratio
             maxima[4] = max(maxima[4], abs(ratio))
-            excess += max(abs(ratio) - bound, 0.0)
         for knot in range(n_spans + 1):
             ratio = accelerations[knot, k] / acceleration_limit[k]
             knot_ratios[knot, k, 1] = ratio
             maxima[5] = max(maxima[5], abs(ratio))
-            excess += max(abs(ratio) - bound, 0.0)
-    return states, hull, energy, knot_ratios, maxima, excess
+    return states, hull, energy, knot_ratios, maxima, _excess(hull, knot_ratios, bound)
 
 
 @njit(cache=True)
@@ -691,8 +687,8 @@ def time_scaled_point(
 
 @njit(cache=True)
 def _excess(hull: np.ndarray, knot_ratios: np.ndarray, bound: float) -> float:
-    """The l1 excess over `bound` of every hull row (S, K, R_hull) and knot ratio (S + 1, K, 2), as `span_hull`
-    sums it (hull rows span by span, then each joint's knot velocities and accelerations)."""
+    """The l1 excess over `bound` of every hull row (S, K, R_hull) and knot ratio (S + 1, K, 2), summed span by span
+    over the hull rows, then over each joint's knot velocities and accelerations (rows that do not exist are 0)."""
     n_spans, dof, n_hull = hull.shape
     excess = 0.0
     for s in range(n_spans):
