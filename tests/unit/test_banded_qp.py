@@ -516,3 +516,34 @@ def test_the_negative_parts_of_random_arrowhead_blocks(seed: int) -> None:
     have = _negative_parts(blocks, curvature)
     largest = np.abs(blocks).max(axis=(2, 3))
     assert (np.abs(have - want).max(axis=(2, 3)) <= 1e-12 * largest).all()
+
+
+def test_a_long_paths_first_qp_converges_without_every_row_held(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The first QP of a 1,000-waypoint tool path (core_solve's path 3: 8,408 rows, 238 held from the start, the
+    rest joining in many rounds) converges in the lazy interior point, within `_IPM_MAX_ITERATIONS` (68 iterations;
+    at 60 it stopped there and was solved a second time with every row held)."""
+    from trajplan.core.warm_start import heuristic_time_law
+    from trajplan.learn.dataset import tool_path
+
+    profile = load_profile("kinova_gen3_6dof")
+    rng = np.random.default_rng(1000)  # core_solve's seed for 1,000 waypoints
+    for _ in range(4):
+        waypoints = tool_path(profile, rng, 1000)[0]
+        jerk_weight = float(rng.uniform(0, 0.95))
+    problem = PlanProblem.create(profile, waypoints, jerk_weight)
+    start = heuristic_time_law(problem)
+    solved: list[tuple[int, int]] = []  # (status, rows held from the start)
+    compiled = banded_qp._interior_point
+
+    def recorded(*args):  # type: ignore[no-untyped-def]
+        out = compiled(*args)
+        solved.append((out[0], int(args[18].sum())))
+        return out
+
+    monkeypatch.setattr(banded_qp, "_interior_point", recorded)
+    solver = sqp.SqpSolver(sqp.SolverSettings(max_iterations=1))
+    ones = np.ones(problem.n_waypoints - 1, dtype=np.int64)
+    solver.solve(problem, start.intervals, np.array(problem.waypoints, dtype=float), ones)
+    assert len(solved) == 1
+    status, held = solved[0]
+    assert status == 0 and held < 1000

@@ -769,7 +769,12 @@ def _woodbury(
     return y - z @ np.linalg.solve(small, coupling @ (gradients_t @ y))
 
 
-_IPM_MAX_ITERATIONS = 60
+# At 60 (up to session 28), 5 QPs on 4 of core_solve's 16 paths of 1,000 waypoints planned in under 10 s stopped at
+# the cap unconverged (first QPs: 8,400–8,900 rows, a few hundred held from the start, the rest joining in many
+# rounds), each then solved again with every row held: 75–93 ms, then 152–211 ms. At 100, 4 of the 5 converge lazily
+# in 68–97 iterations (86–150 ms); the plans of the 20 paths at 1,000 and at 200 waypoints are the same to 6 digits
+# (bench/RESULTS.md, session 29)
+_IPM_MAX_ITERATIONS = 100
 # Gondzio's multiple centrality correctors: at most this many a step, each aimed at the step `_CORRECTOR_REACH` times
 # longer, kept where the step grows by `_CORRECTOR_GAIN` of that; none where the step is `_CORRECTED_ENOUGH` already
 _CENTRALITY_CORRECTORS = 1
