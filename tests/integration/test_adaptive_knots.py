@@ -301,6 +301,32 @@ def test_a_retry_that_ends_outside_a_range_moves_its_knots_back_inside(gen3: Rob
     assert recording.bring_back == [False, False, True]
 
 
+@pytest.mark.parametrize("window", [slice(60, 90), slice(0, 12), slice(-12, None)])
+def test_a_least_jerk_step_takes_only_the_knots_its_free_knots_reach(
+    gen3: RobotProfile, monkeypatch: pytest.MonkeyPatch, window: slice
+) -> None:
+    """`_least_jerk_step` on the spans and knots within `_RESPONSE_REACH` of its free knots (a random walk of 150
+    waypoints on 2 spans an interval: 298 spans, the knots between waypoints moved off the start's curve by up to
+    0.02 rad; a window of free knots in the middle and at each end) moves the knots as the same step over the whole
+    path does, to 1e-12 of the largest move, and moves them."""
+    rng = np.random.default_rng(5)
+    waypoints = random_walk(gen3, 150, rng)
+    problem = PlanProblem.create(gen3, waypoints, 0.4)
+    counts = np.full(149, 2, dtype=np.int64)
+    knot_times, positions = refined_knots(heuristic_start(problem), waypoints, counts)
+    all_free = sqp._Layout.create(problem.dof, counts).free_knots
+    positions[all_free] += rng.uniform(-0.02, 0.02, size=(all_free.size, problem.dof))
+    scaling = sqp._Scaling.of(problem)
+    iterate = sqp._project(scaling, np.diff(knot_times), positions)
+    free = all_free[window]
+    assert free.max() - free.min() + 2 * sqp._RESPONSE_REACH < iterate.spans.size or window.start != 60
+    local = sqp._least_jerk_step(scaling, iterate, free)
+    monkeypatch.setattr(sqp, "_RESPONSE_REACH", iterate.spans.size)
+    whole = sqp._least_jerk_step(scaling, iterate, free)
+    assert np.abs(whole).max() > 1e-3
+    assert np.abs(local - whole).max() <= 1e-12 * np.abs(whole).max()
+
+
 def test_the_least_jerk_move_brings_a_knot_outside_its_range_back_inside(gen3: RobotProfile) -> None:
     """What the last retry's `bring_back` relies on (`sqp._least_jerk_positions`): a 12-waypoint random walk on 2 spans
     an interval, every limit kept, with the in-between knot nearest a finite joint limit pushed 5 mrad past it; at

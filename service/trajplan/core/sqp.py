@@ -516,6 +516,10 @@ class SqpSolver:
 _ALTERNATION_ROUNDS = 8
 _ALTERNATION_GAIN = 1e-3
 _POSITION_WINDOW = 240  # free knots one least-jerk QP moves together; more are moved a window at a time
+# knots: a free knot's response (the knot states' change per unit of its position) is below 1e-14 of its largest this
+# far away (it decays by about 0.44 a knot: 0.44^48 = 8e-18), so a least-jerk step takes the spans and knots within
+# this of its free knots (`_least_jerk_step`), the others held: its arrays grow with the window, not the path
+_RESPONSE_REACH = 48
 # A row outside its limit is moved back to its bound where the position box lets it move at least this many times
 # its excess (`_least_jerk_step`)
 _MOVE_BACK_REACH = 2.0
@@ -541,35 +545,38 @@ def _least_jerk_step(scaling: _Scaling, iterate: _Iterate, free_knots: np.ndarra
     """`_least_jerk_positions`' step (F, K) [rad] of the positions at `free_knots` (F,), the others held; a joint
     whose QP fails keeps its positions."""
     n_spans, dof, n_free = iterate.spans.size, iterate.positions.shape[1], free_knots.size
+    # the knots lo … hi: those the free knots' response reaches, the rest held (`_RESPONSE_REACH`)
+    lo = max(int(free_knots.min()) - _RESPONSE_REACH, 0)
+    hi = min(int(free_knots.max()) + _RESPONSE_REACH, n_spans)
     terms = iterate.terms
-    response = _knot_state_response(iterate.spans, free_knots, dof)
-    moved = np.zeros((n_spans + 1, n_free))
-    moved[free_knots, np.arange(n_free)] = 1.0
+    response = _knot_state_response(iterate.spans[lo:hi], free_knots - lo, dof)  # (2, hi − lo + 1, F)
+    moved = np.zeros((hi - lo + 1, n_free))
+    moved[free_knots - lo, np.arange(n_free)] = 1.0
     local = np.stack([moved[:-1], response[0, :-1], response[1, :-1], moved[1:], response[0, 1:], response[1, 1:]], 1)
     flat = local.reshape(-1, n_free)
     # a free knot's reach decays by about 0.44 a knot: its far entries are rounding, and sparse the product is cheap
     flat_sparse = sp.csr_matrix(np.where(np.abs(flat) > 1e-14 * np.abs(flat).max(axis=0), flat, 0.0))
-    hessian = np.asarray(flat_sparse.T @ (terms.energy_dd_state @ local).reshape(-1, n_free))  # (F, F), every joint
+    hessian = np.asarray(flat_sparse.T @ (terms.energy_dd_state[lo:hi] @ local).reshape(-1, n_free))  # (F, F)
     scale = 1.0 / max(float(np.max(np.diagonal(hessian))), 1e-300)
     hessian = hessian * scale + 1e-9 * np.eye(n_free)  # DAQP factors it: a ridge keeps it definite
-    hull_rows = terms.d_state[:, kernel.HULL_ROWS] @ local  # (S, R_hull, F) before each joint's row scale
-    knot_rows = response[:, 1:-1]  # (2, S − 1, F) before each joint's limits
+    hull_rows = terms.d_state[lo:hi, kernel.HULL_ROWS] @ local  # (hi − lo, R_hull, F) before each joint's row scale
+    knot_rows = response[:, 1:-1]  # (2, hi − lo − 1, F): knots lo + 1 … hi − 1, before each joint's limits
     # how far each row can move within the box, per unit of its scale: a row that cannot reach its bound is left out
     hull_reach = MAX_POSITION_STEP * np.abs(hull_rows).sum(axis=2)
     knot_reach = MAX_POSITION_STEP * np.abs(knot_rows).sum(axis=2)
     step = np.zeros((n_free, dof))
     for k in range(dof):
         row_scale = scaling.row_scale[k]
-        hull = iterate.hull[:, k]
+        hull = iterate.hull[lo:hi, k]
         span, row = np.nonzero(scaling.row_exists[k] & (np.abs(hull) + hull_reach * row_scale > _BOUND))
         knot_limits = np.array([scaling.velocity[k], scaling.acceleration[k]])[:, None]
-        knot_values = iterate.knot_ratios[1:-1, k].T  # (2, S − 1)
+        knot_values = iterate.knot_ratios[lo + 1 : hi, k].T  # (2, hi − lo − 1)
         kind, knot = np.nonzero(np.abs(knot_values) + knot_reach / knot_limits > _BOUND)
         rows = np.concatenate([
             hull_rows[span, row] * row_scale[row][:, None], knot_rows[kind, knot] / knot_limits[kind],
         ])
         values = np.concatenate([hull[span, row], knot_values[kind, knot]])
-        cost = scale * (flat_sparse.T @ terms.energy_d_state[:, k].ravel())
+        cost = scale * (flat_sparse.T @ terms.energy_d_state[lo:hi, k].ravel())
         box = np.full(n_free, MAX_POSITION_STEP)
         # a row inside its limit stays inside (or, between the bound and the limit, does not grow); a row outside
         # that these knots can move well past its bound is brought back to it (from a solve that ended outside a
