@@ -319,7 +319,8 @@ def test_a_least_jerk_step_takes_only_the_knots_its_free_knots_reach(
     scaling = sqp._Scaling.of(problem)
     iterate = sqp._project(scaling, np.diff(knot_times), positions)
     free = all_free[window]
-    assert free.max() - free.min() + 2 * sqp._RESPONSE_REACH < iterate.spans.size or window.start != 60
+    if window.start == 60:  # the middle window: the path is cut on both sides
+        assert free.min() > sqp._RESPONSE_REACH and free.max() + sqp._RESPONSE_REACH < iterate.spans.size
     local = sqp._least_jerk_step(scaling, iterate, free)
     monkeypatch.setattr(sqp, "_RESPONSE_REACH", iterate.spans.size)
     whole = sqp._least_jerk_step(scaling, iterate, free)

@@ -12,6 +12,7 @@ from trajplan.core.paths import random_walk
 from trajplan.core.planner import plan
 from trajplan.core.problem import PlanProblem
 from trajplan.core.robot import load_profile
+from trajplan.core.warm_start import heuristic_time_law
 from trajplan.learn.dataset import tool_path
 
 
@@ -522,9 +523,6 @@ def test_a_long_paths_first_qp_converges_without_every_row_held(monkeypatch: pyt
     """The first QP of a 1,000-waypoint tool path (core_solve's path 3: 8,408 rows, 238 held from the start, the
     rest joining in many rounds) converges in the lazy interior point, within `_IPM_MAX_ITERATIONS` (68 iterations;
     at 60 it stopped there and was solved a second time with every row held)."""
-    from trajplan.core.warm_start import heuristic_time_law
-    from trajplan.learn.dataset import tool_path
-
     profile = load_profile("kinova_gen3_6dof")
     rng = np.random.default_rng(1000)  # core_solve's seed for 1,000 waypoints
     for _ in range(4):
