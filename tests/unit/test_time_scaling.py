@@ -142,3 +142,13 @@ def test_the_compiled_search_scores_scales_as_the_formulas_say() -> None:
     inside = [s for s in fine if max(scaling.ratios(s).values()) <= 1.0]
     assert min(scaling.objective(s) for s in inside) >= scaling.objective(best) - 1e-9
     assert (excess == 0).any() and (excess > 0).any()  # the grid crosses the feasibility edge
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_feasible_time_scale_brings_the_tightest_limit_to_its_bound(seed: int) -> None:
+    """`feasible_time_scale` of velocity, acceleration and jerk ratios: at it (v / s, a / s², j / s³) every ratio is at
+    most 1 and the largest is 1, to rounding."""
+    ratios = np.exp(np.random.default_rng(seed).normal(scale=2.0, size=3))
+    scale = time_scaling.feasible_time_scale(*ratios)
+    scaled = ratios / scale ** np.arange(1, 4)
+    assert scaled.max() == pytest.approx(1.0, rel=1e-12) and (scaled <= 1.0 + 1e-12).all()

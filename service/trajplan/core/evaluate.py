@@ -18,7 +18,7 @@ from trajplan.core.spline import (
     waypoint_knots,
 )
 from trajplan.core.sqp import moving_ends_scaling
-from trajplan.core.time_scaling import MovingEndsScaling, best_time_scale
+from trajplan.core.time_scaling import MovingEndsScaling, best_time_scale, feasible_time_scale
 
 
 @dataclass(frozen=True)
@@ -111,7 +111,7 @@ def scale_factor(evaluation: Evaluation, jerk_weight: float, optimal: bool = Tru
     hence position, is unchanged. The objective λ·J/s³ + (1 − λ)·T·s is minimised at s = (3λJ / ((1 − λ)T))^¼.
     """
     r = evaluation.hull_ratio
-    feasible = max(r["velocity"], np.sqrt(r["acceleration"]), np.cbrt(r["jerk"]))
+    feasible = feasible_time_scale(r["velocity"], r["acceleration"], r["jerk"])
     if not optimal:
         return float(feasible)
     return float(max(feasible, best_time_scale(evaluation.jerk, evaluation.duration, jerk_weight)))

@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 
 from trajplan.core.spline import JERK_GRAM, hull_ordinates, span_bezier
-from trajplan.core.time_scaling import best_time_scale
+from trajplan.core.time_scaling import best_time_scale, feasible_time_scale
 
 STATE_ORDERS = np.array([0, 1, 2, 0, 1, 2])
 # Which ordinates are rows of the hull constraints. Position and velocity/acceleration ordinates at the span ends
@@ -636,7 +636,7 @@ def time_scaled_point(
     n_spans, dof, n_hull = hull.shape
     velocity = max(maxima[1], maxima[4])
     acceleration = max(maxima[2], maxima[5])
-    feasible = max(velocity / bound, np.sqrt(acceleration / bound), np.cbrt(maxima[3] / bound)) * (1 + 1e-12)
+    feasible = feasible_time_scale(velocity / bound, acceleration / bound, maxima[3] / bound) * (1 + 1e-12)
     jerk = 0.0
     for k in range(dof):
         jerk += jerk_rms[k]

@@ -49,7 +49,7 @@ from trajplan.core import span_kernel as kernel
 from trajplan.core.feasibility import LIMIT_KINDS
 from trajplan.core.problem import PlanProblem
 from trajplan.core.spline import waypoint_knots
-from trajplan.core.time_scaling import MovingEndsScaling, best_time_scale
+from trajplan.core.time_scaling import MovingEndsScaling, best_time_scale, feasible_time_scale
 
 MIN_SPAN_S = 1e-3
 # A span may grow by this fraction of itself per iteration, and shrink by half (to 2/3 along `_span_factors`' curve)
@@ -363,6 +363,7 @@ class SqpSolver:
         banded_qp.negative_eigenpairs(np.ones((1, 1, 7, 7)), np.eye(6)[None])
         banded_qp.rows_product(np.zeros(1, dtype=np.int64), np.zeros((1, banded_qp.ROW_WIDTH)), np.zeros(1))
         best_time_scale(1.0, 1.0, 0.5)  # compiled, and called from Python by the warm start and the evaluation too
+        feasible_time_scale(1.0, 1.0, 1.0)  # ... as is this
         return time.perf_counter() - began
 
     def solve(

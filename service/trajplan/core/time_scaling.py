@@ -85,7 +85,7 @@ class MovingEndsScaling:
         # at scale s is max |row0 + s·row1 + s²·row2| / s^kind; energy (3, 3, K): M_ij per joint
         # the rest part's own feasible scale (closed form): where the search is centred
         rest = [np.max(np.abs(hull[kind][0]), initial=0.0) for kind in (1, 2, 3)]
-        reference = max(rest[0], np.sqrt(rest[1]), np.cbrt(rest[2]))
+        reference = feasible_time_scale(rest[0], rest[1], rest[2])
         self._reference = float(reference) if reference > 0 else 1.0
         self._rows = np.ascontiguousarray(np.concatenate(hull, axis=1))  # (3, N) every kind's, kind by kind
         self._ends = np.array(list(itertools.accumulate((rows.shape[1] for rows in hull), initial=0)))  # (5,)
@@ -256,6 +256,13 @@ def _scaled_maxima(rows: np.ndarray, ends: np.ndarray, scales: np.ndarray) -> np
                     largest = value
             out[kind, g] = largest / s**kind
     return out
+
+
+@njit(cache=True)
+def feasible_time_scale(velocity: float, acceleration: float, jerk: float) -> float:
+    """The least uniform time scale s that brings a trajectory's largest velocity, acceleration and jerk, each as a
+    ratio to its limit, to 1 (all intervals × s divide them by s, s², s³): max(v, √a, ∛j)."""
+    return max(velocity, np.sqrt(acceleration), np.cbrt(jerk))
 
 
 @njit(cache=True)

@@ -12,7 +12,7 @@ import numpy as np
 from trajplan.core.evaluate import Evaluation, evaluate
 from trajplan.core.problem import PlanProblem
 from trajplan.core.sqp import kernel_limit_figures, moving_ends_figures
-from trajplan.core.time_scaling import best_time_scale
+from trajplan.core.time_scaling import best_time_scale, feasible_time_scale
 
 
 def minimum_time_shape(
@@ -86,7 +86,7 @@ def time_scaled_starts(problem: PlanProblem, shapes: Sequence[np.ndarray]) -> li
     lam = problem.jerk_weight
     starts = []
     for shape, (ratios, duration, jerk) in zip(shapes, kernel_limit_figures(problem, list(shapes)), strict=True):
-        feasible = max(ratios["velocity"], np.sqrt(ratios["acceleration"]), np.cbrt(ratios["jerk"]))
+        feasible = feasible_time_scale(ratios["velocity"], ratios["acceleration"], ratios["jerk"])
         factor = max(feasible, best_time_scale(jerk, duration, lam)) or 1.0
         scaled_ratios = {
             "position": ratios["position"], "velocity": ratios["velocity"] / factor,
